@@ -1,0 +1,198 @@
+"""Physical and timing parameters, as frozen dataclasses in SI units.
+
+Every field carries its unit in its docstring. Derived quantities (mode frequencies, discrete
+matrices) are computed from these by :mod:`haptic_gym.physics`, never stored here. Variants come
+from :func:`dataclasses.replace`, which re-runs the validation.
+
+The :data:`PHANTOM` preset models a PHANToM Premium 1.5 as the two-mass flexible system of the
+paper's Fig. 5: an actuator-side mass (the motors' reflected inertia and the capstan; the encoders
+sit on the motors, so this is where position is read and force is applied) joined through a cable /
+linkage spring-damper to a gripper-side mass (linkage and stylus) that the hand holds. Datasheet
+figures used: apparent tip mass under 75 g, peak force 8.5 N, nominal position resolution about
+0.03 mm, backdrive friction about 0.04 N. The link stiffness is chosen so that the internal mode
+sits near the ~200 Hz the paper measured (Fig. 4), with the hand attached and without it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+__all__ = [
+    "FIRM_HAND",
+    "HAND_RANGES",
+    "LIGHT_HAND",
+    "NOMINAL_HAND",
+    "PHANTOM",
+    "DeviceParams",
+    "HandParams",
+    "TimingParams",
+]
+
+
+def _check_finite(obj: object, name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+        raise ValueError(f"{type(obj).__name__}.{name} must be a finite number, got {value!r}")
+
+
+def _check_positive(obj: object, name: str, value: float) -> None:
+    _check_finite(obj, name, value)
+    if value <= 0.0:
+        raise ValueError(f"{type(obj).__name__}.{name} must be > 0, got {value!r}")
+
+
+def _check_nonnegative(obj: object, name: str, value: float) -> None:
+    _check_finite(obj, name, value)
+    if value < 0.0:
+        raise ValueError(f"{type(obj).__name__}.{name} must be >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class DeviceParams:
+    """A flexible haptic device as a chain of lumped masses (paper, Fig. 5).
+
+    Mass 0 is the actuator side: the motor force acts on it and the encoder reads its position.
+    The last mass is the gripper side, where the hand holds. Neighbouring masses are joined by a
+    spring and a damper in parallel; every mass also has viscous damping to ground.
+
+    Attributes:
+        masses: lumped masses, actuator first, gripper last [kg]; at least one.
+        link_stiffnesses: spring between mass i and i+1 [N/m]; ``len(masses) - 1`` entries.
+        link_dampings: damper between mass i and i+1 [N s/m]; ``len(masses) - 1`` entries.
+        ground_dampings: viscous damping of each mass to ground [N s/m]; ``len(masses)`` entries.
+        max_force: actuator force saturation, symmetric [N].
+        encoder_resolution: position quantum of the encoder [m]; 0 means an ideal encoder.
+        coulomb_friction: Coulomb backdrive friction on the actuator mass [N]; 0 disables it.
+            It is nonlinear, so it is evaluated at each sample from the velocity estimate and
+            held over the period (an approximation; the linear part stays exact).
+    """
+
+    masses: tuple[float, ...] = (0.017, 0.053)
+    link_stiffnesses: tuple[float, ...] = (2.4e4,)
+    link_dampings: tuple[float, ...] = (1.0,)
+    ground_dampings: tuple[float, ...] = (0.01, 0.01)
+    max_force: float = 8.5
+    encoder_resolution: float = 3.0e-5
+    coulomb_friction: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("masses", "link_stiffnesses", "link_dampings", "ground_dampings"):
+            value = getattr(self, name)
+            if not isinstance(value, tuple):
+                # Keep the dataclass hashable and immutable: lists are converted, once.
+                try:
+                    object.__setattr__(self, name, tuple(float(v) for v in value))
+                except TypeError as exc:
+                    raise ValueError(f"DeviceParams.{name} must be a sequence of numbers") from exc
+        n = len(self.masses)
+        if n < 1:
+            raise ValueError("DeviceParams.masses must hold at least one mass")
+        if len(self.link_stiffnesses) != n - 1 or len(self.link_dampings) != n - 1:
+            raise ValueError(
+                f"DeviceParams needs {n - 1} link_stiffnesses and link_dampings for {n} masses, "
+                f"got {len(self.link_stiffnesses)} and {len(self.link_dampings)}"
+            )
+        if len(self.ground_dampings) != n:
+            raise ValueError(
+                f"DeviceParams needs {n} ground_dampings for {n} masses, "
+                f"got {len(self.ground_dampings)}"
+            )
+        for i, m in enumerate(self.masses):
+            _check_positive(self, f"masses[{i}]", m)
+        for i, k in enumerate(self.link_stiffnesses):
+            _check_positive(self, f"link_stiffnesses[{i}]", k)
+        for i, b in enumerate(self.link_dampings):
+            _check_nonnegative(self, f"link_dampings[{i}]", b)
+        for i, b in enumerate(self.ground_dampings):
+            _check_nonnegative(self, f"ground_dampings[{i}]", b)
+        _check_positive(self, "max_force", self.max_force)
+        _check_nonnegative(self, "encoder_resolution", self.encoder_resolution)
+        _check_nonnegative(self, "coulomb_friction", self.coulomb_friction)
+
+    @property
+    def num_masses(self) -> int:
+        """Number of lumped masses in the chain."""
+        return len(self.masses)
+
+    @property
+    def total_mass(self) -> float:
+        """Apparent mass at the tip when the chain moves rigidly [kg]."""
+        return float(sum(self.masses))
+
+
+@dataclass(frozen=True)
+class HandParams:
+    """The operator's hand: a mass rigidly gripping the stylus, and a spring-damper to the
+    intention point whose motion the scenario prescribes (a mass-spring-damper arm impedance).
+
+    Physiological ranges used for randomisation (:data:`HAND_RANGES`) follow the haptics
+    literature: roughly 0.05-2 kg, 0.5-20 N s/m, 30-1000 N/m. Light, loose grips (small mass and
+    damping) are the hard case: they add the least damping to the device.
+
+    Attributes:
+        mass: hand mass added to the gripper mass [kg].
+        stiffness: arm stiffness to the intention point [N/m].
+        damping: arm damping to the intention point [N s/m].
+    """
+
+    mass: float = 0.3
+    stiffness: float = 200.0
+    damping: float = 2.0
+
+    def __post_init__(self) -> None:
+        _check_nonnegative(self, "mass", self.mass)
+        _check_nonnegative(self, "stiffness", self.stiffness)
+        _check_nonnegative(self, "damping", self.damping)
+
+
+@dataclass(frozen=True)
+class TimingParams:
+    """The sampled-data loop.
+
+    Attributes:
+        servo_dt: servo (sampling) period [s]; 5e-4 for the PHANToM scenarios (2 kHz), 1e-3 for
+            the paper's Fig. 7 simulation (1 kHz).
+        delay_steps: computation delay in whole samples between reading the encoder and the
+            force reaching the actuator, on top of the zero-order hold; 0 means the force computed
+            at sample k is held over [t_k, t_k+1).
+    """
+
+    servo_dt: float = 5.0e-4
+    delay_steps: int = 0
+
+    def __post_init__(self) -> None:
+        _check_positive(self, "servo_dt", self.servo_dt)
+        if not isinstance(self.delay_steps, int) or isinstance(self.delay_steps, bool):
+            raise ValueError(
+                f"TimingParams.delay_steps must be a whole number, got {self.delay_steps!r}"
+            )
+        if self.delay_steps < 0:
+            raise ValueError(f"TimingParams.delay_steps must be >= 0, got {self.delay_steps!r}")
+
+    @property
+    def servo_rate(self) -> float:
+        """Sampling rate [Hz]."""
+        return 1.0 / self.servo_dt
+
+
+#: PHANToM Premium 1.5 as a two-mass flexible device (see the module docstring).
+PHANTOM = DeviceParams()
+
+#: The default operator: a moderate grip.
+NOMINAL_HAND = HandParams()
+#: A light, loose grip: little mass and damping, the hard case for stability.
+LIGHT_HAND = HandParams(mass=0.1, stiffness=60.0, damping=0.6)
+#: A firm grip: heavy and well damped.
+FIRM_HAND = HandParams(mass=1.0, stiffness=600.0, damping=10.0)
+
+#: Documented physiological ranges [low, high] for hand randomisation, per field of HandParams.
+HAND_RANGES: dict[str, tuple[float, float]] = {
+    "mass": (0.05, 2.0),
+    "stiffness": (30.0, 1000.0),
+    "damping": (0.5, 20.0),
+}
+
+
+def field_names(cls: type) -> tuple[str, ...]:
+    """Names of a parameter dataclass's fields (used to reject unknown keywords clearly)."""
+    return tuple(f.name for f in fields(cls))

@@ -1,0 +1,120 @@
+"""Passivity observers, reference energies and passivity controllers: one implementation each.
+
+Sign convention (paper Sec. II): power *into* the VE port is positive. Forces are port forces
+(:mod:`haptic_gym.virtual_env`): ``f_1`` is the force the device actually exerted on the VE port
+over an interval (the VE force plus the PC force, after saturation and delay), ``dx(k) = x(k) -
+x(k-1)`` the encoder displacement over it. All functions are element-wise over ``(num_envs,)``
+arrays. Every PC law here is a **series PC with impedance causality** (paper Fig. 8): it adds a
+force ``f_PC`` to the VE force, ``f_1 = f_2 + f_PC``, with ``f_PC * dx >= 0`` (it only absorbs).
+
+The env's built-in ``pc=`` plug, the baseline policies and the metrics all call these functions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "PC_NAMES",
+    "coupling_damping",
+    "damping_force",
+    "equivalent_damping",
+    "model_free_reference_step",
+    "observed_energy_eqn2_step",
+    "observed_energy_step",
+    "pc_reference_following",
+    "pc_zero_threshold",
+]
+
+#: Names of the PC baselines.
+PC_NAMES = ("none", "zero", "model", "model-free", "coupling")
+
+
+def observed_energy_step(energy: np.ndarray, applied_force: np.ndarray,
+                         displacement: np.ndarray) -> np.ndarray:
+    """Passivity observer on position increments (Eqn. 3's ``W``; Sec. IV step 4).
+
+    ``E_obsv(k) = E_obsv(k-1) + f_1(k-1) dx(k)``: the force actually applied over
+    ``[t_k-1, t_k]`` times the encoder displacement over it. No constant-velocity error is
+    integrated (Ryu, Kim & Hannaford 2004).
+    """
+    return energy + applied_force * displacement
+
+
+def observed_energy_eqn2_step(energy: np.ndarray, force: np.ndarray, velocity: np.ndarray,
+                              servo_dt: float) -> np.ndarray:
+    """The original passivity observer, Eqn. 2: ``E(k) = E(k-1) + dT f(t_k) v(t_k)``.
+
+    Kept for comparison; it assumes force and velocity constant over a sample, and that error
+    accumulates (why the benchmark's PCs use :func:`observed_energy_step`).
+    """
+    return energy + servo_dt * force * velocity
+
+
+def model_free_reference_step(reference: np.ndarray, ve_force: np.ndarray,
+                              displacement: np.ndarray) -> np.ndarray:
+    """Model-free reference energy, Eqn. 6: ``E_ref(k) = E_ref(k-1) + f_2(k) dx(k)``.
+
+    The VE's own computed force at sample k (for the input displacement that produced it) times
+    that displacement. For a spring this exceeds the ideal ``K x^2 / 2`` by ``K sum(dx^2) / 2`` (as
+    if damping were added, as the paper notes), and it stays positive for passive VEs.
+    """
+    return reference + ve_force * displacement
+
+
+def _force_for_deficit(deficit: np.ndarray, displacement: np.ndarray) -> np.ndarray:
+    """``-deficit / dx`` where the deficit is negative and ``dx != 0``; 0 elsewhere (no NaN)."""
+    act = (deficit < 0.0) & (displacement != 0.0)
+    safe_dx = np.where(act, displacement, 1.0)
+    return np.where(act, -deficit / safe_dx, 0.0)
+
+
+def pc_zero_threshold(observed_energy: np.ndarray, ve_force: np.ndarray,
+                      displacement: np.ndarray) -> np.ndarray:
+    """Zero-threshold series PC with one-step-ahead prediction (Hannaford & Ryu 2002; Eqn. 3).
+
+    Predicted energy ``E_pred(k) = W(k) + f_2(k) dx(k)`` with ``W(k) = E_obsv(k)``;
+    ``f_PC(k) = -E_pred(k) / dx(k)`` if ``E_pred(k) < 0``, else 0. Its work over the current
+    displacement, ``f_PC dx = -E_pred``, brings the predicted energy back to exactly zero.
+    """
+    return _force_for_deficit(observed_energy + ve_force * displacement, displacement)
+
+
+def pc_reference_following(observed_energy: np.ndarray, reference: np.ndarray,
+                           displacement: np.ndarray) -> np.ndarray:
+    """Reference-energy-following series PC, Eqn. 5.
+
+    ``W(k) = E_obsv(k) - E_ref(k)`` (``E_ref = S + D`` from the model, Sec. IV.1, or Eqn. 6
+    without it); ``f_PC(k) = -W(k) / dx(k)`` if ``W(k) < 0``, else 0. No one-step prediction
+    (as the paper specifies). ``f_PC dx = -W``.
+    """
+    return _force_for_deficit(observed_energy - reference, displacement)
+
+
+def damping_force(damping: np.ndarray | float, displacement: np.ndarray,
+                  servo_dt: float) -> np.ndarray:
+    """A series PC as a time-varying damper: ``f_PC = alpha * dx / dT`` (alpha >= 0 [N s/m]).
+
+    This is how a learned dissipator acts; ``f_PC dx = alpha dx^2 / dT >= 0``.
+    """
+    return damping * displacement / servo_dt
+
+
+def equivalent_damping(pc_force: np.ndarray, displacement: np.ndarray,
+                       servo_dt: float) -> np.ndarray:
+    """The damping ``alpha = f_PC dT / dx`` [N s/m] that gives ``pc_force``; 0 where dx = 0."""
+    moving = displacement != 0.0
+    return np.where(moving, pc_force * servo_dt / np.where(moving, displacement, 1.0), 0.0)
+
+
+def coupling_damping(stiffness: np.ndarray | float, damping: np.ndarray | float,
+                     servo_dt: float, margin: float = 1.5) -> np.ndarray | float:
+    """Fixed damping from Colgate & Schenkel's passivity condition ``b > K T / 2 + |B|``.
+
+    The condition bounds the device's *physical* damping; used here as a fixed virtual damper in
+    the same sampled loop (the classical fixed-parameter alternative of the paper's introduction),
+    ``margin`` times the bound. It is conservative by design: it damps free motion too.
+    """
+    if not margin > 0:
+        raise ValueError(f"coupling margin must be > 0, got {margin!r}")
+    return margin * (np.asarray(stiffness) * servo_dt / 2.0 + np.abs(damping))

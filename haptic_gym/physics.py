@@ -1,0 +1,255 @@
+"""The physics role: the flexible device held by a hand, sampled exactly.
+
+Continuous plant (paper, Fig. 5), for a chain of ``n`` masses ``m_i`` at positions ``x_i``::
+
+    m_0 x_0'' = f_a - c_0 x_0' - k_0 (x_0 - x_1) - b_0 (x_0' - x_1')
+    m_i x_i'' = ... links to both neighbours ... - c_i x_i'
+    (m_n-1 + m_h) x_n-1'' = ... + k_h (x_h - x_n-1) + b_h (x_h' - x_n-1')
+    x_h' = v_h
+
+with ``f_a`` the actuator force on mass 0 (where the encoder reads), ``k_i, b_i`` the link spring
+and damper, ``c_i`` the damping to ground, and the hand (mass ``m_h`` gripping the last mass, arm
+stiffness ``k_h`` and damping ``b_h``) pulled towards the intention point ``x_h`` whose velocity
+``v_h`` the scenario prescribes.
+
+Sampling model: between two samples the plant is linear and both inputs ``u = [f_a, v_h]`` are held
+(the actuator by the DAC's zero-order hold, the intention as a straight segment between the
+intention positions at the two samples). The one-period step is therefore exact::
+
+    z(k+1) = A_d z(k) + B_d u(k),   [[A_d, B_d], [0, I]] = expm([[A, B], [0, 0]] * servo_dt)
+
+with state ``z = [x_0..x_n-1, x_0'..x_n-1', x_h]``. No Euler sub-stepping anywhere.
+
+Everything is batched: states are shaped ``(num_envs, state_dim)`` and the discrete matrices
+``(num_envs, state_dim, state_dim)`` or, when every env shares them, ``(state_dim, state_dim)``.
+The product is written as an explicit, fixed-order sum of element-wise terms, so a batch of N and N
+batches of one give bit-identical trajectories (a BLAS matrix product would not promise that).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from haptic_gym.params import DeviceParams, HandParams
+
+__all__ = [
+    "LinearPlant",
+    "continuous_matrices",
+    "flexible_plant",
+    "internal_mode_frequency",
+    "kinematic_probe",
+    "mechanical_energy",
+    "mode_frequencies",
+    "quantize",
+    "zoh_discretize",
+]
+
+#: Input columns of every plant: actuator force [N], intention velocity [m/s].
+INPUT_FORCE, INPUT_INTENT_VELOCITY = 0, 1
+
+
+def continuous_matrices(
+    device: DeviceParams, hand: HandParams | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time ``z' = A z + B u`` of the device (and hand, if given).
+
+    Args:
+        device: the flexible device.
+        hand: the operator's hand; ``None`` leaves the gripper free (no hand mass, no arm).
+
+    Returns:
+        ``A`` of shape ``(2n+1, 2n+1)`` and ``B`` of shape ``(2n+1, 2)`` for the state
+        ``[x_0..x_n-1, v_0..v_n-1, x_h]`` and the input ``[f_a, v_h]``.
+    """
+    n = device.num_masses
+    masses = np.array(device.masses, dtype=float)
+    stiffness = np.zeros((n, n))
+    damping = np.diag(np.array(device.ground_dampings, dtype=float))
+    for i, (k, b) in enumerate(zip(device.link_stiffnesses, device.link_dampings, strict=False)):
+        for mat, c in ((stiffness, k), (damping, b)):
+            mat[i, i] += c
+            mat[i + 1, i + 1] += c
+            mat[i, i + 1] -= c
+            mat[i + 1, i] -= c
+    m = 2 * n + 1
+    a = np.zeros((m, m))
+    b = np.zeros((m, 2))
+    if hand is not None:
+        masses[-1] += hand.mass
+        stiffness[-1, -1] += hand.stiffness
+        damping[-1, -1] += hand.damping
+        # Arm pulls the gripper towards the intention point x_h (state) moving at v_h (input).
+        a[n + n - 1, 2 * n] = hand.stiffness / masses[-1]
+        b[n + n - 1, INPUT_INTENT_VELOCITY] = hand.damping / masses[-1]
+    inv_m = 1.0 / masses
+    a[:n, n : 2 * n] = np.eye(n)
+    a[n : 2 * n, :n] = -stiffness * inv_m[:, None]
+    a[n : 2 * n, n : 2 * n] = -damping * inv_m[:, None]
+    b[n, INPUT_FORCE] = inv_m[0]
+    b[2 * n, INPUT_INTENT_VELOCITY] = 1.0
+    return a, b
+
+
+def zoh_discretize(a: np.ndarray, b: np.ndarray, servo_dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretisation via the augmented matrix exponential.
+
+    ``[[A_d, B_d], [0, I]] = expm([[A, B], [0, 0]] * servo_dt)``.
+    """
+    m, p = b.shape
+    aug = np.zeros((m + p, m + p))
+    aug[:m, :m] = a
+    aug[:m, m:] = b
+    phi = scipy.linalg.expm(aug * servo_dt)
+    return phi[:m, :m].copy(), phi[:m, m:].copy()
+
+
+def mode_frequencies(device: DeviceParams, hand: HandParams | None = None) -> np.ndarray:
+    """Natural frequencies [Hz] of the oscillatory modes, ascending, from the eigenvalues of A.
+
+    The intention point is held fixed (it is an input, not a mode). For a complex pair
+    ``lambda = -zeta w +- j w sqrt(1 - zeta^2)`` the natural frequency ``|lambda| / 2 pi`` is
+    reported.
+    """
+    a, _ = continuous_matrices(device, hand)
+    n = device.num_masses
+    eig = np.linalg.eigvals(a[: 2 * n, : 2 * n])
+    osc = eig[eig.imag > 1e-9]
+    return np.sort(np.abs(osc)) / (2.0 * np.pi)
+
+
+def internal_mode_frequency(device: DeviceParams, hand: HandParams | None = None) -> float:
+    """The device's internal (flexible) mode [Hz]: the highest oscillatory natural frequency.
+
+    This is the ~200 Hz mode of the paper's Figs. 4-5. With a single-mass device there is none
+    and ``nan`` is returned.
+    """
+    freqs = mode_frequencies(device, hand)
+    if device.num_masses < 2 or freqs.size == 0:
+        return float("nan")
+    return float(freqs[-1])
+
+
+def mechanical_energy(
+    z: np.ndarray, device: DeviceParams, hand: HandParams | None
+) -> np.ndarray:
+    """Kinetic plus elastic energy of device, hand and arm spring [J], batched over ``z``."""
+    n = device.num_masses
+    z = np.atleast_2d(z)
+    x, v = z[:, :n], z[:, n : 2 * n]
+    masses = np.array(device.masses, dtype=float)
+    if hand is not None:
+        masses[-1] += hand.mass
+    energy = 0.5 * (masses * v * v).sum(axis=1)
+    for i, k in enumerate(device.link_stiffnesses):
+        energy = energy + 0.5 * k * (x[:, i] - x[:, i + 1]) ** 2
+    if hand is not None:
+        energy = energy + 0.5 * hand.stiffness * (x[:, n - 1] - z[:, 2 * n]) ** 2
+    return energy
+
+
+def quantize(position: np.ndarray, resolution: float) -> np.ndarray:
+    """Encoder reading: position rounded to the nearest multiple of ``resolution`` [m].
+
+    A resolution of 0 is an ideal encoder.
+    """
+    if resolution <= 0.0:
+        return np.asarray(position, dtype=float).copy()
+    return resolution * np.round(np.asarray(position, dtype=float) / resolution)
+
+
+@dataclass(frozen=True, eq=False)
+class LinearPlant:
+    """A sampled linear plant, batched: the object the servo loop steps.
+
+    Attributes:
+        ad: discrete state matrix, ``(m, m)`` shared or ``(num_envs, m, m)`` per env.
+        bd: discrete input matrix for ``u = [f_a, v_h]``, ``(m, 2)`` or ``(num_envs, m, 2)``.
+        actuator_index: state column of the actuator position (what the encoder reads).
+        gripper_index: state column of the gripper position.
+        num_masses: lumped device masses (0 for a kinematic probe).
+    """
+
+    ad: np.ndarray
+    bd: np.ndarray
+    actuator_index: int
+    gripper_index: int
+    num_masses: int
+
+    @property
+    def state_dim(self) -> int:
+        """Length of the plant state vector."""
+        return int(self.ad.shape[-1])
+
+    def step(self, z: np.ndarray, force: np.ndarray, intent_velocity: np.ndarray) -> np.ndarray:
+        """One exact servo period: ``z(k+1) = A_d z(k) + B_d [f_a(k), v_h(k)]``.
+
+        Args:
+            z: states ``(num_envs, m)``.
+            force: held actuator force over the period [N], ``(num_envs,)``.
+            intent_velocity: held intention velocity over the period [m/s], ``(num_envs,)``.
+        """
+        ad, bd = self.ad, self.bd
+        # Fixed-order element-wise accumulation: identical bits for any batch size.
+        out = ad[..., 0] * z[:, 0, None]
+        for j in range(1, z.shape[1]):
+            out = out + ad[..., j] * z[:, j, None]
+        out = out + bd[..., INPUT_FORCE] * force[:, None]
+        out = out + bd[..., INPUT_INTENT_VELOCITY] * intent_velocity[:, None]
+        return out
+
+
+def flexible_plant(
+    devices: DeviceParams | list[DeviceParams],
+    hands: HandParams | list[HandParams | None] | None,
+    servo_dt: float,
+) -> LinearPlant:
+    """Discretise the device-hand plant, once per parameter set.
+
+    Args:
+        devices: one device for every env, or one per env.
+        hands: one hand for every env, or one per env (``None``: free gripper).
+        servo_dt: servo period [s].
+    """
+    if servo_dt <= 0 or not np.isfinite(servo_dt):
+        raise ValueError(f"servo_dt must be a positive finite period in seconds, got {servo_dt!r}")
+    shared = isinstance(devices, DeviceParams) and not isinstance(hands, list)
+    if shared:
+        ad, bd = zoh_discretize(*continuous_matrices(devices, hands), servo_dt)
+        n = devices.num_masses
+    else:
+        dev_list = devices if isinstance(devices, list) else None
+        hand_list = hands if isinstance(hands, list) else None
+        count = len(dev_list) if dev_list is not None else len(hand_list)  # type: ignore[arg-type]
+        dev_list = dev_list or [devices] * count  # type: ignore[list-item]
+        hand_list = hand_list if hand_list is not None else [hands] * count
+        if len(dev_list) != len(hand_list):
+            raise ValueError(
+                f"got {len(dev_list)} devices but {len(hand_list)} hands; give one per env"
+            )
+        sizes = {d.num_masses for d in dev_list}
+        if len(sizes) != 1:
+            raise ValueError("all envs of one batch must have the same number of device masses")
+        n = sizes.pop()
+        pairs = [zoh_discretize(*continuous_matrices(d, h), servo_dt)
+                 for d, h in zip(dev_list, hand_list, strict=True)]
+        ad = np.stack([p[0] for p in pairs])
+        bd = np.stack([p[1] for p in pairs])
+    return LinearPlant(
+        ad=ad, bd=bd, actuator_index=0, gripper_index=n - 1,
+        num_masses=n,
+    )
+
+
+def kinematic_probe(servo_dt: float) -> LinearPlant:
+    """An ideal point whose position is the intention itself: the VE force has no effect.
+
+    Used for the paper's Fig. 7 simulation, where a point following a prescribed velocity probes
+    the wall. State ``[x]``; ``x(k+1) = x(k) + servo_dt * v_h(k)``, exact for a held ``v_h``.
+    """
+    ad = np.ones((1, 1))
+    bd = np.array([[0.0, servo_dt]])
+    return LinearPlant(ad=ad, bd=bd, actuator_index=0, gripper_index=0,
+                       num_masses=0)

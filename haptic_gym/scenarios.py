@@ -1,0 +1,388 @@
+"""Named scenarios (the task's intent of the hand, the VE and the device preset) and rollouts.
+
+A :class:`Scenario` is a frozen description of one episode: device, hand, timing, VE, the
+intention trajectory and the duration. The presets follow the paper:
+
+==================  =====================================================================
+``wall-contact``    PHANToM held by a hand, pushed at 0.28 m/s into a K = 5000 N/m wall at
+                    2 kHz, held about 2 s, withdrawn (Figs. 2, 3, 9, 10).
+``active-wall``     the Fig. 7 simulation: an ideal point with velocity ``cos(pi t)`` m/s
+                    (the paper's ``sin(pi t)`` with its phase chosen so that the probe starts
+                    at the wall surface and not inside it) oscillating about a K = 710 N/m,
+                    B = -50 N s/m wall at 1 kHz; ``wall_damping=0`` gives the passive case.
+``resetting``       strokes in a highly damped field build up positive PO energy, then the
+                    hand goes to the stiff wall (Figs. 11, 12).
+``active-display``  a virtual 0.4 kg mass held under gravity is lowered 0.15 m: its
+                    released energy is meant to be felt (Sec. IV.2).
+==================  =====================================================================
+
+:func:`randomize` draws hands and devices from documented ranges; :func:`rollout` runs a batch of
+scenarios through the one servo transition (:func:`haptic_gym.servo.step`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams, TimingParams
+from haptic_gym.physics import continuous_matrices, flexible_plant, kinematic_probe
+from haptic_gym.servo import ServoConfig, ServoState, initial_state, step
+from haptic_gym.virtual_env import (
+    DampedFieldWall,
+    HeldMass,
+    SpringDamperWall,
+    VirtualEnvironment,
+)
+
+__all__ = [
+    "DEVICE_RANGES",
+    "SCENARIO_NAMES",
+    "PiecewiseLinearIntent",
+    "Scenario",
+    "SinusoidalIntent",
+    "batch_config",
+    "make_scenario",
+    "randomize",
+    "rollout",
+]
+
+
+@dataclass(frozen=True)
+class PiecewiseLinearIntent:
+    """Intention position through ``(time, position)`` waypoints, linear between them.
+
+    Attributes:
+        times: strictly increasing waypoint times [s], the first 0.
+        positions: intention position at each waypoint [m].
+    """
+
+    times: tuple[float, ...]
+    positions: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, dtype=float)
+        if len(self.times) != len(self.positions) or len(self.times) < 2:
+            raise ValueError("PiecewiseLinearIntent needs matching times and positions (>= 2)")
+        if not np.all(np.isfinite(t)) or not np.all(np.isfinite(self.positions)):
+            raise ValueError("PiecewiseLinearIntent waypoints must be finite")
+        if t[0] != 0.0 or np.any(np.diff(t) <= 0):
+            raise ValueError("PiecewiseLinearIntent.times must start at 0 and increase")
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Intention position [m] at times ``t`` [s] (held at the last waypoint after it)."""
+        return np.interp(t, self.times, self.positions)
+
+
+@dataclass(frozen=True)
+class SinusoidalIntent:
+    """``x(t) = offset + amplitude sin(omega t)``: velocity ``amplitude omega cos(omega t)``.
+
+    Attributes:
+        amplitude: [m].
+        angular_frequency: omega [rad/s].
+        offset: [m].
+    """
+
+    amplitude: float = 1.0 / np.pi
+    angular_frequency: float = np.pi
+    offset: float = 0.0
+
+    def position(self, t: np.ndarray) -> np.ndarray:
+        """Intention position [m] at times ``t`` [s]."""
+        return self.offset + self.amplitude * np.sin(self.angular_frequency * np.asarray(t))
+
+
+Intent = PiecewiseLinearIntent | SinusoidalIntent
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One episode's setting.
+
+    Attributes:
+        name: preset name.
+        device: the device; ignored when ``kinematic``.
+        hand: the hand holding it.
+        timing: servo period and delay.
+        ve: the virtual environment.
+        intent: the hand's intention trajectory.
+        duration: episode length [s].
+        kinematic: if true the VE is probed by an ideal point following ``intent`` exactly
+            (Fig. 7), not by the device.
+        contact_window: ``(start, end)`` [s] of the intended contact, for metrics.
+        description: one line for tables.
+    """
+
+    name: str
+    device: DeviceParams
+    hand: HandParams
+    timing: TimingParams
+    ve: VirtualEnvironment
+    intent: Intent
+    duration: float
+    kinematic: bool = False
+    contact_window: tuple[float, float] = (0.0, 0.0)
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"Scenario.duration must be > 0 s, got {self.duration!r}")
+
+    @property
+    def num_steps(self) -> int:
+        """Servo samples in an episode."""
+        return round(self.duration / self.timing.servo_dt)
+
+    def intent_positions(self) -> np.ndarray:
+        """Intention position at every sample time ``t_0 .. t_T`` [m], ``(num_steps + 1,)``."""
+        return self.intent.position(np.arange(self.num_steps + 1) * self.timing.servo_dt)
+
+    def initial_plant_state(self) -> np.ndarray:
+        """Plant state at rest in static equilibrium at the first intention point.
+
+        The device and hand settle under the VE's initial force (e.g. the held mass's weight),
+        so an episode starts without a spurious transient.
+        """
+        x0 = float(self.intent_positions()[0])
+        if self.kinematic:
+            return np.array([x0])
+        n = self.device.num_masses
+        a, b = continuous_matrices(self.device, self.hand)
+        port_force = 0.0
+        if isinstance(self.ve, HeldMass):
+            port_force = float(np.asarray(self.ve.mass) * 9.81)
+        # Rest: 0 = A_xx x + A_xh x_h + B_f f_a over the velocity rows, v = 0.
+        rows = slice(n, 2 * n)
+        lhs = a[rows, :n]
+        rhs = -(a[rows, 2 * n] * x0 + b[rows, 0] * (-port_force))
+        x = np.linalg.solve(lhs, rhs)
+        return np.concatenate([x, np.zeros(n), [x0]])
+
+
+def _wall_contact(overrides: dict[str, float]) -> Scenario:
+    start, hold = 0.02, 2.0
+    speed = overrides.pop("approach_speed", 0.28)
+    depth = -overrides.pop("push_depth", 0.01)
+    t_in = (start - depth) / speed
+    times = (0.0, 0.05, 0.05 + t_in, 0.05 + t_in + hold, 0.05 + 2 * t_in + hold)
+    ve = SpringDamperWall(stiffness=overrides.pop("wall_stiffness", 5000.0),
+                          damping=overrides.pop("wall_damping", 0.0))
+    return Scenario(
+        name="wall-contact", device=PHANTOM, hand=HandParams(), timing=TimingParams(),
+        ve=ve, intent=PiecewiseLinearIntent(times, (start, start, depth, depth, start)),
+        duration=times[-1] + 0.25, contact_window=(0.05 + start / speed, times[3] + 0.0),
+        description="PHANToM pushed at 0.28 m/s into a K=5000 N/m wall, held 2 s (Figs. 2-3, 9-10)",
+    )
+
+
+def _active_wall(overrides: dict[str, float]) -> Scenario:
+    ve = SpringDamperWall(stiffness=overrides.pop("wall_stiffness", 710.0),
+                          damping=overrides.pop("wall_damping", -50.0))
+    return Scenario(
+        name="active-wall", device=PHANTOM, hand=HandParams(), timing=TimingParams(servo_dt=1e-3,
+                                                                                    delay_steps=0),
+        ve=ve, intent=SinusoidalIntent(), duration=6.5, kinematic=True,
+        contact_window=(1.0, 6.0),
+        description="Fig. 7: ideal probe, velocity cos(pi t), K=710 N/m, B=-50 N s/m, 1 kHz",
+    )
+
+
+def _resetting(overrides: dict[str, float]) -> Scenario:
+    centre, stroke, stroke_period, strokes = 0.05, 0.02, 0.25, 4
+    times, positions = [0.0], [centre]
+    for i in range(strokes):
+        times += [times[-1] + stroke_period / 4, times[-1] + 3 * stroke_period / 4]
+        positions += [centre + stroke, centre - stroke]
+        if i == strokes - 1:
+            times.append(times[-1] + stroke_period / 4)
+            positions.append(centre)
+    depth, speed, hold = -0.01, 0.28, 2.0
+    times += [times[-1] + (centre - depth) / speed]
+    positions += [depth]
+    contact_start = times[-2] + centre / speed
+    times += [times[-1] + hold]
+    positions += [depth]
+    times += [times[-1] + (0.02 - depth) / speed]
+    positions += [0.02]
+    ve = DampedFieldWall(stiffness=overrides.pop("wall_stiffness", 5000.0),
+                         field_damping=overrides.pop("field_damping", 15.0))
+    return Scenario(
+        name="resetting", device=PHANTOM, hand=HandParams(), timing=TimingParams(),
+        ve=ve, intent=PiecewiseLinearIntent(tuple(times), tuple(positions)),
+        duration=times[-1] + 0.25, contact_window=(contact_start, times[-2]),
+        description="strokes in a 15 N s/m field, then the K=5000 N/m wall (Figs. 11-12)",
+    )
+
+
+def _active_display(overrides: dict[str, float]) -> Scenario:
+    drop, lower_time = 0.15, 1.0
+    times = (0.0, 0.3, 0.3 + lower_time, 0.3 + lower_time + 0.5)
+    ve = HeldMass(mass=overrides.pop("held_mass", 0.4))
+    return Scenario(
+        name="active-display", device=PHANTOM, hand=HandParams(), timing=TimingParams(),
+        ve=ve, intent=PiecewiseLinearIntent(times, (0.0, 0.0, -drop, -drop)),
+        duration=times[-1], contact_window=(0.3, 0.3 + lower_time),
+        description="a held 0.4 kg virtual mass lowered 0.15 m: intended release (Sec. IV.2)",
+    )
+
+
+_BUILDERS: dict[str, Callable[[dict[str, float]], Scenario]] = {
+    "wall-contact": _wall_contact,
+    "active-wall": _active_wall,
+    "resetting": _resetting,
+    "active-display": _active_display,
+}
+SCENARIO_NAMES = tuple(_BUILDERS)
+
+#: Documented ranges for device randomisation: multiplicative factors (low, high) on the preset.
+DEVICE_RANGES: dict[str, tuple[float, float]] = {
+    "mass_scale": (0.8, 1.25),
+    "link_stiffness_scale": (0.8, 1.25),
+    "link_damping_scale": (0.5, 2.0),
+}
+
+
+def make_scenario(name: str, **overrides: float) -> Scenario:
+    """Build a preset by name.
+
+    Args:
+        name: one of :data:`SCENARIO_NAMES`.
+        overrides: preset-specific knobs (``wall_stiffness``, ``wall_damping``,
+            ``field_damping``, ``held_mass``); any other keyword is an error.
+    """
+    if name not in _BUILDERS:
+        raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIO_NAMES)}")
+    for key, value in overrides.items():
+        if not np.isfinite(value):
+            raise ValueError(f"scenario override {key} must be finite, got {value!r}")
+    remaining = dict(overrides)
+    scenario = _BUILDERS[name](remaining)
+    # The builders pop what they use; anything left was not understood.
+    unknown = set(remaining)
+    if unknown:
+        raise TypeError(
+            f"make_scenario({name!r}) got unknown keyword(s): {', '.join(sorted(unknown))}")
+    return scenario
+
+
+def _log_uniform(rng: np.random.Generator, low: float, high: float) -> float:
+    return float(np.exp(rng.uniform(np.log(low), np.log(high))))
+
+
+def randomize(scenario: Scenario, rng: np.random.Generator,
+              hand_ranges: dict[str, tuple[float, float]] | None = None,
+              device_ranges: dict[str, tuple[float, float]] | None = None) -> Scenario:
+    """The scenario with a hand and a device drawn log-uniformly from documented ranges.
+
+    Args:
+        scenario: the preset.
+        rng: the random generator (seeded by the caller).
+        hand_ranges: ranges per :class:`HandParams` field, default :data:`HAND_RANGES`.
+        device_ranges: scale ranges, default :data:`DEVICE_RANGES`.
+    """
+    hr = HAND_RANGES if hand_ranges is None else hand_ranges
+    dr = DEVICE_RANGES if device_ranges is None else device_ranges
+    hand = HandParams(**{k: _log_uniform(rng, *hr[k]) for k in ("mass", "stiffness", "damping")})
+    mass_scale = _log_uniform(rng, *dr["mass_scale"])
+    k_scale = _log_uniform(rng, *dr["link_stiffness_scale"])
+    b_scale = _log_uniform(rng, *dr["link_damping_scale"])
+    dev = scenario.device
+    device = dataclasses.replace(
+        dev,
+        masses=tuple(m * mass_scale for m in dev.masses),
+        link_stiffnesses=tuple(k * k_scale for k in dev.link_stiffnesses),
+        link_dampings=tuple(b * b_scale for b in dev.link_dampings),
+    )
+    return dataclasses.replace(scenario, hand=hand, device=device)
+
+
+def _stack_ve(ves: Sequence[VirtualEnvironment]) -> VirtualEnvironment:
+    first = ves[0]
+    if any(type(v) is not type(first) for v in ves):
+        raise ValueError("a batch must share one VE type")
+    if all(v == first for v in ves):
+        return first
+    kwargs = {f.name: np.array([getattr(v, f.name) for v in ves], dtype=float)
+              for f in fields(first)}  # type: ignore[arg-type]
+    return type(first)(**kwargs)
+
+
+def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
+                 coupling_margin: float = 1.5) -> ServoConfig:
+    """One servo configuration running ``scenarios`` side by side (one env each).
+
+    All must share timing, VE type and device chain length; hands, devices and VE parameters may
+    differ per env.
+    """
+    first = scenarios[0]
+    if any(s.timing != first.timing for s in scenarios):
+        raise ValueError("a batch must share one TimingParams")
+    if any(s.kinematic != first.kinematic for s in scenarios):
+        raise ValueError("a batch cannot mix kinematic probes and devices")
+    dt = first.timing.servo_dt
+    if first.kinematic:
+        plant = kinematic_probe(dt)
+    else:
+        plant = flexible_plant([s.device for s in scenarios], [s.hand for s in scenarios], dt)
+        if all(s.device == first.device and s.hand == first.hand for s in scenarios):
+            plant = flexible_plant(first.device, first.hand, dt)
+    max_force = np.array([s.device.max_force for s in scenarios])
+    friction = np.array([s.device.coulomb_friction for s in scenarios])
+    resolutions = {s.device.encoder_resolution for s in scenarios}
+    if len(resolutions) != 1:
+        raise ValueError("a batch must share one encoder resolution")
+    return ServoConfig(
+        plant=plant, ve=_stack_ve([s.ve for s in scenarios]), servo_dt=dt,
+        delay_steps=first.timing.delay_steps,
+        max_force=np.inf if first.kinematic else max_force,
+        encoder_resolution=0.0 if first.kinematic else resolutions.pop(),
+        coulomb_friction=0.0 if first.kinematic else friction,
+        pc=pc, coupling_margin=coupling_margin,
+    )
+
+
+def rollout(
+    scenarios: Sequence[Scenario] | Scenario,
+    pc: str = "none",
+    damping_policy: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None,
+    coupling_margin: float = 1.5,
+) -> dict[str, np.ndarray]:
+    """Run a batch of episodes to the end with a baseline PC (and optionally a damping policy).
+
+    Args:
+        scenarios: one scenario or a batch (run side by side).
+        pc: baseline PC law (:data:`haptic_gym.passivity.PC_NAMES`).
+        damping_policy: maps the previous step's record to an extra damping ``alpha >= 0``
+            [N s/m] per env; ``None`` for none.
+        coupling_margin: margin for ``pc="coupling"``.
+
+    Returns:
+        Every record key of :func:`haptic_gym.servo.step` stacked over time ``(T, num_envs)``
+        (``plant``: ``(T, num_envs, m)``), plus ``time`` ``(T,)`` [s] and ``intent``
+        ``(T, num_envs)`` [m].
+    """
+    batch = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    if not batch:
+        raise ValueError("rollout needs at least one scenario")
+    config = batch_config(batch, pc=pc, coupling_margin=coupling_margin)
+    steps = batch[0].num_steps
+    if any(s.num_steps != steps for s in batch):
+        raise ValueError("a batch must share one episode length")
+    intent = np.stack([s.intent_positions() for s in batch], axis=1)
+    intent_velocity = np.diff(intent, axis=0) / config.servo_dt
+    state: ServoState = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
+    records: dict[str, list[np.ndarray]] = {}
+    record: dict[str, np.ndarray] = {}
+    for k in range(steps):
+        alpha = damping_policy(record) if (damping_policy is not None and record) else None
+        state, record = step(config, state, intent_velocity[k], alpha)
+        for key, value in record.items():
+            records.setdefault(key, []).append(value)
+    out = {key: np.stack(values) for key, values in records.items()}
+    out["time"] = np.arange(steps) * config.servo_dt
+    out["intent"] = intent[:-1]
+    return out

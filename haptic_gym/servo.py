@@ -1,0 +1,240 @@
+"""The sampled-data servo loop: one batched transition function for every caller.
+
+Per servo tick ``k`` (all arrays ``(num_envs,)``):
+
+1. encoder: ``x(k) = quantize(x_actuator(t_k))``; ``dx(k) = x(k) - x(k-1)``;
+   backward-difference velocity ``v(k) = dx(k) / dT``;
+2. passivity observer: ``E_obsv(k) = E_obsv(k-1) + f_1(k-1) dx(k)`` with ``f_1`` the port force
+   actually applied over the last interval (after saturation and delay);
+3. VE: ``f_2(k)``, ``S(k)``, ``D(k)``; model-free reference ``E_mf(k) = E_mf(k-1) + f_2(k) dx(k)``;
+4. dissipator: the baseline PC law named by ``pc`` and/or a damping ``alpha(k) >= 0`` from an
+   agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``;
+5. saturation ``|f_2 + f_PC| <= max_force``, then a computation delay of ``delay_steps`` samples;
+6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-f_1(k)``
+   (minus Coulomb friction, if any) and the held intention velocity.
+
+The single env, the vector env, the baseline evaluation and the figures all call :func:`step`.
+Everything is element-wise or a fixed-order sum, so each env's trajectory does not depend on
+the batch it is in.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from haptic_gym.passivity import (
+    PC_NAMES,
+    coupling_damping,
+    damping_force,
+    model_free_reference_step,
+    observed_energy_step,
+    pc_reference_following,
+    pc_zero_threshold,
+)
+from haptic_gym.physics import LinearPlant, quantize
+from haptic_gym.virtual_env import VirtualEnvironment
+
+__all__ = ["ServoConfig", "ServoState", "initial_state", "saturate", "step"]
+
+# Velocity scale of the smoothed Coulomb friction model [m/s].
+_FRICTION_VELOCITY_SCALE = 1e-3
+
+
+def saturate(force: np.ndarray, max_force: np.ndarray | float) -> np.ndarray:
+    """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
+    return np.clip(force, -max_force, max_force)
+
+
+@dataclass(frozen=True, eq=False)
+class ServoConfig:
+    """Everything fixed during an episode of a batch of envs.
+
+    Attributes:
+        plant: the sampled plant (shared or per-env matrices).
+        ve: the virtual environment (shared or per-env parameters).
+        servo_dt: servo period [s].
+        delay_steps: computation delay [samples].
+        max_force: actuator saturation [N], scalar or ``(num_envs,)``.
+        encoder_resolution: encoder quantum [m], scalar (0: ideal).
+        coulomb_friction: actuator Coulomb friction [N], scalar or ``(num_envs,)``.
+        pc: the baseline PC law run inside the loop, one of :data:`PC_NAMES`.
+        coupling_margin: margin over Colgate & Schenkel's bound for ``pc="coupling"``.
+    """
+
+    plant: LinearPlant
+    ve: VirtualEnvironment
+    servo_dt: float
+    delay_steps: int = 0
+    max_force: np.ndarray | float = 8.5
+    encoder_resolution: float = 0.0
+    coulomb_friction: np.ndarray | float = 0.0
+    pc: str = "none"
+    coupling_margin: float = 1.5
+
+    def __post_init__(self) -> None:
+        if self.pc not in PC_NAMES:
+            raise ValueError(f"unknown pc {self.pc!r}; choose one of {', '.join(PC_NAMES)}")
+        if not (np.isfinite(self.servo_dt) and self.servo_dt > 0):
+            raise ValueError(f"servo_dt must be a positive period [s], got {self.servo_dt!r}")
+        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
+            raise ValueError(f"delay_steps must be a whole number >= 0, got {self.delay_steps!r}")
+
+    @property
+    def coupling(self) -> np.ndarray | float:
+        """The fixed virtual damping of ``pc="coupling"`` [N s/m]."""
+        return coupling_damping(self.ve.design_stiffness(), self.ve.design_damping(),
+                                self.servo_dt, self.coupling_margin)
+
+
+@dataclass(eq=False)
+class ServoState:
+    """The loop's state for a batch of envs (all leading dimensions ``num_envs``).
+
+    Attributes:
+        plant: plant state ``z`` ``(num_envs, m)``.
+        position: last encoder reading ``x(k-1)`` [m].
+        applied_force: port force applied over the current interval ``f_1`` [N].
+        delay_queue: port forces computed but not yet applied, oldest first ``(num_envs, d)``.
+        observed_energy: ``E_obsv`` [J].
+        model_free_reference: ``E_mf`` (Eqn. 6) [J].
+        dissipated_energy: ``D`` of the VE model [J].
+        ve_state: internal state of the VE.
+        step_count: samples taken.
+    """
+
+    plant: np.ndarray
+    position: np.ndarray
+    applied_force: np.ndarray
+    delay_queue: np.ndarray
+    observed_energy: np.ndarray
+    model_free_reference: np.ndarray
+    dissipated_energy: np.ndarray
+    ve_state: dict[str, np.ndarray] = field(default_factory=dict)
+    step_count: np.ndarray | None = None
+
+    def copy(self) -> ServoState:
+        """A deep copy (arrays included)."""
+        return copy.deepcopy(self)
+
+    def assign(self, index: np.ndarray, other: ServoState) -> None:
+        """Overwrite the envs in ``index`` with ``other`` (a state for exactly those envs)."""
+        for name in ("plant", "position", "applied_force", "delay_queue", "observed_energy",
+                     "model_free_reference", "dissipated_energy", "step_count"):
+            getattr(self, name)[index] = getattr(other, name)
+        for key, value in other.ve_state.items():
+            self.ve_state[key][index] = value
+
+
+def initial_state(config: ServoConfig, plant_state: np.ndarray,
+                  initial_energy: np.ndarray | float = 0.0) -> ServoState:
+    """The loop's state at rest before sample 0.
+
+    Args:
+        config: the loop.
+        plant_state: initial plant states ``(num_envs, m)``.
+        initial_energy: initial PO energy [J] (0: a fresh observer).
+    """
+    z = np.array(plant_state, dtype=float, copy=True)
+    n = z.shape[0]
+    x0 = quantize(z[:, config.plant.actuator_index], config.encoder_resolution)
+    zeros = np.zeros(n)
+    return ServoState(
+        plant=z,
+        position=x0,
+        applied_force=zeros.copy(),
+        delay_queue=np.zeros((n, int(config.delay_steps))),
+        observed_energy=zeros + initial_energy,
+        model_free_reference=zeros.copy(),
+        dissipated_energy=zeros.copy(),
+        ve_state=config.ve.initial_state(x0),
+        step_count=np.zeros(n, dtype=np.int64),
+    )
+
+
+def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
+         agent_damping: np.ndarray | None = None) -> tuple[ServoState, dict[str, np.ndarray]]:
+    """Advance every env by one servo period (see the module docstring for the order).
+
+    Args:
+        config: the loop.
+        state: its state before sample ``k``; not modified.
+        intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s].
+        agent_damping: extra series-PC damping ``alpha(k) >= 0`` [N s/m] from a learned
+            dissipator, added to the baseline PC's force; ``None`` for none.
+
+    Returns:
+        The new state and a record of sample ``k`` (arrays ``(num_envs,)``): ``position``,
+        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``applied_force``
+        (port force applied over ``[t_k, t_k+1)``), ``observed_energy``, ``model_reference``
+        (``S + D``), ``model_free_reference``, ``predicted_energy`` (Eqn. 3), ``in_contact``,
+        ``plant`` (the plant state at ``t_k``).
+    """
+    dt = config.servo_dt
+    z = state.plant
+    x = quantize(z[:, config.plant.actuator_index], config.encoder_resolution)
+    dx = x - state.position
+    v = dx / dt
+    e_obsv = observed_energy_step(state.observed_energy, state.applied_force, dx)
+
+    ve_out, ve_state = config.ve.evaluate(x, v, dx, state.ve_state, dt)
+    f_ve = ve_out.force
+    dissipated = state.dissipated_energy + ve_out.dissipation_increment
+    model_ref = ve_out.stored_energy + dissipated
+    free_ref = model_free_reference_step(state.model_free_reference, f_ve, dx)
+
+    pc = config.pc
+    if pc == "zero":
+        f_pc = pc_zero_threshold(e_obsv, f_ve, dx)
+    elif pc == "model":
+        f_pc = pc_reference_following(e_obsv, model_ref, dx)
+    elif pc == "model-free":
+        f_pc = pc_reference_following(e_obsv, free_ref, dx)
+    elif pc == "coupling":
+        f_pc = damping_force(config.coupling, dx, dt)
+    else:
+        f_pc = np.zeros_like(dx)
+    if agent_damping is not None:
+        f_pc = f_pc + damping_force(agent_damping, dx, dt)
+
+    commanded = saturate(f_ve + f_pc, config.max_force)
+    if config.delay_steps:
+        applied = state.delay_queue[:, 0]
+        queue = np.concatenate([state.delay_queue[:, 1:], commanded[:, None]], axis=1)
+    else:
+        applied, queue = commanded, state.delay_queue
+
+    actuator_force = -applied
+    if np.any(config.coulomb_friction):
+        actuator_force = actuator_force - config.coulomb_friction * np.tanh(
+            v / _FRICTION_VELOCITY_SCALE)
+    z_next = config.plant.step(z, actuator_force, intent_velocity)
+
+    record = {
+        "position": x,
+        "displacement": dx,
+        "velocity": v,
+        "ve_force": f_ve,
+        "pc_force": f_pc,
+        "applied_force": applied,
+        "observed_energy": e_obsv,
+        "model_reference": model_ref,
+        "model_free_reference": free_ref,
+        "predicted_energy": e_obsv + f_ve * dx,
+        "in_contact": ve_out.in_contact,
+        "plant": z,
+    }
+    new_state = ServoState(
+        plant=z_next,
+        position=x,
+        applied_force=applied,
+        delay_queue=queue,
+        observed_energy=e_obsv,
+        model_free_reference=free_ref,
+        dissipated_energy=dissipated,
+        ve_state=ve_state,
+        step_count=state.step_count + 1,
+    )
+    return new_state, record
