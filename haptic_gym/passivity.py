@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "MIN_DISPLACEMENT",
     "PC_NAMES",
     "coupling_damping",
     "damping_force",
@@ -28,6 +29,10 @@ __all__ = [
 
 #: Names of the PC baselines.
 PC_NAMES = ("none", "zero", "model", "model-free", "coupling")
+
+#: Displacements smaller than this count as no motion [m] (a picometre, far below any encoder
+#: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
+MIN_DISPLACEMENT = 1e-12
 
 
 def observed_energy_step(energy: np.ndarray, applied_force: np.ndarray,
@@ -63,8 +68,9 @@ def model_free_reference_step(reference: np.ndarray, ve_force: np.ndarray,
 
 
 def _force_for_deficit(deficit: np.ndarray, displacement: np.ndarray) -> np.ndarray:
-    """``-deficit / dx`` where the deficit is negative and ``dx != 0``; 0 elsewhere (no NaN)."""
-    act = (deficit < 0.0) & (displacement != 0.0)
+    """``-deficit / dx`` where the deficit is negative and the device moved
+    (``|dx| >= MIN_DISPLACEMENT``); 0 elsewhere (no NaN, no overflow)."""
+    act = (deficit < 0.0) & (np.abs(displacement) >= MIN_DISPLACEMENT)
     safe_dx = np.where(act, displacement, 1.0)
     return np.where(act, -deficit / safe_dx, 0.0)
 
@@ -102,8 +108,9 @@ def damping_force(damping: np.ndarray | float, displacement: np.ndarray,
 
 def equivalent_damping(pc_force: np.ndarray, displacement: np.ndarray,
                        servo_dt: float) -> np.ndarray:
-    """The damping ``alpha = f_PC dT / dx`` [N s/m] that gives ``pc_force``; 0 where dx = 0."""
-    moving = displacement != 0.0
+    """The damping ``alpha = f_PC dT / dx`` [N s/m] that gives ``pc_force``; 0 where the device
+    did not move (``|dx| < MIN_DISPLACEMENT``)."""
+    moving = np.abs(displacement) >= MIN_DISPLACEMENT
     return np.where(moving, pc_force * servo_dt / np.where(moving, displacement, 1.0), 0.0)
 
 

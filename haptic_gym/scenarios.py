@@ -113,7 +113,10 @@ class Scenario:
         duration: episode length [s].
         kinematic: if true the VE is probed by an ideal point following ``intent`` exactly
             (Fig. 7), not by the device.
-        contact_window: ``(start, end)`` [s] of the intended contact, for metrics.
+        contact_window: ``(start, end)`` [s] of the intended contact (or, for the held mass,
+            of the lowering), for metrics.
+        settle_end: end [s] of the window in which stability is judged (the last
+            :data:`haptic_gym.metrics.STABILITY_WINDOW` s before it); ``None``: end of contact.
         description: one line for tables.
     """
 
@@ -126,6 +129,7 @@ class Scenario:
     duration: float
     kinematic: bool = False
     contact_window: tuple[float, float] = (0.0, 0.0)
+    settle_end: float | None = None
     description: str = ""
 
     def __post_init__(self) -> None:
@@ -220,12 +224,12 @@ def _resetting(overrides: dict[str, float]) -> Scenario:
 
 def _active_display(overrides: dict[str, float]) -> Scenario:
     drop, lower_time = 0.15, 1.0
-    times = (0.0, 0.3, 0.3 + lower_time, 0.3 + lower_time + 0.5)
+    times = (0.0, 0.3, 0.3 + lower_time, 0.3 + lower_time + 1.0)
     ve = HeldMass(mass=overrides.pop("held_mass", 0.4))
     return Scenario(
         name="active-display", device=PHANTOM, hand=HandParams(), timing=TimingParams(),
         ve=ve, intent=PiecewiseLinearIntent(times, (0.0, 0.0, -drop, -drop)),
-        duration=times[-1], contact_window=(0.3, 0.3 + lower_time),
+        duration=times[-1], contact_window=(0.3, 0.3 + lower_time), settle_end=times[-1],
         description="a held 0.4 kg virtual mass lowered 0.15 m: intended release (Sec. IV.2)",
     )
 

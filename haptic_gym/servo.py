@@ -138,6 +138,13 @@ def initial_state(config: ServoConfig, plant_state: np.ndarray,
         initial_energy: initial PO energy [J] (0: a fresh observer).
     """
     z = np.array(plant_state, dtype=float, copy=True)
+    if z.ndim != 2 or z.shape[1] != config.plant.state_dim:
+        raise ValueError(f"plant_state must be shaped (num_envs, {config.plant.state_dim}), "
+                         f"got {z.shape}")
+    if not np.all(np.isfinite(z)):
+        raise ValueError("plant_state holds non-finite positions or velocities (NaN or inf)")
+    if not np.all(np.isfinite(initial_energy)):
+        raise ValueError(f"initial_energy must be finite, got {initial_energy!r}")
     n = z.shape[0]
     x0 = quantize(z[:, config.plant.actuator_index], config.encoder_resolution)
     zeros = np.zeros(n)
@@ -172,6 +179,11 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
         (``S + D``), ``model_free_reference``, ``predicted_energy`` (Eqn. 3), ``in_contact``,
         ``plant`` (the plant state at ``t_k``).
     """
+    if not np.all(np.isfinite(intent_velocity)):
+        raise ValueError("intent_velocity holds NaN or inf")
+    if agent_damping is not None and not (np.all(np.isfinite(agent_damping))
+                                          and np.all(agent_damping >= 0.0)):
+        raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only dissipates)")
     dt = config.servo_dt
     z = state.plant
     x = quantize(z[:, config.plant.actuator_index], config.encoder_resolution)

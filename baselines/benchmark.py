@@ -1,0 +1,86 @@
+"""The main job: the baseline table, the claims and the figures, regenerated in one command.
+
+    python -m baselines.benchmark [--seeds N] [--out DIR]
+
+Writes ``DIR/baselines.md`` (the tables the README shows), ``DIR/baselines.json`` (one record
+per scenario, controller and seed), ``DIR/claims.json`` and ``DIR/figures/*.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from baselines.evaluate import claims_table, evaluate, markdown_table, summarize, write_json
+from baselines.figures import make_figures
+from haptic_gym.claims import RIGID_PHANTOM, check_claims
+from haptic_gym.metrics import energy_after_bounces
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario, rollout
+
+
+def bounce_report() -> str:
+    """PO after each bounce of the nominal Fig. 7 probe, B = -50 and B = 0 N s/m (claim C5)."""
+    lines = []
+    for damping in (-50.0, 0.0):
+        energies = energy_after_bounces(rollout(make_scenario("active-wall",
+                                                              wall_damping=damping), "none"))
+        values = ", ".join(f"{e:.3f}" for e in energies)
+        lines.append(f"- B = {damping:g} N s/m: E_obsv after each bounce = {values} J")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.benchmark", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", type=int, default=20, help="randomised seeds 0..N-1")
+    parser.add_argument("--out", type=Path, default=Path("baselines/results"))
+    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--readme", type=Path, default=None,
+                        help="also replace the block between the benchmark markers of this file")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        print("error: --seeds must be >= 1", file=sys.stderr)
+        return 2
+    seeds = list(range(args.seeds))
+    records = evaluate(SCENARIO_NAMES, PC_NAMES, seeds, show_progress=not args.no_progress)
+    flexible = {k: float(v.mean()) for k, v in check_claims(seeds).items()}
+    rigid = {k: float(v.mean()) for k, v in check_claims(seeds, RIGID_PHANTOM).items()}
+    text = "\n\n".join([
+        f"### Baselines over {len(seeds)} randomised hands and devices (mean ± std)",
+        markdown_table(summarize(records)),
+        "### Claims on the flexible PHANToM preset",
+        claims_table(flexible, len(seeds)),
+        "### Claims on the rigid control device (same apparent mass, encoder, saturation)",
+        claims_table(rigid, len(seeds)),
+        "### Fig. 7 probe, nominal wall (claim C5)",
+        bounce_report(),
+    ])
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "baselines.md").write_text(text + "\n")
+    write_json(args.out / "baselines.json", records)
+    write_json(args.out / "claims.json", {"seeds": len(seeds), "flexible": flexible,
+                                          "rigid": rigid})
+    for path in make_figures(args.out / "figures"):
+        print(path)
+    if args.readme is not None:
+        replace_block(args.readme, "benchmark", text)
+    return 0
+
+
+def replace_block(path: Path, name: str, text: str) -> None:
+    """Replace the text between ``<!-- name:start -->`` and ``<!-- name:end -->`` in ``path``."""
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    content = path.read_text()
+    if start not in content or end not in content:
+        raise ValueError(f"{path} has no {start} ... {end} block")
+    head, rest = content.split(start, 1)
+    _, tail = rest.split(end, 1)
+    path.write_text(f"{head}{start}\n{text}\n{end}{tail}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,167 @@
+"""Evaluate the PC baselines on the paper's scenarios over randomised hands and devices.
+
+    python -m baselines.evaluate [--scenario S ...] [--pc P ...] [--seeds N]
+                                 [--json PATH] [--markdown PATH] [--claims]
+
+Prints a Markdown table (per scenario and controller: fraction of seeds stable, and the mean and
+standard deviation of every metric of :mod:`haptic_gym.metrics`) and writes a JSON list of records
+``{scenario, controller, seed, ...metrics}``. ``--claims`` adds the fractions of seeds on which each
+of the paper's claims C1-C7 holds (:mod:`haptic_gym.claims`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from baselines._progress import progress
+from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
+from haptic_gym.metrics import METRIC_NAMES, episode_metrics
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.scenarios import SCENARIO_NAMES, rollout
+
+#: Metrics shown in the Markdown table (the JSON has all of them).
+TABLE_METRICS = (
+    ("oscillation_amplitude", "osc. amp. [mm]", 1e3),
+    ("max_penetration", "max pen. [mm]", 1e3),
+    ("min_energy", "min E_obsv [mJ]", 1e3),
+    ("pc_peak_force", "PC peak [N]", 1.0),
+    ("pc_impulse", "PC impulse [N s]", 1.0),
+    ("mode_excitation", "mode exc. [uJ]", 1e6),
+    ("transparency_error", "transp. err. [N]", 1.0),
+    ("displayed_release_fraction", "release shown [-]", 1.0),
+)
+
+
+def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequence[int],
+             show_progress: bool = True) -> list[dict]:
+    """Roll out every controller on every scenario for every seed (one batch per pair)."""
+    for name in scenarios:
+        if name not in SCENARIO_NAMES:
+            raise ValueError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIO_NAMES)}")
+    for pc in controllers:
+        if pc not in PC_NAMES:
+            raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
+    records = []
+    pairs = [(s, c) for s in scenarios for c in controllers]
+    for name, pc in progress(pairs, "evaluate", total=len(pairs), enabled=show_progress):
+        batch = randomized_batch(name, seeds)
+        metrics = episode_metrics(rollout(batch, pc), batch)
+        for seed, m in zip(seeds, metrics, strict=True):
+            records.append({"scenario": name, "controller": pc, "seed": int(seed), **m})
+    return records
+
+
+def summarize(records: Sequence[dict]) -> list[dict]:
+    """Per (scenario, controller): count, stable fraction, mean and std of every metric."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in records:
+        groups.setdefault((r["scenario"], r["controller"]), []).append(r)
+    rows = []
+    for (scenario, controller), group in groups.items():
+        row = {"scenario": scenario, "controller": controller, "episodes": len(group),
+               "stable_fraction": float(np.mean([g["stable"] for g in group]))}
+        for name in METRIC_NAMES:
+            if name == "stable":
+                continue
+            values = np.array([g[name] for g in group], dtype=float)
+            finite = values[np.isfinite(values)]
+            row[name] = float(finite.mean()) if finite.size else float("nan")
+            row[name + "_std"] = float(finite.std()) if finite.size else float("nan")
+        rows.append(row)
+    return rows
+
+
+def _fmt(value: float, scale: float) -> str:
+    if not math.isfinite(value):
+        return "-"
+    v = value * scale
+    return f"{v:.3g}"
+
+
+def markdown_table(rows: Sequence[dict]) -> str:
+    """The summary as a Markdown table (mean ± std over seeds)."""
+    header = ["scenario", "controller", "stable"] + [label for _, label, _ in TABLE_METRICS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        cells = [row["scenario"], row["controller"],
+                 f"{row['stable_fraction']:.2f} ({row['episodes']})"]
+        for name, _, scale in TABLE_METRICS:
+            mean, std = row[name], row[name + "_std"]
+            cells.append("-" if not math.isfinite(mean) else
+                         f"{_fmt(mean, scale)} ± {_fmt(std, scale)}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def claims_table(fractions: dict[str, float], seeds: int) -> str:
+    """The claim fractions as a Markdown table."""
+    lines = ["| claim | holds on | definition |", "|---|---|---|"]
+    for key, text in CLAIMS.items():
+        lines.append(f"| {key} | {fractions[key]:.2f} of {seeds} | {text} |")
+    return "\n".join(lines)
+
+
+def _json_safe(obj: object) -> object:
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_json_safe(v) for v in obj]
+    return obj
+
+
+def write_json(path: Path, payload: object) -> None:
+    """Write ``payload`` as JSON (non-finite numbers become null)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(_json_safe(payload), indent=1) + "\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--scenario", nargs="+", default=list(SCENARIO_NAMES),
+                        metavar="S", help=f"scenarios ({', '.join(SCENARIO_NAMES)})")
+    parser.add_argument("--pc", nargs="+", default=list(PC_NAMES), metavar="P",
+                        help=f"controllers ({', '.join(PC_NAMES)})")
+    parser.add_argument("--seeds", type=int, default=20, help="randomised seeds 0..N-1")
+    parser.add_argument("--json", type=Path, help="write the per-episode records here")
+    parser.add_argument("--markdown", type=Path, help="write the Markdown tables here")
+    parser.add_argument("--claims", action="store_true", help="also check claims C1-C7")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.seeds < 1:
+        print("error: --seeds must be >= 1", file=sys.stderr)
+        return 2
+    seeds = list(range(args.seeds))
+    try:
+        records = evaluate(args.scenario, args.pc, seeds, show_progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    text = markdown_table(summarize(records))
+    if args.claims:
+        fractions = {k: float(v.mean()) for k, v in check_claims(seeds).items()}
+        text += "\n\n" + claims_table(fractions, len(seeds))
+    print(text)
+    if args.json:
+        write_json(args.json, records)
+    if args.markdown:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

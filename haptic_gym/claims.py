@@ -1,0 +1,162 @@
+"""The paper's claims C1-C7 as checks over randomised hands and devices.
+
+Each claim is evaluated per seed (one randomised scenario, every controller on it) and reported
+as the fraction of seeds on which it holds. The tests assert documented floors (or, where the
+model does not reproduce a claim, the physical mechanism that breaks it); ``baselines.evaluate``
+prints the same fractions. Definitions are in :data:`CLAIMS`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from haptic_gym.metrics import (
+    STABILITY_AMPLITUDE,
+    delivered_pc_force,
+    energy_after_bounces,
+    episode_metrics,
+)
+from haptic_gym.params import PHANTOM, DeviceParams
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.scenarios import Scenario, make_scenario, randomize, rollout
+from haptic_gym.virtual_env import SpringDamperWall
+
+__all__ = [
+    "CLAIMS",
+    "RIGID_PHANTOM",
+    "TRANSIENT_WINDOW",
+    "check_claims",
+    "randomized_batch",
+    "run_batch",
+]
+
+#: Length of the start of contact in which "temporarily unstable" is judged (C6) [s].
+TRANSIENT_WINDOW = 0.5
+
+#: The PHANToM preset made rigid: one mass of the same apparent mass, same encoder, saturation
+#: and friction; the control case that isolates the internal mode's role.
+RIGID_PHANTOM = dataclasses.replace(
+    PHANTOM, masses=(PHANTOM.total_mass,), link_stiffnesses=(), link_dampings=(),
+    ground_dampings=(sum(PHANTOM.ground_dampings),),
+)
+
+CLAIMS: dict[str, str] = {
+    "C1": "wall-contact, no PC: unstable at the end of the hold and the PO goes negative",
+    "C2": "wall-contact, zero PC: stable at the end, with impulsive PC output "
+          "(peak delivered PC force >= half the actuator limit)",
+    "C3": "wall-contact, model PC: stable; PC peak and impulse below zero PC's (impulse < 1/2) "
+          "and less internal-mode excitation than zero PC",
+    "C4": "wall-contact, model-free PC: stable; PC impulse above model PC's, below zero PC's",
+    "C5": "active-wall: with B < 0 the PO after each bounce is below the one before; "
+          "with B = 0 it stays within 2% of that drift",
+    "C6": "resetting: PO positive at contact; zero PC idle and contact oscillating in the first "
+          "0.5 s; model and model-free PCs act in it and are stable at the end",
+    "C7": "active-display: model and model-free PCs display > 80% of the intended release, "
+          "zero PC < 20%",
+}
+
+
+def randomized_batch(name: str, seeds: Sequence[int], device: DeviceParams | None = None,
+                     **overrides: float) -> list[Scenario]:
+    """One randomised scenario per seed (hand and device; for the kinematic ``active-wall``,
+    whose motion is imposed, the wall's K in [400, 1000] N/m and B in [-80, -20] N s/m).
+
+    ``device`` replaces the preset's device before randomisation (e.g. :data:`RIGID_PHANTOM`).
+    """
+    base = make_scenario(name, **overrides)
+    if device is not None:
+        base = dataclasses.replace(base, device=device)
+    batch = []
+    for seed in seeds:
+        rng = np.random.default_rng(seed)
+        if base.kinematic:
+            ve = SpringDamperWall(stiffness=float(rng.uniform(400.0, 1000.0)),
+                                  damping=float(rng.uniform(-80.0, -20.0)))
+            batch.append(dataclasses.replace(base, ve=ve))
+        else:
+            batch.append(randomize(base, rng))
+    return batch
+
+
+def run_batch(scenarios: Sequence[Scenario], controllers: Sequence[str] = PC_NAMES
+              ) -> dict[str, tuple[dict[str, np.ndarray], list[dict]]]:
+    """Roll every controller out on the batch: ``{pc: (rollout, metrics per env)}``."""
+    return {pc: (out := rollout(scenarios, pc), episode_metrics(out, scenarios))
+            for pc in controllers}
+
+
+def _first_contact_window(out: dict[str, np.ndarray], env: int, duration: float) -> np.ndarray:
+    contact = out["in_contact"][:, env].astype(bool)
+    start = int(np.argmax(contact)) if contact.any() else 0
+    dt = out["time"][1] - out["time"][0]
+    mask = np.zeros_like(contact)
+    mask[start : start + round(duration / dt)] = True
+    return mask
+
+
+def check_claims(seeds: Sequence[int], device: DeviceParams | None = None
+                 ) -> dict[str, np.ndarray]:
+    """Evaluate C1-C7 on ``seeds``: ``{claim: bool array over seeds}``.
+
+    ``device`` replaces the preset device of the PHANToM scenarios (C5's probe has none).
+    """
+    result: dict[str, np.ndarray] = {}
+
+    wall = randomized_batch("wall-contact", seeds, device)
+    runs = run_batch(wall, ("none", "zero", "model", "model-free"))
+    m = {pc: runs[pc][1] for pc in runs}
+    c1, c2, c3, c4 = [], [], [], []
+    for i, sc in enumerate(wall):
+        none, zero, model, free = m["none"][i], m["zero"][i], m["model"][i], m["model-free"][i]
+        c1.append(not none["stable"] and none["min_energy"] < 0)
+        c2.append(zero["stable"] and zero["pc_peak_force"] >= 0.5 * sc.device.max_force)
+        c3.append(model["stable"] and model["pc_peak_force"] < zero["pc_peak_force"]
+                  and model["pc_impulse"] < 0.5 * zero["pc_impulse"]
+                  and model["mode_excitation"] < zero["mode_excitation"])
+        c4.append(free["stable"] and model["pc_impulse"] < free["pc_impulse"] < zero["pc_impulse"])
+    result.update(C1=np.array(c1), C2=np.array(c2), C3=np.array(c3), C4=np.array(c4))
+
+    active = randomized_batch("active-wall", seeds)
+    passive = [dataclasses.replace(s, ve=dataclasses.replace(s.ve, damping=0.0)) for s in active]
+    out_a, out_p = rollout(active, "none"), rollout(passive, "none")
+    c5 = []
+    for i in range(len(active)):
+        e_a, e_p = energy_after_bounces(out_a, i), energy_after_bounces(out_p, i)
+        drift = abs(e_a[-1]) if e_a.size else 0.0
+        c5.append(e_a.size >= 2 and bool(np.all(np.diff(e_a) < 0)) and e_a[0] < 0
+                  and bool(np.all(np.abs(e_p) <= 0.02 * drift)))
+    result["C5"] = np.array(c5)
+
+    reset = randomized_batch("resetting", seeds, device)
+    runs = run_batch(reset, ("zero", "model", "model-free"))
+    c6 = []
+    for i, sc in enumerate(reset):
+        ok = True
+        for pc in ("zero", "model", "model-free"):
+            out, metrics = runs[pc]
+            window = _first_contact_window(out, i, TRANSIENT_WINDOW)
+            k0 = int(np.argmax(window))
+            f_pc = delivered_pc_force({k: out[k][:, i] for k in ("ve_force", "pc_force")},
+                                      sc.device.max_force)
+            acted = bool(np.any(f_pc[window] != 0.0))
+            if pc == "zero":
+                x = out["position"][window, i]
+                tail = x[-round(0.1 / sc.timing.servo_dt):]
+                ok &= bool(out["observed_energy"][k0, i] > 0 and not acted
+                           and 0.5 * np.ptp(tail) > STABILITY_AMPLITUDE)
+            else:
+                ok &= acted and metrics[i]["stable"]
+        c6.append(ok)
+    result["C6"] = np.array(c6)
+
+    display = randomized_batch("active-display", seeds, device)
+    runs = run_batch(display, ("zero", "model", "model-free"))
+    c7 = []
+    for i in range(len(display)):
+        frac = {pc: runs[pc][1][i]["displayed_release_fraction"] for pc in runs}
+        c7.append(frac["model"] > 0.8 and frac["model-free"] > 0.8 and frac["zero"] < 0.2)
+    result["C7"] = np.array(c7)
+    return result

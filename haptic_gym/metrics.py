@@ -1,0 +1,176 @@
+"""Episode metrics: one module used by every script, the tests and the Gymnasium env.
+
+All functions take a rollout (:func:`haptic_gym.scenarios.rollout`: arrays ``(T, num_envs)``)
+and the scenarios that produced it, and return one value per env. Units are SI and stated.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from haptic_gym.physics import internal_mode_frequency
+from haptic_gym.scenarios import Scenario
+from haptic_gym.servo import saturate
+from haptic_gym.virtual_env import GRAVITY, HeldMass
+
+__all__ = [
+    "METRIC_NAMES",
+    "MODE_BAND",
+    "STABILITY_AMPLITUDE",
+    "STABILITY_WINDOW",
+    "delivered_pc_force",
+    "energy_after_bounces",
+    "episode_metrics",
+]
+
+#: Half peak-to-peak actuator position in the final window below which contact is stable [m]
+#: (about three encoder counts of the PHANToM: a resting hand shows one or two).
+STABILITY_AMPLITUDE = 1.0e-4
+#: Length of the final window of the intended contact in which stability is judged [s].
+STABILITY_WINDOW = 0.3
+#: Length of the moving average removed before judging oscillation [s]: motion slower than about
+#: 1 / this (the arm's own swing with a held mass, voluntary motion) is not instability.
+SLOW_MOTION_WINDOW = 0.05
+#: Band around the internal mode, as fractions of its frequency, for ``mode_excitation``.
+MODE_BAND = (0.7, 1.4)
+
+METRIC_NAMES = (
+    "stable",
+    "oscillation_amplitude",
+    "max_penetration",
+    "min_energy",
+    "min_energy_vs_reference",
+    "pc_peak_force",
+    "pc_impulse",
+    "pc_force_rate",
+    "mode_excitation",
+    "pc_dissipated_energy",
+    "transparency_error",
+    "displayed_release_fraction",
+)
+
+
+def delivered_pc_force(out: dict[str, np.ndarray], max_force: np.ndarray | float) -> np.ndarray:
+    """The PC's share of the commanded force after saturation: ``sat(f_2 + f_PC) - sat(f_2)`` [N].
+
+    This is what the actuator could actually deliver of the PC's command; the commanded
+    ``f_PC = -W / dx`` itself can be far larger when ``dx`` is one encoder count.
+    """
+    ve = out["ve_force"]
+    return saturate(ve + out["pc_force"], max_force) - saturate(ve, max_force)
+
+
+def _window(time: np.ndarray, start: float, end: float) -> np.ndarray:
+    mask = (time >= start) & (time < end)
+    return mask
+
+
+def _fast_amplitude(x: np.ndarray, mask: np.ndarray, servo_dt: float) -> float:
+    """Half peak-to-peak of ``x`` in ``mask`` after removing its centred moving average over
+    :data:`SLOW_MOTION_WINDOW` [m]."""
+    width = max(1, round(SLOW_MOTION_WINDOW / servo_dt))
+    kernel = np.ones(width) / width
+    padded = np.pad(x, (width // 2, width - 1 - width // 2), mode="edge")
+    fast = x - np.convolve(padded, kernel, mode="valid")
+    return float(0.5 * np.ptp(fast[mask]))
+
+
+def _mode_excitation(out: dict[str, np.ndarray], scenario: Scenario, env: int,
+                     mask: np.ndarray) -> float:
+    """Mean elastic energy of the link deflection band-passed around the internal mode [J]."""
+    if scenario.kinematic or scenario.device.num_masses < 2 or mask.sum() < 16:
+        return 0.0
+    deflection = out["plant"][mask, env, 0] - out["plant"][mask, env, 1]
+    deflection = deflection - deflection.mean()
+    freq = internal_mode_frequency(scenario.device, scenario.hand)
+    spectrum = np.fft.rfft(deflection)
+    bins = np.fft.rfftfreq(deflection.size, scenario.timing.servo_dt)
+    keep = (bins >= MODE_BAND[0] * freq) & (bins <= MODE_BAND[1] * freq)
+    band = np.fft.irfft(np.where(keep, spectrum, 0.0), n=deflection.size)
+    return float(0.5 * scenario.device.link_stiffnesses[0] * np.mean(band * band))
+
+
+def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -> list[dict]:
+    """Every metric of :data:`METRIC_NAMES` for each env of a rollout.
+
+    Metrics (per env):
+        stable: bool; the half peak-to-peak of the encoder position, less its
+            :data:`SLOW_MOTION_WINDOW` moving average, over the last
+            :data:`STABILITY_WINDOW` s of the intended contact (``Scenario.settle_end``) is below
+            :data:`STABILITY_AMPLITUDE`, and every value stayed finite. For the kinematic probe
+            (Fig. 7), where the motion is imposed, ``stable`` means the port stayed passive:
+            final observed energy >= -1 mJ.
+        oscillation_amplitude: that half peak-to-peak amplitude [m].
+        max_penetration: deepest encoder position behind the wall surface ``x = 0`` [m].
+        min_energy: min of ``E_obsv`` [J].
+        min_energy_vs_reference: min of ``E_obsv - (S + D)`` [J] (model reference).
+        pc_peak_force: max of |delivered PC force| [N] (:func:`delivered_pc_force`).
+        pc_impulse: integral of |delivered PC force| dt [N s].
+        pc_force_rate: max |change of delivered PC force| / dT [N/s].
+        mode_excitation: mean elastic energy of the link deflection in :data:`MODE_BAND`
+            around the internal mode, over the intended contact [J].
+        pc_dissipated_energy: work the PC absorbed, ``sum f_PC(k) dx(k+1)`` [J].
+        transparency_error: RMS over the episode of the applied force minus the VE's force
+            after the same saturation [N]: the distortion the dissipator (and the delay) adds to
+            what the VE means to display, free motion included.
+        displayed_release_fraction: for a held mass, energy released into the hand over the
+            lowering, divided by ``m g`` times the intended drop [-]; ``nan`` otherwise.
+    """
+    time = out["time"]
+    results = []
+    for env, scenario in enumerate(scenarios):
+        dt = scenario.timing.servo_dt
+        x = out["position"][:, env]
+        energy = out["observed_energy"][:, env]
+        max_force = np.inf if scenario.kinematic else scenario.device.max_force
+        f_pc = delivered_pc_force({k: out[k][:, env] for k in ("ve_force", "pc_force")},
+                                  max_force)
+        start, end = scenario.contact_window
+        settle = end if scenario.settle_end is None else scenario.settle_end
+        final = _window(time, settle - STABILITY_WINDOW, settle)
+        finite = bool(np.all(np.isfinite(out["plant"][:, env])))
+        amplitude = _fast_amplitude(x, final, dt) if final.any() and finite else float("inf")
+        if scenario.kinematic:
+            stable = finite and float(energy[-1]) >= -1e-3
+        else:
+            stable = finite and amplitude < STABILITY_AMPLITUDE
+        ve_force = out["ve_force"][:, env]
+        applied = out["applied_force"][:, env]
+        release = float("nan")
+        if isinstance(scenario.ve, HeldMass):
+            intent = out["intent"][:, env]
+            i0, i1 = np.searchsorted(time, [start, end])
+            i1 = min(i1, time.size - 1)
+            drop = intent[i0] - intent[i1]
+            intended = float(np.asarray(scenario.ve.mass) * GRAVITY * drop)
+            release = float((energy[i0] - energy[i1]) / intended) if intended > 0 else float("nan")
+        dx_next = out["displacement"][1:, env]
+        results.append({
+            "stable": bool(stable),
+            "oscillation_amplitude": amplitude,
+            "max_penetration": float(max(0.0, -x.min())) if not isinstance(scenario.ve, HeldMass)
+            else 0.0,
+            "min_energy": float(energy.min()),
+            "min_energy_vs_reference": float(np.min(energy - out["model_reference"][:, env])),
+            "pc_peak_force": float(np.abs(f_pc).max()),
+            "pc_impulse": float(np.abs(f_pc).sum() * dt),
+            "pc_force_rate": float(np.abs(np.diff(f_pc)).max() / dt) if f_pc.size > 1 else 0.0,
+            "mode_excitation": _mode_excitation(out, scenario, env, _window(time, start, end)),
+            "pc_dissipated_energy": float(np.sum(f_pc[:-1] * dx_next)),
+            "transparency_error": float(np.sqrt(np.mean(
+                (applied - saturate(ve_force, max_force)) ** 2))),
+            "displayed_release_fraction": release,
+        })
+    return results
+
+
+def energy_after_bounces(out: dict[str, np.ndarray], env: int = 0) -> np.ndarray:
+    """``E_obsv`` at the end of each contact ("bounce") of a probe with the wall [J] (Fig. 7).
+
+    A bounce ends at a sample where the VE leaves contact.
+    """
+    contact = out["in_contact"][:, env].astype(bool)
+    ends = np.nonzero(contact[:-1] & ~contact[1:])[0] + 1
+    return out["observed_energy"][ends, env]
