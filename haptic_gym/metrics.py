@@ -112,9 +112,10 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
         mode_excitation: mean elastic energy of the link deflection in :data:`MODE_BAND`
             around the internal mode, over the intended contact [J].
         pc_dissipated_energy: work the PC absorbed, ``sum f_PC(k) dx(k+1)`` [J].
-        transparency_error: RMS over the episode of the applied force minus the VE's force
-            after the same saturation [N]: the distortion the dissipator (and the delay) adds to
-            what the VE means to display, free motion included.
+        transparency_error: RMS over the episode of the applied force minus the VE's ideal
+            force at the encoder position [N]: what the dissipator, the saturation and the delay
+            take from what the VE means to display (a PC that cancels the wall, letting the hand
+            sink in, scores badly; so does one that damps free motion).
         displayed_release_fraction: for a held mass, energy released into the hand over the
             lowering, divided by ``m g`` times the intended drop [-]; ``nan`` otherwise.
     """
@@ -159,8 +160,7 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
             "pc_force_rate": float(np.abs(np.diff(f_pc)).max() / dt) if f_pc.size > 1 else 0.0,
             "mode_excitation": _mode_excitation(out, scenario, env, _window(time, start, end)),
             "pc_dissipated_energy": float(np.sum(f_pc[:-1] * dx_next)),
-            "transparency_error": float(np.sqrt(np.mean(
-                (applied - saturate(ve_force, max_force)) ** 2))),
+            "transparency_error": float(np.sqrt(np.mean((applied - ve_force) ** 2))),
             "displayed_release_fraction": release,
         })
     return results

@@ -37,7 +37,17 @@ from haptic_gym.passivity import (
 from haptic_gym.physics import LinearPlant, quantize
 from haptic_gym.virtual_env import VirtualEnvironment
 
-__all__ = ["ServoConfig", "ServoState", "initial_state", "saturate", "step"]
+__all__ = [
+    "Sensed",
+    "ServoConfig",
+    "ServoState",
+    "act",
+    "baseline_pc_force",
+    "initial_state",
+    "saturate",
+    "sense",
+    "step",
+]
 
 # Velocity scale of the smoothed Coulomb friction model [m/s].
 _FRICTION_VELOCITY_SCALE = 1e-3
@@ -161,23 +171,86 @@ def initial_state(config: ServoConfig, plant_state: np.ndarray,
     )
 
 
-def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
-         agent_damping: np.ndarray | None = None) -> tuple[ServoState, dict[str, np.ndarray]]:
-    """Advance every env by one servo period (see the module docstring for the order).
+@dataclass(frozen=True, eq=False)
+class Sensed:
+    """What the loop knows at sample ``k`` before the dissipator acts (all ``(num_envs,)``).
+
+    Attributes:
+        position: encoder reading ``x(k)`` [m].
+        displacement: ``dx(k)`` [m].
+        velocity: backward-difference ``v(k)`` [m/s].
+        observed_energy: ``E_obsv(k)`` [J] (up to ``f_1(k-1) dx(k)``).
+        ve_force: ``f_2(k)`` [N].
+        model_reference: ``S(k) + D(k)`` [J].
+        model_free_reference: ``E_mf(k)`` (Eqn. 6) [J].
+        in_contact: the VE's contact flag.
+        dissipated_energy: ``D(k)`` [J].
+        ve_state: the VE's state after sample ``k``.
+    """
+
+    position: np.ndarray
+    displacement: np.ndarray
+    velocity: np.ndarray
+    observed_energy: np.ndarray
+    ve_force: np.ndarray
+    model_reference: np.ndarray
+    model_free_reference: np.ndarray
+    in_contact: np.ndarray
+    dissipated_energy: np.ndarray
+    ve_state: dict[str, np.ndarray]
+
+    @property
+    def predicted_energy(self) -> np.ndarray:
+        """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J]."""
+        return self.observed_energy + self.ve_force * self.displacement
+
+
+def sense(config: ServoConfig, state: ServoState) -> Sensed:
+    """Steps 1-3 of the tick: encoder, passivity observer, VE and references at sample ``k``."""
+    dt = config.servo_dt
+    x = quantize(state.plant[:, config.plant.actuator_index], config.encoder_resolution)
+    dx = x - state.position
+    v = dx / dt
+    e_obsv = observed_energy_step(state.observed_energy, state.applied_force, dx)
+    ve_out, ve_state = config.ve.evaluate(x, v, dx, state.ve_state, dt)
+    dissipated = state.dissipated_energy + ve_out.dissipation_increment
+    return Sensed(
+        position=x, displacement=dx, velocity=v, observed_energy=e_obsv, ve_force=ve_out.force,
+        model_reference=ve_out.stored_energy + dissipated,
+        model_free_reference=model_free_reference_step(state.model_free_reference,
+                                                       ve_out.force, dx),
+        in_contact=ve_out.in_contact, dissipated_energy=dissipated, ve_state=ve_state,
+    )
+
+
+def baseline_pc_force(config: ServoConfig, sensed: Sensed) -> np.ndarray:
+    """The force ``f_PC(k)`` of the baseline law ``config.pc`` at sample ``k`` [N]."""
+    pc, dx = config.pc, sensed.displacement
+    if pc == "zero":
+        return pc_zero_threshold(sensed.observed_energy, sensed.ve_force, dx)
+    if pc == "model":
+        return pc_reference_following(sensed.observed_energy, sensed.model_reference, dx)
+    if pc == "model-free":
+        return pc_reference_following(sensed.observed_energy, sensed.model_free_reference, dx)
+    if pc == "coupling":
+        return damping_force(config.coupling, dx, config.servo_dt)
+    return np.zeros_like(dx)
+
+
+def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity: np.ndarray,
+        agent_damping: np.ndarray | None = None) -> tuple[ServoState, dict[str, np.ndarray]]:
+    """Steps 4-6 of the tick: dissipator, saturation, delay and the exact plant step.
 
     Args:
         config: the loop.
         state: its state before sample ``k``; not modified.
+        sensed: :func:`sense` of ``state``.
         intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s].
         agent_damping: extra series-PC damping ``alpha(k) >= 0`` [N s/m] from a learned
             dissipator, added to the baseline PC's force; ``None`` for none.
 
     Returns:
-        The new state and a record of sample ``k`` (arrays ``(num_envs,)``): ``position``,
-        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``applied_force``
-        (port force applied over ``[t_k, t_k+1)``), ``observed_energy``, ``model_reference``
-        (``S + D``), ``model_free_reference``, ``predicted_energy`` (Eqn. 3), ``in_contact``,
-        ``plant`` (the plant state at ``t_k``).
+        The new state and the record of sample ``k`` (see :func:`step`).
     """
     if not np.all(np.isfinite(intent_velocity)):
         raise ValueError("intent_velocity holds NaN or inf")
@@ -185,29 +258,8 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
                                           and np.all(agent_damping >= 0.0)):
         raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only dissipates)")
     dt = config.servo_dt
-    z = state.plant
-    x = quantize(z[:, config.plant.actuator_index], config.encoder_resolution)
-    dx = x - state.position
-    v = dx / dt
-    e_obsv = observed_energy_step(state.observed_energy, state.applied_force, dx)
-
-    ve_out, ve_state = config.ve.evaluate(x, v, dx, state.ve_state, dt)
-    f_ve = ve_out.force
-    dissipated = state.dissipated_energy + ve_out.dissipation_increment
-    model_ref = ve_out.stored_energy + dissipated
-    free_ref = model_free_reference_step(state.model_free_reference, f_ve, dx)
-
-    pc = config.pc
-    if pc == "zero":
-        f_pc = pc_zero_threshold(e_obsv, f_ve, dx)
-    elif pc == "model":
-        f_pc = pc_reference_following(e_obsv, model_ref, dx)
-    elif pc == "model-free":
-        f_pc = pc_reference_following(e_obsv, free_ref, dx)
-    elif pc == "coupling":
-        f_pc = damping_force(config.coupling, dx, dt)
-    else:
-        f_pc = np.zeros_like(dx)
+    dx, f_ve = sensed.displacement, sensed.ve_force
+    f_pc = baseline_pc_force(config, sensed)
     if agent_damping is not None:
         f_pc = f_pc + damping_force(agent_damping, dx, dt)
 
@@ -221,32 +273,53 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
     actuator_force = -applied
     if np.any(config.coulomb_friction):
         actuator_force = actuator_force - config.coulomb_friction * np.tanh(
-            v / _FRICTION_VELOCITY_SCALE)
+            sensed.velocity / _FRICTION_VELOCITY_SCALE)
+    z = state.plant
     z_next = config.plant.step(z, actuator_force, intent_velocity)
 
     record = {
-        "position": x,
+        "position": sensed.position,
         "displacement": dx,
-        "velocity": v,
+        "velocity": sensed.velocity,
         "ve_force": f_ve,
         "pc_force": f_pc,
         "applied_force": applied,
-        "observed_energy": e_obsv,
-        "model_reference": model_ref,
-        "model_free_reference": free_ref,
-        "predicted_energy": e_obsv + f_ve * dx,
-        "in_contact": ve_out.in_contact,
+        "observed_energy": sensed.observed_energy,
+        "model_reference": sensed.model_reference,
+        "model_free_reference": sensed.model_free_reference,
+        "predicted_energy": sensed.predicted_energy,
+        "in_contact": sensed.in_contact,
         "plant": z,
     }
     new_state = ServoState(
         plant=z_next,
-        position=x,
+        position=sensed.position,
         applied_force=applied,
         delay_queue=queue,
-        observed_energy=e_obsv,
-        model_free_reference=free_ref,
-        dissipated_energy=dissipated,
-        ve_state=ve_state,
+        observed_energy=sensed.observed_energy,
+        model_free_reference=sensed.model_free_reference,
+        dissipated_energy=sensed.dissipated_energy,
+        ve_state=sensed.ve_state,
         step_count=state.step_count + 1,
     )
     return new_state, record
+
+
+def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
+         agent_damping: np.ndarray | None = None) -> tuple[ServoState, dict[str, np.ndarray]]:
+    """Advance every env by one servo period: :func:`act` after :func:`sense`.
+
+    Args:
+        config: the loop.
+        state: its state before sample ``k``; not modified.
+        intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s].
+        agent_damping: extra series-PC damping ``alpha(k) >= 0`` [N s/m]; ``None`` for none.
+
+    Returns:
+        The new state and a record of sample ``k`` (arrays ``(num_envs,)``): ``position``,
+        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``applied_force``
+        (port force applied over ``[t_k, t_k+1)``), ``observed_energy``, ``model_reference``
+        (``S + D``), ``model_free_reference``, ``predicted_energy`` (Eqn. 3), ``in_contact``,
+        ``plant`` (the plant state at ``t_k``).
+    """
+    return act(config, state, sense(config, state), intent_velocity, agent_damping)
