@@ -1,0 +1,194 @@
+"""The single Gymnasium env: the batched core with one env."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from haptic_gym.envs.core import HapticCore, Sampler
+from haptic_gym.envs.render import ScopeRenderer
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario
+from haptic_gym.task import (
+    DEFAULT_ALPHA_MAX,
+    FEATURES,
+    OBS_BOUND,
+    PRIVILEGED_FEATURES,
+    FixedSampler,
+    RandomizedWallSampler,
+    RewardWeights,
+    action_to_damping,
+)
+
+__all__ = ["HapticEnv", "make_sampler", "validate_action"]
+
+
+def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = False) -> Sampler:
+    """The episode sampler for a scenario name, or ``"randomized"`` for the training mix."""
+    if scenario == "randomized":
+        return RandomizedWallSampler(split)
+    if scenario not in SCENARIO_NAMES:
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of "
+                         f"{', '.join((*SCENARIO_NAMES, 'randomized'))}")
+    return FixedSampler(make_scenario(scenario), randomize_hand=randomize_hand)
+
+
+def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """The action as a float array of ``shape`` clipped to [-1, 1]; NaN/inf raise ValueError."""
+    a = np.asarray(action, dtype=float)
+    if a.size != int(np.prod(shape)):
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    a = a.reshape(shape)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite, got {action!r}")
+    return np.clip(a, -1.0, 1.0)
+
+
+class HapticEnv(gym.Env):
+    """
+    ## Description
+    A human hand pushes a flexible haptic device (a PHANToM with a ~200 Hz internal mode) into a
+    stiff virtual environment rendered at 2 kHz (1 kHz for the Fig. 7 probe). The sampled-data
+    loop makes the rendering active; the agent is a **series passivity controller** (PC): at every
+    servo tick it chooses a damping ``alpha >= 0`` that the loop adds to the VE force,
+    ``f_PC = alpha dx / dT``. The task is to keep contact stable and the port passive with as
+    little, and as smooth, PC force as possible. From "Stable Haptic Interaction with Reference
+    Energy Following Scheme" (Ryu, Preusche, Hannaford, Hirzinger).
+
+    ## Physics
+    Device and hand are integrated exactly over each servo period (zero-order-hold force, held
+    intention velocity, ``expm`` of the augmented system); the encoder quantises (0.03 mm), the
+    actuator saturates (8.5 N); see :mod:`haptic_gym.physics` and :mod:`haptic_gym.servo`. Sign
+    convention: power into the VE port is positive; forces are port forces (the force on the
+    device is their negative).
+
+    ## Action Space
+    ``Box(-1, 1, (1,), float32)``: ``alpha = alpha_max (1e4^((a+1)/2) - 1) / (1e4 - 1)`` N s/m,
+    logarithmic over four decades, 0 at ``a = -1`` (no damping), ``alpha_max`` (default 1000) at
+    ``a = 1``. Finite actions outside [-1, 1] are clipped; NaN or infinite actions raise
+    ``ValueError``. With ``pc=`` a baseline PC runs inside the loop and the agent's damping adds to
+    it (a shield under the agent); ``a = -1`` then runs the baseline alone.
+
+    ## Observation Space
+    ``Box(-50, 50, (history * d,), float32)``, the latest frame first, each frame:
+
+    | index | feature | unit | scaling |
+    |---|---|---|---|
+    | 0 | encoder position x(k) | m | x / 0.01 |
+    | 1 | velocity estimate dx / dT | m/s | v / 0.5 |
+    | 2 | VE force f_2(k) (port) | N | f / F (F = actuator limit) |
+    | 3 | observed energy E_obsv (Eqn. 3's W) | J | slog |
+    | 4 | model-free reference E_mf (Eqn. 6) | J | slog |
+    | 5 | deficit E_obsv - E_mf | J | slog |
+    | 6 | predicted energy E_obsv + f_2 dx (Eqn. 3) | J | slog |
+    | 7 | last delivered PC force | N | f / F |
+    | 8 | in contact | - | 0 / 1 |
+    | 9 | model reference S + D (``privileged=True`` only) | J | slog |
+    | 10 | model deficit E_obsv - S - D (``privileged=True`` only) | J | slog |
+
+    ``slog(E) = sign(E) log(1 + |E| / 1e-4 J)``. Every feature is clipped to [-50, 50]. The
+    model-based reference is the VE's own model: privileged, behind ``privileged=True``.
+
+    ## Rewards
+    Minus the weighted sum (:class:`haptic_gym.task.RewardWeights`) of: the active energy
+    ``max(0, S + D - E_obsv) / E_unit``, the PC impulse ``|f_PC| / F``, its square ``(f_PC / F)^2``,
+    its rate ``(df_PC / F)^2``, the internal mode's kinetic energy ``/ E_unit``, and the
+    transparency error ``((f_applied - f_2) / F)^2`` (``E_unit = F^2 / 2K``). Each term is in
+    ``info`` every step; ``info["cost"]`` is the active-energy term (Safety-Gymnasium's
+    convention). An unstable end pays once the full-scale cost of every remaining step.
+
+    ## Starting State
+    Device and hand at rest in static equilibrium at the first intention point (e.g. 2 cm above
+    the wall), the PO at zero. ``HapticGym/Randomized-v0`` draws a hand, device, wall and approach
+    each episode from :data:`haptic_gym.task.RANDOMIZED_RANGES` within its split.
+
+    ## Episode End
+    ``terminated`` when the state becomes non-finite, the device strays more than 5 cm from where
+    the hand's intention would hold it, or moves faster than 5 m/s (``info["unstable"] = True``);
+    ``truncated`` at the end of the scenario (2.5 s for the wall contact).
+
+    ## Arguments
+    ``scenario`` (``wall-contact``, ``active-wall``, ``resetting``, ``active-display``,
+    ``randomized``), ``split`` (``train`` / ``test``, randomized only), ``randomize_hand``,
+    ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``), ``weights``
+    (:class:`RewardWeights` or a dict), ``privileged``, ``history`` (frames), ``alpha_max``
+    [N s/m], ``render_mode`` (``rgb_array``).
+
+    ## Info
+    Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],
+    ``applied_force`` [N], ``observed_energy`` [J], ``model_reference`` [J], ``position`` [m], and
+    ``damping`` [N s/m] (the agent's alpha).
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, scenario: str = "wall-contact", split: str = "train",
+                 randomize_hand: bool = False, pc: str = "none",
+                 weights: RewardWeights | dict | None = None, privileged: bool = False,
+                 history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
+                 render_mode: str | None = None) -> None:
+        super().__init__()
+        if pc not in PC_NAMES:
+            raise ValueError(f"unknown pc {pc!r}; choose one of {', '.join(PC_NAMES)}")
+        if not (isinstance(history, int) and history >= 1):
+            raise ValueError(f"history must be a whole number >= 1, got {history!r}")
+        if not (np.isfinite(alpha_max) and alpha_max > 0):
+            raise ValueError(f"alpha_max must be a positive damping in N s/m, got {alpha_max!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
+                             f"got {render_mode!r}")
+        if isinstance(weights, dict):
+            weights = RewardWeights(**weights)
+        self.weights = weights or RewardWeights()
+        self.render_mode = render_mode
+        self.scenario_name, self.split, self.pc = scenario, split, pc
+        self.alpha_max = float(alpha_max)
+        self.core = HapticCore(1, make_sampler(scenario, split, randomize_hand), pc,
+                               self.weights, privileged, history, self.alpha_max,
+                               probe_rng=np.random.default_rng(0))
+        dim = self.core.frame_dim * history
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.feature_names = tuple(name for name, _, _ in
+                                   (FEATURES + (PRIVILEGED_FEATURES if privileged else ())))
+        self._renderer = ScopeRenderer() if render_mode == "rgb_array" else None
+
+    @property
+    def servo_dt(self) -> float:
+        """Servo period [s] (one env step)."""
+        return self.core.config.servo_dt
+
+    @property
+    def scenario(self):
+        """The scenario of the current episode."""
+        return self.core.scenarios[0]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.core.reset_envs(np.array([0]), [self.np_random])
+        if self._renderer is not None:
+            self._renderer.clear()
+        return self.core.observation()[0], {}
+
+    def step(self, action):
+        a = validate_action(action, (1,))
+        damping = action_to_damping(a[:, 0] if a.ndim > 1 else a, self.alpha_max)
+        rewards, terminated, truncated, info = self.core.step(damping.reshape(1))
+        out = {key: (bool(value[0]) if value.dtype == bool else float(value[0]))
+               for key, value in info.items()}
+        out["damping"] = float(damping.reshape(-1)[0])
+        if self._renderer is not None:
+            self._renderer.push(out)
+        return (self.core.observation()[0], float(rewards[0]), bool(terminated[0]),
+                bool(truncated[0]), out)
+
+    def render(self):
+        if self._renderer is None:
+            return None
+        return self._renderer.image()

@@ -1,0 +1,98 @@
+"""Adapter from the native vector env to stable-baselines3's ``VecEnv`` (needs the train extra).
+
+SB3 expects same-step autoreset: a finished env is reset inside ``step_wait``, its last
+observation is ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` says
+whether the episode was cut by the time limit rather than ended by instability. The native
+vector env in ``SAME_STEP`` mode has exactly these semantics, so the adapter only re-packs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from haptic_gym.envs.vector import HapticVectorEnv
+
+__all__ = ["SB3VecEnv", "make_sb3_vec_env"]
+
+
+class SB3VecEnv(VecEnv):
+    """A :class:`HapticVectorEnv` (``SAME_STEP`` autoreset) seen as an SB3 ``VecEnv``."""
+
+    def __init__(self, venv: HapticVectorEnv) -> None:
+        if venv.autoreset_mode != AutoresetMode.SAME_STEP:
+            raise ValueError("SB3VecEnv needs a HapticVectorEnv with autoreset_mode SAME_STEP")
+        self.venv = venv
+        super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._seed_next: int | list[int | None] | None = None
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        obs, _ = self.venv.reset(seed=seeds)
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions).reshape(self.num_envs, -1)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        if self._actions is None:
+            raise RuntimeError("step_async must be called before step_wait")
+        obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
+        self._actions = None
+        dones = terminated | truncated
+        keys = [k for k in infos if not k.startswith("_") and not k.startswith("final")]
+        out: list[dict[str, Any]] = []
+        for i in range(self.num_envs):
+            info = {k: infos[k][i].item() for k in keys}
+            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            if dones[i]:
+                info["terminal_observation"] = infos["final_obs"][i]
+            out.append(info)
+        return obs, rewards.astype(np.float32), dones, out
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self.venv, attr_name)
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]
+
+    def _indices(self, indices: VecEnvIndices) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return list(indices)
+
+
+def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = None,
+                     **env_kwargs: Any) -> SB3VecEnv:
+    """``gym.make_vec(env_id, num_envs)`` through the native vector env, as an SB3 ``VecEnv``."""
+    import gymnasium as gym
+
+    import haptic_gym  # noqa: F401  (registers the ids)
+
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
+    vec = SB3VecEnv(venv.unwrapped if hasattr(venv, "unwrapped") else venv)
+    if seed is not None:
+        vec.seed(seed)
+    return vec

@@ -1,0 +1,131 @@
+"""The native vector env: the same batched core as the single env, ``num_envs`` rows at once."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from haptic_gym.envs.core import HapticCore
+from haptic_gym.envs.haptic_env import HapticEnv, make_sampler, validate_action
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, action_to_damping
+
+__all__ = ["HapticVectorEnv"]
+
+
+class HapticVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~haptic_gym.envs.haptic_env.HapticEnv` stepped as one batch.
+
+    Same arguments, observation, action, reward and info as the single env (see its docstring),
+    plus ``num_envs`` and ``autoreset_mode``: ``SAME_STEP`` (default; a finished env is reset
+    inside the step that finished it, its last observation and info are in
+    ``infos["final_obs"]`` and ``infos["final_info"]``) or ``DISABLED`` (call
+    ``reset(options={"reset_mask": mask})`` yourself). Env ``i`` seeded with ``seed + i`` follows
+    exactly the trajectory of a single env seeded with ``seed + i``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [],
+                                          "autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, num_envs: int = 1, scenario: str = "wall-contact", split: str = "train",
+                 randomize_hand: bool = False, pc: str = "none",
+                 weights: RewardWeights | dict | None = None, privileged: bool = False,
+                 history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
+                 render_mode: str | None = None) -> None:
+        if not (isinstance(num_envs, int) and num_envs >= 1):
+            raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        if pc not in PC_NAMES:
+            raise ValueError(f"unknown pc {pc!r}; choose one of {', '.join(PC_NAMES)}")
+        if render_mode is not None:
+            raise ValueError("the vector env does not render; use the single env's rgb_array")
+        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if mode not in (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED):
+            raise ValueError(f"autoreset_mode must be SAME_STEP or DISABLED, got {mode!r}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.autoreset_mode = mode
+        # One single env gives the spaces and validates the arguments the same way.
+        single = HapticEnv(scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
+                           weights=weights, privileged=privileged, history=history,
+                           alpha_max=alpha_max)
+        self.weights, self.alpha_max = single.weights, single.alpha_max
+        self.feature_names = single.feature_names
+        self.num_envs = num_envs
+        self.single_observation_space = single.observation_space
+        self.single_action_space = single.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.core = HapticCore(num_envs, make_sampler(scenario, split, randomize_hand), pc,
+                               self.weights, privileged, history, self.alpha_max,
+                               probe_rng=np.random.default_rng(0))
+        self._rngs: list[np.random.Generator] | None = None
+        self._needs_reset = np.ones(num_envs, dtype=bool)
+        self.render_mode = None
+
+    @property
+    def servo_dt(self) -> float:
+        """Servo period [s] (one env step)."""
+        return self.core.config.servo_dt
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None):
+        mask = np.ones(self.num_envs, dtype=bool)
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"], dtype=bool)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"reset_mask must have shape ({self.num_envs},)")
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"give one seed per env ({self.num_envs}), got {len(seeds)}")
+        if self._rngs is None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        else:
+            for i, s in enumerate(seeds):
+                if s is not None:
+                    self._rngs[i] = seeding.np_random(s)[0]
+        index = np.nonzero(mask)[0]
+        self.core.reset_envs(index, [self._rngs[i] for i in index])
+        self._needs_reset[index] = False
+        return self.core.observation(), {}
+
+    def step(self, actions):
+        if self._rngs is None:
+            raise RuntimeError("call reset() before step()")
+        a = validate_action(actions, (self.num_envs, 1))
+        if np.any(self._needs_reset):
+            raise RuntimeError("some envs ended and were not reset (autoreset DISABLED): call "
+                               "reset(options={'reset_mask': mask}) first")
+        damping = action_to_damping(a[:, 0], self.alpha_max)
+        rewards, terminated, truncated, info = self.core.step(damping)
+        info = dict(info, damping=damping)
+        infos: dict[str, Any] = {}
+        for key, value in info.items():
+            infos[key] = value.copy()
+            infos["_" + key] = np.ones(self.num_envs, dtype=bool)
+        done = terminated | truncated
+        obs = self.core.observation()
+        if np.any(done):
+            if self.autoreset_mode == AutoresetMode.SAME_STEP:
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                index = np.nonzero(done)[0]
+                for i in index:
+                    final_obs[i] = obs[i].copy()
+                infos["final_obs"] = final_obs
+                infos["_final_obs"] = done.copy()
+                infos["final_info"] = {k: v.copy() for k, v in infos.items()
+                                       if not k.startswith(("final", "_final"))}
+                infos["_final_info"] = done.copy()
+                self.core.reset_envs(index, [self._rngs[i] for i in index])
+                obs = self.core.observation()
+            else:
+                self._needs_reset |= done
+        return obs, rewards.astype(np.float64), terminated.copy(), truncated.copy(), infos

@@ -1,0 +1,88 @@
+"""The PC baselines as policies with stable-baselines3's ``predict`` protocol.
+
+Each policy reads the observation of a :class:`~haptic_gym.envs.haptic_env.HapticEnv` and returns
+the action whose damping ``alpha = f_PC dT / dx^2 * dx`` reproduces its law's force on the current
+displacement, ``f_PC = alpha dx / dT``, using the same law functions as the env's ``pc=`` plug
+(:mod:`haptic_gym.passivity`). So a baseline can be driven by the same evaluation loop, on the
+same seeds, as a learned agent. Two differences with the plug are inherent and documented: the
+observation is float32 (the energy is known to about 1e-7 relative), and the damping is capped at
+the action space's ``alpha_max``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from haptic_gym.passivity import (
+    PC_NAMES,
+    equivalent_damping,
+    pc_reference_following,
+    pc_zero_threshold,
+)
+from haptic_gym.task import (
+    FEATURES,
+    OBS_VELOCITY_SCALE,
+    PRIVILEGED_FEATURES,
+    damping_to_action,
+    signed_log_inverse,
+)
+
+__all__ = ["BaselinePolicy"]
+
+_INDEX = {name: i for i, (name, _, _) in enumerate(FEATURES + PRIVILEGED_FEATURES)}
+
+
+class BaselinePolicy:
+    """A PC baseline acting through the env's action space.
+
+    Args:
+        pc: one of :data:`haptic_gym.passivity.PC_NAMES`.
+        env: the env it will act in (read once for the servo period, ``alpha_max``, whether the
+            observation is privileged and, for ``coupling``, the nominal VE's design damping).
+    """
+
+    def __init__(self, pc: str, env: Any) -> None:
+        if pc not in PC_NAMES:
+            raise ValueError(f"unknown baseline {pc!r}; choose one of {', '.join(PC_NAMES)}")
+        base = env.unwrapped if hasattr(env, "unwrapped") else env
+        self.pc = pc
+        self.servo_dt = float(base.servo_dt)
+        self.alpha_max = float(base.alpha_max)
+        self.frame_dim = int(base.core.frame_dim)
+        if pc == "model" and not base.core.privileged:
+            raise ValueError("the model baseline needs the model reference: make the env with "
+                             "privileged=True")
+        self.coupling = float(np.max(base.core.config.coupling)) if pc == "coupling" else 0.0
+
+    def damping(self, obs: np.ndarray) -> np.ndarray:
+        """The law's damping ``alpha`` [N s/m] for a batch of observations ``(n, obs_dim)``."""
+        frame = np.asarray(obs, dtype=float)[:, : self.frame_dim]
+        dx = frame[:, _INDEX["velocity"]] * OBS_VELOCITY_SCALE * self.servo_dt
+        if self.pc == "none":
+            return np.zeros(len(frame))
+        if self.pc == "coupling":
+            return np.full(len(frame), self.coupling)
+        if self.pc == "zero":
+            predicted = signed_log_inverse(frame[:, _INDEX["predicted_energy"]])
+            # pc_zero_threshold takes E_obsv and f_2 separately; with f_2 = 0 and E_obsv equal
+            # to the predicted energy it computes exactly -E_pred / dx.
+            f_pc = pc_zero_threshold(predicted, np.zeros_like(dx), dx)
+        else:
+            key = "model_deficit" if self.pc == "model" else "deficit"
+            deficit = signed_log_inverse(frame[:, _INDEX[key]])
+            f_pc = pc_reference_following(deficit, np.zeros_like(dx), dx)
+        return equivalent_damping(f_pc, dx, self.servo_dt)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3's protocol: actions for one observation ``(obs_dim,)`` or a batch
+        ``(n, obs_dim)``; no recurrent state."""
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        batch = obs[None, :] if single else obs
+        action = damping_to_action(self.damping(batch), self.alpha_max)
+        action = action.astype(np.float32)[:, None]
+        return (action[0] if single else action), None

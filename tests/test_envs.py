@@ -1,0 +1,267 @@
+"""The Gymnasium suite: checkers, determinism, single vs vector, copying, bad input."""
+
+from __future__ import annotations
+
+import copy
+import functools
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from gymnasium.vector import AutoresetMode
+
+import haptic_gym
+from haptic_gym.envs.haptic_env import HapticEnv
+from haptic_gym.params import HandParams
+from haptic_gym.policies import BaselinePolicy
+from haptic_gym.scenarios import make_scenario
+from haptic_gym.task import (
+    FixedSampler,
+    RandomizedWallSampler,
+    action_to_damping,
+    damping_to_action,
+    split_of,
+)
+
+ENV_IDS = list(haptic_gym.ENV_IDS)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_checker_passes_with_warnings_as_errors(env_id: str) -> None:
+    env = gym.make(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gym_check_env(env.unwrapped)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_sb3_checker_passes(env_id: str) -> None:
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check_env(gym.make(env_id).unwrapped, warn=True)
+
+
+def _run(env: gym.Env, actions: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    obs, _ = env.reset(seed=seed)
+    observations, rewards = [obs], []
+    for a in actions:
+        obs, reward, terminated, truncated, _ = env.step(a)
+        observations.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            obs, _ = env.reset()
+            observations.append(obs)
+    return np.array(observations), np.array(rewards)
+
+
+def test_same_seed_same_actions_same_trajectory() -> None:
+    actions = np.random.default_rng(0).uniform(-1, 1, (800, 1)).astype(np.float32)
+    a = _run(gym.make("HapticGym/Randomized-v0"), actions, seed=3)
+    b = _run(gym.make("HapticGym/Randomized-v0"), actions, seed=3)
+    c = _run(gym.make("HapticGym/Randomized-v0"), actions, seed=4)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_vector_env_is_bit_identical_to_single_envs_across_autoreset() -> None:
+    num_envs, steps, seed = 3, 5200, 11  # long enough for every env to autoreset once
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 0.2, (steps, num_envs, 1)).astype(np.float32)
+    venv = gym.make_vec("HapticGym/Randomized-v0", num_envs=num_envs)
+    v_obs, _ = venv.reset(seed=seed)
+    v_obs_hist, v_rew, v_done = [v_obs], [], []
+    for t in range(steps):
+        v_obs, r, term, trunc, _ = venv.step(actions[t])
+        v_obs_hist.append(v_obs)
+        v_rew.append(r)
+        v_done.append(term | trunc)
+    assert np.any(v_done)
+    for i in range(num_envs):
+        env = gym.make("HapticGym/Randomized-v0")
+        obs, _ = env.reset(seed=seed + i)
+        np.testing.assert_array_equal(obs, v_obs_hist[0][i])
+        for t in range(steps):
+            obs, r, term, trunc, _ = env.step(actions[t, i])
+            assert r == v_rew[t][i]
+            if term or trunc:
+                obs, _ = env.reset()
+            np.testing.assert_array_equal(obs, v_obs_hist[t + 1][i])
+
+
+def test_vector_env_same_step_autoreset_reports_final_observation() -> None:
+    venv = gym.make_vec("HapticGym/ActiveDisplay-v0", num_envs=2)
+    venv.reset(seed=0)
+    for _ in range(10_000):
+        _, _, term, trunc, infos = venv.step(np.full((2, 1), -1.0, dtype=np.float32))
+        if np.any(term | trunc):
+            assert "final_obs" in infos and "final_info" in infos
+            done = term | trunc
+            assert all(infos["final_obs"][i] is not None for i in np.nonzero(done)[0])
+            return
+    pytest.fail("no episode ended")
+
+
+def test_vector_env_disabled_autoreset_requires_reset_mask() -> None:
+    venv = gym.make_vec("HapticGym/WallContact-v0", num_envs=2,
+                        autoreset_mode=AutoresetMode.DISABLED)
+    venv.reset(seed=0)
+    steps = 0
+    while True:
+        _, _, term, trunc, _ = venv.step(np.full((2, 1), -1.0, dtype=np.float32))
+        steps += 1
+        if np.any(term | trunc):
+            break
+    with pytest.raises(RuntimeError, match="reset_mask"):
+        venv.step(np.zeros((2, 1), dtype=np.float32))
+    venv.reset(options={"reset_mask": term | trunc})
+    venv.step(np.zeros((2, 1), dtype=np.float32))
+
+
+def test_env_survives_deepcopy_and_pickle() -> None:
+    env = gym.make("HapticGym/Randomized-v0")
+    env.reset(seed=5)
+    for _ in range(50):
+        env.step(np.array([0.0], dtype=np.float32))
+    clones = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    for _ in range(20):
+        a = env.unwrapped.step(np.array([0.3]))
+        for clone in clones:
+            b = clone.unwrapped.step(np.array([0.3]))
+            np.testing.assert_array_equal(a[0], b[0])
+            assert a[1] == b[1]
+
+
+def test_sb3_subproc_vec_env_runs_the_env() -> None:
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    # The env is pickled into fresh processes: the class travels by reference.
+    vec = make_vec_env(functools.partial(HapticEnv, scenario="wall-contact"), n_envs=2,
+                       vec_env_cls=SubprocVecEnv, vec_env_kwargs={"start_method": "spawn"})
+    try:
+        obs = vec.reset()
+        obs, rewards, _, _ = vec.step(np.zeros((2, 1), dtype=np.float32))
+        assert obs.shape == (2, 9) and rewards.shape == (2,)
+    finally:
+        vec.close()
+
+
+def test_nan_action_raises_and_out_of_range_is_clipped() -> None:
+    env = gym.make("HapticGym/WallContact-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan]))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.inf]))
+    _, _, _, _, info = env.step(np.array([7.0]))
+    assert info["damping"] == pytest.approx(env.alpha_max)
+    _, _, _, _, info = env.step(np.array([-3.0]))
+    assert info["damping"] == 0.0
+
+
+def test_info_values_are_python_scalars_and_cost_is_active_energy() -> None:
+    env = gym.make("HapticGym/WallContact-v0")
+    env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(np.array([0.0], dtype=np.float32))
+    assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
+    assert obs.dtype == np.float32
+    for key, value in info.items():
+        assert type(value) in (float, bool), key
+    assert info["cost"] == info["active_energy"]
+
+
+def test_rgb_array_render_is_a_uint8_image() -> None:
+    env = gym.make("HapticGym/WallContact-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    for _ in range(400):
+        env.step(np.array([-1.0], dtype=np.float32))
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.min() < 255  # something was drawn
+
+
+def test_action_mapping_is_logarithmic_and_invertible() -> None:
+    a = np.linspace(-1, 1, 41)
+    alpha = action_to_damping(a, 1000.0)
+    assert alpha[0] == 0.0 and alpha[-1] == pytest.approx(1000.0)
+    assert np.all(np.diff(alpha) > 0)
+    np.testing.assert_allclose(damping_to_action(alpha, 1000.0), a, atol=1e-9)
+
+
+@pytest.mark.parametrize("pc", ["zero", "model", "model-free", "coupling"])
+def test_baseline_policy_reproduces_the_pc_plug(pc: str) -> None:
+    """On the Fig. 7 probe (imposed motion, so the loop is not chaotic) a baseline acting
+    through the action space gives the plug's energy trajectory to float32 precision."""
+    plug = gym.make("HapticGym/ActiveWall-v0", pc=pc, privileged=True)
+    agent = gym.make("HapticGym/ActiveWall-v0", privileged=True)
+    policy = BaselinePolicy(pc, agent)
+    plug.reset(seed=0)
+    obs, _ = agent.reset(seed=0)
+    e_plug, e_agent = [], []
+    while True:
+        action, _ = policy.predict(obs, deterministic=True)
+        _, _, t1, tr1, i1 = plug.step(np.array([-1.0], dtype=np.float32))
+        obs, _, t2, tr2, i2 = agent.step(action)
+        e_plug.append(i1["observed_energy"])
+        e_agent.append(i2["observed_energy"])
+        assert (t1 or tr1) == (t2 or tr2)
+        if t1 or tr1:
+            break
+    e_plug, e_agent = np.array(e_plug), np.array(e_agent)
+    assert np.max(np.abs(e_plug - e_agent)) <= 1e-5 * np.max(np.abs(e_plug))
+
+
+def test_model_baseline_policy_requires_privileged_observation() -> None:
+    with pytest.raises(ValueError, match="privileged"):
+        BaselinePolicy("model", gym.make("HapticGym/WallContact-v0"))
+
+
+def test_randomized_splits_are_disjoint_and_both_populated() -> None:
+    rng = np.random.default_rng(0)
+    for split in ("train", "test"):
+        sampler = RandomizedWallSampler(split)
+        hands = [sampler.sample(rng).hand for _ in range(40)]
+        assert all(split_of(h) == split for h in hands)
+    assert split_of(HandParams(mass=0.06, damping=0.6)) != split_of(
+        HandParams(mass=0.06, damping=1.5))
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"pc": "zer0"}, "unknown pc"),
+    ({"scenario": "moon"}, "unknown scenario"),
+    ({"split": "validation"}, "split"),
+    ({"history": 0}, "history"),
+    ({"alpha_max": -1.0}, "alpha_max"),
+    ({"weights": {"pc_rate": -1.0}}, "pc_rate"),
+])
+def test_bad_arguments_raise_value_error(kwargs: dict, match: str) -> None:
+    env_id = "HapticGym/Randomized-v0" if "split" in kwargs else "HapticGym/WallContact-v0"
+    with pytest.raises(ValueError, match=match):
+        gym.make(env_id, **kwargs)
+
+
+def test_unknown_keyword_raises() -> None:
+    with pytest.raises(TypeError):
+        gym.make("HapticGym/WallContact-v0", wall_stifness=1.0)
+
+
+def test_unstable_episode_terminates_with_flag_and_penalty() -> None:
+    env = gym.make("HapticGym/WallContact-v0").unwrapped
+    # A strongly active wall (B = -30 N s/m) throws the device off: a runaway, not a time-out.
+    env.core.sampler = FixedSampler(make_scenario("wall-contact", wall_damping=-30.0))
+    env.reset(seed=0)
+    steps = 0
+    while steps < 20_000:
+        _, reward, terminated, truncated, info = env.step(np.array([-1.0]))
+        steps += 1
+        if terminated or truncated:
+            break
+    assert terminated and not truncated and info["unstable"] is True
+    remaining = env.core.episode_steps[0] - steps
+    assert reward <= -env.weights.per_step_bound * remaining
