@@ -13,11 +13,19 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from baselines.evaluate import claims_table, evaluate, markdown_table, summarize, write_json
+from baselines.evaluate import (
+    claims_table,
+    evaluate,
+    markdown_table,
+    returns_table,
+    summarize,
+    write_json,
+)
 from baselines.figures import make_figures
 from haptic_gym.claims import RIGID_PHANTOM, check_claims
 from haptic_gym.metrics import energy_after_bounces
 from haptic_gym.passivity import PC_NAMES
+from haptic_gym.reporting import replace_block
 from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario, rollout
 
 
@@ -66,20 +74,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                                           "rigid": rigid})
     for path in make_figures(args.out / "figures"):
         print(path)
+    returns = returns_table()
+    print(returns)
+    (args.out / "returns.md").write_text(returns + "\n")
     if args.readme is not None:
         replace_block(args.readme, "benchmark", text)
+        replace_block(args.readme, "returns", returns)
     return 0
 
-
-def replace_block(path: Path, name: str, text: str) -> None:
-    """Replace the text between ``<!-- name:start -->`` and ``<!-- name:end -->`` in ``path``."""
-    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
-    content = path.read_text()
-    if start not in content or end not in content:
-        raise ValueError(f"{path} has no {start} ... {end} block")
-    head, rest = content.split(start, 1)
-    _, tail = rest.split(end, 1)
-    path.write_text(f"{head}{start}\n{text}\n{end}{tail}")
 
 
 if __name__ == "__main__":

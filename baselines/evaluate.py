@@ -108,6 +108,32 @@ def claims_table(fractions: dict[str, float], seeds: int) -> str:
     return "\n".join(lines)
 
 
+def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int] = (0,)
+                  ) -> str:
+    """Episode return and its reward terms per baseline, run through the Gymnasium env with
+    :class:`haptic_gym.policies.BaselinePolicy` (mean over ``seeds``; ``WallContact-v0`` is
+    deterministic, one seed suffices)."""
+    import haptic_gym
+    from haptic_gym.envs.core import REWARD_TERMS
+    from haptic_gym.envs.haptic_env import HapticEnv
+    from haptic_gym.evaluation import baseline_factory, evaluate_policy
+
+    if env_id not in haptic_gym.ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}")
+    kwargs = dict(haptic_gym.ENV_IDS[env_id], privileged=True)
+    header = ["controller", "return", *REWARD_TERMS, "ended unstable"]
+    lines = [f"Returns on `{env_id}` (default weights, {len(seeds)} seed(s)):", "",
+             "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for pc in PC_NAMES:
+        recs = evaluate_policy(pc, lambda: HapticEnv(**kwargs), baseline_factory(pc), seeds,
+                               env_id)
+        cells = [pc, f"{np.mean([r['return'] for r in recs]):.4g}"]
+        cells += [f"{np.mean([r['reward_' + k] for r in recs]):.4g}" for k in REWARD_TERMS]
+        cells.append(f"{np.mean([r['terminated_unstable'] for r in recs]):.2f}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _json_safe(obj: object) -> object:
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
@@ -136,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--markdown", type=Path, help="write the Markdown tables here")
     parser.add_argument("--claims", action="store_true", help="also check claims C1-C7")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--returns", action="store_true",
+                        help="also print the baselines' returns on HapticGym/WallContact-v0")
     return parser
 
 
@@ -154,6 +182,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.claims:
         fractions = {k: float(v.mean()) for k, v in check_claims(seeds).items()}
         text += "\n\n" + claims_table(fractions, len(seeds))
+    if args.returns:
+        text += "\n\n" + returns_table()
     print(text)
     if args.json:
         write_json(args.json, records)

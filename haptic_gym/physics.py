@@ -195,9 +195,9 @@ class LinearPlant:
         # Fixed-order element-wise accumulation: identical bits for any batch size.
         out = ad[..., 0] * z[:, 0, None]
         for j in range(1, z.shape[1]):
-            out = out + ad[..., j] * z[:, j, None]
-        out = out + bd[..., INPUT_FORCE] * force[:, None]
-        out = out + bd[..., INPUT_INTENT_VELOCITY] * intent_velocity[:, None]
+            out += ad[..., j] * z[:, j, None]
+        out += bd[..., INPUT_FORCE] * force[:, None]
+        out += bd[..., INPUT_INTENT_VELOCITY] * intent_velocity[:, None]
         return out
 
 

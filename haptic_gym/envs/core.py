@@ -118,6 +118,8 @@ class HapticCore:
         self.reduced_mass = np.zeros(num_envs)
         self.last_pc_force = np.zeros(num_envs)
         self.frames = np.zeros((num_envs, history, self.frame_dim))
+        #: When a list, every step's servo record is appended to it (see ``HapticEnv.record``).
+        self.recorder: list[dict[str, np.ndarray]] | None = None
 
     # ------------------------------------------------------------------ episodes
     def _check_compatible(self, scenario: Scenario) -> None:
@@ -231,6 +233,8 @@ class HapticCore:
         sensed = self.sensed
         state, record = act(cfg, self.state, sensed, intent_velocity, damping)
         next_sensed = sense(cfg, state)
+        if self.recorder is not None:
+            self.recorder.append({key: np.array(value, copy=True) for key, value in record.items()})
 
         f_unit, e_unit = self.force_unit, self.energy_unit
         ve_sat = saturate(sensed.ve_force, cfg.max_force)

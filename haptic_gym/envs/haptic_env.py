@@ -172,6 +172,8 @@ class HapticEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.core.reset_envs(np.array([0]), [self.np_random])
+        if self.core.recorder is not None:
+            self.core.recorder.clear()
         if self._renderer is not None:
             self._renderer.clear()
         return self.core.observation()[0], {}
@@ -187,6 +189,22 @@ class HapticEnv(gym.Env):
             self._renderer.push(out)
         return (self.core.observation()[0], float(rewards[0]), bool(terminated[0]),
                 bool(truncated[0]), out)
+
+    def record(self, enabled: bool = True) -> None:
+        """Start (or stop) keeping every servo record of the episode, for :meth:`recording`."""
+        self.core.recorder = [] if enabled else None
+
+    def recording(self) -> dict[str, np.ndarray]:
+        """The recorded steps as a rollout (``(T, 1)`` arrays, ``time``, ``intent``) that
+        :func:`haptic_gym.metrics.episode_metrics` accepts."""
+        if not self.core.recorder:
+            raise RuntimeError("nothing recorded: call record() before reset() and step()")
+        out = {key: np.stack([r[key] for r in self.core.recorder])
+               for key in self.core.recorder[0]}
+        steps = out["position"].shape[0]
+        out["time"] = np.arange(steps) * self.servo_dt
+        out["intent"] = self.core.intent[:1, :steps].T.copy()
+        return out
 
     def render(self):
         if self._renderer is None:

@@ -1,0 +1,160 @@
+"""Evaluate saved agents and the PC baselines on the same seeds of the held-out split.
+
+    python -m agents.evaluate [--agent PATH ...] [--env HapticGym/Randomized-v0]
+                              [--seeds N] [--pc P ...] [--json PATH] [--markdown PATH]
+
+Every controller drives the same env (``split="test"`` for ``HapticGym/Randomized-v0``) through
+:func:`haptic_gym.evaluation.evaluate_policy`, one episode per seed; the table gives, per
+controller, the fraction of seeds stable and the mean ± std of the return (the benchmark score)
+and of every metric of :mod:`haptic_gym.metrics`. Reloading a model and re-running gives the same
+numbers (the env and the deterministic policy are both seeded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+import haptic_gym
+from agents.policy import AgentLoadError, load_agent
+from baselines.evaluate import write_json
+from haptic_gym.envs.haptic_env import HapticEnv
+from haptic_gym.evaluation import baseline_factory, evaluate_policy
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.reporting import replace_block
+
+#: (record key, column label, scale) of the agent table.
+COLUMNS = (
+    ("return", "return (score)", 1.0),
+    ("oscillation_amplitude", "osc. amp. [mm]", 1e3),
+    ("max_penetration", "max pen. [mm]", 1e3),
+    ("pc_peak_force", "PC peak [N]", 1.0),
+    ("pc_impulse", "PC impulse [N s]", 1.0),
+    ("mode_excitation", "mode exc. [uJ]", 1e6),
+    ("transparency_error", "transp. err. [N]", 1.0),
+    ("min_energy_vs_reference", "min E - ref [mJ]", 1e3),
+)
+
+
+def env_kwargs_for(env_id: str, split: str, **extra) -> dict:
+    """Constructor kwargs of the evaluation env for a registered id."""
+    if env_id not in haptic_gym.ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; choose one of "
+                         f"{', '.join(haptic_gym.ENV_IDS)}")
+    kwargs = dict(haptic_gym.ENV_IDS[env_id], **extra)
+    if kwargs["scenario"] == "randomized":
+        kwargs["split"] = split
+    return kwargs
+
+
+def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
+                 agent_paths: Sequence[Path], split: str = "test") -> list[dict]:
+    """Records of every baseline and agent on ``seeds``."""
+    label = f"{env_id}[{split}]" if haptic_gym.ENV_IDS[env_id]["scenario"] == "randomized" \
+        else env_id
+    records: list[dict] = []
+    base_kwargs = env_kwargs_for(env_id, split, privileged=True)
+    for pc in baselines:
+        records += evaluate_policy(pc, lambda: HapticEnv(**base_kwargs), baseline_factory(pc),
+                                   seeds, label)
+    for path in agent_paths:
+        agent = load_agent(path)
+        if agent.env_id != env_id and haptic_gym.ENV_IDS[agent.env_id]["scenario"] != \
+                "randomized":
+            print(f"note: {path} was trained on {agent.env_id}", file=sys.stderr)
+        # The agent's own observation layout and weights; the evaluation's scenario and split.
+        kwargs = env_kwargs_for(env_id, split, **{k: v for k, v in agent.env_kwargs.items()
+                                                  if k not in ("scenario", "split")})
+        name = f"agent:{agent.meta['algo']}:{Path(path).name}"
+        records += evaluate_policy(name, lambda kw=kwargs: HapticEnv(**kw),
+                                   lambda env, a=agent: a, seeds, label)
+    return records
+
+
+def agent_note(path: Path) -> str:
+    """One line on how an agent was trained, from its ``agent.json``."""
+    meta = load_agent(path).meta
+    return (f"- `{path}`: {meta['algo']} on {meta['env_id']}, {meta['timesteps']} steps on "
+            f"{meta['n_envs']} envs, trained in {meta['wall_time_s'] / 60:.1f} min on this "
+            f"machine (`agent.json`: `{meta.get('command', '')}`)")
+
+
+def summarize(records: Sequence[dict]) -> list[dict]:
+    """Per controller: episodes, stable fraction, mean and std of every numeric field."""
+    groups: dict[str, list[dict]] = {}
+    for r in records:
+        groups.setdefault(r["controller"], []).append(r)
+    rows = []
+    for name, group in groups.items():
+        row = {"controller": name, "episodes": len(group),
+               "stable_fraction": float(np.mean([g["stable"] for g in group]))}
+        for key, value in group[0].items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and key != "seed":
+                values = np.array([g[key] for g in group], dtype=float)
+                finite = values[np.isfinite(values)]
+                row[key] = float(finite.mean()) if finite.size else float("nan")
+                row[key + "_std"] = float(finite.std()) if finite.size else float("nan")
+        rows.append(row)
+    return rows
+
+
+def markdown_table(rows: Sequence[dict]) -> str:
+    """The summary as Markdown (mean ± std over seeds)."""
+    header = ["controller", "stable"] + [label for _, label, _ in COLUMNS]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for row in rows:
+        cells = [row["controller"], f"{row['stable_fraction']:.2f} ({row['episodes']})"]
+        for key, _, scale in COLUMNS:
+            mean, std = row.get(key, math.nan), row.get(key + "_std", math.nan)
+            cells.append("-" if not math.isfinite(mean)
+                         else f"{mean * scale:.4g} ± {std * scale:.3g}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--agent", nargs="*", type=Path, default=[], help="run folders")
+    parser.add_argument("--env", default="HapticGym/Randomized-v0")
+    parser.add_argument("--split", default="test", choices=("train", "test"))
+    parser.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1")
+    parser.add_argument("--pc", nargs="*", default=list(PC_NAMES), help="baselines to include")
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--markdown", type=Path)
+    parser.add_argument("--readme", type=Path, help="also replace the README's agents block")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        print("error: --seeds must be >= 1", file=sys.stderr)
+        return 2
+    try:
+        for pc in args.pc:
+            if pc not in PC_NAMES:
+                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
+        records = evaluate_all(args.env, list(range(args.seeds)), args.pc, args.agent,
+                               args.split)
+    except (ValueError, AgentLoadError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    text = markdown_table(summarize(records))
+    notes = [agent_note(path) for path in args.agent]
+    if notes:
+        text = "\n".join(notes) + "\n\n" + text
+    print(text)
+    if args.json:
+        write_json(args.json, records)
+    if args.markdown:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(text + "\n")
+    if args.readme:
+        replace_block(args.readme, "agents", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

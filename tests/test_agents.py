@@ -1,0 +1,103 @@
+"""Tiny training smoke runs, reload reproducibility, export, and bad input (agents issue)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from agents.evaluate import main as evaluate_main
+from agents.export import NumpyPolicy, export_agent
+from agents.policy import AgentLoadError, load_agent
+from agents.train import train
+from haptic_gym.envs.haptic_env import HapticEnv
+from haptic_gym.evaluation import run_episode
+
+ENV_ID = "HapticGym/ActiveDisplay-v0"  # the shortest episode (2774 steps)
+
+TINY_CONF = """
+HapticGym/ActiveDisplay-v0:
+  n_envs: 2
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  {extra}
+"""
+EXTRA = {
+    "ppo": "n_steps: 64\n  batch_size: 64\n  n_epochs: 1\n  policy_kwargs: \"dict(net_arch=[16])\"",
+    "sac": "learning_starts: 100\n  batch_size: 32\n  buffer_size: 1000\n"
+           "  policy_kwargs: \"dict(net_arch=[16])\"",
+    "td3": "learning_starts: 100\n  batch_size: 32\n  buffer_size: 1000\n  noise_type: 'normal'\n"
+           "  noise_std: 0.1\n  policy_kwargs: \"dict(net_arch=[16])\"",
+}
+
+
+@pytest.fixture(scope="module", params=["ppo", "sac", "td3"])
+def trained(request, tmp_path_factory) -> tuple[str, Path]:
+    algo = request.param
+    tmp = tmp_path_factory.mktemp(algo)
+    conf = tmp / f"{algo}.yml"
+    conf.write_text(TINY_CONF.replace("{extra}", EXTRA[algo]))
+    run = train(algo, ENV_ID, timesteps=300, seed=1, out=tmp / "runs", eval_freq=10**9,
+                progress_bar=False, conf=conf)
+    return algo, run
+
+
+def test_training_saves_a_loadable_agent(trained) -> None:
+    algo, run = trained
+    for name in ("model.zip", "agent.json", "obs_normalization.npz"):
+        assert (run / name).is_file()
+    agent = load_agent(run)
+    assert agent.meta["algo"] == algo and agent.env_id == ENV_ID
+
+
+def test_reloaded_agent_reproduces_its_evaluation_exactly(trained) -> None:
+    _, run = trained
+    results = []
+    for _ in range(2):
+        agent = load_agent(run)
+        env = HapticEnv(scenario="active-display", **agent.env_kwargs)
+        results.append(run_episode(env, agent, seed=3))
+    for key, value in results[0].items():
+        other = results[1][key]
+        assert value == other or (value != value and other != other), key
+
+
+def test_numpy_export_matches_sb3_actions(trained) -> None:
+    _, run = trained
+    agent = load_agent(run)
+    policy = export_agent(agent)
+    path = run / "policy_numpy.npz"
+    policy.save(path)
+    loaded = NumpyPolicy.load(path)
+    env = HapticEnv(scenario="active-display")
+    obs, _ = env.reset(seed=0)
+    for _ in range(500):
+        expected, _ = agent.predict(obs, deterministic=True)
+        np.testing.assert_allclose(loaded(obs), expected, atol=1e-5)
+        obs, *_ = env.step(expected)
+
+
+def test_missing_and_corrupt_model_files_give_clear_errors(tmp_path, trained) -> None:
+    _, run = trained
+    with pytest.raises(AgentLoadError, match="no agent folder"):
+        load_agent(tmp_path / "nope")
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "agent.json").write_text((run / "agent.json").read_text())
+    (broken / "model.zip").write_bytes(b"not a zip at all")
+    with pytest.raises(AgentLoadError, match="corrupt"):
+        load_agent(broken)
+    (broken / "model.zip").write_bytes((run / "model.zip").read_bytes()[:200])
+    with pytest.raises(AgentLoadError):
+        load_agent(broken)
+    assert evaluate_main(["--agent", str(tmp_path / "nope"), "--seeds", "1", "--pc"]) == 2
+
+
+def test_unknown_algorithm_or_env_id_is_a_value_error(tmp_path) -> None:
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        train("a2c", ENV_ID, timesteps=10, out=tmp_path)
+    with pytest.raises(ValueError, match="unknown env id"):
+        train("ppo", "HapticGym/Moon-v0", timesteps=10, out=tmp_path)
