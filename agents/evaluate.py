@@ -13,16 +13,13 @@ numbers (the env and the deterministic policy are both seeded).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 import haptic_gym
 from agents.policy import AgentLoadError, load_agent
-from baselines.evaluate import write_json
+from baselines.evaluate import markdown_table, summarize, write_json
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import baseline_factory, evaluate_policy
 from haptic_gym.passivity import PC_NAMES
@@ -84,39 +81,6 @@ def agent_note(path: Path) -> str:
             f"machine (`agent.json`: `{meta.get('command', '')}`)")
 
 
-def summarize(records: Sequence[dict]) -> list[dict]:
-    """Per controller: episodes, stable fraction, mean and std of every numeric field."""
-    groups: dict[str, list[dict]] = {}
-    for r in records:
-        groups.setdefault(r["controller"], []).append(r)
-    rows = []
-    for name, group in groups.items():
-        row = {"controller": name, "episodes": len(group),
-               "stable_fraction": float(np.mean([g["stable"] for g in group]))}
-        for key, value in group[0].items():
-            if isinstance(value, (int, float)) and not isinstance(value, bool) and key != "seed":
-                values = np.array([g[key] for g in group], dtype=float)
-                finite = values[np.isfinite(values)]
-                row[key] = float(finite.mean()) if finite.size else float("nan")
-                row[key + "_std"] = float(finite.std()) if finite.size else float("nan")
-        rows.append(row)
-    return rows
-
-
-def markdown_table(rows: Sequence[dict]) -> str:
-    """The summary as Markdown (mean ± std over seeds)."""
-    header = ["controller", "stable"] + [label for _, label, _ in COLUMNS]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for row in rows:
-        cells = [row["controller"], f"{row['stable_fraction']:.2f} ({row['episodes']})"]
-        for key, _, scale in COLUMNS:
-            mean, std = row.get(key, math.nan), row.get(key + "_std", math.nan)
-            cells.append("-" if not math.isfinite(mean)
-                         else f"{mean * scale:.4g} ± {std * scale:.3g}")
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -141,7 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, AgentLoadError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    text = markdown_table(summarize(records))
+    text = markdown_table(summarize(records, ("controller",)), COLUMNS, ("controller",))
     notes = [agent_note(path) for path in args.agent]
     if notes:
         text = "\n".join(notes) + "\n\n" + text

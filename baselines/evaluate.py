@@ -22,7 +22,7 @@ import numpy as np
 
 from baselines._progress import progress
 from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
-from haptic_gym.metrics import METRIC_NAMES, episode_metrics
+from haptic_gym.metrics import episode_metrics
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import SCENARIO_NAMES, rollout
 
@@ -58,19 +58,21 @@ def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequen
     return records
 
 
-def summarize(records: Sequence[dict]) -> list[dict]:
-    """Per (scenario, controller): count, stable fraction, mean and std of every metric."""
-    groups: dict[tuple[str, str], list[dict]] = {}
+def summarize(records: Sequence[dict],
+              group_keys: Sequence[str] = ("scenario", "controller")) -> list[dict]:
+    """Per group: episodes, stable fraction, mean and std of every numeric field."""
+    groups: dict[tuple, list[dict]] = {}
     for r in records:
-        groups.setdefault((r["scenario"], r["controller"]), []).append(r)
+        groups.setdefault(tuple(r[k] for k in group_keys), []).append(r)
     rows = []
-    for (scenario, controller), group in groups.items():
-        row = {"scenario": scenario, "controller": controller, "episodes": len(group),
+    for key, group in groups.items():
+        row = {**dict(zip(group_keys, key, strict=True)), "episodes": len(group),
                "stable_fraction": float(np.mean([g["stable"] for g in group]))}
-        for name in METRIC_NAMES:
-            if name == "stable":
+        for name, value in group[0].items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or name == "seed":
                 continue
-            values = np.array([g[name] for g in group], dtype=float)
+            values = np.array([np.nan if g[name] is None else g[name] for g in group],
+                              dtype=float)
             finite = values[np.isfinite(values)]
             row[name] = float(finite.mean()) if finite.size else float("nan")
             row[name + "_std"] = float(finite.std()) if finite.size else float("nan")
@@ -79,21 +81,20 @@ def summarize(records: Sequence[dict]) -> list[dict]:
 
 
 def _fmt(value: float, scale: float) -> str:
-    if not math.isfinite(value):
-        return "-"
-    v = value * scale
-    return f"{v:.3g}"
+    return f"{value * scale:.3g}" if math.isfinite(value) else "-"
 
 
-def markdown_table(rows: Sequence[dict]) -> str:
-    """The summary as a Markdown table (mean ± std over seeds)."""
-    header = ["scenario", "controller", "stable"] + [label for _, label, _ in TABLE_METRICS]
+def markdown_table(rows: Sequence[dict], columns: Sequence[tuple[str, str, float]] = TABLE_METRICS,
+                   group_keys: Sequence[str] = ("scenario", "controller")) -> str:
+    """The summary as a Markdown table (mean ± std over seeds) of ``columns``
+    ``(key, label, scale)``."""
+    header = [*group_keys, "stable"] + [label for _, label, _ in columns]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
-        cells = [row["scenario"], row["controller"],
-                 f"{row['stable_fraction']:.2f} ({row['episodes']})"]
-        for name, _, scale in TABLE_METRICS:
-            mean, std = row[name], row[name + "_std"]
+        cells = [str(row[k]) for k in group_keys]
+        cells.append(f"{row['stable_fraction']:.2f} ({row['episodes']})")
+        for name, _, scale in columns:
+            mean, std = row.get(name, math.nan), row.get(name + "_std", math.nan)
             cells.append("-" if not math.isfinite(mean) else
                          f"{_fmt(mean, scale)} ± {_fmt(std, scale)}")
         lines.append("| " + " | ".join(cells) + " |")

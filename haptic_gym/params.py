@@ -16,7 +16,7 @@ sits near the ~200 Hz the paper measured (Fig. 4), with the hand attached and wi
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 __all__ = [
     "FIRM_HAND",
@@ -192,7 +192,3 @@ HAND_RANGES: dict[str, tuple[float, float]] = {
     "damping": (0.5, 20.0),
 }
 
-
-def field_names(cls: type) -> tuple[str, ...]:
-    """Names of a parameter dataclass's fields (used to reject unknown keywords clearly)."""
-    return tuple(f.name for f in fields(cls))

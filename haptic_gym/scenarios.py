@@ -14,6 +14,8 @@ intention trajectory and the duration. The presets follow the paper:
                     hand goes to the stiff wall (Figs. 11, 12).
 ``active-display``  a virtual 0.4 kg mass held under gravity is lowered 0.15 m: its
                     released energy is meant to be felt (Sec. IV.2).
+``nonlinear-wall``  ``wall-contact`` against a Hunt-Crossley contact, the kind of VE whose
+                    energy the model-free reference (Eqn. 6) is for.
 ==================  =====================================================================
 
 :func:`randomize` draws hands and devices from documented ranges; :func:`rollout` runs a batch of
@@ -34,6 +36,7 @@ from haptic_gym.servo import ServoConfig, ServoState, initial_state, step
 from haptic_gym.virtual_env import (
     DampedFieldWall,
     HeldMass,
+    HuntCrossleyWall,
     SpringDamperWall,
     VirtualEnvironment,
 )
@@ -234,11 +237,21 @@ def _active_display(overrides: dict[str, float]) -> Scenario:
     )
 
 
+def _nonlinear_wall(overrides: dict[str, float]) -> Scenario:
+    scenario = _wall_contact(overrides)
+    ve = HuntCrossleyWall(stiffness=overrides.pop("contact_stiffness", 1.58e5))
+    return dataclasses.replace(
+        scenario, name="nonlinear-wall", ve=ve,
+        description="wall-contact against a Hunt-Crossley contact (n = 1.5, 5 N at 1 mm)",
+    )
+
+
 _BUILDERS: dict[str, Callable[[dict[str, float]], Scenario]] = {
     "wall-contact": _wall_contact,
     "active-wall": _active_wall,
     "resetting": _resetting,
     "active-display": _active_display,
+    "nonlinear-wall": _nonlinear_wall,
 }
 SCENARIO_NAMES = tuple(_BUILDERS)
 
@@ -256,7 +269,8 @@ def make_scenario(name: str, **overrides: float) -> Scenario:
     Args:
         name: one of :data:`SCENARIO_NAMES`.
         overrides: preset-specific knobs (``wall_stiffness``, ``wall_damping``,
-            ``field_damping``, ``held_mass``); any other keyword is an error.
+            ``approach_speed``, ``push_depth``, ``field_damping``, ``held_mass``,
+            ``contact_stiffness``); any other keyword is an error.
     """
     if name not in _BUILDERS:
         raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIO_NAMES)}")
@@ -349,19 +363,15 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
     )
 
 
-def rollout(
-    scenarios: Sequence[Scenario] | Scenario,
-    pc: str = "none",
-    damping_policy: Callable[[dict[str, np.ndarray]], np.ndarray] | None = None,
-    coupling_margin: float = 1.5,
-) -> dict[str, np.ndarray]:
-    """Run a batch of episodes to the end with a baseline PC (and optionally a damping policy).
+def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
+            coupling_margin: float = 1.5) -> dict[str, np.ndarray]:
+    """Run a batch of episodes to the end with a baseline PC.
+
+    Learned dissipators run through the Gymnasium env instead (:mod:`haptic_gym.evaluation`).
 
     Args:
         scenarios: one scenario or a batch (run side by side).
         pc: baseline PC law (:data:`haptic_gym.passivity.PC_NAMES`).
-        damping_policy: maps the previous step's record to an extra damping ``alpha >= 0``
-            [N s/m] per env; ``None`` for none.
         coupling_margin: margin for ``pc="coupling"``.
 
     Returns:
@@ -380,10 +390,8 @@ def rollout(
     intent_velocity = np.diff(intent, axis=0) / config.servo_dt
     state: ServoState = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
     records: dict[str, list[np.ndarray]] = {}
-    record: dict[str, np.ndarray] = {}
     for k in range(steps):
-        alpha = damping_policy(record) if (damping_policy is not None and record) else None
-        state, record = step(config, state, intent_velocity[k], alpha)
+        state, record = step(config, state, intent_velocity[k])
         for key, value in record.items():
             records.setdefault(key, []).append(value)
     out = {key: np.stack(values) for key, values in records.items()}

@@ -20,7 +20,6 @@ the batch it is in.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -124,10 +123,6 @@ class ServoState:
     dissipated_energy: np.ndarray
     ve_state: dict[str, np.ndarray] = field(default_factory=dict)
     step_count: np.ndarray | None = None
-
-    def copy(self) -> ServoState:
-        """A deep copy (arrays included)."""
-        return copy.deepcopy(self)
 
     def assign(self, index: np.ndarray, other: ServoState) -> None:
         """Overwrite the envs in ``index`` with ``other`` (a state for exactly those envs)."""

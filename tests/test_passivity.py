@@ -169,3 +169,24 @@ def test_non_finite_inputs_raise_clear_errors() -> None:
         make_scenario("wal-contact")
     with pytest.raises(TypeError, match="wall_stifness"):
         make_scenario("wall-contact", wall_stifness=1.0)
+
+
+def test_model_free_reference_stays_positive_on_a_passive_nonlinear_contact() -> None:
+    """Eqn. 6 "stays positive if the VE is composed of physically passive elements": an ideal
+    probe pressing a Hunt-Crossley contact in and out, several times, never drives it below 0,
+    and it stays above the contact's stored energy (the excess acts like added damping)."""
+    wall = HuntCrossleyWall()
+    config = ServoConfig(plant=kinematic_probe(5e-4), ve=wall, servo_dt=5e-4, max_force=np.inf)
+    intent = SinusoidalIntent(amplitude=2e-3, angular_frequency=2 * np.pi * 3, offset=0.0)
+    x = intent.position(np.arange(4001) * 5e-4)
+    state = initial_state(config, np.array([[x[0]]]))
+    free, stored = [], []
+    for j in range(4000):
+        state, rec = step(config, state, np.array([(x[j + 1] - x[j]) / 5e-4]))
+        free.append(rec["model_free_reference"][0])
+        out, _ = wall.evaluate(rec["position"], rec["velocity"], rec["displacement"], {}, 5e-4)
+        stored.append(out.stored_energy[0])
+    free, stored = np.array(free), np.array(stored)
+    assert np.all(free >= -1e-12)
+    assert np.all(free >= stored - 1e-9)
+    assert free.max() > 1e-4
