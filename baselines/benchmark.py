@@ -13,6 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from baselines.evaluate import (
     claims_table,
     evaluate,
@@ -40,6 +42,23 @@ def bounce_report() -> str:
     return "\n".join(lines)
 
 
+def pc_ratio_report(records: Sequence[dict]) -> str:
+    """Claims C3/C4 in numbers: reference-following PC output relative to the zero PC's, per
+    seed on ``wall-contact`` (median and range over seeds)."""
+    by = {(r["controller"], r["seed"]): r for r in records if r["scenario"] == "wall-contact"}
+    seeds = sorted({seed for _, seed in by})
+    lines = []
+    for pc in ("model", "model-free"):
+        for metric in ("pc_peak_force", "pc_impulse"):
+            ratios = np.array([by[(pc, s)][metric] / by[("zero", s)][metric] for s in seeds
+                               if by[("zero", s)][metric] > 0])
+            if ratios.size:
+                lines.append(f"- {pc} / zero, {metric}: median {np.median(ratios):.2f} "
+                             f"(range {ratios.min():.2f}-{ratios.max():.2f}, {ratios.size} seeds;"
+                             f" the paper: well below 1)")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.benchmark", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -54,15 +73,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     seeds = list(range(args.seeds))
     records = evaluate(SCENARIO_NAMES, PC_NAMES, seeds, show_progress=not args.no_progress)
+    rigid_records = evaluate(["wall-contact"], PC_NAMES, seeds, show_progress=False,
+                             device=RIGID_PHANTOM)
     flexible = {k: float(v.mean()) for k, v in check_claims(seeds).items()}
     rigid = {k: float(v.mean()) for k, v in check_claims(seeds, RIGID_PHANTOM).items()}
     text = "\n\n".join([
         f"### Baselines over {len(seeds)} randomised hands and devices (mean ± std)",
         markdown_table(summarize(records)),
+        "### Wall contact on the rigid control device (same 70 g, encoder, saturation, hands)",
+        markdown_table(summarize(rigid_records)),
         "### Claims on the flexible PHANToM preset",
         claims_table(flexible, len(seeds)),
         "### Claims on the rigid control device (same apparent mass, encoder, saturation)",
         claims_table(rigid, len(seeds)),
+        "### PC output of reference following relative to the zero PC (claims C3, C4)",
+        pc_ratio_report(records),
         "### Fig. 7 probe, nominal wall (claim C5)",
         bounce_report(),
     ])

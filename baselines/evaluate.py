@@ -23,6 +23,7 @@ import numpy as np
 from baselines._progress import progress
 from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
 from haptic_gym.metrics import episode_metrics
+from haptic_gym.params import DeviceParams
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import SCENARIO_NAMES, rollout
 
@@ -40,8 +41,11 @@ TABLE_METRICS = (
 
 
 def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequence[int],
-             show_progress: bool = True) -> list[dict]:
-    """Roll out every controller on every scenario for every seed (one batch per pair)."""
+             show_progress: bool = True, device: DeviceParams | None = None) -> list[dict]:
+    """Roll out every controller on every scenario for every seed (one batch per pair).
+
+    ``device`` replaces the preset device before randomisation (e.g. the rigid control).
+    """
     for name in scenarios:
         if name not in SCENARIO_NAMES:
             raise ValueError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIO_NAMES)}")
@@ -51,7 +55,7 @@ def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequen
     records = []
     pairs = [(s, c) for s in scenarios for c in controllers]
     for name, pc in progress(pairs, "evaluate", total=len(pairs), enabled=show_progress):
-        batch = randomized_batch(name, seeds)
+        batch = randomized_batch(name, seeds, device)
         metrics = episode_metrics(rollout(batch, pc), batch)
         for seed, m in zip(seeds, metrics, strict=True):
             records.append({"scenario": name, "controller": pc, "seed": int(seed), **m})

@@ -90,3 +90,24 @@ def test_mixed_chain_lengths_are_rejected() -> None:
                                    ground_dampings=(0.01,))
     with pytest.raises(ValueError, match="same number of device masses"):
         flexible_plant([PHANTOM, one_mass], [HandParams(), HandParams()], 5e-4)
+
+
+def test_coulomb_friction_opposes_motion_and_removes_energy() -> None:
+    """The sampled friction option: a free device coasting at 0.2 m/s slows down faster with
+    0.04 N of backdrive friction than without, and never reverses because of it."""
+    from haptic_gym.physics import mechanical_energy
+    from haptic_gym.virtual_env import SpringDamperWall
+
+    energies = []
+    for friction in (0.0, 0.04):
+        device = dataclasses.replace(PHANTOM, coulomb_friction=friction)
+        config = ServoConfig(plant=flexible_plant(device, None, 5e-4),
+                             ve=SpringDamperWall(wall_position=-1.0), servo_dt=5e-4,
+                             encoder_resolution=device.encoder_resolution,
+                             coulomb_friction=friction)
+        state = initial_state(config, np.array([[0.0, 0.0, 0.2, 0.2, 0.0]]))
+        for _ in range(400):
+            state, _ = step(config, state, np.zeros(1))
+            assert state.plant[0, 2] > -1e-3  # friction never drives it backwards
+        energies.append(mechanical_energy(state.plant, device, None)[0])
+    assert energies[1] < 0.8 * energies[0]
