@@ -19,21 +19,17 @@ from pathlib import Path
 
 import haptic_gym
 from agents.policy import AgentLoadError, load_agent
-from baselines.evaluate import markdown_table, summarize, write_json
+from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_json
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import baseline_factory, evaluate_policy
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
 
-#: (record key, column label, scale) of the agent table.
+#: (record key, column label, scale) of the agent table: the score, then the baseline table's
+#: metrics that apply to a wall contact, then the worst deficit below the model reference.
 COLUMNS = (
     ("return", "return (score)", 1.0),
-    ("oscillation_amplitude", "osc. amp. [mm]", 1e3),
-    ("max_penetration", "max pen. [mm]", 1e3),
-    ("pc_peak_force", "PC peak [N]", 1.0),
-    ("pc_impulse", "PC impulse [N s]", 1.0),
-    ("mode_excitation", "mode exc. [uJ]", 1e6),
-    ("transparency_error", "transp. err. [N]", 1.0),
+    *(c for c in TABLE_METRICS if c[0] not in ("min_energy", "displayed_release_fraction")),
     ("min_energy_vs_reference", "min E - ref [mJ]", 1e3),
 )
 
