@@ -128,7 +128,10 @@ class RewardWeights:
         mode_vibration: kinetic energy of the internal mode, ``mu (v_0 - v_1)^2 / 2 / E_unit``.
         transparency: ``((f_applied - f_2) / F)^2``, displayed minus the VE's ideal force.
         termination: paid once when the episode ends unstable, in units of one step's cost at
-            full scale per remaining step, so that ending early never pays.
+            full scale (the sum of the other weights) per step the episode was cut short by.
+            It deters ending early as long as the per-step cost stays below full scale; an
+            agent whose steps cost more than that could still gain by ending early, which the
+            evaluation reports (``terminated_unstable``).
     """
 
     active_energy: float = 1.0

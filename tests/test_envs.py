@@ -152,6 +152,19 @@ def test_sb3_subproc_vec_env_runs_the_env() -> None:
         vec.close()
 
 
+def test_step_before_reset_or_after_the_end_raises() -> None:
+    env = gym.make("HapticGym/ActiveDisplay-v0").unwrapped
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.array([0.0]))
+    env.reset(seed=0)
+    while True:
+        *_, terminated, truncated, _ = env.step(np.array([-1.0]))
+        if terminated or truncated:
+            break
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.array([0.0]))
+
+
 def test_nan_action_raises_and_out_of_range_is_clipped() -> None:
     env = gym.make("HapticGym/WallContact-v0").unwrapped
     env.reset(seed=0)

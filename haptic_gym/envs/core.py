@@ -77,6 +77,8 @@ class HapticCore:
         privileged: append the model-based reference to the observation.
         history: number of observation frames stacked, most recent first.
         alpha_max: upper end of the agent's damping [N s/m].
+        probe_rng: generator for the one scenario drawn at construction, which fixes the
+            batch's layout (plant size, VE type); every episode is drawn anew at reset.
     """
 
     def __init__(self, num_envs: int, sampler: Sampler, pc: str, weights: RewardWeights,

@@ -98,7 +98,8 @@ class HapticEnv(gym.Env):
     its rate ``(df_PC / F)^2``, the internal mode's kinetic energy ``/ E_unit``, and the
     transparency error ``((f_applied - f_2) / F)^2`` (``E_unit = F^2 / 2K``). Each term is in
     ``info`` every step; ``info["cost"]`` is the active-energy term (Safety-Gymnasium's
-    convention). An unstable end pays once the full-scale cost of every remaining step.
+    convention). An unstable end pays once the full-scale cost (the sum of the weights) of
+    every step it cut short.
 
     ## Starting State
     Device and hand at rest in static equilibrium at the first intention point (e.g. 2 cm above
@@ -158,6 +159,7 @@ class HapticEnv(gym.Env):
         self.feature_names = tuple(name for name, _, _ in
                                    (FEATURES + (PRIVILEGED_FEATURES if privileged else ())))
         self._renderer = ScopeRenderer() if render_mode == "rgb_array" else None
+        self._episode_over = True  # until the first reset
 
     @property
     def servo_dt(self) -> float:
@@ -172,6 +174,7 @@ class HapticEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.core.reset_envs(np.array([0]), [self.np_random])
+        self._episode_over = False
         if self.core.recorder is not None:
             self.core.recorder.clear()
         if self._renderer is not None:
@@ -179,12 +182,14 @@ class HapticEnv(gym.Env):
         return self.core.observation()[0], {}
 
     def step(self, action):
-        a = validate_action(action, (1,))
-        damping = action_to_damping(a[:, 0] if a.ndim > 1 else a, self.alpha_max)
-        rewards, terminated, truncated, info = self.core.step(damping.reshape(1))
+        if self._episode_over:
+            raise RuntimeError("the episode has ended: call reset() before step()")
+        damping = action_to_damping(validate_action(action, (1,)), self.alpha_max)
+        rewards, terminated, truncated, info = self.core.step(damping)
+        self._episode_over = bool(terminated[0] or truncated[0])
         out = {key: (bool(value[0]) if value.dtype == bool else float(value[0]))
                for key, value in info.items()}
-        out["damping"] = float(damping.reshape(-1)[0])
+        out["damping"] = float(damping[0])
         if self._renderer is not None:
             self._renderer.push(out)
         return (self.core.observation()[0], float(rewards[0]), bool(terminated[0]),
