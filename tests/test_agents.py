@@ -16,7 +16,7 @@ from agents.train import train
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import run_episode
 
-ENV_ID = "HapticGym/ActiveDisplay-v0"  # the shortest episode (2774 steps)
+ENV_ID = "HapticGym/ActiveDisplay-v0"  # the shortest PHANToM episode (4600 steps)
 
 TINY_CONF = """
 HapticGym/ActiveDisplay-v0:
