@@ -58,6 +58,19 @@ def _discrete(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return zoh_discretize(*continuous_matrices(scenario.device, scenario.hand), dt)
 
 
+def _column_major(shape: tuple[int, int, int], fill: np.ndarray) -> np.ndarray:
+    """A ``(num_envs, rows, cols)`` array whose ``[..., j]`` slices are contiguous in memory.
+
+    :meth:`LinearPlant.step` multiplies ``ad[..., j]`` by state column ``j``; laid out this way
+    each slice is one contiguous block (row writes such as ``ad[env] = new`` still work).
+    """
+    n, rows, cols = shape
+    buffer = np.empty((cols, n, rows))
+    view = buffer.transpose(1, 2, 0)
+    view[...] = fill
+    return view
+
+
 def _ve_rows(template: VirtualEnvironment, num_envs: int) -> VirtualEnvironment:
     """A copy of ``template`` whose every numeric field is a ``(num_envs,)`` array."""
     kwargs = {f.name: np.full(num_envs, np.asarray(getattr(template, f.name), dtype=float))
@@ -96,8 +109,8 @@ class HapticCore:
         ad, bd = _discrete(template)
         m = ad.shape[0]
         n_mass = 0 if template.kinematic else template.device.num_masses
-        plant = LinearPlant(ad=np.broadcast_to(ad, (num_envs, m, m)).copy(),
-                            bd=np.broadcast_to(bd, (num_envs, m, 2)).copy(),
+        plant = LinearPlant(ad=_column_major((num_envs, m, m), ad),
+                            bd=_column_major((num_envs, m, 2), bd),
                             actuator_index=0, gripper_index=max(n_mass - 1, 0), num_masses=n_mass)
         self.config = ServoConfig(
             plant=plant, ve=_ve_rows(template.ve, num_envs), servo_dt=template.timing.servo_dt,
@@ -212,7 +225,7 @@ class HapticCore:
 
     def _push_frames(self, index: np.ndarray) -> None:
         if self.history > 1:
-            self.frames[index, 1:] = self.frames[index, :-1]
+            self.frames[index, 1:] = self.frames[index, :-1].copy()
         self.frames[index, 0] = self._frame(index)
 
     def observation(self) -> np.ndarray:
@@ -269,7 +282,7 @@ class HapticCore:
         if np.any(~finite):
             # Keep the state finite so the observation stays in its box; the episode ends here.
             self._sanitize(~finite)
-        self._push_frames(rows)
+        self._push_frames(slice(None))
         info = {name: terms[name] for name in REWARD_TERMS}
         info.update(
             cost=terms["active_energy"],

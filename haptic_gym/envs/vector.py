@@ -108,9 +108,11 @@ class HapticVectorEnv(VectorEnv):
         rewards, terminated, truncated, info = self.core.step(damping)
         info = dict(info, damping=damping)
         infos: dict[str, Any] = {}
+        every = np.ones(self.num_envs, dtype=bool)  # every env reports every key
+        every.flags.writeable = False
         for key, value in info.items():
-            infos[key] = value.copy()
-            infos["_" + key] = np.ones(self.num_envs, dtype=bool)
+            infos[key] = value
+            infos["_" + key] = every
         done = terminated | truncated
         obs = self.core.observation()
         if np.any(done):
