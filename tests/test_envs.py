@@ -282,3 +282,15 @@ def test_unstable_episode_terminates_with_flag_and_penalty() -> None:
     assert terminated and not truncated and info["unstable"] is True
     remaining = env.core.episode_steps[0] - steps
     assert reward <= -env.weights.per_step_bound * remaining
+
+
+def test_history_stacks_the_latest_frames_first() -> None:
+    env = gym.make("HapticGym/WallContact-v0", history=3, privileged=True).unwrapped
+    frame = len(env.feature_names)
+    assert frame == 11 and env.observation_space.shape == (3 * frame,)
+    obs0, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs0[frame:], 0.0)  # zero-padded at reset
+    obs1, *_ = env.step(np.array([-1.0]))
+    obs2, *_ = env.step(np.array([-1.0]))
+    np.testing.assert_array_equal(obs2[frame : 2 * frame], obs1[:frame])
+    np.testing.assert_array_equal(obs2[2 * frame :], obs0[:frame])
