@@ -19,7 +19,7 @@ from pathlib import Path
 
 import haptic_gym
 from agents.policy import AgentLoadError, load_agent
-from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_json
+from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_outputs
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import baseline_factory, evaluate_policy
 from haptic_gym.passivity import PC_NAMES
@@ -105,12 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     notes = [agent_note(path) for path in args.agent]
     if notes:
         text = "\n".join(notes) + "\n\n" + text
-    print(text)
-    if args.json:
-        write_json(args.json, records)
-    if args.markdown:
-        args.markdown.parent.mkdir(parents=True, exist_ok=True)
-        args.markdown.write_text(text + "\n")
+    write_outputs(text, records, args.json, args.markdown)
     if args.readme:
         replace_block(args.readme, "agents", text)
     return 0

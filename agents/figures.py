@@ -20,8 +20,8 @@ import numpy as np
 
 from agents.policy import AgentLoadError, load_agent
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.metrics import delivered_pc_force
 from haptic_gym.policies import BaselinePolicy
+from haptic_gym.servo import delivered_pc_force
 
 BAR_METRICS = (("return", "return (score)"), ("pc_impulse", "PC impulse [N s]"),
                ("pc_peak_force", "PC peak [N]"), ("oscillation_amplitude", "osc. amp. [m]"),
@@ -65,8 +65,8 @@ def plot_trajectories(runs: dict[str, tuple[dict, object]], path: Path) -> None:
                              sharey="row")
     for col, (name, (out, scenario)) in enumerate(runs.items()):
         t = out["time"]
-        f_pc = delivered_pc_force({k: out[k][:, 0] for k in ("ve_force", "pc_force")},
-                                  scenario.device.max_force)
+        f_pc = delivered_pc_force(out["ve_force"][:, 0], out["pc_force"][:, 0],
+                              scenario.device.max_force)
         axes[0, col].plot(t, out["position"][:, 0] * 1e3, lw=0.7)
         axes[0, col].set_title(name, fontsize=9)
         axes[1, col].plot(t, f_pc, lw=0.5, color="tab:red")

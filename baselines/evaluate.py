@@ -155,6 +155,17 @@ def write_json(path: Path, payload: object) -> None:
     path.write_text(json.dumps(_json_safe(payload), indent=1) + "\n")
 
 
+def write_outputs(text: str, records: Sequence[dict], json_path: Path | None,
+                  markdown_path: Path | None) -> None:
+    """Print the Markdown ``text``; write the records as JSON and the text as Markdown."""
+    print(text)
+    if json_path:
+        write_json(json_path, list(records))
+    if markdown_path:
+        markdown_path.parent.mkdir(parents=True, exist_ok=True)
+        markdown_path.write_text(text + "\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="python -m baselines.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -189,12 +200,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         text += "\n\n" + claims_table(fractions, len(seeds))
     if args.returns:
         text += "\n\n" + returns_table()
-    print(text)
-    if args.json:
-        write_json(args.json, records)
-    if args.markdown:
-        args.markdown.parent.mkdir(parents=True, exist_ok=True)
-        args.markdown.write_text(text + "\n")
+    write_outputs(text, records, args.json, args.markdown)
     return 0
 
 

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from haptic_gym.metrics import delivered_pc_force
 from haptic_gym.scenarios import Scenario, make_scenario, rollout
+from haptic_gym.servo import delivered_pc_force
 
 #: (file stem, scenario, controller, title) of each trajectory figure.
 TRAJECTORY_FIGURES = (
@@ -50,7 +50,7 @@ def plot_trajectory(out: dict[str, np.ndarray], scenario: Scenario, title: str,
     """Four panels (position, velocity, energy vs references, delivered PC force) to ``path``."""
     plt = _pyplot()
     t = out["time"]
-    f_pc = delivered_pc_force({k: out[k][:, env] for k in ("ve_force", "pc_force")},
+    f_pc = delivered_pc_force(out["ve_force"][:, env], out["pc_force"][:, env],
                               scenario.device.max_force)
     fig, axes = plt.subplots(4, 1, figsize=(7.0, 8.0), sharex=True)
     axes[0].plot(t, out["position"][:, env] * 1e3, lw=0.8)

@@ -13,15 +13,11 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from haptic_gym.metrics import (
-    STABILITY_AMPLITUDE,
-    delivered_pc_force,
-    energy_after_bounces,
-    episode_metrics,
-)
+from haptic_gym.metrics import STABILITY_AMPLITUDE, energy_after_bounces, episode_metrics
 from haptic_gym.params import PHANTOM, DeviceParams
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import Scenario, make_scenario, randomize, rollout
+from haptic_gym.servo import delivered_pc_force
 from haptic_gym.virtual_env import SpringDamperWall
 
 __all__ = [
@@ -139,7 +135,7 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None
             out, metrics = runs[pc]
             window = _first_contact_window(out, i, TRANSIENT_WINDOW)
             k0 = int(np.argmax(window))
-            f_pc = delivered_pc_force({k: out[k][:, i] for k in ("ve_force", "pc_force")},
+            f_pc = delivered_pc_force(out["ve_force"][:, i], out["pc_force"][:, i],
                                       sc.device.max_force)
             acted = bool(np.any(f_pc[window] != 0.0))
             if pc == "zero":

@@ -12,7 +12,7 @@ import numpy as np
 
 from haptic_gym.physics import internal_mode_frequency
 from haptic_gym.scenarios import Scenario
-from haptic_gym.servo import saturate
+from haptic_gym.servo import delivered_pc_force
 from haptic_gym.virtual_env import GRAVITY, HeldMass
 
 __all__ = [
@@ -20,7 +20,6 @@ __all__ = [
     "MODE_BAND",
     "STABILITY_AMPLITUDE",
     "STABILITY_WINDOW",
-    "delivered_pc_force",
     "energy_after_bounces",
     "episode_metrics",
 ]
@@ -50,16 +49,6 @@ METRIC_NAMES = (
     "transparency_error",
     "displayed_release_fraction",
 )
-
-
-def delivered_pc_force(out: dict[str, np.ndarray], max_force: np.ndarray | float) -> np.ndarray:
-    """The PC's share of the commanded force after saturation: ``sat(f_2 + f_PC) - sat(f_2)`` [N].
-
-    This is what the actuator could actually deliver of the PC's command; the commanded
-    ``f_PC = -W / dx`` itself can be far larger when ``dx`` is one encoder count.
-    """
-    ve = out["ve_force"]
-    return saturate(ve + out["pc_force"], max_force) - saturate(ve, max_force)
 
 
 def _window(time: np.ndarray, start: float, end: float) -> np.ndarray:
@@ -106,7 +95,8 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
         max_penetration: deepest encoder position behind the wall surface ``x = 0`` [m].
         min_energy: min of ``E_obsv`` [J].
         min_energy_vs_reference: min of ``E_obsv - (S + D)`` [J] (model reference).
-        pc_peak_force: max of |delivered PC force| [N] (:func:`delivered_pc_force`).
+        pc_peak_force: max of |delivered PC force| [N]
+            (:func:`haptic_gym.servo.delivered_pc_force`).
         pc_impulse: integral of |delivered PC force| dt [N s].
         pc_force_rate: max |change of delivered PC force| / dT [N/s].
         mode_excitation: mean elastic energy of the link deflection in :data:`MODE_BAND`
@@ -126,8 +116,7 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
         x = out["position"][:, env]
         energy = out["observed_energy"][:, env]
         max_force = np.inf if scenario.kinematic else scenario.device.max_force
-        f_pc = delivered_pc_force({k: out[k][:, env] for k in ("ve_force", "pc_force")},
-                                  max_force)
+        f_pc = delivered_pc_force(out["ve_force"][:, env], out["pc_force"][:, env], max_force)
         start, end = scenario.contact_window
         settle = end if scenario.settle_end is None else scenario.settle_end
         final = _window(time, settle - STABILITY_WINDOW, settle)

@@ -42,6 +42,7 @@ __all__ = [
     "ServoState",
     "act",
     "baseline_pc_force",
+    "delivered_pc_force",
     "initial_state",
     "saturate",
     "sense",
@@ -55,6 +56,16 @@ _FRICTION_VELOCITY_SCALE = 1e-3
 def saturate(force: np.ndarray, max_force: np.ndarray | float) -> np.ndarray:
     """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
     return np.clip(force, -max_force, max_force)
+
+
+def delivered_pc_force(ve_force: np.ndarray, pc_force: np.ndarray,
+                       max_force: np.ndarray | float) -> np.ndarray:
+    """The PC's share of the commanded force after saturation: ``sat(f_2 + f_PC) - sat(f_2)`` [N].
+
+    This is what the actuator could actually deliver of the PC's command; the commanded
+    ``f_PC = -W / dx`` itself can be far larger when ``dx`` is one encoder count.
+    """
+    return saturate(ve_force + pc_force, max_force) - saturate(ve_force, max_force)
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,7 +18,15 @@ import numpy as np
 
 from haptic_gym.physics import LinearPlant, continuous_matrices, kinematic_probe, zoh_discretize
 from haptic_gym.scenarios import Scenario
-from haptic_gym.servo import Sensed, ServoConfig, ServoState, act, initial_state, saturate, sense
+from haptic_gym.servo import (
+    Sensed,
+    ServoConfig,
+    ServoState,
+    act,
+    delivered_pc_force,
+    initial_state,
+    sense,
+)
 from haptic_gym.task import (
     FEATURES,
     OBS_BOUND,
@@ -252,8 +260,7 @@ class HapticCore:
             self.recorder.append({key: np.array(value, copy=True) for key, value in record.items()})
 
         f_unit, e_unit = self.force_unit, self.energy_unit
-        ve_sat = saturate(sensed.ve_force, cfg.max_force)
-        delivered = saturate(sensed.ve_force + record["pc_force"], cfg.max_force) - ve_sat
+        delivered = delivered_pc_force(sensed.ve_force, record["pc_force"], cfg.max_force)
         terms = {
             "active_energy": np.maximum(0.0, next_sensed.model_reference
                                         - next_sensed.observed_energy) / e_unit,
