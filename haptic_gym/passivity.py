@@ -4,7 +4,8 @@ Sign convention (paper Sec. II): power *into* the VE port is positive. Forces ar
 (:mod:`haptic_gym.virtual_env`): ``f_1`` is the force the device actually exerted on the VE port
 over an interval (the VE force plus the PC force, after saturation and delay), ``dx(k) = x(k) -
 x(k-1)`` the encoder displacement over it. All functions are element-wise over ``(num_envs,)``
-arrays. Every PC law here is a **series PC with impedance causality** (paper Fig. 8): it adds a
+arrays or, for one env on the float path, Python floats (:mod:`haptic_gym.backend`). Every PC
+law here is a **series PC with impedance causality** (paper Fig. 8): it adds a
 force ``f_PC`` to the VE force, ``f_1 = f_2 + f_PC``, with ``f_PC * dx >= 0`` (it only absorbs).
 
 The env's built-in ``pc=`` plug, the baseline policies and the metrics all call these functions.
@@ -13,6 +14,8 @@ The env's built-in ``pc=`` plug, the baseline policies and the metrics all call 
 from __future__ import annotations
 
 import numpy as np
+
+from haptic_gym.backend import ops_for
 
 __all__ = [
     "MIN_DISPLACEMENT",
@@ -70,9 +73,10 @@ def model_free_reference_step(reference: np.ndarray, ve_force: np.ndarray,
 def _force_for_deficit(deficit: np.ndarray, displacement: np.ndarray) -> np.ndarray:
     """``-deficit / dx`` where the deficit is negative and the device moved
     (``|dx| >= MIN_DISPLACEMENT``); 0 elsewhere (no NaN, no overflow)."""
-    act = (deficit < 0.0) & (np.abs(displacement) >= MIN_DISPLACEMENT)
-    safe_dx = np.where(act, displacement, 1.0)
-    return np.where(act, -deficit / safe_dx, 0.0)
+    xp = ops_for(displacement)
+    act = xp.logical_and(deficit < 0.0, abs(displacement) >= MIN_DISPLACEMENT)
+    safe_dx = xp.where(act, displacement, 1.0)
+    return xp.where(act, -deficit / safe_dx, 0.0)
 
 
 def pc_zero_threshold(observed_energy: np.ndarray, ve_force: np.ndarray,
@@ -124,4 +128,4 @@ def coupling_damping(stiffness: np.ndarray | float, damping: np.ndarray | float,
     """
     if not margin > 0:
         raise ValueError(f"coupling margin must be > 0, got {margin!r}")
-    return margin * (np.asarray(stiffness) * servo_dt / 2.0 + np.abs(damping))
+    return margin * (stiffness * servo_dt / 2.0 + abs(damping))

@@ -28,11 +28,15 @@ batches of one give bit-identical trajectories (a BLAS matrix product would not 
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
 
+from haptic_gym.backend import SCALAR
 from haptic_gym.params import DeviceParams, HandParams
 
 __all__ = [
@@ -150,14 +154,35 @@ def mechanical_energy(
     return energy
 
 
-def quantize(position: np.ndarray, resolution: float) -> np.ndarray:
+def quantize(position: np.ndarray | float, resolution: float) -> np.ndarray | float:
     """Encoder reading: position rounded to the nearest multiple of ``resolution`` [m].
 
-    A resolution of 0 is an ideal encoder.
+    A resolution of 0 is an ideal encoder. Takes an array or one Python float
+    (:mod:`haptic_gym.backend`).
     """
+    if type(position) is float:
+        return resolution * SCALAR.rint(position / resolution) if resolution > 0.0 else position
     if resolution <= 0.0:
         return np.asarray(position, dtype=float).copy()
-    return resolution * np.round(np.asarray(position, dtype=float) / resolution)
+    return resolution * np.rint(np.asarray(position, dtype=float) / resolution)
+
+
+@functools.cache
+def _unrolled_matvec(m: int) -> Callable[..., list[float]]:
+    """``A_d z + B_d [f, v_h]`` for one env of state size ``m`` on Python floats, written out.
+
+    Generated once per ``m``: a Python loop over 35 products costs three times as much. Each row
+    is summed left to right, column 0 first, then the two inputs: exactly the order of the
+    batched :meth:`LinearPlant.step`, so both give the same bits.
+    """
+    names = ", ".join(f"z{j}" for j in range(m))
+    rows = [" + ".join([f"a[{i * m + j}] * z{j}" for j in range(m)]
+                       + [f"b[{2 * i}] * f", f"b[{2 * i + 1}] * w"]) for i in range(m)]
+    source = (f"def matvec(a, b, z, f, w):\n    {names}, = z\n"
+              f"    return [{', '.join(rows)}]\n")
+    namespace: dict[str, Callable[..., list[float]]] = {}
+    exec(source, namespace)  # the source is built from integers only
+    return namespace["matvec"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -181,24 +206,37 @@ class LinearPlant:
     @property
     def state_dim(self) -> int:
         """Length of the plant state vector."""
-        return int(self.ad.shape[-1])
+        return len(self.bd) // 2 if isinstance(self.bd, tuple) else int(self.ad.shape[-1])
 
-    def step(self, z: np.ndarray, force: np.ndarray, intent_velocity: np.ndarray) -> np.ndarray:
+    def step(self, z: np.ndarray | list[float], force: np.ndarray | float,
+             intent_velocity: np.ndarray | float) -> np.ndarray | list[float]:
         """One exact servo period: ``z(k+1) = A_d z(k) + B_d [f_a(k), v_h(k)]``.
 
         Args:
-            z: states ``(num_envs, m)``.
-            force: held actuator force over the period [N], ``(num_envs,)``.
-            intent_velocity: held intention velocity over the period [m/s], ``(num_envs,)``.
+            z: states ``(num_envs, m)``; or one env's state as a list of floats, with ``ad`` and
+                ``bd`` as row-major tuples (:meth:`single`).
+            force: held actuator force over the period [N], ``(num_envs,)`` or a float.
+            intent_velocity: held intention velocity over the period [m/s], likewise.
         """
         ad, bd = self.ad, self.bd
-        # Fixed-order element-wise accumulation: identical bits for any batch size.
+        # Fixed-order accumulation, column 0 first, then the inputs: identical bits for any
+        # batch size and for the float path.
+        if type(z) is list:
+            return _unrolled_matvec(len(z))(ad, bd, z, force, intent_velocity)
         out = ad[..., 0] * z[:, 0, None]
         for j in range(1, z.shape[1]):
             out += ad[..., j] * z[:, j, None]
         out += bd[..., INPUT_FORCE] * force[:, None]
         out += bd[..., INPUT_INTENT_VELOCITY] * intent_velocity[:, None]
         return out
+
+    def single(self, env: int = 0) -> LinearPlant:
+        """Env ``env``'s plant for the float path: ``ad``, ``bd`` as row-major tuples of
+        floats."""
+        ad = self.ad if self.ad.ndim == 2 else self.ad[env]
+        bd = self.bd if self.bd.ndim == 2 else self.bd[env]
+        return dataclasses.replace(self, ad=tuple(ad.ravel().tolist()),
+                                   bd=tuple(bd.ravel().tolist()))
 
 
 def flexible_plant(

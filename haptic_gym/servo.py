@@ -15,15 +15,20 @@ Per servo tick ``k`` (all arrays ``(num_envs,)``):
 
 The single env, the vector env, the baseline evaluation and the figures all call :func:`step`.
 Everything is element-wise or a fixed-order sum, so each env's trajectory does not depend on
-the batch it is in.
+the batch it is in. The same functions also run one env on Python floats (the single env's float
+path, :mod:`haptic_gym.backend`; ``ServoConfig.single``, ``ServoState.single``, ``Sensed.single``
+make its inputs), bit-identical to the batch.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from haptic_gym.backend import ops_for
 from haptic_gym.passivity import (
     PC_NAMES,
     coupling_damping,
@@ -55,7 +60,7 @@ _FRICTION_VELOCITY_SCALE = 1e-3
 
 def saturate(force: np.ndarray, max_force: np.ndarray | float) -> np.ndarray:
     """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
-    return np.clip(force, -max_force, max_force)
+    return ops_for(force).clip(force, -max_force, max_force)
 
 
 def delivered_pc_force(ve_force: np.ndarray, pc_force: np.ndarray,
@@ -102,11 +107,23 @@ class ServoConfig:
         if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
             raise ValueError(f"delay_steps must be a whole number >= 0, got {self.delay_steps!r}")
 
-    @property
+    @functools.cached_property
     def coupling(self) -> np.ndarray | float:
         """The fixed virtual damping of ``pc="coupling"`` [N s/m]."""
-        return coupling_damping(self.ve.design_stiffness(), self.ve.design_damping(),
-                                self.servo_dt, self.coupling_margin)
+        value = coupling_damping(self.ve.design_stiffness(), self.ve.design_damping(),
+                                 self.servo_dt, self.coupling_margin)
+        return float(value) if np.ndim(value) == 0 else value
+
+    def single(self, env: int = 0) -> ServoConfig:
+        """Env ``env`` of this batch for the float path: every per-env value a Python float."""
+        def scalar(value: np.ndarray | float) -> float:
+            value = np.asarray(value, dtype=float)
+            return float(value if value.ndim == 0 else value[env])
+
+        return dataclasses.replace(
+            self, plant=self.plant.single(env), ve=self.ve.single(env),
+            max_force=scalar(self.max_force), encoder_resolution=float(self.encoder_resolution),
+            coulomb_friction=scalar(self.coulomb_friction))
 
 
 @dataclass(eq=False)
@@ -143,6 +160,20 @@ class ServoState:
         for key, value in other.ve_state.items():
             self.ve_state[key][index] = value
 
+    def single(self, env: int = 0) -> ServoState:
+        """Env ``env`` of this batch for the float path: floats, the plant state a list, the
+        delay line a tuple."""
+        return ServoState(
+            plant=self.plant[env].tolist(), position=float(self.position[env]),
+            applied_force=float(self.applied_force[env]),
+            delay_queue=tuple(self.delay_queue[env].tolist()),
+            observed_energy=float(self.observed_energy[env]),
+            model_free_reference=float(self.model_free_reference[env]),
+            dissipated_energy=float(self.dissipated_energy[env]),
+            ve_state={key: float(value[env]) for key, value in self.ve_state.items()},
+            step_count=int(self.step_count[env]) if self.step_count is not None else None,
+        )
+
 
 def initial_state(config: ServoConfig, plant_state: np.ndarray,
                   initial_energy: np.ndarray | float = 0.0) -> ServoState:
@@ -177,9 +208,11 @@ def initial_state(config: ServoConfig, plant_state: np.ndarray,
     )
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class Sensed:
-    """What the loop knows at sample ``k`` before the dissipator acts (all ``(num_envs,)``).
+    """What the loop knows at sample ``k`` before the dissipator acts (all ``(num_envs,)``, or
+    floats on the float path). Treated as immutable; not frozen only because a frozen
+    dataclass costs microseconds to build, once per tick.
 
     Attributes:
         position: encoder reading ``x(k)`` [m].
@@ -210,11 +243,20 @@ class Sensed:
         """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J]."""
         return self.observed_energy + self.ve_force * self.displacement
 
+    def single(self, env: int = 0) -> Sensed:
+        """Env ``env`` of this batch for the float path (Python floats and bools)."""
+        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        out = {name: (value[env].item() if name != "ve_state"
+                      else {key: float(v[env]) for key, v in value.items()})
+               for name, value in values.items()}
+        return Sensed(**out)
+
 
 def sense(config: ServoConfig, state: ServoState) -> Sensed:
     """Steps 1-3 of the tick: encoder, passivity observer, VE and references at sample ``k``."""
     dt = config.servo_dt
-    x = quantize(state.plant[:, config.plant.actuator_index], config.encoder_resolution)
+    xp = ops_for(state.position)
+    x = quantize(xp.column(state.plant, config.plant.actuator_index), config.encoder_resolution)
     dx = x - state.position
     v = dx / dt
     e_obsv = observed_energy_step(state.observed_energy, state.applied_force, dx)
@@ -240,7 +282,7 @@ def baseline_pc_force(config: ServoConfig, sensed: Sensed) -> np.ndarray:
         return pc_reference_following(sensed.observed_energy, sensed.model_free_reference, dx)
     if pc == "coupling":
         return damping_force(config.coupling, dx, config.servo_dt)
-    return np.zeros_like(dx)
+    return ops_for(dx).full_like(dx, 0.0)
 
 
 def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity: np.ndarray,
@@ -258,27 +300,27 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
     Returns:
         The new state and the record of sample ``k`` (see :func:`step`).
     """
-    if not np.all(np.isfinite(intent_velocity)):
-        raise ValueError("intent_velocity holds NaN or inf")
-    if agent_damping is not None and not (np.all(np.isfinite(agent_damping))
-                                          and np.all(agent_damping >= 0.0)):
-        raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only dissipates)")
     dt = config.servo_dt
     dx, f_ve = sensed.displacement, sensed.ve_force
+    xp = ops_for(dx)
+    if not xp.all(xp.isfinite(intent_velocity)):
+        raise ValueError("intent_velocity holds NaN or inf")
+    if agent_damping is not None and not (xp.all(xp.isfinite(agent_damping))
+                                          and xp.all(agent_damping >= 0.0)):
+        raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only dissipates)")
     f_pc = baseline_pc_force(config, sensed)
     if agent_damping is not None:
         f_pc = f_pc + damping_force(agent_damping, dx, dt)
 
     commanded = saturate(f_ve + f_pc, config.max_force)
     if config.delay_steps:
-        applied = state.delay_queue[:, 0]
-        queue = np.concatenate([state.delay_queue[:, 1:], commanded[:, None]], axis=1)
+        applied, queue = xp.shift_in(state.delay_queue, commanded)
     else:
         applied, queue = commanded, state.delay_queue
 
     actuator_force = -applied
-    if np.any(config.coulomb_friction):
-        actuator_force = actuator_force - config.coulomb_friction * np.tanh(
+    if xp.any(config.coulomb_friction):
+        actuator_force = actuator_force - config.coulomb_friction * xp.tanh(
             sensed.velocity / _FRICTION_VELOCITY_SCALE)
     z = state.plant
     z_next = config.plant.step(z, actuator_force, intent_velocity)

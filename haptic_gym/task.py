@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from haptic_gym.backend import SCALAR
 from haptic_gym.params import HAND_RANGES, HandParams
 from haptic_gym.scenarios import DEVICE_RANGES, Scenario, make_scenario, randomize
 from haptic_gym.virtual_env import SpringDamperWall
@@ -78,13 +79,16 @@ def signed_log_inverse(feature: np.ndarray) -> np.ndarray:
     return np.sign(feature) * np.expm1(np.abs(feature)) * OBS_ENERGY_UNIT
 
 
-def action_to_damping(action: np.ndarray, alpha_max: float = DEFAULT_ALPHA_MAX) -> np.ndarray:
+def action_to_damping(action: np.ndarray | float,
+                      alpha_max: float = DEFAULT_ALPHA_MAX) -> np.ndarray | float:
     """Map ``a`` in [-1, 1] to the series-PC damping ``alpha`` in [0, alpha_max] [N s/m].
 
     ``alpha = alpha_max (r^((a+1)/2) - 1) / (r - 1)`` with ``r = 1e4``: logarithmic over four
     decades, exactly 0 at ``a = -1`` and ``alpha_max`` at ``a = +1``; dissipative by construction.
     """
     r = ACTION_RANGE_RATIO
+    if type(action) is float:  # the single env's float path, same operations
+        return alpha_max * (SCALAR.power(r, (action + 1.0) / 2.0) - 1.0) / (r - 1.0)
     u = (np.asarray(action, dtype=float) + 1.0) / 2.0
     return alpha_max * (np.power(r, u) - 1.0) / (r - 1.0)
 

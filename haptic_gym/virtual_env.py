@@ -6,7 +6,9 @@ actuator exerts on the device is ``-f``. A wall occupying ``x < 0`` therefore ha
 ``f = K x + B v`` there (both negative when pushing in), and stores ``S = K x^2 / 2 >= 0``.
 
 Every VE is batched over envs: positions and velocities are ``(num_envs,)`` arrays and every
-numeric parameter may be a float (shared) or a ``(num_envs,)`` array (one per env). A VE returns
+numeric parameter may be a float (shared) or a ``(num_envs,)`` array (one per env); on the float
+path of one env (:mod:`haptic_gym.backend`, :meth:`VirtualEnvironment.single`) everything is a
+Python float. A VE returns
 its force and, for the model-based reference (paper Sec. IV.1, Eqn. 4), its stored energy ``S(k)``
 relative to its initial state and the increment of its dissipated energy ``D``. ``D`` counts only
 the *passive* part of the model (negative damping is the defect the reference must not copy: the
@@ -16,9 +18,11 @@ paper's Fig. 7 reference is the same wall with ``B = 0``); it is accumulated by 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
+
+from haptic_gym.backend import ops_for
 
 __all__ = [
     "DampedFieldWall",
@@ -41,9 +45,8 @@ def _validate(obj: Any, positive: tuple[str, ...] = (), finite: tuple[str, ...] 
             raise ValueError(f"{type(obj).__name__}.{name} must be > 0, got {value!r}")
 
 
-@dataclass(frozen=True)
-class VEOutput:
-    """What one VE evaluation returns (all ``(num_envs,)``).
+class VEOutput(NamedTuple):
+    """What one VE evaluation returns (all ``(num_envs,)``, or floats on the float path).
 
     Attributes:
         force: port force ``f_2(k)`` [N] (power into the VE is ``f * v``).
@@ -52,10 +55,10 @@ class VEOutput:
         in_contact: whether the VE is touching (for metrics and the observation).
     """
 
-    force: np.ndarray
-    stored_energy: np.ndarray
-    dissipation_increment: np.ndarray
-    in_contact: np.ndarray
+    force: Any
+    stored_energy: Any
+    dissipation_increment: Any
+    in_contact: Any
 
 
 class VirtualEnvironment:
@@ -89,6 +92,14 @@ class VirtualEnvironment:
             kwargs[f.name] = value[index] if isinstance(value, np.ndarray) else value
         return type(self)(**kwargs)
 
+    def single(self, env: int = 0) -> VirtualEnvironment:
+        """The VE of env ``env`` with every parameter a Python float, for the float path."""
+        kwargs = {}
+        for f in fields(self):  # type: ignore[arg-type]
+            value = np.asarray(getattr(self, f.name), dtype=float)
+            kwargs[f.name] = float(value if value.ndim == 0 else value[env])
+        return type(self)(**kwargs)
+
 
 @dataclass(frozen=True)
 class SpringDamperWall(VirtualEnvironment):
@@ -118,11 +129,12 @@ class SpringDamperWall(VirtualEnvironment):
         return np.abs(self.damping)
 
     def evaluate(self, position, velocity, displacement, state, servo_dt):
+        xp = ops_for(position)
         depth = position - self.wall_position
         inside = depth < 0.0
-        force = np.where(inside, self.stiffness * depth + self.damping * velocity, 0.0)
-        stored = np.where(inside, 0.5 * self.stiffness * depth * depth, 0.0)
-        dissip = np.where(inside, np.maximum(self.damping, 0.0) * velocity * displacement, 0.0)
+        force = xp.where(inside, self.stiffness * depth + self.damping * velocity, 0.0)
+        stored = xp.where(inside, 0.5 * self.stiffness * depth * depth, 0.0)
+        dissip = xp.where(inside, xp.maximum(self.damping, 0.0) * velocity * displacement, 0.0)
         return VEOutput(force, stored, dissip, inside), state
 
 
@@ -162,14 +174,15 @@ class DampedFieldWall(VirtualEnvironment):
         return np.maximum(np.abs(self.damping), self.field_damping)
 
     def evaluate(self, position, velocity, displacement, state, servo_dt):
+        xp = ops_for(position)
         inside = position < 0.0
-        in_field = (position >= self.field_start) & (position <= self.field_end)
+        in_field = xp.logical_and(position >= self.field_start, position <= self.field_end)
         wall_force = self.stiffness * position + self.damping * velocity
-        force = np.where(inside, wall_force, np.where(in_field, self.field_damping * velocity, 0.0))
-        stored = np.where(inside, 0.5 * self.stiffness * position * position, 0.0)
-        dissip = np.where(
-            inside, np.maximum(self.damping, 0.0) * velocity * displacement,
-            np.where(in_field, self.field_damping * velocity * displacement, 0.0),
+        force = xp.where(inside, wall_force, xp.where(in_field, self.field_damping * velocity, 0.0))
+        stored = xp.where(inside, 0.5 * self.stiffness * position * position, 0.0)
+        dissip = xp.where(
+            inside, xp.maximum(self.damping, 0.0) * velocity * displacement,
+            xp.where(in_field, self.field_damping * velocity * displacement, 0.0),
         )
         return VEOutput(force, stored, dissip, inside), state
 
@@ -201,14 +214,16 @@ class HuntCrossleyWall(VirtualEnvironment):
         return self.exponent * self.stiffness * 1e-3 ** (self.exponent - 1.0)
 
     def evaluate(self, position, velocity, displacement, state, servo_dt):
-        penetration = np.maximum(-position, 0.0)
-        pn = penetration**self.exponent
+        xp = ops_for(position)
+        penetration = xp.maximum(-position, 0.0)
+        pn = xp.power(penetration, self.exponent)
         elastic = self.stiffness * pn
-        push = np.maximum(elastic - self.damping_ratio * elastic * velocity, 0.0)
+        push = xp.maximum(elastic - self.damping_ratio * elastic * velocity, 0.0)
         inside = penetration > 0.0
-        force = np.where(inside, -push, 0.0)
-        stored = self.stiffness * penetration ** (self.exponent + 1.0) / (self.exponent + 1.0)
-        dissip = np.where(
+        force = xp.where(inside, -push, 0.0)
+        stored = (self.stiffness * xp.power(penetration, self.exponent + 1.0)
+                  / (self.exponent + 1.0))
+        dissip = xp.where(
             push > 0.0, self.damping_ratio * self.stiffness * pn * velocity * displacement, 0.0
         )
         return VEOutput(force, stored, dissip, inside), state
@@ -252,8 +267,9 @@ class HeldMass(VirtualEnvironment):
         return self.mass * GRAVITY / self.coupling_stiffness
 
     def _energy(self, x, y, w):
+        stretch = x - y
         return (0.5 * self.mass * w * w + self.mass * GRAVITY * y
-                + 0.5 * self.coupling_stiffness * (x - y) ** 2)
+                + 0.5 * self.coupling_stiffness * stretch * stretch)
 
     def initial_state(self, position: np.ndarray) -> dict[str, np.ndarray]:
         y = position - self.static_sag()
@@ -261,12 +277,13 @@ class HeldMass(VirtualEnvironment):
         return {"mass_position": y, "mass_velocity": w, "energy0": self._energy(position, y, w)}
 
     def evaluate(self, position, velocity, displacement, state, servo_dt):
+        xp = ops_for(position)
         y, w = state["mass_position"], state["mass_velocity"]
         rel_v = velocity - w
         force = self.coupling_stiffness * (position - y) + self.coupling_damping * rel_v
         w_next = w + servo_dt * (force / self.mass - GRAVITY)
         y_next = y + servo_dt * w_next
         stored = self._energy(position, y, w) - state["energy0"]
-        dissip = np.maximum(self.coupling_damping, 0.0) * rel_v * rel_v * servo_dt
+        dissip = xp.maximum(self.coupling_damping, 0.0) * rel_v * rel_v * servo_dt
         new_state = {"mass_position": y_next, "mass_velocity": w_next, "energy0": state["energy0"]}
-        return VEOutput(force, stored, dissip, np.ones_like(position, dtype=bool)), new_state
+        return VEOutput(force, stored, dissip, xp.full_like(position, True)), new_state

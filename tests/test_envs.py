@@ -280,7 +280,7 @@ def test_unstable_episode_terminates_with_flag_and_penalty() -> None:
         if terminated or truncated:
             break
     assert terminated and not truncated and info["unstable"] is True
-    remaining = env.core.episode_steps[0] - steps
+    remaining = env.scenario.num_steps - steps
     assert reward <= -env.weights.per_step_bound * remaining
 
 

@@ -12,10 +12,11 @@ trajectories.
 from __future__ import annotations
 
 import dataclasses
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
+from haptic_gym.backend import NUMPY, SCALAR
 from haptic_gym.physics import LinearPlant, continuous_matrices, kinematic_probe, zoh_discretize
 from haptic_gym.scenarios import Scenario
 from haptic_gym.servo import (
@@ -30,6 +31,7 @@ from haptic_gym.servo import (
 from haptic_gym.task import (
     FEATURES,
     OBS_BOUND,
+    OBS_ENERGY_UNIT,
     OBS_POSITION_SCALE,
     OBS_VELOCITY_SCALE,
     PRIVILEGED_FEATURES,
@@ -100,27 +102,40 @@ class HapticCore:
         alpha_max: upper end of the agent's damping [N s/m].
         probe_rng: generator for the one scenario drawn at construction, which fixes the
             batch's layout (plant size, VE type); every episode is drawn anew at reset.
+        scalar: step the one env (``num_envs=1``) on Python floats instead of arrays
+            (:mod:`haptic_gym.backend`): the same functions, bit-identical, about twenty times
+            faster for one env. Episodes are still drawn and reset on arrays, then converted.
     """
 
     def __init__(self, num_envs: int, sampler: Sampler, pc: str, weights: RewardWeights,
                  privileged: bool, history: int, alpha_max: float,
-                 probe_rng: np.random.Generator) -> None:
+                 probe_rng: np.random.Generator, scalar: bool = False) -> None:
+        if scalar and num_envs != 1:
+            raise ValueError(f"the float path steps one env, got num_envs={num_envs}")
         self.num_envs = num_envs
+        self.scalar = scalar
+        self.ops = SCALAR if scalar else NUMPY
         self.sampler = sampler
         self.weights = weights
+        self._term_weights = tuple(float(getattr(weights, name)) for name in REWARD_TERMS)
+        # Paid per step an unstable episode was cut short by (RewardWeights.termination).
+        self._termination_rate = weights.termination * weights.per_step_bound
         self.privileged = privileged
         self.history = history
         self.alpha_max = alpha_max
         template = sampler.sample(probe_rng)
         self.template = template
         self.frame_dim = len(FEATURES) + (len(PRIVILEGED_FEATURES) if privileged else 0)
+        # Columns of a frame that are energies, shown through signed_log.
+        self._energy_columns = [3, 4, 5, 6] + ([9, 10] if privileged else [])
         ad, bd = _discrete(template)
         m = ad.shape[0]
         n_mass = 0 if template.kinematic else template.device.num_masses
         plant = LinearPlant(ad=_column_major((num_envs, m, m), ad),
                             bd=_column_major((num_envs, m, 2), bd),
                             actuator_index=0, gripper_index=max(n_mass - 1, 0), num_masses=n_mass)
-        self.config = ServoConfig(
+        #: The batch's configuration as arrays (episodes are drawn into it).
+        self.batch_config = ServoConfig(
             plant=plant, ve=_ve_rows(template.ve, num_envs), servo_dt=template.timing.servo_dt,
             delay_steps=template.timing.delay_steps,
             max_force=np.full(num_envs, np.inf if template.kinematic
@@ -128,11 +143,15 @@ class HapticCore:
             encoder_resolution=0.0 if template.kinematic else template.device.encoder_resolution,
             coulomb_friction=np.zeros(num_envs), pc=pc,
         )
+        #: The configuration the step runs on: ``batch_config``, or its float-path copy.
+        self.config = self.batch_config
         self.scenarios: list[Scenario] = [template] * num_envs
         self.state: ServoState = initial_state(
             self.config, np.broadcast_to(template.initial_plant_state(), (num_envs, m)).copy())
         self.sensed: Sensed = sense(self.config, self.state)
+        #: Intention position at every sample of each env's episode [m], ``(num_envs, T + 1)``.
         self.intent = np.zeros((num_envs, 2))
+        self._intent_velocity = np.zeros((num_envs, 1))
         self.episode_steps = np.zeros(num_envs, dtype=np.int64)
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.rest_offset = np.zeros(num_envs)
@@ -141,6 +160,7 @@ class HapticCore:
         self.reduced_mass = np.zeros(num_envs)
         self.last_pc_force = np.zeros(num_envs)
         self.frames = np.zeros((num_envs, history, self.frame_dim))
+        self._rows = np.arange(num_envs)
         #: When a list, every step's servo record is appended to it (see ``HapticEnv.record``).
         self.recorder: list[dict[str, np.ndarray]] | None = None
 
@@ -161,8 +181,11 @@ class HapticCore:
         index = np.asarray(index, dtype=np.int64)
         if index.size == 0:
             return
-        cfg = self.config
+        if self.scalar:
+            self._to_batch()
+        cfg = self.batch_config
         plant_rows = []
+        padded = False
         for row, rng in zip(index, rngs, strict=True):
             scenario = self.sampler.sample(rng)
             self._check_compatible(scenario)
@@ -187,10 +210,18 @@ class HapticCore:
             if steps + 1 > self.intent.shape[1]:
                 self.intent = np.pad(self.intent, ((0, 0), (0, steps + 1 - self.intent.shape[1])),
                                      mode="edge")
+                padded = True
             positions = scenario.intent_positions()
             self.intent[row, : steps + 1] = positions
             self.intent[row, steps + 1 :] = positions[-1]
             self.episode_steps[row] = steps
+        # The held intention velocity over each sample [m/s] (recomputed for the new rows only,
+        # unless the intention table grew).
+        dt = cfg.servo_dt
+        if padded or self._intent_velocity.shape[1] != self.intent.shape[1] - 1:
+            self._intent_velocity = (self.intent[:, 1:] - self.intent[:, :-1]) / dt
+        else:
+            self._intent_velocity[index] = (self.intent[index, 1:] - self.intent[index, :-1]) / dt
         self.steps[index] = 0
         rows_cfg = self._select(index)
         fresh = initial_state(rows_cfg, np.stack(plant_rows))
@@ -199,10 +230,38 @@ class HapticCore:
         self.sensed = _merge_sensed(self.sensed, fresh_sensed, index)
         self.last_pc_force[index] = 0.0
         self.frames[index] = 0.0
+        if self.scalar:
+            self._to_scalar()
         self._push_frames(index)
 
+    def _to_scalar(self) -> None:
+        """Switch the live state of the one env to Python floats (after a reset on arrays)."""
+        self.config = self.batch_config.single(0)
+        self.state = self.state.single(0)
+        self.sensed = self.sensed.single(0)
+        for name in ("episode_steps", "steps"):
+            setattr(self, name, int(getattr(self, name)[0]))
+        for name in ("rest_offset", "force_unit", "energy_unit", "reduced_mass", "last_pc_force"):
+            setattr(self, name, float(getattr(self, name)[0]))
+        self._intent_list = self.intent[0].tolist()
+        self._intent_velocity_list = self._intent_velocity[0].tolist()
+        self._frame_lists = self.frames[0].tolist()
+
+    def _to_batch(self) -> None:
+        """Back to arrays of one env (before a reset); no-op before the first reset."""
+        if not isinstance(self.steps, int):
+            return
+        self.config = self.batch_config
+        self.frames[0] = self._frame_lists
+        self.state = _batch_of_one(self.state)
+        self.sensed = _batch_of_one(self.sensed)
+        for name in ("episode_steps", "steps"):
+            setattr(self, name, np.array([getattr(self, name)], dtype=np.int64))
+        for name in ("rest_offset", "force_unit", "energy_unit", "reduced_mass", "last_pc_force"):
+            setattr(self, name, np.array([getattr(self, name)]))
+
     def _select(self, index: np.ndarray) -> ServoConfig:
-        cfg = self.config
+        cfg = self.batch_config
         plant = dataclasses.replace(cfg.plant, ad=cfg.plant.ad[index], bd=cfg.plant.bd[index])
         return dataclasses.replace(
             cfg, plant=plant, ve=cfg.ve.select(index),
@@ -211,110 +270,177 @@ class HapticCore:
         )
 
     # ------------------------------------------------------------------ observation
-    def _frame(self, index: np.ndarray) -> np.ndarray:
+    def _frame(self, index: np.ndarray | slice) -> np.ndarray | list[float]:
+        """Observation frames ``(len(index), frame_dim)`` (float64, clipped); on the float path
+        one frame as a list."""
         s = self.sensed
-        e = s.observed_energy[index]
+        if self.scalar:
+            e, mf, f_unit = s.observed_energy, s.model_free_reference, self.force_unit
+            energies = [e, mf, e - mf, s.predicted_energy]
+            if self.privileged:
+                energies += [s.model_reference, e - s.model_reference]
+            shown = _scalar_signed_log(energies)
+            values = [s.position / OBS_POSITION_SCALE, s.velocity / OBS_VELOCITY_SCALE,
+                      s.ve_force / f_unit, *shown[:4], self.last_pc_force / f_unit,
+                      1.0 if s.in_contact else 0.0, *shown[4:]]
+            bound = OBS_BOUND
+            return [bound if v > bound else (-bound if v < -bound else v) for v in values]
+        e, mf = s.observed_energy[index], s.model_free_reference[index]
         f_unit = self.force_unit[index]
-        cols = [
-            s.position[index] / OBS_POSITION_SCALE,
-            s.velocity[index] / OBS_VELOCITY_SCALE,
-            s.ve_force[index] / f_unit,
-            signed_log(e),
-            signed_log(s.model_free_reference[index]),
-            signed_log(e - s.model_free_reference[index]),
-            signed_log(s.predicted_energy[index]),
-            self.last_pc_force[index] / f_unit,
-            s.in_contact[index].astype(float),
-        ]
+        cols = [s.position[index] / OBS_POSITION_SCALE, s.velocity[index] / OBS_VELOCITY_SCALE,
+                s.ve_force[index] / f_unit, e, mf, e - mf, s.predicted_energy[index],
+                self.last_pc_force[index] / f_unit, s.in_contact[index].astype(float)]
         if self.privileged:
-            cols += [signed_log(s.model_reference[index]),
-                     signed_log(e - s.model_reference[index])]
-        return np.clip(np.stack(cols, axis=1), -OBS_BOUND, OBS_BOUND)
+            ref = s.model_reference[index]
+            cols += [ref, e - ref]
+        frame = np.stack(cols, axis=1)
+        columns = self._energy_columns
+        frame[:, columns] = signed_log(frame[:, columns])
+        return np.clip(frame, -OBS_BOUND, OBS_BOUND, out=frame)
 
-    def _push_frames(self, index: np.ndarray) -> None:
+    def _push_frames(self, index: np.ndarray | slice) -> None:
+        if self.scalar:  # the float path keeps its frames as lists, most recent first
+            self._frame_lists = [self._frame(index), *self._frame_lists[:-1]]
+            return
         if self.history > 1:
             self.frames[index, 1:] = self.frames[index, :-1].copy()
         self.frames[index, 0] = self._frame(index)
 
     def observation(self) -> np.ndarray:
         """Observations of every env, float32 ``(num_envs, history * frame_dim)``."""
+        if self.scalar:
+            return self.single_observation()[None]
         return self.frames.reshape(self.num_envs, -1).astype(np.float32)
 
+    def single_observation(self) -> np.ndarray:
+        """The one env's observation, float32 ``(history * frame_dim,)`` (float path)."""
+        frames = self._frame_lists
+        flat = frames[0] if len(frames) == 1 else [v for frame in frames for v in frame]
+        return np.array(flat, dtype=np.float32)
+
     # ------------------------------------------------------------------ step
-    def step(self, damping: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                        dict[str, np.ndarray]]:
+    def step(self, damping: np.ndarray | float | None) -> tuple[Any, Any, Any, dict[str, Any]]:
         """One servo tick for every env with the agent's damping ``alpha`` [N s/m].
 
         Returns:
-            rewards, terminated, truncated ``(num_envs,)`` and per-env info arrays (the reward
-            terms, ``cost``, ``unstable``, ``pc_force``, ``applied_force``, ``observed_energy``,
-            ``model_reference``, ``position``).
+            rewards, terminated, truncated ``(num_envs,)`` (Python scalars on the float path)
+            and per-env info values (the reward terms, ``cost``, ``unstable``, ``pc_force``,
+            ``applied_force``, ``observed_energy``, ``model_reference``, ``position``).
         """
-        cfg, rows = self.config, np.arange(self.num_envs)
+        cfg, xp = self.config, self.ops
         k = self.steps
-        intent_velocity = (self.intent[rows, k + 1] - self.intent[rows, k]) / cfg.servo_dt
+        if self.scalar:
+            intent_velocity = self._intent_velocity_list[k]
+            intent_next = self._intent_list[k + 1]
+        else:
+            intent_velocity = self._intent_velocity[self._rows, k]
+            intent_next = self.intent[self._rows, k + 1]
         sensed = self.sensed
         state, record = act(cfg, self.state, sensed, intent_velocity, damping)
         next_sensed = sense(cfg, state)
         if self.recorder is not None:
-            self.recorder.append({key: np.array(value, copy=True) for key, value in record.items()})
+            # Arrays (num_envs, ...) on both paths (a float-path value becomes a batch of one).
+            self.recorder.append({key: (np.array([value]) if self.scalar
+                                        else np.array(value, copy=True))
+                                  for key, value in record.items()})
 
         f_unit, e_unit = self.force_unit, self.energy_unit
         delivered = delivered_pc_force(sensed.ve_force, record["pc_force"], cfg.max_force)
-        terms = {
-            "active_energy": np.maximum(0.0, next_sensed.model_reference
-                                        - next_sensed.observed_energy) / e_unit,
-            "pc_impulse": np.abs(delivered) / f_unit,
-            "pc_magnitude": (delivered / f_unit) ** 2,
-            "pc_rate": ((delivered - self.last_pc_force) / f_unit) ** 2,
+        applied = record["applied_force"]
+        pc_share = delivered / f_unit
+        pc_change = (delivered - self.last_pc_force) / f_unit
+        transparency = (applied - sensed.ve_force) / f_unit
+        active_energy = xp.maximum(0.0, next_sensed.model_reference
+                                   - next_sensed.observed_energy) / e_unit
+        info = {  # the reward terms (REWARD_TERMS) first, then the diagnostics
+            "active_energy": active_energy,
+            "pc_impulse": abs(delivered) / f_unit,
+            "pc_magnitude": pc_share * pc_share,
+            "pc_rate": pc_change * pc_change,
             "mode_vibration": self._mode_energy(state.plant) / e_unit,
-            "transparency": ((record["applied_force"] - sensed.ve_force) / f_unit) ** 2,
+            "transparency": transparency * transparency,
+            "cost": active_energy,
+            "unstable": None,
+            "pc_force": delivered,
+            "applied_force": applied,
+            "observed_energy": record["observed_energy"],
+            "model_reference": record["model_reference"],
+            "position": record["position"],
         }
-        w = self.weights
-        cost = sum(getattr(w, name) * terms[name] for name in REWARD_TERMS)
+        # Summed in REWARD_TERMS order, left to right (not sum(): compensated for floats in 3.12).
+        w_active, w_impulse, w_magnitude, w_rate, w_mode, w_transparency = self._term_weights
+        cost = (w_active * active_energy + w_impulse * info["pc_impulse"]
+                + w_magnitude * info["pc_magnitude"] + w_rate * info["pc_rate"]
+                + w_mode * info["mode_vibration"] + w_transparency * info["transparency"])
 
         self.state, self.sensed = state, next_sensed
         self.last_pc_force = delivered
-        self.steps = k + 1
-        finite = np.all(np.isfinite(state.plant), axis=1) & np.isfinite(next_sensed.observed_energy)
-        x_true = np.where(finite, state.plant[:, cfg.plant.actuator_index], 0.0)
-        offset = x_true - self.intent[rows, self.steps] - self.rest_offset
-        runaway = ((np.abs(offset) > RUNAWAY_DISTANCE)
-                   | (np.abs(np.where(finite, next_sensed.velocity, 0.0)) > RUNAWAY_VELOCITY))
-        terminated = ~finite | runaway
-        truncated = (self.steps >= self.episode_steps) & ~terminated
-        remaining = np.maximum(self.episode_steps - self.steps, 0)
-        penalty = np.where(terminated, w.termination * w.per_step_bound * (remaining + 1), 0.0)
-        rewards = -np.where(np.isfinite(cost), cost, 0.0) - penalty
-        if np.any(~finite):
+        self.steps = steps = k + 1
+        plant_state = state.plant
+        finite = xp.logical_and(xp.rows_finite(plant_state),
+                                xp.isfinite(next_sensed.observed_energy))
+        x_true = xp.where(finite, xp.column(plant_state, cfg.plant.actuator_index), 0.0)
+        offset = x_true - intent_next - self.rest_offset
+        runaway = xp.logical_or(
+            abs(offset) > RUNAWAY_DISTANCE,
+            abs(xp.where(finite, next_sensed.velocity, 0.0)) > RUNAWAY_VELOCITY)
+        terminated = xp.logical_or(xp.logical_not(finite), runaway)
+        truncated = xp.logical_and(steps >= self.episode_steps, xp.logical_not(terminated))
+        remaining = xp.maximum(self.episode_steps - steps, 0)
+        penalty = xp.where(terminated, self._termination_rate * (remaining + 1), 0.0)
+        rewards = -xp.where(xp.isfinite(cost), cost, 0.0) - penalty
+        if not xp.all(finite):
             # Keep the state finite so the observation stays in its box; the episode ends here.
-            self._sanitize(~finite)
+            self._sanitize(xp.logical_not(finite))
         self._push_frames(slice(None))
-        info = {name: terms[name] for name in REWARD_TERMS}
-        info.update(
-            cost=terms["active_energy"],
-            unstable=terminated,
-            pc_force=delivered,
-            applied_force=record["applied_force"],
-            observed_energy=record["observed_energy"],
-            model_reference=record["model_reference"],
-            position=record["position"],
-        )
+        info["unstable"] = terminated
         return rewards, terminated, truncated, info
 
-    def _mode_energy(self, plant: np.ndarray) -> np.ndarray:
-        if self.config.plant.num_masses < 2:
-            return np.zeros(self.num_envs)
+    def _mode_energy(self, plant: Any) -> Any:
         n = self.config.plant.num_masses
-        rel_v = plant[:, n] - plant[:, n + 1]
+        if n < 2:
+            return self.ops.full_like(self.sensed.position, 0.0)
+        xp = self.ops
+        rel_v = xp.column(plant, n) - xp.column(plant, n + 1)
         return 0.5 * self.reduced_mass * rel_v * rel_v
 
-    def _sanitize(self, bad: np.ndarray) -> None:
+    def _sanitize(self, bad: Any) -> None:
         s = self.sensed
-        for arr in (s.position, s.velocity, s.ve_force, s.observed_energy,
-                    s.model_free_reference, s.model_reference, s.displacement):
-            arr[bad] = 0.0
+        names = ("position", "velocity", "ve_force", "observed_energy", "model_free_reference",
+                 "model_reference", "displacement")
+        if self.scalar:
+            for name in names:
+                setattr(s, name, 0.0)
+            self.state.plant = [0.0] * len(self.state.plant)
+            return
+        for name in names:
+            getattr(s, name)[bad] = 0.0
         self.state.plant[bad] = 0.0
+
+
+def _scalar_signed_log(energies: list[float]) -> list[float]:
+    """:func:`haptic_gym.task.signed_log` of a few floats, bit-identical to it on arrays: the
+    arithmetic in Python, ``log1p`` through NumPy's own ufunc (one call)."""
+    logs = np.log1p([abs(e) / OBS_ENERGY_UNIT for e in energies]).tolist()
+    return [(1.0 if e > 0.0 else -1.0 if e < 0.0 else e * 0.0 + 0.0) * log
+            for e, log in zip(energies, logs, strict=True)]
+
+
+def _batch_of_one(value: Any) -> Any:
+    """A float-path :class:`ServoState` or :class:`Sensed` as arrays of one env."""
+    def lift(name: str, item: Any) -> Any:
+        if isinstance(item, dict):
+            return {key: np.array([v]) for key, v in item.items()}
+        if name == "plant":
+            return np.array([item], dtype=float)
+        if name == "delay_queue":
+            return np.array([item], dtype=float).reshape(1, -1)
+        if item is None:
+            return None
+        return np.array([item])
+
+    return type(value)(**{f.name: lift(f.name, getattr(value, f.name))
+                          for f in dataclasses.fields(value)})
 
 
 def _merge_sensed(base: Sensed, rows: Sensed, index: np.ndarray) -> Sensed:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -23,7 +24,7 @@ from haptic_gym.task import (
     action_to_damping,
 )
 
-__all__ = ["HapticEnv", "make_sampler", "validate_action"]
+__all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
 
 
 def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = False) -> Sampler:
@@ -45,6 +46,16 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"action must be finite, got {action!r}")
     return np.clip(a, -1.0, 1.0)
+
+
+def validate_single_action(action: Any) -> float:
+    """:func:`validate_action` of a one-element action, as a Python float."""
+    if type(action) is np.ndarray and action.shape == (1,):
+        value = float(action[0])
+        if not math.isfinite(value):
+            raise ValueError(f"action must be finite, got {action!r}")
+        return -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
+    return float(validate_action(action, (1,))[0])
 
 
 class HapticEnv(gym.Env):
@@ -150,9 +161,11 @@ class HapticEnv(gym.Env):
         self.render_mode = render_mode
         self.scenario_name, self.split, self.pc = scenario, split, pc
         self.alpha_max = float(alpha_max)
+        # The float path of the one transition function (haptic_gym.backend): bit-identical to
+        # the vector env, without NumPy's per-call overhead.
         self.core = HapticCore(1, make_sampler(scenario, split, randomize_hand), pc,
                                self.weights, privileged, history, self.alpha_max,
-                               probe_rng=np.random.default_rng(0))
+                               probe_rng=np.random.default_rng(0), scalar=True)
         dim = self.core.frame_dim * history
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
@@ -179,21 +192,18 @@ class HapticEnv(gym.Env):
             self.core.recorder.clear()
         if self._renderer is not None:
             self._renderer.clear()
-        return self.core.observation()[0], {}
+        return self.core.single_observation(), {}
 
     def step(self, action):
         if self._episode_over:
             raise RuntimeError("the episode has ended: call reset() before step()")
-        damping = action_to_damping(validate_action(action, (1,)), self.alpha_max)
-        rewards, terminated, truncated, info = self.core.step(damping)
-        self._episode_over = bool(terminated[0] or truncated[0])
-        out = {key: (bool(value[0]) if value.dtype == bool else float(value[0]))
-               for key, value in info.items()}
-        out["damping"] = float(damping[0])
+        damping = action_to_damping(validate_single_action(action), self.alpha_max)
+        reward, terminated, truncated, info = self.core.step(damping)
+        self._episode_over = terminated or truncated
+        info["damping"] = damping
         if self._renderer is not None:
-            self._renderer.push(out)
-        return (self.core.observation()[0], float(rewards[0]), bool(terminated[0]),
-                bool(truncated[0]), out)
+            self._renderer.push(info)
+        return self.core.single_observation(), float(reward), terminated, truncated, info
 
     def record(self, enabled: bool = True) -> None:
         """Start (or stop) keeping every servo record of the episode, for :meth:`recording`."""

@@ -1,0 +1,232 @@
+"""The two number types the one transition function runs on: NumPy batches and Python floats.
+
+Every law of the servo loop (:mod:`haptic_gym.physics`, :mod:`haptic_gym.passivity`,
+:mod:`haptic_gym.virtual_env`, :mod:`haptic_gym.servo`) and the task's reward
+(:mod:`haptic_gym.envs.core`) is written once, with arithmetic operators and the few
+element-wise operations below. Given ``(num_envs,)`` arrays it advances a batch (the vector env,
+the evaluation scripts, the metrics); given Python floats it advances one env without NumPy's
+per-call overhead (about 1 µs per call, some 150 calls per tick), which is what makes the single
+env as fast as Gymnasium's classic-control envs. It is the same source code on both, not a second
+copy of the physics.
+
+The two are **bit-identical**: ``+ - * /`` and comparisons are IEEE 754 double operations in both,
+NumPy's ``multiply`` and ``add`` are separate ufuncs (no fused multiply-add), rounding is
+half-to-even in both, and the plant's matrix product is accumulated in the same fixed order.
+Transcendental functions are the exception: NumPy's SIMD ``power``, ``log1p``, ``tanh`` can differ
+from the C library's in the last bit, so the float path calls the NumPy ufunc for those too. The
+tests step single and vector envs side by side and compare every bit.
+
+Non-finite values: a Python float overflows to ``inf`` like NumPy for ``*`` and ``+``, but
+``**`` raises, so the loop squares by multiplication; a NaN anywhere ends the episode (the env
+checks finiteness each step), and the two paths are not promised to agree after it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["NUMPY", "SCALAR", "Ops", "ops_for"]
+
+
+class Ops:
+    """Element-wise operations the loop needs beyond ``+ - * /`` and comparisons."""
+
+    name = "abstract"
+
+    @staticmethod
+    def where(condition: Any, a: Any, b: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def maximum(a: Any, b: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def clip(x: Any, low: Any, high: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def rint(x: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def logical_and(a: Any, b: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def logical_or(a: Any, b: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def logical_not(a: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def isfinite(x: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def all(x: Any) -> bool:
+        raise NotImplementedError
+
+    @staticmethod
+    def any(x: Any) -> bool:
+        raise NotImplementedError
+
+    @staticmethod
+    def power(base: Any, exponent: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def tanh(x: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def full_like(x: Any, value: Any) -> Any:
+        raise NotImplementedError
+
+    @staticmethod
+    def column(z: Any, j: int) -> Any:
+        """Column ``j`` of a plant state: ``z[:, j]`` of a batch, ``z[j]`` of one env."""
+        raise NotImplementedError
+
+    @staticmethod
+    def rows_finite(z: Any) -> Any:
+        """Whether every entry of each env's plant state is finite."""
+        raise NotImplementedError
+
+    @staticmethod
+    def shift_in(queue: Any, value: Any) -> tuple[Any, Any]:
+        """``(oldest, queue')`` of a delay line: the oldest entry leaves, ``value`` enters."""
+        raise NotImplementedError
+
+
+class _NumpyOps(Ops):
+    name = "numpy"
+    where = staticmethod(np.where)
+    maximum = staticmethod(np.maximum)
+    clip = staticmethod(np.clip)
+    rint = staticmethod(np.rint)
+    logical_and = staticmethod(np.logical_and)
+    logical_or = staticmethod(np.logical_or)
+    logical_not = staticmethod(np.logical_not)
+    isfinite = staticmethod(np.isfinite)
+    power = staticmethod(np.power)
+    tanh = staticmethod(np.tanh)
+
+    @staticmethod
+    def all(x: Any) -> bool:
+        return bool(np.all(x))
+
+    @staticmethod
+    def any(x: Any) -> bool:
+        return bool(np.any(x))
+
+    @staticmethod
+    def full_like(x: Any, value: Any) -> Any:
+        return np.full_like(x, value, dtype=type(value))
+
+    @staticmethod
+    def column(z: Any, j: int) -> Any:
+        return z[:, j]
+
+    @staticmethod
+    def rows_finite(z: Any) -> Any:
+        return np.all(np.isfinite(z), axis=1)
+
+    @staticmethod
+    def shift_in(queue: Any, value: Any) -> tuple[Any, Any]:
+        return queue[:, 0], np.concatenate([queue[:, 1:], value[:, None]], axis=1)
+
+
+def _scalar_maximum(a: float, b: float) -> float:
+    # NumPy's maximum propagates NaN from either side and returns b on ties (signed zeros).
+    if a != a or b != b:
+        return math.nan
+    return a if a > b else b
+
+
+def _scalar_clip(x: float, low: float, high: float) -> float:
+    # np.clip(x, lo, hi) is minimum(maximum(x, lo), hi).
+    if x != x:
+        return x
+    return high if x > high else (low if x < low else x)
+
+
+def _scalar_rint(x: float) -> float:
+    if not math.isfinite(x):
+        return x
+    # round() is half-to-even like np.rint; copysign keeps rint's signed zero.
+    return math.copysign(float(round(x)), x)
+
+
+class _ScalarOps(Ops):
+    name = "scalar"
+
+    @staticmethod
+    def where(condition: Any, a: Any, b: Any) -> Any:
+        return a if condition else b
+
+    maximum = staticmethod(_scalar_maximum)
+    clip = staticmethod(_scalar_clip)
+    rint = staticmethod(_scalar_rint)
+
+    @staticmethod
+    def logical_and(a: Any, b: Any) -> bool:
+        return bool(a) and bool(b)
+
+    @staticmethod
+    def logical_or(a: Any, b: Any) -> bool:
+        return bool(a) or bool(b)
+
+    @staticmethod
+    def logical_not(a: Any) -> bool:
+        return not a
+
+    isfinite = staticmethod(math.isfinite)
+
+    @staticmethod
+    def all(x: Any) -> bool:
+        return bool(x)
+
+    @staticmethod
+    def any(x: Any) -> bool:
+        return bool(x)
+
+    @staticmethod
+    def power(base: float, exponent: float) -> float:
+        return float(np.power(base, exponent))
+
+    @staticmethod
+    def tanh(x: float) -> float:
+        return float(np.tanh(x))
+
+    @staticmethod
+    def full_like(x: Any, value: Any) -> Any:
+        return value
+
+    @staticmethod
+    def column(z: Any, j: int) -> Any:
+        return z[j]
+
+    @staticmethod
+    def rows_finite(z: Any) -> bool:
+        return all(map(math.isfinite, z))
+
+    @staticmethod
+    def shift_in(queue: Any, value: Any) -> tuple[Any, Any]:
+        return queue[0], (*queue[1:], value)
+
+
+#: Operations on ``(num_envs,)`` NumPy arrays.
+NUMPY: Ops = _NumpyOps()
+#: Operations on Python floats (one env).
+SCALAR: Ops = _ScalarOps()
+
+
+def ops_for(value: Any) -> Ops:
+    """:data:`SCALAR` for a Python float, :data:`NUMPY` for anything else (arrays)."""
+    return SCALAR if type(value) is float else NUMPY
