@@ -5,16 +5,17 @@ Every law of the servo loop (:mod:`haptic_gym.physics`, :mod:`haptic_gym.passivi
 (:mod:`haptic_gym.envs.core`) is written once, with arithmetic operators and the few
 element-wise operations below. Given ``(num_envs,)`` arrays it advances a batch (the vector env,
 the evaluation scripts, the metrics); given Python floats it advances one env without NumPy's
-per-call overhead (about 1 µs per call, some 150 calls per tick), which is what makes the single
-env as fast as Gymnasium's classic-control envs. It is the same source code on both, not a second
-copy of the physics.
+per-call overhead (about 1 µs per call on a small array, some 150 calls per tick), which is most of
+the single env's cost (`python -m haptic_gym.bench` measures it). It is the same source code on
+both, not a second copy of the physics.
 
 The two are **bit-identical**: ``+ - * /`` and comparisons are IEEE 754 double operations in both,
 NumPy's ``multiply`` and ``add`` are separate ufuncs (no fused multiply-add), rounding is
 half-to-even in both, and the plant's matrix product is accumulated in the same fixed order.
 Transcendental functions are the exception: NumPy's SIMD ``power``, ``log1p``, ``tanh`` can differ
-from the C library's in the last bit, so the float path calls the NumPy ufunc for those too. The
-tests step single and vector envs side by side and compare every bit.
+from the C library's (``math``) in the last bit, so the float path calls the NumPy ufunc for those
+too (a one-argument ufunc on a Python float costs about 0.1 µs). ``tests/test_backend.py`` checks
+every operation and the whole tick, for every VE and PC law, bit for bit.
 
 Non-finite values: a Python float overflows to ``inf`` like NumPy for ``*`` and ``+``, but
 ``**`` raises, so the loop squares by multiplication; a NaN anywhere ends the episode (the env
@@ -157,10 +158,11 @@ def _scalar_clip(x: float, low: float, high: float) -> float:
 
 
 def _scalar_rint(x: float) -> float:
-    if not math.isfinite(x):
-        return x
     # round() is half-to-even like np.rint; copysign keeps rint's signed zero.
-    return math.copysign(float(round(x)), x)
+    try:
+        return math.copysign(float(round(x)), x)
+    except (OverflowError, ValueError):  # inf, NaN: rint returns them unchanged
+        return x
 
 
 class _ScalarOps(Ops):
@@ -221,10 +223,20 @@ class _ScalarOps(Ops):
         return queue[0], (*queue[1:], value)
 
 
+def _bound(ops: type[Ops]) -> Ops:
+    """An instance with every operation in its own ``__dict__``: the loop looks them up a few
+    dozen times per tick, and an instance attribute is found faster than a class staticmethod."""
+    instance = ops()
+    for name in dir(Ops):
+        if not name.startswith("_"):
+            instance.__dict__[name] = getattr(ops, name)
+    return instance
+
+
 #: Operations on ``(num_envs,)`` NumPy arrays.
-NUMPY: Ops = _NumpyOps()
+NUMPY: Ops = _bound(_NumpyOps)
 #: Operations on Python floats (one env).
-SCALAR: Ops = _ScalarOps()
+SCALAR: Ops = _bound(_ScalarOps)
 
 
 def ops_for(value: Any) -> Ops:

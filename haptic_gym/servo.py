@@ -126,7 +126,7 @@ class ServoConfig:
             coulomb_friction=scalar(self.coulomb_friction))
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class ServoState:
     """The loop's state for a batch of envs (all leading dimensions ``num_envs``).
 

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from haptic_gym.backend import SCALAR
 from haptic_gym.params import HAND_RANGES, HandParams
 from haptic_gym.scenarios import DEVICE_RANGES, Scenario, make_scenario, randomize
 from haptic_gym.virtual_env import SpringDamperWall
@@ -41,6 +40,7 @@ __all__ = [
 DEFAULT_ALPHA_MAX = 1000.0
 #: Dynamic range of the logarithmic action mapping (four decades below ``alpha_max``).
 ACTION_RANGE_RATIO = 1.0e4
+_LOG_RANGE = math.log(ACTION_RANGE_RATIO)
 
 #: Energy unit of the signed-log observation features [J].
 OBS_ENERGY_UNIT = 1.0e-4
@@ -85,12 +85,16 @@ def action_to_damping(action: np.ndarray | float,
 
     ``alpha = alpha_max (r^((a+1)/2) - 1) / (r - 1)`` with ``r = 1e4``: logarithmic over four
     decades, exactly 0 at ``a = -1`` and ``alpha_max`` at ``a = +1``; dissipative by construction.
+    Computed as ``expm1(u ln r)`` (capped at ``alpha_max`` against a last-bit overshoot): a
+    one-argument ufunc, which NumPy evaluates on a Python float as fast as ``math`` does and with
+    the same bits as on an array, so the single env's float path matches the vector env.
     """
     r = ACTION_RANGE_RATIO
     if type(action) is float:  # the single env's float path, same operations
-        return alpha_max * (SCALAR.power(r, (action + 1.0) / 2.0) - 1.0) / (r - 1.0)
+        alpha = alpha_max * float(np.expm1((action + 1.0) / 2.0 * _LOG_RANGE)) / (r - 1.0)
+        return alpha if alpha < alpha_max else alpha_max
     u = (np.asarray(action, dtype=float) + 1.0) / 2.0
-    return alpha_max * (np.power(r, u) - 1.0) / (r - 1.0)
+    return np.minimum(alpha_max * np.expm1(u * _LOG_RANGE) / (r - 1.0), alpha_max)
 
 
 def damping_to_action(damping: np.ndarray, alpha_max: float = DEFAULT_ALPHA_MAX) -> np.ndarray:

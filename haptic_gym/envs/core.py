@@ -12,6 +12,7 @@ trajectories.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -103,8 +104,8 @@ class HapticCore:
         probe_rng: generator for the one scenario drawn at construction, which fixes the
             batch's layout (plant size, VE type); every episode is drawn anew at reset.
         scalar: step the one env (``num_envs=1``) on Python floats instead of arrays
-            (:mod:`haptic_gym.backend`): the same functions, bit-identical, about twenty times
-            faster for one env. Episodes are still drawn and reset on arrays, then converted.
+            (:mod:`haptic_gym.backend`): the same functions, bit-identical, several times faster
+            for one env. Episodes are still drawn and reset on arrays, then converted.
     """
 
     def __init__(self, num_envs: int, sampler: Sampler, pc: str, weights: RewardWeights,
@@ -276,13 +277,13 @@ class HapticCore:
         s = self.sensed
         if self.scalar:
             e, mf, f_unit = s.observed_energy, s.model_free_reference, self.force_unit
-            energies = [e, mf, e - mf, s.predicted_energy]
-            if self.privileged:
-                energies += [s.model_reference, e - s.model_reference]
-            shown = _scalar_signed_log(energies)
+            slog = _scalar_signed_log
             values = [s.position / OBS_POSITION_SCALE, s.velocity / OBS_VELOCITY_SCALE,
-                      s.ve_force / f_unit, *shown[:4], self.last_pc_force / f_unit,
-                      1.0 if s.in_contact else 0.0, *shown[4:]]
+                      s.ve_force / f_unit, slog(e), slog(mf), slog(e - mf),
+                      slog(s.predicted_energy), self.last_pc_force / f_unit,
+                      1.0 if s.in_contact else 0.0]
+            if self.privileged:
+                values += [slog(s.model_reference), slog(e - s.model_reference)]
             bound = OBS_BOUND
             return [bound if v > bound else (-bound if v < -bound else v) for v in values]
         e, mf = s.observed_energy[index], s.model_free_reference[index]
@@ -379,17 +380,20 @@ class HapticCore:
         plant_state = state.plant
         finite = xp.logical_and(xp.rows_finite(plant_state),
                                 xp.isfinite(next_sensed.observed_energy))
-        x_true = xp.where(finite, xp.column(plant_state, cfg.plant.actuator_index), 0.0)
-        offset = x_true - intent_next - self.rest_offset
-        runaway = xp.logical_or(
-            abs(offset) > RUNAWAY_DISTANCE,
-            abs(xp.where(finite, next_sensed.velocity, 0.0)) > RUNAWAY_VELOCITY)
+        all_finite = xp.all(finite)
+        x_true = xp.column(plant_state, cfg.plant.actuator_index)
+        velocity = next_sensed.velocity
+        if not all_finite:  # judge a non-finite env by its finite stand-ins
+            x_true = xp.where(finite, x_true, 0.0)
+            velocity = xp.where(finite, velocity, 0.0)
+        runaway = xp.logical_or(abs(x_true - intent_next - self.rest_offset) > RUNAWAY_DISTANCE,
+                                abs(velocity) > RUNAWAY_VELOCITY)
         terminated = xp.logical_or(xp.logical_not(finite), runaway)
         truncated = xp.logical_and(steps >= self.episode_steps, xp.logical_not(terminated))
         remaining = xp.maximum(self.episode_steps - steps, 0)
         penalty = xp.where(terminated, self._termination_rate * (remaining + 1), 0.0)
         rewards = -xp.where(xp.isfinite(cost), cost, 0.0) - penalty
-        if not xp.all(finite):
+        if not all_finite:
             # Keep the state finite so the observation stays in its box; the episode ends here.
             self._sanitize(xp.logical_not(finite))
         self._push_frames(slice(None))
@@ -418,12 +422,12 @@ class HapticCore:
         self.state.plant[bad] = 0.0
 
 
-def _scalar_signed_log(energies: list[float]) -> list[float]:
-    """:func:`haptic_gym.task.signed_log` of a few floats, bit-identical to it on arrays: the
-    arithmetic in Python, ``log1p`` through NumPy's own ufunc (one call)."""
-    logs = np.log1p([abs(e) / OBS_ENERGY_UNIT for e in energies]).tolist()
-    return [(1.0 if e > 0.0 else -1.0 if e < 0.0 else e * 0.0 + 0.0) * log
-            for e, log in zip(energies, logs, strict=True)]
+def _scalar_signed_log(energy: float, _log1p: Callable[[float], Any] = np.log1p) -> float:
+    """:func:`haptic_gym.task.signed_log` of one float, bit-identical to it on arrays: the
+    arithmetic in Python, ``log1p`` through NumPy's own ufunc (its SIMD loop can differ from the
+    C library's ``math.log1p`` in the last bit; on a Python float it costs about 0.1 µs)."""
+    sign = 1.0 if energy > 0.0 else (-1.0 if energy < 0.0 else energy * 0.0 + 0.0)
+    return sign * float(_log1p(abs(energy) / OBS_ENERGY_UNIT))
 
 
 def _batch_of_one(value: Any) -> Any:
