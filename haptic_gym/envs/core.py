@@ -5,8 +5,9 @@
 arrays, the loop state, and each env's scenario, intention trajectory and step counter.
 ``reset_envs`` redraws the rows it is given; ``step`` advances every row by one servo tick with
 :func:`haptic_gym.servo.act` and :func:`haptic_gym.servo.sense`, the functions every other caller
-uses. A single env is the core with ``num_envs=1``, so single and vector envs give bit-identical
-trajectories.
+uses. A single env is the core with ``num_envs=1`` stepped on Python floats (``scalar=True``, the
+float path of :mod:`haptic_gym.backend`): the same functions on another number type, so single
+and vector envs give bit-identical trajectories.
 """
 
 from __future__ import annotations

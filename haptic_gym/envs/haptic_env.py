@@ -1,4 +1,4 @@
-"""The single Gymnasium env: the batched core with one env."""
+"""The single Gymnasium env: the batched core with one env, stepped on Python floats."""
 
 from __future__ import annotations
 
