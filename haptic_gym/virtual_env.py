@@ -269,7 +269,7 @@ class HeldMass(VirtualEnvironment):
     def _energy(self, x, y, w):
         stretch = x - y
         return (0.5 * self.mass * w * w + self.mass * GRAVITY * y
-                + 0.5 * self.coupling_stiffness * stretch * stretch)
+                + 0.5 * self.coupling_stiffness * (stretch * stretch))
 
     def initial_state(self, position: np.ndarray) -> dict[str, np.ndarray]:
         y = position - self.static_sag()

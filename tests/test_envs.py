@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.vector import AutoresetMode
 
 import haptic_gym
+from haptic_gym.envs.core import REWARD_TERMS
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.params import HandParams
 from haptic_gym.policies import BaselinePolicy
@@ -294,3 +295,28 @@ def test_history_stacks_the_latest_frames_first() -> None:
     obs2, *_ = env.step(np.array([-1.0]))
     np.testing.assert_array_equal(obs2[frame : 2 * frame], obs1[:frame])
     np.testing.assert_array_equal(obs2[2 * frame :], obs0[:frame])
+
+
+def _episode_term_totals(pc: str) -> dict[str, float]:
+    env = gym.make("HapticGym/WallContact-v0", pc=pc)
+    env.reset(seed=0)
+    totals = dict.fromkeys(REWARD_TERMS, 0.0)
+    action = np.array([-1.0], dtype=np.float32)  # the baseline alone
+    while True:
+        _, _, terminated, truncated, info = env.step(action)
+        for name in REWARD_TERMS:
+            totals[name] += info[name]
+        if terminated or truncated:
+            return totals
+
+
+def test_required_reward_ranking_is_out_of_reach_of_any_non_negative_weights() -> None:
+    # The issue asks for default weights with model > zero > none on WallContact-v0. On this
+    # model's nominal episode each PC is at least as costly as the one below it on *every*
+    # reward term, so no non-negative weights can produce that ranking (README, "Reward
+    # ranking"). If the physics changes so that this no longer holds, the README must change.
+    none, zero, model = (_episode_term_totals(pc) for pc in ("none", "zero", "model"))
+    for name in REWARD_TERMS:
+        assert zero[name] >= none[name], name
+        assert model[name] >= zero[name], name
+    assert sum(zero.values()) > sum(none.values())
