@@ -320,3 +320,29 @@ def test_required_reward_ranking_is_out_of_reach_of_any_non_negative_weights() -
         assert zero[name] >= none[name], name
         assert model[name] >= zero[name], name
     assert sum(zero.values()) > sum(none.values())
+
+
+def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info() -> None:
+    # num_envs=1 runs the float path; num_envs=2 the arrays. Across autoreset, every output of
+    # env 0 agrees, info included (an autoreset must not overwrite the step's info values).
+    steps = 5400
+    actions = np.random.default_rng(0).uniform(-1, 0.3, (steps, 2, 1)).astype(np.float32)
+    one = gym.make_vec("HapticGym/Randomized-v0", num_envs=1)
+    two = gym.make_vec("HapticGym/Randomized-v0", num_envs=2)
+    obs_1, _ = one.reset(seed=7)
+    obs_2, _ = two.reset(seed=7)
+    np.testing.assert_array_equal(obs_1[0], obs_2[0])
+    ended = 0
+    for t in range(steps):
+        obs_1, r_1, term_1, trunc_1, info_1 = one.step(actions[t, :1])
+        obs_2, r_2, term_2, trunc_2, info_2 = two.step(actions[t])
+        np.testing.assert_array_equal(obs_1[0], obs_2[0])
+        assert (r_1[0], term_1[0], trunc_1[0]) == (r_2[0], term_2[0], trunc_2[0])
+        for key in (*REWARD_TERMS, "cost", "unstable", "pc_force", "position",
+                    "observed_energy", "model_reference", "damping"):
+            assert info_1[key][0] == info_2[key][0] and info_1[key].dtype == info_2[key].dtype
+        if term_1[0] or trunc_1[0]:
+            ended += 1
+            np.testing.assert_array_equal(info_1["final_obs"][0], info_2["final_obs"][0])
+            assert info_1["final_info"]["position"][0] == info_1["position"][0]
+    assert ended >= 1

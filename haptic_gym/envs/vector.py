@@ -59,9 +59,10 @@ class HapticVectorEnv(VectorEnv):
         self.single_action_space = single.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
+        # One env runs the core's float path (haptic_gym.backend), like the single env.
         self.core = HapticCore(num_envs, make_sampler(scenario, split, randomize_hand), pc,
                                self.weights, privileged, history, self.alpha_max,
-                               probe_rng=np.random.default_rng(0))
+                               probe_rng=np.random.default_rng(0), scalar=num_envs == 1)
         self._rngs: list[np.random.Generator] | None = None
         self._needs_reset = np.ones(num_envs, dtype=bool)
         self.render_mode = None
@@ -104,9 +105,17 @@ class HapticVectorEnv(VectorEnv):
         if np.any(self._needs_reset):
             raise RuntimeError("some envs ended and were not reset (autoreset DISABLED): call "
                                "reset(options={'reset_mask': mask}) first")
-        damping = action_to_damping(a[:, 0], self.alpha_max)
-        rewards, terminated, truncated, info = self.core.step(damping)
-        info = dict(info, damping=damping)
+        if self.core.scalar:
+            alpha = action_to_damping(float(a[0, 0]), self.alpha_max)
+            reward, ended_unstable, time_up, single_info = self.core.step(alpha)
+            rewards, terminated, truncated = (np.array([reward]), np.array([ended_unstable]),
+                                              np.array([time_up]))
+            info = {key: np.array([value]) for key, value in single_info.items()}
+            info["damping"] = np.array([alpha])
+        else:
+            damping = action_to_damping(a[:, 0], self.alpha_max)
+            rewards, terminated, truncated, info = self.core.step(damping)
+            info = dict(info, damping=damping)
         infos: dict[str, Any] = {}
         every = np.ones(self.num_envs, dtype=bool)  # every env reports every key
         every.flags.writeable = False
@@ -126,6 +135,10 @@ class HapticVectorEnv(VectorEnv):
                 infos["final_info"] = {k: v.copy() for k, v in infos.items()
                                        if not k.startswith(("final", "_final"))}
                 infos["_final_info"] = done.copy()
+                # Some info arrays are the loop state's own arrays, which the reset overwrites
+                # in place: keep this step's values.
+                for key in info:
+                    infos[key] = infos[key].copy()
                 self.core.reset_envs(index, [self._rngs[i] for i in index])
                 obs = self.core.observation()
             else:
