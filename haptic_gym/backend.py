@@ -74,6 +74,11 @@ class Ops:
         raise NotImplementedError
 
     @staticmethod
+    def all_finite(x: Any) -> bool:
+        """Whether every entry is finite (one bool for the whole batch)."""
+        raise NotImplementedError
+
+    @staticmethod
     def any(x: Any) -> bool:
         raise NotImplementedError
 
@@ -121,6 +126,10 @@ class _NumpyOps(Ops):
     @staticmethod
     def all(x: Any) -> bool:
         return bool(np.all(x))
+
+    @staticmethod
+    def all_finite(x: Any) -> bool:
+        return bool(np.isfinite(x).all())
 
     @staticmethod
     def any(x: Any) -> bool:
@@ -193,6 +202,8 @@ class _ScalarOps(Ops):
     @staticmethod
     def all(x: Any) -> bool:
         return bool(x)
+
+    all_finite = staticmethod(math.isfinite)
 
     @staticmethod
     def any(x: Any) -> bool:

@@ -70,7 +70,8 @@ def delivered_pc_force(ve_force: np.ndarray, pc_force: np.ndarray,
     This is what the actuator could actually deliver of the PC's command; the commanded
     ``f_PC = -W / dx`` itself can be far larger when ``dx`` is one encoder count.
     """
-    return saturate(ve_force + pc_force, max_force) - saturate(ve_force, max_force)
+    clip = ops_for(ve_force).clip  # saturate(), twice
+    return clip(ve_force + pc_force, -max_force, max_force) - clip(ve_force, -max_force, max_force)
 
 
 @dataclass(frozen=True, eq=False)
@@ -273,16 +274,24 @@ def sense(config: ServoConfig, state: ServoState) -> Sensed:
 
 def baseline_pc_force(config: ServoConfig, sensed: Sensed) -> np.ndarray:
     """The force ``f_PC(k)`` of the baseline law ``config.pc`` at sample ``k`` [N]."""
-    pc, dx = config.pc, sensed.displacement
-    if pc == "zero":
-        return pc_zero_threshold(sensed.observed_energy, sensed.ve_force, dx)
-    if pc == "model":
-        return pc_reference_following(sensed.observed_energy, sensed.model_reference, dx)
-    if pc == "model-free":
-        return pc_reference_following(sensed.observed_energy, sensed.model_free_reference, dx)
-    if pc == "coupling":
-        return damping_force(config.coupling, dx, config.servo_dt)
-    return ops_for(dx).full_like(dx, 0.0)
+    return _BASELINE_LAWS[config.pc](config, sensed)
+
+
+def _no_pc(config: ServoConfig, sensed: Sensed) -> np.ndarray | float:
+    return ops_for(sensed.displacement).full_like(sensed.displacement, 0.0)
+
+
+#: Each ``pc=`` name and the law it runs, with the inputs the law reads.
+_BASELINE_LAWS = {
+    "none": _no_pc,
+    "zero": lambda config, s: pc_zero_threshold(s.observed_energy, s.ve_force, s.displacement),
+    "model": lambda config, s: pc_reference_following(s.observed_energy, s.model_reference,
+                                                      s.displacement),
+    "model-free": lambda config, s: pc_reference_following(
+        s.observed_energy, s.model_free_reference, s.displacement),
+    "coupling": lambda config, s: damping_force(config.coupling, s.displacement,
+                                                config.servo_dt),
+}
 
 
 def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity: np.ndarray,
@@ -303,9 +312,9 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
     dt = config.servo_dt
     dx, f_ve = sensed.displacement, sensed.ve_force
     xp = ops_for(dx)
-    if not xp.all(xp.isfinite(intent_velocity)):
+    if not xp.all_finite(intent_velocity):
         raise ValueError("intent_velocity holds NaN or inf")
-    if agent_damping is not None and not (xp.all(xp.isfinite(agent_damping))
+    if agent_damping is not None and not (xp.all_finite(agent_damping)
                                           and xp.all(agent_damping >= 0.0)):
         raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only dissipates)")
     f_pc = baseline_pc_force(config, sensed)

@@ -390,10 +390,15 @@ class HapticCore:
         runaway = xp.logical_or(abs(x_true - intent_next - self.rest_offset) > RUNAWAY_DISTANCE,
                                 abs(velocity) > RUNAWAY_VELOCITY)
         terminated = xp.logical_or(xp.logical_not(finite), runaway)
-        truncated = xp.logical_and(steps >= self.episode_steps, xp.logical_not(terminated))
-        remaining = xp.maximum(self.episode_steps - steps, 0)
-        penalty = xp.where(terminated, self._termination_rate * (remaining + 1), 0.0)
-        rewards = -xp.where(xp.isfinite(cost), cost, 0.0) - penalty
+        clean_cost = xp.where(xp.isfinite(cost), cost, 0.0)
+        if xp.any(terminated):
+            truncated = xp.logical_and(steps >= self.episode_steps, xp.logical_not(terminated))
+            remaining = xp.maximum(self.episode_steps - steps, 0)
+            penalty = xp.where(terminated, self._termination_rate * (remaining + 1), 0.0)
+            rewards = -clean_cost - penalty
+        else:  # the same values, without the per-env selections
+            truncated = steps >= self.episode_steps
+            rewards = -clean_cost - 0.0
         if not all_finite:
             # Keep the state finite so the observation stays in its box; the episode ends here.
             self._sanitize(xp.logical_not(finite))
