@@ -295,7 +295,8 @@ _BASELINE_LAWS = {
 
 
 def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity: np.ndarray,
-        agent_damping: np.ndarray | None = None) -> tuple[ServoState, dict[str, np.ndarray]]:
+        agent_damping: np.ndarray | None = None, *,
+        check_inputs: bool = True) -> tuple[ServoState, dict[str, np.ndarray]]:
     """Steps 4-6 of the tick: dissipator, saturation, delay and the exact plant step.
 
     Args:
@@ -305,6 +306,9 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
         intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s].
         agent_damping: extra series-PC damping ``alpha(k) >= 0`` [N s/m] from a learned
             dissipator, added to the baseline PC's force; ``None`` for none.
+        check_inputs: raise ValueError on a non-finite intention velocity or a negative or
+            non-finite damping. The env core, whose inputs are validated where they enter
+            (the action, the scenario's waypoints), skips the check.
 
     Returns:
         The new state and the record of sample ``k`` (see :func:`step`).
@@ -312,11 +316,13 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
     dt = config.servo_dt
     dx, f_ve = sensed.displacement, sensed.ve_force
     xp = ops_for(dx)
-    if not xp.all_finite(intent_velocity):
-        raise ValueError("intent_velocity holds NaN or inf")
-    if agent_damping is not None and not (xp.all_finite(agent_damping)
-                                          and xp.all(agent_damping >= 0.0)):
-        raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only dissipates)")
+    if check_inputs:
+        if not xp.all_finite(intent_velocity):
+            raise ValueError("intent_velocity holds NaN or inf")
+        if agent_damping is not None and not (xp.all_finite(agent_damping)
+                                              and xp.all(agent_damping >= 0.0)):
+            raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only "
+                             "dissipates)")
     f_pc = baseline_pc_force(config, sensed)
     if agent_damping is not None:
         f_pc = f_pc + damping_force(agent_damping, dx, dt)

@@ -338,7 +338,8 @@ class HapticCore:
             intent_velocity = self._intent_velocity[self._rows, k]
             intent_next = self.intent[self._rows, k + 1]
         sensed = self.sensed
-        state, record = act(cfg, self.state, sensed, intent_velocity, damping)
+        # The action was validated by the env and the intention comes from checked waypoints.
+        state, record = act(cfg, self.state, sensed, intent_velocity, damping, check_inputs=False)
         next_sensed = sense(cfg, state)
         if self.recorder is not None:
             # Arrays (num_envs, ...) on both paths (a float-path value becomes a batch of one).
@@ -359,7 +360,7 @@ class HapticCore:
             "pc_impulse": abs(delivered) / f_unit,
             "pc_magnitude": pc_share * pc_share,
             "pc_rate": pc_change * pc_change,
-            "mode_vibration": self._mode_energy(state.plant) / e_unit,
+            "mode_vibration": self._mode_energy(state.plant, xp) / e_unit,
             "transparency": transparency * transparency,
             "cost": active_energy,
             "unstable": None,
@@ -379,26 +380,27 @@ class HapticCore:
         self.last_pc_force = delivered
         self.steps = steps = k + 1
         plant_state = state.plant
-        finite = xp.logical_and(xp.rows_finite(plant_state),
-                                xp.isfinite(next_sensed.observed_energy))
-        all_finite = xp.all(finite)
+        finite = xp.rows_finite(plant_state)
         x_true = xp.column(plant_state, cfg.plant.actuator_index)
         velocity = next_sensed.velocity
-        if not all_finite:  # judge a non-finite env by its finite stand-ins
+        all_finite = (xp.all(finite) and xp.all_finite(next_sensed.observed_energy)
+                      and xp.all_finite(cost))
+        if not all_finite:  # judge a non-finite env by finite stand-ins, pay no non-finite cost
+            finite = xp.logical_and(finite, xp.isfinite(next_sensed.observed_energy))
             x_true = xp.where(finite, x_true, 0.0)
             velocity = xp.where(finite, velocity, 0.0)
+            cost = xp.where(xp.isfinite(cost), cost, 0.0)
         runaway = xp.logical_or(abs(x_true - intent_next - self.rest_offset) > RUNAWAY_DISTANCE,
                                 abs(velocity) > RUNAWAY_VELOCITY)
-        terminated = xp.logical_or(xp.logical_not(finite), runaway)
-        clean_cost = xp.where(xp.isfinite(cost), cost, 0.0)
+        terminated = runaway if all_finite else xp.logical_or(xp.logical_not(finite), runaway)
         if xp.any(terminated):
             truncated = xp.logical_and(steps >= self.episode_steps, xp.logical_not(terminated))
             remaining = xp.maximum(self.episode_steps - steps, 0)
             penalty = xp.where(terminated, self._termination_rate * (remaining + 1), 0.0)
-            rewards = -clean_cost - penalty
+            rewards = -cost - penalty
         else:  # the same values, without the per-env selections
             truncated = steps >= self.episode_steps
-            rewards = -clean_cost - 0.0
+            rewards = -cost - 0.0
         if not all_finite:
             # Keep the state finite so the observation stays in its box; the episode ends here.
             self._sanitize(xp.logical_not(finite))
@@ -406,11 +408,11 @@ class HapticCore:
         info["unstable"] = terminated
         return rewards, terminated, truncated, info
 
-    def _mode_energy(self, plant: Any) -> Any:
+    def _mode_energy(self, plant: Any, xp: Any) -> Any:
+        """Kinetic energy of the internal mode, ``mu (v_0 - v_1)^2 / 2`` [J]."""
         n = self.config.plant.num_masses
         if n < 2:
-            return self.ops.full_like(self.sensed.position, 0.0)
-        xp = self.ops
+            return xp.full_like(self.sensed.position, 0.0)
         rel_v = xp.column(plant, n) - xp.column(plant, n + 1)
         return 0.5 * self.reduced_mass * rel_v * rel_v
 
