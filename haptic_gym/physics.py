@@ -167,6 +167,13 @@ def quantize(position: np.ndarray | float, resolution: float) -> np.ndarray | fl
     return resolution * np.rint(np.asarray(position, dtype=float) / resolution)
 
 
+def _columns(matrix: np.ndarray, j: int) -> np.ndarray:
+    """Column ``j`` of a shared ``(m, k)`` or per-env ``(num_envs, m, k)`` matrix, as ``(m, 1)``
+    or ``(m, num_envs)``."""
+    column = matrix[..., j]
+    return column[:, None] if column.ndim == 1 else column.T
+
+
 @functools.cache
 def _unrolled_matvec(m: int) -> Callable[..., list[float]]:
     """``A_d z + B_d [f, v_h]`` for one env of state size ``m`` on Python floats, written out.
@@ -223,12 +230,16 @@ class LinearPlant:
         # batch size and for the float path.
         if type(z) is list:
             return _unrolled_matvec(len(z))(ad, bd, z, force, intent_velocity)
-        out = ad[..., 0] * z[:, 0, None]
+        # Accumulated as (m, num_envs) blocks, returned as its (num_envs, m) transpose: every
+        # operand row is then contiguous when ad is laid out (column, row, env), as the env core
+        # lays it out, and the next step's state columns z[:, j] are contiguous too.
+        out = _columns(ad, 0) * z[:, 0]
+        product = np.empty_like(out)
         for j in range(1, z.shape[1]):
-            out += ad[..., j] * z[:, j, None]
-        out += bd[..., INPUT_FORCE] * force[:, None]
-        out += bd[..., INPUT_INTENT_VELOCITY] * intent_velocity[:, None]
-        return out
+            out += np.multiply(_columns(ad, j), z[:, j], out=product)
+        out += np.multiply(_columns(bd, INPUT_FORCE), force, out=product)
+        out += np.multiply(_columns(bd, INPUT_INTENT_VELOCITY), intent_velocity, out=product)
+        return out.T
 
     def single(self, env: int = 0) -> LinearPlant:
         """Env ``env``'s plant for the float path: ``ad``, ``bd`` as row-major tuples of

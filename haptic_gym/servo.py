@@ -78,6 +78,9 @@ def delivered_pc_force(ve_force: np.ndarray, pc_force: np.ndarray,
 class ServoConfig:
     """Everything fixed during an episode of a batch of envs.
 
+    Derived values (``coupling``, ``has_friction``) are computed once per instance: a caller that
+    writes new episodes into the arrays in place makes a fresh copy with ``dataclasses.replace``.
+
     Attributes:
         plant: the sampled plant (shared or per-env matrices).
         ve: the virtual environment (shared or per-env parameters).
@@ -114,6 +117,11 @@ class ServoConfig:
         value = coupling_damping(self.ve.design_stiffness(), self.ve.design_damping(),
                                  self.servo_dt, self.coupling_margin)
         return float(value) if np.ndim(value) == 0 else value
+
+    @functools.cached_property
+    def has_friction(self) -> bool:
+        """Whether any env has Coulomb friction (the loop skips the friction model if not)."""
+        return bool(np.any(self.coulomb_friction))
 
     def single(self, env: int = 0) -> ServoConfig:
         """Env ``env`` of this batch for the float path: every per-env value a Python float."""
@@ -334,7 +342,7 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
         applied, queue = commanded, state.delay_queue
 
     actuator_force = -applied
-    if xp.any(config.coulomb_friction):
+    if config.has_friction:
         actuator_force = actuator_force - config.coulomb_friction * xp.tanh(
             sensed.velocity / _FRICTION_VELOCITY_SCALE)
     z = state.plant

@@ -70,15 +70,17 @@ def test_same_seed_same_actions_same_trajectory() -> None:
     assert not np.array_equal(a[0], c[0])
 
 
-@pytest.mark.parametrize(("env_id", "steps"), [("HapticGym/Randomized-v0", 5200),
-                                               ("HapticGym/ActiveDisplay-v0", 4700)])
-def test_vector_env_is_bit_identical_to_single_envs_across_autoreset(env_id: str,
-                                                                      steps: int) -> None:
-    # Long enough for every env to autoreset once; the held mass has VE state to carry.
+@pytest.mark.parametrize(("env_id", "steps", "pc"), [("HapticGym/Randomized-v0", 5200, "none"),
+                                                     ("HapticGym/Randomized-v0", 5200, "coupling"),
+                                                     ("HapticGym/ActiveDisplay-v0", 4700, "none")])
+def test_vector_env_is_bit_identical_to_single_envs_across_autoreset(env_id: str, steps: int,
+                                                                      pc: str) -> None:
+    # Long enough for every env to autoreset once; the held mass has VE state to carry, and the
+    # coupling PC's damping is derived from each new episode's wall.
     num_envs, seed = 3, 11
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 0.2, (steps, num_envs, 1)).astype(np.float32)
-    venv = gym.make_vec(env_id, num_envs=num_envs)
+    venv = gym.make_vec(env_id, num_envs=num_envs, pc=pc)
     v_obs, _ = venv.reset(seed=seed)
     v_obs_hist, v_rew, v_done = [v_obs], [], []
     for t in range(steps):
@@ -88,7 +90,7 @@ def test_vector_env_is_bit_identical_to_single_envs_across_autoreset(env_id: str
         v_done.append(term | trunc)
     assert np.any(v_done)
     for i in range(num_envs):
-        env = gym.make(env_id)
+        env = gym.make(env_id, pc=pc)
         obs, _ = env.reset(seed=seed + i)
         np.testing.assert_array_equal(obs, v_obs_hist[0][i])
         for t in range(steps):

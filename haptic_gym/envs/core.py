@@ -40,7 +40,6 @@ from haptic_gym.task import (
     RewardWeights,
     energy_scale,
     force_scale,
-    signed_log,
 )
 from haptic_gym.virtual_env import VirtualEnvironment
 
@@ -128,8 +127,6 @@ class HapticCore:
         template = sampler.sample(probe_rng)
         self.template = template
         self.frame_dim = len(FEATURES) + (len(PRIVILEGED_FEATURES) if privileged else 0)
-        # Columns of a frame that are energies, shown through signed_log.
-        self._energy_columns = [3, 4, 5, 6] + ([9, 10] if privileged else [])
         ad, bd = _discrete(template)
         m = ad.shape[0]
         n_mass = 0 if template.kinematic else template.device.num_masses
@@ -163,6 +160,8 @@ class HapticCore:
         self.last_pc_force = np.zeros(num_envs)
         self.frames = np.zeros((num_envs, history, self.frame_dim))
         self._rows = np.arange(num_envs)
+        self._intent_rows = self._rows * self.intent.shape[1]
+        self._velocity_rows = self._rows * self._intent_velocity.shape[1]
         #: When a list, every step's servo record is appended to it (see ``HapticEnv.record``).
         self.recorder: list[dict[str, np.ndarray]] | None = None
 
@@ -224,6 +223,13 @@ class HapticCore:
             self._intent_velocity = (self.intent[:, 1:] - self.intent[:, :-1]) / dt
         else:
             self._intent_velocity[index] = (self.intent[index, 1:] - self.intent[index, :-1]) / dt
+        # Flat offsets of each env's row, for one np.take per step instead of a 2-D gather.
+        self._intent_rows = self._rows * self.intent.shape[1]
+        self._velocity_rows = self._rows * self._intent_velocity.shape[1]
+        # The arrays were written in place: a fresh config recomputes what it derives from them
+        # (the coupling damping, whether any env has friction).
+        self.batch_config = cfg = dataclasses.replace(cfg)
+        self.config = cfg
         self.steps[index] = 0
         rows_cfg = self._select(index)
         fresh = initial_state(rows_cfg, np.stack(plant_rows))
@@ -287,18 +293,28 @@ class HapticCore:
                 values += [slog(s.model_reference), slog(e - s.model_reference)]
             bound = OBS_BOUND
             return [bound if v > bound else (-bound if v < -bound else v) for v in values]
+        # Built feature by feature into a (frame_dim, envs) buffer, whose rows are contiguous.
+        position = s.position[index]
+        frame = np.empty((self.frame_dim, position.shape[0]))
         e, mf = s.observed_energy[index], s.model_free_reference[index]
         f_unit = self.force_unit[index]
-        cols = [s.position[index] / OBS_POSITION_SCALE, s.velocity[index] / OBS_VELOCITY_SCALE,
-                s.ve_force[index] / f_unit, e, mf, e - mf, s.predicted_energy[index],
-                self.last_pc_force[index] / f_unit, s.in_contact[index].astype(float)]
+        np.divide(position, OBS_POSITION_SCALE, out=frame[0])
+        np.divide(s.velocity[index], OBS_VELOCITY_SCALE, out=frame[1])
+        np.divide(s.ve_force[index], f_unit, out=frame[2])
+        frame[3] = e
+        frame[4] = mf
+        np.subtract(e, mf, out=frame[5])
+        np.multiply(s.ve_force[index], s.displacement[index], out=frame[6])
+        np.add(e, frame[6], out=frame[6])  # Sensed.predicted_energy
+        np.divide(self.last_pc_force[index], f_unit, out=frame[7])
+        frame[8] = s.in_contact[index]
+        _signed_log_in_place(frame[3:7])
         if self.privileged:
-            ref = s.model_reference[index]
-            cols += [ref, e - ref]
-        frame = np.stack(cols, axis=1)
-        columns = self._energy_columns
-        frame[:, columns] = signed_log(frame[:, columns])
-        return np.clip(frame, -OBS_BOUND, OBS_BOUND, out=frame)
+            frame[9] = s.model_reference[index]
+            np.subtract(e, frame[9], out=frame[10])
+            _signed_log_in_place(frame[9:11])
+        np.clip(frame, -OBS_BOUND, OBS_BOUND, out=frame)
+        return frame.T
 
     def _push_frames(self, index: np.ndarray | slice) -> None:
         if self.scalar:  # the float path keeps its frames as lists, most recent first
@@ -335,8 +351,8 @@ class HapticCore:
             intent_velocity = self._intent_velocity_list[k]
             intent_next = self._intent_list[k + 1]
         else:
-            intent_velocity = self._intent_velocity[self._rows, k]
-            intent_next = self.intent[self._rows, k + 1]
+            intent_velocity = np.take(self._intent_velocity, self._velocity_rows + k)
+            intent_next = np.take(self.intent, self._intent_rows + (k + 1))
         sensed = self.sensed
         # The action was validated by the env and the intention comes from checked waypoints.
         state, record = act(cfg, self.state, sensed, intent_velocity, damping, check_inputs=False)
@@ -428,6 +444,15 @@ class HapticCore:
         for name in names:
             getattr(s, name)[bad] = 0.0
         self.state.plant[bad] = 0.0
+
+
+def _signed_log_in_place(block: np.ndarray) -> None:
+    """:func:`haptic_gym.task.signed_log` of ``block``, written over it (the same operations)."""
+    sign = np.sign(block)
+    np.abs(block, out=block)
+    block /= OBS_ENERGY_UNIT
+    np.log1p(block, out=block)
+    block *= sign
 
 
 def _scalar_signed_log(energy: float, _log1p: Callable[[float], Any] = np.log1p) -> float:
