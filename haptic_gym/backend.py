@@ -114,8 +114,13 @@ class _NumpyOps(Ops):
     name = "numpy"
     where = staticmethod(np.where)
     maximum = staticmethod(np.maximum)
-    clip = staticmethod(np.clip)
     rint = staticmethod(np.rint)
+
+    @staticmethod
+    def clip(x: Any, low: Any, high: Any) -> Any:
+        # np.clip's Python wrapper costs more than the work on a 1024-array; this is the same
+        # for the loop's bounds (never zero, so no signed-zero tie).
+        return np.minimum(np.maximum(x, low), high)
     logical_and = staticmethod(np.logical_and)
     logical_or = staticmethod(np.logical_or)
     logical_not = staticmethod(np.logical_not)
@@ -160,10 +165,11 @@ def _scalar_maximum(a: float, b: float) -> float:
 
 
 def _scalar_clip(x: float, low: float, high: float) -> float:
-    # np.clip(x, lo, hi) is minimum(maximum(x, lo), hi).
+    # NUMPY.clip is minimum(maximum(x, low), high); both return their second argument on ties.
     if x != x:
         return x
-    return high if x > high else (low if x < low else x)
+    x = x if x > low else low
+    return x if x < high else high
 
 
 def _scalar_rint(x: float) -> float:

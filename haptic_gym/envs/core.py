@@ -160,8 +160,8 @@ class HapticCore:
         self.last_pc_force = np.zeros(num_envs)
         self.frames = np.zeros((num_envs, history, self.frame_dim))
         self._rows = np.arange(num_envs)
-        self._intent_rows = self._rows * self.intent.shape[1]
-        self._velocity_rows = self._rows * self._intent_velocity.shape[1]
+        self._intent_by_step = self.intent.T.copy()
+        self._velocity_by_step = self._intent_velocity.T.copy()
         #: When a list, every step's servo record is appended to it (see ``HapticEnv.record``).
         self.recorder: list[dict[str, np.ndarray]] | None = None
 
@@ -223,9 +223,14 @@ class HapticCore:
             self._intent_velocity = (self.intent[:, 1:] - self.intent[:, :-1]) / dt
         else:
             self._intent_velocity[index] = (self.intent[index, 1:] - self.intent[index, :-1]) / dt
-        # Flat offsets of each env's row, for one np.take per step instead of a 2-D gather.
-        self._intent_rows = self._rows * self.intent.shape[1]
-        self._velocity_rows = self._rows * self._intent_velocity.shape[1]
+        # The same tables step-major, (T, num_envs): the step's lookups are one np.take each,
+        # over neighbouring entries while the envs' clocks agree.
+        if self._intent_by_step.shape != self.intent.shape[::-1]:
+            self._intent_by_step = self.intent.T.copy()
+            self._velocity_by_step = self._intent_velocity.T.copy()
+        else:
+            self._intent_by_step[:, index] = self.intent[index].T
+            self._velocity_by_step[:, index] = self._intent_velocity[index].T
         # The arrays were written in place: a fresh config recomputes what it derives from them
         # (the coupling damping, whether any env has friction).
         self.batch_config = cfg = dataclasses.replace(cfg)
@@ -351,8 +356,9 @@ class HapticCore:
             intent_velocity = self._intent_velocity_list[k]
             intent_next = self._intent_list[k + 1]
         else:
-            intent_velocity = np.take(self._intent_velocity, self._velocity_rows + k)
-            intent_next = np.take(self.intent, self._intent_rows + (k + 1))
+            at = k * self.num_envs + self._rows
+            intent_velocity = np.take(self._velocity_by_step, at)
+            intent_next = np.take(self._intent_by_step, at + self.num_envs)
         sensed = self.sensed
         # The action was validated by the env and the intention comes from checked waypoints.
         state, record = act(cfg, self.state, sensed, intent_velocity, damping, check_inputs=False)

@@ -43,9 +43,9 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     if a.size != int(np.prod(shape)):
         raise ValueError(f"action must have shape {shape}, got {a.shape}")
     a = a.reshape(shape)
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"action must be finite, got {action!r}")
-    return np.clip(a, -1.0, 1.0)
+    return np.minimum(np.maximum(a, -1.0), 1.0)
 
 
 def validate_single_action(action: Any) -> float:
