@@ -54,6 +54,8 @@ __all__ = [
 #: Input columns of every plant: actuator force [N], intention velocity [m/s].
 INPUT_FORCE, INPUT_INTENT_VELOCITY = 0, 1
 
+_rint = SCALAR.rint  # the encoder's rounding on the float path
+
 
 def continuous_matrices(
     device: DeviceParams, hand: HandParams | None
@@ -161,7 +163,7 @@ def quantize(position: np.ndarray | float, resolution: float) -> np.ndarray | fl
     (:mod:`haptic_gym.backend`).
     """
     if type(position) is float:
-        return resolution * SCALAR.rint(position / resolution) if resolution > 0.0 else position
+        return resolution * _rint(position / resolution) if resolution > 0.0 else position
     if resolution <= 0.0:
         return np.asarray(position, dtype=float).copy()
     return resolution * np.rint(np.asarray(position, dtype=float) / resolution)

@@ -271,13 +271,12 @@ def sense(config: ServoConfig, state: ServoState) -> Sensed:
     e_obsv = observed_energy_step(state.observed_energy, state.applied_force, dx)
     ve_out, ve_state = config.ve.evaluate(x, v, dx, state.ve_state, dt)
     dissipated = state.dissipated_energy + ve_out.dissipation_increment
-    return Sensed(
-        position=x, displacement=dx, velocity=v, observed_energy=e_obsv, ve_force=ve_out.force,
-        model_reference=ve_out.stored_energy + dissipated,
-        model_free_reference=model_free_reference_step(state.model_free_reference,
-                                                       ve_out.force, dx),
-        in_contact=ve_out.in_contact, dissipated_energy=dissipated, ve_state=ve_state,
-    )
+    model_free = model_free_reference_step(state.model_free_reference, ve_out.force, dx)
+    # Positional, in Sensed's field order (keywords cost three times as much, once per tick):
+    # position, displacement, velocity, observed_energy, ve_force, model_reference,
+    # model_free_reference, in_contact, dissipated_energy, ve_state.
+    return Sensed(x, dx, v, e_obsv, ve_out.force, ve_out.stored_energy + dissipated, model_free,
+                  ve_out.in_contact, dissipated, ve_state)
 
 
 def baseline_pc_force(config: ServoConfig, sensed: Sensed) -> np.ndarray:
@@ -331,11 +330,16 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
                                               and xp.all(agent_damping >= 0.0)):
             raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only "
                              "dissipates)")
-    f_pc = baseline_pc_force(config, sensed)
-    if agent_damping is not None:
-        f_pc = f_pc + damping_force(agent_damping, dx, dt)
+    law = _BASELINE_LAWS[config.pc]
+    if law is _no_pc and agent_damping is not None:
+        f_pc = damping_force(agent_damping, dx, dt)  # the agent alone
+    else:
+        f_pc = law(config, sensed)
+        if agent_damping is not None:
+            f_pc = f_pc + damping_force(agent_damping, dx, dt)
 
-    commanded = saturate(f_ve + f_pc, config.max_force)
+    max_force = config.max_force
+    commanded = xp.clip(f_ve + f_pc, -max_force, max_force)  # saturate()
     if config.delay_steps:
         applied, queue = xp.shift_in(state.delay_queue, commanded)
     else:
@@ -362,17 +366,11 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
         "in_contact": sensed.in_contact,
         "plant": z,
     }
-    new_state = ServoState(
-        plant=z_next,
-        position=sensed.position,
-        applied_force=applied,
-        delay_queue=queue,
-        observed_energy=sensed.observed_energy,
-        model_free_reference=sensed.model_free_reference,
-        dissipated_energy=sensed.dissipated_energy,
-        ve_state=sensed.ve_state,
-        step_count=state.step_count + 1,
-    )
+    # Positional, in ServoState's field order: plant, position, applied_force, delay_queue,
+    # observed_energy, model_free_reference, dissipated_energy, ve_state, step_count.
+    new_state = ServoState(z_next, sensed.position, applied, queue, sensed.observed_energy,
+                           sensed.model_free_reference, sensed.dissipated_energy, sensed.ve_state,
+                           state.step_count + 1)
     return new_state, record
 
 
