@@ -6,7 +6,9 @@ Measures single-env steps/s of ``HapticGym/WallContact-v0`` against ``Pendulum-v
 ``CartPole-v1``, and vector env-steps/s at 1, 64 and 1024 envs against Gymnasium's
 ``CartPoleVectorEnv`` and against ``SyncVectorEnv`` of our own single env, and prints the ratios.
 The machines this runs on are noisy: compare the ratios of one run, not absolute numbers across
-runs. The envs are unwrapped (no checker wrappers), actions fixed, resets on episode end.
+runs. Within a run the contenders are measured in alternating rounds and the median round is
+reported for each, so that a drift in the machine's speed falls on all of them alike. The envs are
+unwrapped (no checker wrappers), actions fixed, resets on episode end.
 """
 
 from __future__ import annotations
@@ -29,7 +31,6 @@ ENV_ID = "HapticGym/WallContact-v0"
 
 def _rate(step: Callable[[], int], seconds: float) -> float:
     """Env-steps per second of ``step`` (which returns how many env-steps it took)."""
-    step()  # warm up
     count, start = 0, time.perf_counter()
     while True:
         count += step()
@@ -38,8 +39,24 @@ def _rate(step: Callable[[], int], seconds: float) -> float:
             return count / elapsed
 
 
-def single_env_rate(env_id: str, seconds: float, action: np.ndarray | int) -> float:
-    """Steps/s of one unwrapped env."""
+def _interleaved(steppers: dict[str, Callable[[], int]], seconds: float,
+                 rounds: int) -> dict[str, float]:
+    """Median env-steps/s of each stepper, measured in ``rounds`` alternating rounds.
+
+    The machine's speed drifts during a run; alternating short rounds exposes every stepper to
+    the same drift, so their ratios are fairer than those of back-to-back measurements.
+    """
+    for step in steppers.values():
+        step()  # warm up
+    samples: dict[str, list[float]] = {name: [] for name in steppers}
+    for _ in range(rounds):
+        for name, step in steppers.items():
+            samples[name].append(_rate(step, seconds / rounds))
+    return {name: float(np.median(rates)) for name, rates in samples.items()}
+
+
+def single_env_stepper(env_id: str, action: np.ndarray | int) -> Callable[[], int]:
+    """100 steps of one unwrapped env per call, resetting at episode ends."""
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
 
@@ -50,52 +67,49 @@ def single_env_rate(env_id: str, seconds: float, action: np.ndarray | int) -> fl
                 env.reset()
         return 100
 
-    return _rate(step, seconds)
+    return step
 
 
-def vector_env_rate(make: Callable[[], gym.vector.VectorEnv], num_envs: int, seconds: float,
-                    action: np.ndarray) -> float:
-    """Env-steps/s of a vector env (autoreset inside)."""
-    envs = make()
+def vector_env_stepper(envs: gym.vector.VectorEnv, action: np.ndarray) -> Callable[[], int]:
+    """10 steps of a vector env per call (autoreset inside)."""
     envs.reset(seed=0)
-    actions = np.broadcast_to(action, (num_envs, *np.shape(action))).copy()
+    actions = np.broadcast_to(action, (envs.num_envs, *np.shape(action))).copy()
 
     def step() -> int:
         for _ in range(10):
             envs.step(actions)
-        return 10 * num_envs
+        return 10 * envs.num_envs
 
-    rate = _rate(step, seconds)
-    envs.close()
-    return rate
+    return step
 
 
-def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024)) -> dict:
-    """All measurements and ratios."""
+def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024), rounds: int = 5) -> dict:
+    """All measurements and ratios (``seconds`` per env, split into ``rounds``)."""
     haptic_action = np.array([-1.0], dtype=np.float32)
-    result: dict = {"single": {}, "vector": {}}
-    single = result["single"]
-    single["haptic"] = single_env_rate(ENV_ID, seconds, haptic_action)
-    single["Pendulum-v1"] = single_env_rate("Pendulum-v1", seconds,
-                                            np.array([0.0], dtype=np.float32))
-    single["CartPole-v1"] = single_env_rate("CartPole-v1", seconds, 0)
+    result: dict = {"single": {}, "vector": {}, "rounds": rounds}
+    single = _interleaved({
+        "haptic": single_env_stepper(ENV_ID, haptic_action),
+        "Pendulum-v1": single_env_stepper("Pendulum-v1", np.array([0.0], dtype=np.float32)),
+        "CartPole-v1": single_env_stepper("CartPole-v1", 0),
+    }, seconds, rounds)
     single["ratio_vs_Pendulum-v1"] = single["haptic"] / single["Pendulum-v1"]
     single["ratio_vs_CartPole-v1"] = single["haptic"] / single["CartPole-v1"]
+    result["single"] = single
     for n in vector_sizes:
-        row = {
-            "haptic_native": vector_env_rate(
-                lambda n=n: gym.make_vec(ENV_ID, num_envs=n,
-                                         vectorization_mode="vector_entry_point"),
-                n, seconds, haptic_action),
-            "CartPoleVectorEnv": vector_env_rate(
-                lambda n=n: gym.make_vec("CartPole-v1", num_envs=n,
-                                         vectorization_mode="vector_entry_point"),
-                n, seconds, np.int64(0)),
-            "haptic_SyncVectorEnv": vector_env_rate(
-                lambda n=n: gym.vector.SyncVectorEnv(
-                    [lambda: gym.make(ENV_ID).unwrapped for _ in range(n)]),
-                n, seconds, haptic_action),
+        envs = {
+            "haptic_native": gym.make_vec(ENV_ID, num_envs=n,
+                                          vectorization_mode="vector_entry_point"),
+            "CartPoleVectorEnv": gym.make_vec("CartPole-v1", num_envs=n,
+                                              vectorization_mode="vector_entry_point"),
+            "haptic_SyncVectorEnv": gym.vector.SyncVectorEnv(
+                [lambda: gym.make(ENV_ID).unwrapped for _ in range(n)]),
         }
+        actions = {"haptic_native": haptic_action, "CartPoleVectorEnv": np.int64(0),
+                   "haptic_SyncVectorEnv": haptic_action}
+        row = _interleaved({name: vector_env_stepper(e, actions[name]) for name, e in envs.items()},
+                           seconds, rounds)
+        for e in envs.values():
+            e.close()
         row["ratio_vs_CartPoleVectorEnv"] = row["haptic_native"] / row["CartPoleVectorEnv"]
         row["ratio_vs_SyncVectorEnv"] = row["haptic_native"] / row["haptic_SyncVectorEnv"]
         result["vector"][str(n)] = row
@@ -128,13 +142,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m haptic_gym.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", type=Path, help="write the measurements here")
-    parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement [s]")
+    parser.add_argument("--seconds", type=float, default=2.0,
+                        help="time per measurement [s], split into --rounds")
+    parser.add_argument("--rounds", type=int, default=5, help="alternating rounds per comparison")
     parser.add_argument("--readme", type=Path, help="also replace the README's bench block")
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         print("error: --seconds must be > 0", file=sys.stderr)
         return 2
-    result = run(args.seconds)
+    if args.rounds < 1:
+        print("error: --rounds must be >= 1", file=sys.stderr)
+        return 2
+    result = run(args.seconds, rounds=args.rounds)
     print(report(result))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -348,3 +348,14 @@ def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info() -> No
             np.testing.assert_array_equal(info_1["final_obs"][0], info_2["final_obs"][0])
             assert info_1["final_info"]["position"][0] == info_1["position"][0]
     assert ended >= 1
+
+
+def test_bench_runs_and_reports_every_ratio() -> None:
+    # A smoke test of the benchmark's plumbing (no timing is asserted: that is the bench's job).
+    from haptic_gym.bench import report, run
+
+    result = run(0.05, vector_sizes=(2,), rounds=2)
+    assert result["single"]["haptic"] > 0 and result["single"]["ratio_vs_Pendulum-v1"] > 0
+    row = result["vector"]["2"]
+    assert row["haptic_native"] > 0 and row["ratio_vs_SyncVectorEnv"] > 0
+    assert "| 2 |" in report(result)
