@@ -99,7 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                           "rigid": rigid})
     for path in make_figures(args.out / "figures"):
         print(path)
-    returns = returns_table()
+    returns = returns_table() + "\n\n" + returns_table(device="rigid")
     print(returns)
     (args.out / "returns.md").write_text(returns + "\n")
     if args.readme is not None:

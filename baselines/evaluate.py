@@ -113,11 +113,12 @@ def claims_table(fractions: dict[str, float], seeds: int) -> str:
     return "\n".join(lines)
 
 
-def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int] = (0,)
-                  ) -> str:
+def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int] = (0,),
+                  device: str = "phantom") -> str:
     """Episode return and its reward terms per baseline, run through the Gymnasium env with
     :class:`haptic_gym.policies.BaselinePolicy` (mean over ``seeds``; ``WallContact-v0`` is
-    deterministic, one seed suffices)."""
+    deterministic, one seed suffices), on the device preset ``device`` (``phantom`` or the
+    ``rigid`` control case)."""
     import haptic_gym
     from haptic_gym.envs.core import REWARD_TERMS
     from haptic_gym.envs.haptic_env import HapticEnv
@@ -125,9 +126,10 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
 
     if env_id not in haptic_gym.ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}")
-    kwargs = dict(haptic_gym.ENV_IDS[env_id], privileged=True)
+    kwargs = dict(haptic_gym.ENV_IDS[env_id], privileged=True, device=device)
     header = ["controller", "return", *REWARD_TERMS, "ended unstable"]
-    lines = [f"Returns on `{env_id}` (default weights, {len(seeds)} seed(s)):", "",
+    where = "" if device == "phantom" else f", `device=\"{device}\"`"
+    lines = [f"Returns on `{env_id}`{where} (default weights, {len(seeds)} seed(s)):", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for pc in PC_NAMES:
         recs = evaluate_policy(pc, lambda: HapticEnv(**kwargs), baseline_factory(pc), seeds,
@@ -199,7 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         fractions = {k: float(v.mean()) for k, v in check_claims(seeds).items()}
         text += "\n\n" + claims_table(fractions, len(seeds))
     if args.returns:
-        text += "\n\n" + returns_table()
+        text += "\n\n" + returns_table() + "\n\n" + returns_table(device="rigid")
     write_outputs(text, records, args.json, args.markdown)
     return 0
 

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from haptic_gym.metrics import STABILITY_AMPLITUDE, energy_after_bounces, episode_metrics
-from haptic_gym.params import PHANTOM, DeviceParams
+from haptic_gym.params import RIGID_PHANTOM, DeviceParams
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import Scenario, make_scenario, randomize, rollout
 from haptic_gym.servo import delivered_pc_force
@@ -31,13 +31,6 @@ __all__ = [
 
 #: Length of the start of contact in which "temporarily unstable" is judged (C6) [s].
 TRANSIENT_WINDOW = 0.5
-
-#: The PHANToM preset made rigid: one mass of the same apparent mass, same encoder, saturation
-#: and friction; the control case that isolates the internal mode's role.
-RIGID_PHANTOM = dataclasses.replace(
-    PHANTOM, masses=(PHANTOM.total_mass,), link_stiffnesses=(), link_dampings=(),
-    ground_dampings=(sum(PHANTOM.ground_dampings),),
-)
 
 CLAIMS: dict[str, str] = {
     "C1": "wall-contact, no PC: unstable at the end of the hold and the PO goes negative",

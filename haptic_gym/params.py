@@ -15,15 +15,18 @@ sits near the ~200 Hz the paper measured (Fig. 4), with the hand attached and wi
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 __all__ = [
+    "DEVICES",
     "FIRM_HAND",
     "HAND_RANGES",
     "LIGHT_HAND",
     "NOMINAL_HAND",
     "PHANTOM",
+    "RIGID_PHANTOM",
     "DeviceParams",
     "HandParams",
     "TimingParams",
@@ -177,6 +180,16 @@ class TimingParams:
 
 #: PHANToM Premium 1.5 as a two-mass flexible device (see the module docstring).
 PHANTOM = DeviceParams()
+
+#: The PHANToM preset made rigid: one mass of the same apparent mass, same encoder, saturation
+#: and friction; the control case that isolates the internal mode's role.
+RIGID_PHANTOM = dataclasses.replace(
+    PHANTOM, masses=(PHANTOM.total_mass,), link_stiffnesses=(), link_dampings=(),
+    ground_dampings=(sum(PHANTOM.ground_dampings),),
+)
+
+#: Device presets by name (the envs' ``device`` argument).
+DEVICES: dict[str, DeviceParams] = {"phantom": PHANTOM, "rigid": RIGID_PHANTOM}
 
 #: The default operator: a moderate grip.
 NOMINAL_HAND = HandParams()

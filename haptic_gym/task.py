@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from haptic_gym.params import HAND_RANGES, HandParams
+from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
 from haptic_gym.scenarios import DEVICE_RANGES, Scenario, make_scenario, randomize
 from haptic_gym.virtual_env import SpringDamperWall
 
@@ -203,12 +203,14 @@ def split_of(hand: HandParams) -> str:
 
 class RandomizedWallSampler:
     """The training distribution: wall-contact episodes over hands, devices, walls and approach
-    motions (:data:`RANDOMIZED_RANGES`), restricted to one split of the hand checkerboard."""
+    motions (:data:`RANDOMIZED_RANGES`), restricted to one split of the hand checkerboard.
+    ``device`` is the preset the device scale factors multiply (the PHANToM by default)."""
 
-    def __init__(self, split: str = "train") -> None:
+    def __init__(self, split: str = "train", device: DeviceParams = PHANTOM) -> None:
         if split not in ("train", "test"):
             raise ValueError(f"split must be 'train' or 'test', got {split!r}")
         self.split = split
+        self.device = device
 
     def sample(self, rng: np.random.Generator) -> Scenario:
         """The scenario of the next episode (rejection-samples the hand into the split)."""
@@ -220,7 +222,7 @@ class RandomizedWallSampler:
 
         base = make_scenario("wall-contact", approach_speed=log_uniform("approach_speed"),
                              push_depth=log_uniform("push_depth"))
-        base = dataclasses.replace(base, ve=SpringDamperWall(
+        base = dataclasses.replace(base, device=self.device, ve=SpringDamperWall(
             stiffness=log_uniform("wall_stiffness"),
             damping=float(rng.uniform(*r["wall_damping"]))))
         while True:

@@ -30,9 +30,10 @@ from haptic_gym.task import (
 ENV_IDS = list(haptic_gym.ENV_IDS)
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
-def test_gymnasium_checker_passes_with_warnings_as_errors(env_id: str) -> None:
-    env = gym.make(env_id)
+@pytest.mark.parametrize(("env_id", "device"), [(env_id, "phantom") for env_id in ENV_IDS]
+                         + [("HapticGym/Randomized-v0", "rigid")])
+def test_gymnasium_checker_passes_with_warnings_as_errors(env_id: str, device: str) -> None:
+    env = gym.make(env_id, device=device)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         gym_check_env(env.unwrapped)
@@ -259,6 +260,7 @@ def test_randomized_splits_are_disjoint_and_both_populated() -> None:
     ({"history": 0}, "history"),
     ({"alpha_max": -1.0}, "alpha_max"),
     ({"weights": {"pc_rate": -1.0}}, "pc_rate"),
+    ({"device": "stiff"}, "unknown device"),
 ])
 def test_bad_arguments_raise_value_error(kwargs: dict, match: str) -> None:
     env_id = "HapticGym/Randomized-v0" if "split" in kwargs else "HapticGym/WallContact-v0"
@@ -299,8 +301,8 @@ def test_history_stacks_the_latest_frames_first() -> None:
     np.testing.assert_array_equal(obs2[2 * frame :], obs0[:frame])
 
 
-def _episode_term_totals(pc: str) -> dict[str, float]:
-    env = gym.make("HapticGym/WallContact-v0", pc=pc)
+def _episode_term_totals(pc: str, device: str = "phantom") -> dict[str, float]:
+    env = gym.make("HapticGym/WallContact-v0", pc=pc, device=device)
     env.reset(seed=0)
     totals = dict.fromkeys(REWARD_TERMS, 0.0)
     action = np.array([-1.0], dtype=np.float32)  # the baseline alone
@@ -322,6 +324,16 @@ def test_required_reward_ranking_is_out_of_reach_of_any_non_negative_weights() -
         assert zero[name] >= none[name], name
         assert model[name] >= zero[name], name
     assert sum(zero.values()) > sum(none.values())
+
+
+def test_on_the_rigid_control_device_zero_pc_outscores_no_pc_but_model_does_not_outscore_zero(
+) -> None:
+    # Without the internal mode the paper's first inequality appears with the default weights;
+    # the second does not (Eqn. 5's force for a one-count move; README, "Reward ranking").
+    none, zero, model = (sum(_episode_term_totals(pc, "rigid").values())
+                         for pc in ("none", "zero", "model"))
+    assert zero < none  # costs: the zero PC scores above no PC
+    assert model > zero
 
 
 def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info() -> None:

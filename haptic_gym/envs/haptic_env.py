@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, ClassVar
 
@@ -11,6 +12,7 @@ from gymnasium import spaces
 
 from haptic_gym.envs.core import HapticCore, Sampler
 from haptic_gym.envs.render import ScopeRenderer
+from haptic_gym.params import DEVICES
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario
 from haptic_gym.task import (
@@ -27,14 +29,19 @@ from haptic_gym.task import (
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
 
 
-def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = False) -> Sampler:
-    """The episode sampler for a scenario name, or ``"randomized"`` for the training mix."""
+def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = False,
+                 device: str = "phantom") -> Sampler:
+    """The episode sampler for a scenario name, or ``"randomized"`` for the training mix, on the
+    device preset named ``device`` (:data:`haptic_gym.params.DEVICES`)."""
+    if device not in DEVICES:
+        raise ValueError(f"unknown device {device!r}; choose one of {', '.join(DEVICES)}")
     if scenario == "randomized":
-        return RandomizedWallSampler(split)
+        return RandomizedWallSampler(split, device=DEVICES[device])
     if scenario not in SCENARIO_NAMES:
         raise ValueError(f"unknown scenario {scenario!r}; choose one of "
                          f"{', '.join((*SCENARIO_NAMES, 'randomized'))}")
-    return FixedSampler(make_scenario(scenario), randomize_hand=randomize_hand)
+    preset = dataclasses.replace(make_scenario(scenario), device=DEVICES[device])
+    return FixedSampler(preset, randomize_hand=randomize_hand)
 
 
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -127,7 +134,8 @@ class HapticEnv(gym.Env):
     ``randomized``), ``split`` (``train`` / ``test``, randomized only), ``randomize_hand``,
     ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``), ``weights``
     (:class:`RewardWeights` or a dict), ``privileged``, ``history`` (frames), ``alpha_max``
-    [N s/m], ``render_mode`` (``rgb_array``).
+    [N s/m], ``device`` (``phantom``, the flexible preset; ``rigid``, the same 70 g, encoder and
+    saturation without the internal mode: the control case), ``render_mode`` (``rgb_array``).
 
     ## Info
     Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],
@@ -144,7 +152,7 @@ class HapticEnv(gym.Env):
                  randomize_hand: bool = False, pc: str = "none",
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
-                 render_mode: str | None = None) -> None:
+                 device: str = "phantom", render_mode: str | None = None) -> None:
         super().__init__()
         if pc not in PC_NAMES:
             raise ValueError(f"unknown pc {pc!r}; choose one of {', '.join(PC_NAMES)}")
@@ -163,7 +171,7 @@ class HapticEnv(gym.Env):
         self.alpha_max = float(alpha_max)
         # The float path of the one transition function (haptic_gym.backend): bit-identical to
         # the vector env, without NumPy's per-call overhead.
-        self.core = HapticCore(1, make_sampler(scenario, split, randomize_hand), pc,
+        self.core = HapticCore(1, make_sampler(scenario, split, randomize_hand, device), pc,
                                self.weights, privileged, history, self.alpha_max,
                                probe_rng=np.random.default_rng(0), scalar=True)
         dim = self.core.frame_dim * history

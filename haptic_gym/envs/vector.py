@@ -34,7 +34,7 @@ class HapticVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, scenario: str = "wall-contact", split: str = "train",
                  randomize_hand: bool = False, pc: str = "none",
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
-                 history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
+                 history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX, device: str = "phantom",
                  autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
                  render_mode: str | None = None) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
@@ -51,7 +51,7 @@ class HapticVectorEnv(VectorEnv):
         # One single env gives the spaces and validates the arguments the same way.
         single = HapticEnv(scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
                            weights=weights, privileged=privileged, history=history,
-                           alpha_max=alpha_max)
+                           alpha_max=alpha_max, device=device)
         self.weights, self.alpha_max = single.weights, single.alpha_max
         self.feature_names = single.feature_names
         self.num_envs = num_envs
@@ -60,7 +60,7 @@ class HapticVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         # One env runs the core's float path (haptic_gym.backend), like the single env.
-        self.core = HapticCore(num_envs, make_sampler(scenario, split, randomize_hand), pc,
+        self.core = HapticCore(num_envs, make_sampler(scenario, split, randomize_hand, device), pc,
                                self.weights, privileged, history, self.alpha_max,
                                probe_rng=np.random.default_rng(0), scalar=num_envs == 1)
         self._rngs: list[np.random.Generator] | None = None
