@@ -25,6 +25,8 @@ checks finiteness each step), and the two paths are not promised to agree after 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -32,129 +34,68 @@ import numpy as np
 __all__ = ["NUMPY", "SCALAR", "Ops", "ops_for"]
 
 
+@dataclass(frozen=True, eq=False)
 class Ops:
-    """Element-wise operations the loop needs beyond ``+ - * /`` and comparisons."""
+    """Element-wise operations the loop needs beyond ``+ - * /`` and comparisons, for one
+    number type. Each field is a function; on arrays each is the NumPy function of that name.
 
-    name = "abstract"
+    Attributes:
+        name: ``"numpy"`` or ``"scalar"``.
+        where: ``where(condition, a, b)``.
+        maximum: ``maximum(a, b)``, NaN-propagating, ``b`` on ties.
+        clip: ``clip(x, low, high)`` as ``minimum(maximum(x, low), high)``.
+        rint: round half to even, keeping the sign of zero.
+        logical_and, logical_or, logical_not: on conditions.
+        isfinite: element-wise.
+        all, any: one bool for the whole batch.
+        all_finite: whether every entry is finite (one bool).
+        power, tanh: through NumPy's ufuncs on both types (see the module docstring).
+        full_like: ``full_like(x, value)``: an array like ``x``, or ``value`` itself.
+        column: column ``j`` of a plant state: ``z[:, j]`` of a batch, ``z[j]`` of one env.
+        rows_finite: whether each env's plant state is finite.
+        shift_in: ``(oldest, queue')`` of a delay line: the oldest entry leaves, a new enters.
+    """
 
-    @staticmethod
-    def where(condition: Any, a: Any, b: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def maximum(a: Any, b: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def clip(x: Any, low: Any, high: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def rint(x: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def logical_and(a: Any, b: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def logical_or(a: Any, b: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def logical_not(a: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def isfinite(x: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def all(x: Any) -> bool:
-        raise NotImplementedError
-
-    @staticmethod
-    def all_finite(x: Any) -> bool:
-        """Whether every entry is finite (one bool for the whole batch)."""
-        raise NotImplementedError
-
-    @staticmethod
-    def any(x: Any) -> bool:
-        raise NotImplementedError
-
-    @staticmethod
-    def power(base: Any, exponent: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def tanh(x: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def full_like(x: Any, value: Any) -> Any:
-        raise NotImplementedError
-
-    @staticmethod
-    def column(z: Any, j: int) -> Any:
-        """Column ``j`` of a plant state: ``z[:, j]`` of a batch, ``z[j]`` of one env."""
-        raise NotImplementedError
-
-    @staticmethod
-    def rows_finite(z: Any) -> Any:
-        """Whether every entry of each env's plant state is finite."""
-        raise NotImplementedError
-
-    @staticmethod
-    def shift_in(queue: Any, value: Any) -> tuple[Any, Any]:
-        """``(oldest, queue')`` of a delay line: the oldest entry leaves, ``value`` enters."""
-        raise NotImplementedError
+    name: str
+    where: Callable[[Any, Any, Any], Any]
+    maximum: Callable[[Any, Any], Any]
+    clip: Callable[[Any, Any, Any], Any]
+    rint: Callable[[Any], Any]
+    logical_and: Callable[[Any, Any], Any]
+    logical_or: Callable[[Any, Any], Any]
+    logical_not: Callable[[Any], Any]
+    isfinite: Callable[[Any], Any]
+    all: Callable[[Any], bool]
+    any: Callable[[Any], bool]
+    all_finite: Callable[[Any], bool]
+    power: Callable[[Any, Any], Any]
+    tanh: Callable[[Any], Any]
+    full_like: Callable[[Any, Any], Any]
+    column: Callable[[Any, int], Any]
+    rows_finite: Callable[[Any], Any]
+    shift_in: Callable[[Any, Any], tuple[Any, Any]]
 
 
-class _NumpyOps(Ops):
-    name = "numpy"
-    where = staticmethod(np.where)
-    maximum = staticmethod(np.maximum)
-    rint = staticmethod(np.rint)
+def _numpy_clip(x: Any, low: Any, high: Any) -> Any:
+    # np.clip's Python wrapper costs more than the work on a 1024-array; for the loop's bounds
+    # (never zero, so no signed-zero tie) this is the same.
+    return np.minimum(np.maximum(x, low), high)
 
-    @staticmethod
-    def clip(x: Any, low: Any, high: Any) -> Any:
-        # np.clip's Python wrapper costs more than the work on a 1024-array; this is the same
-        # for the loop's bounds (never zero, so no signed-zero tie).
-        return np.minimum(np.maximum(x, low), high)
-    logical_and = staticmethod(np.logical_and)
-    logical_or = staticmethod(np.logical_or)
-    logical_not = staticmethod(np.logical_not)
-    isfinite = staticmethod(np.isfinite)
-    power = staticmethod(np.power)
-    tanh = staticmethod(np.tanh)
 
-    @staticmethod
-    def all(x: Any) -> bool:
-        return bool(np.all(x))
+def _numpy_shift_in(queue: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return queue[:, 0], np.concatenate([queue[:, 1:], value[:, None]], axis=1)
 
-    @staticmethod
-    def all_finite(x: Any) -> bool:
-        return bool(np.isfinite(x).all())
 
-    @staticmethod
-    def any(x: Any) -> bool:
-        return bool(np.any(x))
-
-    @staticmethod
-    def full_like(x: Any, value: Any) -> Any:
-        return np.full_like(x, value, dtype=type(value))
-
-    @staticmethod
-    def column(z: Any, j: int) -> Any:
-        return z[:, j]
-
-    @staticmethod
-    def rows_finite(z: Any) -> Any:
-        return np.all(np.isfinite(z), axis=1)
-
-    @staticmethod
-    def shift_in(queue: Any, value: Any) -> tuple[Any, Any]:
-        return queue[:, 0], np.concatenate([queue[:, 1:], value[:, None]], axis=1)
+#: Operations on ``(num_envs,)`` NumPy arrays.
+NUMPY = Ops(
+    name="numpy", where=np.where, maximum=np.maximum, clip=_numpy_clip, rint=np.rint,
+    logical_and=np.logical_and, logical_or=np.logical_or, logical_not=np.logical_not,
+    isfinite=np.isfinite, all=lambda x: bool(np.all(x)), any=lambda x: bool(np.any(x)),
+    all_finite=lambda x: bool(np.isfinite(x).all()), power=np.power, tanh=np.tanh,
+    full_like=lambda x, value: np.full_like(x, value, dtype=type(value)),
+    column=lambda z, j: z[:, j], rows_finite=lambda z: np.all(np.isfinite(z), axis=1),
+    shift_in=_numpy_shift_in,
+)
 
 
 def _scalar_maximum(a: float, b: float) -> float:
@@ -180,80 +121,17 @@ def _scalar_rint(x: float) -> float:
         return x
 
 
-class _ScalarOps(Ops):
-    name = "scalar"
-
-    @staticmethod
-    def where(condition: Any, a: Any, b: Any) -> Any:
-        return a if condition else b
-
-    maximum = staticmethod(_scalar_maximum)
-    clip = staticmethod(_scalar_clip)
-    rint = staticmethod(_scalar_rint)
-
-    @staticmethod
-    def logical_and(a: Any, b: Any) -> bool:
-        return bool(a) and bool(b)
-
-    @staticmethod
-    def logical_or(a: Any, b: Any) -> bool:
-        return bool(a) or bool(b)
-
-    @staticmethod
-    def logical_not(a: Any) -> bool:
-        return not a
-
-    isfinite = staticmethod(math.isfinite)
-
-    @staticmethod
-    def all(x: Any) -> bool:
-        return bool(x)
-
-    all_finite = staticmethod(math.isfinite)
-
-    @staticmethod
-    def any(x: Any) -> bool:
-        return bool(x)
-
-    @staticmethod
-    def power(base: float, exponent: float) -> float:
-        return float(np.power(base, exponent))
-
-    @staticmethod
-    def tanh(x: float) -> float:
-        return float(np.tanh(x))
-
-    @staticmethod
-    def full_like(x: Any, value: Any) -> Any:
-        return value
-
-    @staticmethod
-    def column(z: Any, j: int) -> Any:
-        return z[j]
-
-    @staticmethod
-    def rows_finite(z: Any) -> bool:
-        return all(map(math.isfinite, z))
-
-    @staticmethod
-    def shift_in(queue: Any, value: Any) -> tuple[Any, Any]:
-        return queue[0], (*queue[1:], value)
-
-
-def _bound(ops: type[Ops]) -> Ops:
-    """An instance with every operation in its own ``__dict__``: the loop looks them up a few
-    dozen times per tick, and an instance attribute is found faster than a class staticmethod."""
-    instance = ops()
-    for name in dir(Ops):
-        if not name.startswith("_"):
-            instance.__dict__[name] = getattr(ops, name)
-    return instance
-
-
-#: Operations on ``(num_envs,)`` NumPy arrays.
-NUMPY: Ops = _bound(_NumpyOps)
 #: Operations on Python floats (one env).
-SCALAR: Ops = _bound(_ScalarOps)
+SCALAR = Ops(
+    name="scalar", where=lambda condition, a, b: a if condition else b,
+    maximum=_scalar_maximum, clip=_scalar_clip, rint=_scalar_rint,
+    logical_and=lambda a, b: bool(a) and bool(b), logical_or=lambda a, b: bool(a) or bool(b),
+    logical_not=lambda a: not a, isfinite=math.isfinite, all=bool, any=bool,
+    all_finite=math.isfinite, power=lambda base, exponent: float(np.power(base, exponent)),
+    tanh=lambda x: float(np.tanh(x)), full_like=lambda x, value: value,
+    column=lambda z, j: z[j], rows_finite=lambda z: all(map(math.isfinite, z)),
+    shift_in=lambda queue, value: (queue[0], (*queue[1:], value)),
+)
 
 
 def ops_for(value: Any) -> Ops:
