@@ -336,13 +336,14 @@ def test_on_the_rigid_control_device_zero_pc_outscores_no_pc_but_model_does_not_
     assert model > zero
 
 
-def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info() -> None:
+@pytest.mark.parametrize("options", [{}, {"privileged": True, "history": 3, "pc": "zero"}])
+def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options: dict) -> None:
     # num_envs=1 runs the float path; num_envs=2 the arrays. Across autoreset, every output of
     # env 0 agrees, info included (an autoreset must not overwrite the step's info values).
     steps = 5400
     actions = np.random.default_rng(0).uniform(-1, 0.3, (steps, 2, 1)).astype(np.float32)
-    one = gym.make_vec("HapticGym/Randomized-v0", num_envs=1)
-    two = gym.make_vec("HapticGym/Randomized-v0", num_envs=2)
+    one = gym.make_vec("HapticGym/Randomized-v0", num_envs=1, **options)
+    two = gym.make_vec("HapticGym/Randomized-v0", num_envs=2, **options)
     obs_1, _ = one.reset(seed=7)
     obs_2, _ = two.reset(seed=7)
     np.testing.assert_array_equal(obs_1[0], obs_2[0])
