@@ -81,7 +81,9 @@ class HapticEnv(gym.Env):
     intention velocity, ``expm`` of the augmented system); the encoder quantises (0.03 mm), the
     actuator saturates (8.5 N); see :mod:`haptic_gym.physics` and :mod:`haptic_gym.servo`. Sign
     convention: power into the VE port is positive; forces are port forces (the force on the
-    device is their negative).
+    device is their negative). This env steps those functions on Python floats (the float path of
+    :mod:`haptic_gym.backend`); the vector env steps the same functions on arrays, and the two
+    give the same bits.
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: ``alpha = alpha_max (1e4^((a+1)/2) - 1) / (1e4 - 1)`` N s/m,
