@@ -75,6 +75,10 @@ class Ops:
     rows_finite: Callable[[Any], Any]
     shift_in: Callable[[Any, Any], tuple[Any, Any]]
 
+    def __reduce__(self) -> tuple[Callable[[str], Ops], tuple[str]]:
+        # Pickled (and deep-copied) by name: the two records are module singletons.
+        return _ops_named, (self.name,)
+
 
 def _numpy_clip(x: Any, low: Any, high: Any) -> Any:
     # np.clip's Python wrapper costs more than the work on a 1024-array; for the loop's bounds
@@ -90,10 +94,12 @@ def _numpy_shift_in(queue: np.ndarray, value: np.ndarray) -> tuple[np.ndarray, n
 NUMPY = Ops(
     name="numpy", where=np.where, maximum=np.maximum, clip=_numpy_clip, rint=np.rint,
     logical_and=np.logical_and, logical_or=np.logical_or, logical_not=np.logical_not,
-    isfinite=np.isfinite, all=lambda x: bool(np.all(x)), any=lambda x: bool(np.any(x)),
-    all_finite=lambda x: bool(np.isfinite(x).all()), power=np.power, tanh=np.tanh,
+    # The array methods, not np.all / np.any, whose Python wrappers cost more on small batches.
+    isfinite=np.isfinite, all=lambda x: bool(np.asarray(x).all()),
+    any=lambda x: bool(np.asarray(x).any()), all_finite=lambda x: bool(np.isfinite(x).all()),
+    power=np.power, tanh=np.tanh,
     full_like=lambda x, value: np.full_like(x, value, dtype=type(value)),
-    column=lambda z, j: z[:, j], rows_finite=lambda z: np.all(np.isfinite(z), axis=1),
+    column=lambda z, j: z[:, j], rows_finite=lambda z: np.isfinite(z).all(axis=1),
     shift_in=_numpy_shift_in,
 )
 
@@ -132,6 +138,10 @@ SCALAR = Ops(
     column=lambda z, j: z[j], rows_finite=lambda z: all(map(math.isfinite, z)),
     shift_in=lambda queue, value: (queue[0], (*queue[1:], value)),
 )
+
+
+def _ops_named(name: str) -> Ops:
+    return {"numpy": NUMPY, "scalar": SCALAR}[name]
 
 
 def ops_for(value: Any) -> Ops:

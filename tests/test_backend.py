@@ -108,3 +108,12 @@ def test_float_path_tick_is_bit_identical_to_the_batch(name: str, pc: str) -> No
     # The comparison saw the loop at work: contact and PC force.
     assert contact and pc_acted
     assert np.all(np.isfinite(sense(config, batch).observed_energy))
+
+
+def test_ops_records_pickle_as_themselves() -> None:
+    import copy
+    import pickle
+
+    for ops in (SCALAR, NUMPY):
+        assert pickle.loads(pickle.dumps(ops)) is ops
+        assert copy.deepcopy(ops) is ops

@@ -65,6 +65,8 @@ class HapticVectorEnv(VectorEnv):
                                probe_rng=np.random.default_rng(0), scalar=num_envs == 1)
         self._rngs: list[np.random.Generator] | None = None
         self._needs_reset = np.ones(num_envs, dtype=bool)
+        self._every = np.ones(num_envs, dtype=bool)  # the info masks: shared, read-only
+        self._every.flags.writeable = False
         self.render_mode = None
 
     @property
@@ -102,7 +104,7 @@ class HapticVectorEnv(VectorEnv):
         if self._rngs is None:
             raise RuntimeError("call reset() before step()")
         a = validate_action(actions, (self.num_envs, 1))
-        if np.any(self._needs_reset):
+        if self.autoreset_mode == AutoresetMode.DISABLED and self._needs_reset.any():
             raise RuntimeError("some envs ended and were not reset (autoreset DISABLED): call "
                                "reset(options={'reset_mask': mask}) first")
         if self.core.scalar:
@@ -117,14 +119,13 @@ class HapticVectorEnv(VectorEnv):
             rewards, terminated, truncated, info = self.core.step(damping)
             info = dict(info, damping=damping)
         infos: dict[str, Any] = {}
-        every = np.ones(self.num_envs, dtype=bool)  # every env reports every key
-        every.flags.writeable = False
+        every = self._every  # every env reports every key
         for key, value in info.items():
             infos[key] = value
             infos["_" + key] = every
         done = terminated | truncated
         obs = self.core.observation()
-        if np.any(done):
+        if done.any():
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
                 final_obs = np.full(self.num_envs, None, dtype=object)
                 index = np.nonzero(done)[0]
