@@ -53,6 +53,7 @@ class Ops:
         full_like: ``full_like(x, value)``: an array like ``x``, or ``value`` itself.
         column: column ``j`` of a plant state: ``z[:, j]`` of a batch, ``z[j]`` of one env.
         rows_finite: whether each env's plant state is finite.
+        state_finite: whether every env's plant state is finite (one bool).
         shift_in: ``(oldest, queue')`` of a delay line: the oldest entry leaves, a new enters.
     """
 
@@ -73,6 +74,7 @@ class Ops:
     full_like: Callable[[Any, Any], Any]
     column: Callable[[Any, int], Any]
     rows_finite: Callable[[Any], Any]
+    state_finite: Callable[[Any], bool]
     shift_in: Callable[[Any, Any], tuple[Any, Any]]
 
     def __reduce__(self) -> tuple[Callable[[str], Ops], tuple[str]]:
@@ -100,6 +102,7 @@ NUMPY = Ops(
     power=np.power, tanh=np.tanh,
     full_like=lambda x, value: np.full_like(x, value, dtype=type(value)),
     column=lambda z, j: z[:, j], rows_finite=lambda z: np.isfinite(z).all(axis=1),
+    state_finite=lambda z: bool(np.isfinite(z).all()),
     shift_in=_numpy_shift_in,
 )
 
@@ -136,6 +139,7 @@ SCALAR = Ops(
     all_finite=math.isfinite, power=lambda base, exponent: float(np.power(base, exponent)),
     tanh=lambda x: float(np.tanh(x)), full_like=lambda x, value: value,
     column=lambda z, j: z[j], rows_finite=lambda z: all(map(math.isfinite, z)),
+    state_finite=lambda z: all(map(math.isfinite, z)),
     shift_in=lambda queue, value: (queue[0], (*queue[1:], value)),
 )
 

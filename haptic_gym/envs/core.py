@@ -70,14 +70,15 @@ def _discrete(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _column_major(shape: tuple[int, int, int], fill: np.ndarray) -> np.ndarray:
-    """A ``(num_envs, rows, cols)`` array whose ``[..., j]`` slices are contiguous in memory.
+    """A ``(num_envs, rows, cols)`` array stored as ``(cols, rows, num_envs)``.
 
-    :meth:`LinearPlant.step` multiplies ``ad[..., j]`` by state column ``j``; laid out this way
-    each slice is one contiguous block (row writes such as ``ad[env] = new`` still work).
+    :meth:`LinearPlant.step` multiplies column ``j`` of every env's matrix, as a ``(rows,
+    num_envs)`` block, by state column ``j``; laid out this way each block is contiguous in
+    memory (row writes such as ``ad[env] = new`` still work).
     """
     n, rows, cols = shape
-    buffer = np.empty((cols, n, rows))
-    view = buffer.transpose(1, 2, 0)
+    buffer = np.empty((cols, rows, n))
+    view = buffer.transpose(2, 1, 0)
     view[...] = fill
     return view
 
@@ -402,13 +403,13 @@ class HapticCore:
         self.last_pc_force = delivered
         self.steps = steps = k + 1
         plant_state = state.plant
-        finite = xp.rows_finite(plant_state)
         x_true = xp.column(plant_state, cfg.plant.actuator_index)
         velocity = next_sensed.velocity
-        all_finite = (xp.all(finite) and xp.all_finite(next_sensed.observed_energy)
+        all_finite = (xp.state_finite(plant_state) and xp.all_finite(next_sensed.observed_energy)
                       and xp.all_finite(cost))
         if not all_finite:  # judge a non-finite env by finite stand-ins, pay no non-finite cost
-            finite = xp.logical_and(finite, xp.isfinite(next_sensed.observed_energy))
+            finite = xp.logical_and(xp.rows_finite(plant_state),
+                                    xp.isfinite(next_sensed.observed_energy))
             x_true = xp.where(finite, x_true, 0.0)
             velocity = xp.where(finite, velocity, 0.0)
             cost = xp.where(xp.isfinite(cost), cost, 0.0)
