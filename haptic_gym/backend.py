@@ -5,17 +5,19 @@ Every law of the servo loop (:mod:`haptic_gym.physics`, :mod:`haptic_gym.passivi
 (:mod:`haptic_gym.envs.core`) is written once, with arithmetic operators and the few
 element-wise operations below. Given ``(num_envs,)`` arrays it advances a batch (the vector env,
 the evaluation scripts, the metrics); given Python floats it advances one env without NumPy's
-per-call overhead (about 1 µs per call on a small array, some 150 calls per tick), which is most of
-the single env's cost (`python -m haptic_gym.bench` measures it). It is the same source code on
+per-call overhead (about 1 µs per call on a small array, some 150 calls per tick), which was most
+of the single env's cost (``python -m haptic_gym.bench`` measures it). It is the same source code on
 both, not a second copy of the physics.
 
 The two are **bit-identical**: ``+ - * /`` and comparisons are IEEE 754 double operations in both,
 NumPy's ``multiply`` and ``add`` are separate ufuncs (no fused multiply-add), rounding is
 half-to-even in both, and the plant's matrix product is accumulated in the same fixed order.
-Transcendental functions are the exception: NumPy's SIMD ``power``, ``log1p``, ``tanh`` can differ
-from the C library's (``math``) in the last bit, so the float path calls the NumPy ufunc for those
-too (a one-argument ufunc on a Python float costs about 0.1 µs). ``tests/test_backend.py`` checks
-every operation and the whole tick, for every VE and PC law, bit for bit.
+Transcendental functions are the exception: NumPy's SIMD ``power``, ``log1p``, ``expm1``, ``tanh``
+can differ from the C library's (``math``) in the last bit, so the float path calls the NumPy
+ufunc for those too (a one-argument ufunc on a Python float costs about 0.1 µs; a two-argument one
+such as ``power`` several times that, which is why the action map uses ``expm1``).
+``tests/test_backend.py`` checks every operation and the whole tick, for every VE and PC law,
+bit for bit.
 
 Non-finite values: a Python float overflows to ``inf`` like NumPy for ``*`` and ``+``, but
 ``**`` raises, so the loop squares by multiplication; a NaN anywhere ends the episode (the env
