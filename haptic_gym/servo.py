@@ -70,8 +70,7 @@ def delivered_pc_force(ve_force: np.ndarray, pc_force: np.ndarray,
     This is what the actuator could actually deliver of the PC's command; the commanded
     ``f_PC = -W / dx`` itself can be far larger when ``dx`` is one encoder count.
     """
-    clip = ops_for(ve_force).clip  # saturate(), twice
-    return clip(ve_force + pc_force, -max_force, max_force) - clip(ve_force, -max_force, max_force)
+    return saturate(ve_force + pc_force, max_force) - saturate(ve_force, max_force)
 
 
 @dataclass(frozen=True, eq=False)
@@ -330,16 +329,11 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
                                               and xp.all(agent_damping >= 0.0)):
             raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only "
                              "dissipates)")
-    law = _BASELINE_LAWS[config.pc]
-    if law is _no_pc and agent_damping is not None:
-        f_pc = damping_force(agent_damping, dx, dt)  # the agent alone
-    else:
-        f_pc = law(config, sensed)
-        if agent_damping is not None:
-            f_pc = f_pc + damping_force(agent_damping, dx, dt)
+    f_pc = baseline_pc_force(config, sensed)
+    if agent_damping is not None:
+        f_pc = f_pc + damping_force(agent_damping, dx, dt)
 
-    max_force = config.max_force
-    commanded = xp.clip(f_ve + f_pc, -max_force, max_force)  # saturate()
+    commanded = saturate(f_ve + f_pc, config.max_force)
     if config.delay_steps:
         applied, queue = xp.shift_in(state.delay_queue, commanded)
     else:

@@ -69,9 +69,22 @@ PRIVILEGED_FEATURES: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def signed_log(energy: np.ndarray) -> np.ndarray:
-    """``sign(E) log(1 + |E| / 1e-4 J)``: order one from microjoules to joules."""
-    return np.sign(energy) * np.log1p(np.abs(energy) / OBS_ENERGY_UNIT)
+def signed_log(energy: np.ndarray | float, out: np.ndarray | None = None) -> np.ndarray | float:
+    """``sign(E) log(1 + |E| / 1e-4 J)``: order one from microjoules to joules.
+
+    Takes an array (written into ``out`` if given, which may be ``energy`` itself) or one Python
+    float. ``log1p`` is NumPy's ufunc on both: its SIMD loop can differ from ``math.log1p`` in the
+    last bit, and the single env's float path must match the vector env.
+    """
+    if type(energy) is float:
+        sign = 1.0 if energy > 0.0 else (-1.0 if energy < 0.0 else energy * 0.0 + 0.0)
+        return sign * float(np.log1p(abs(energy) / OBS_ENERGY_UNIT))
+    sign = np.sign(energy)
+    magnitude = np.abs(energy, out=out)
+    magnitude /= OBS_ENERGY_UNIT
+    np.log1p(magnitude, out=magnitude)
+    magnitude *= sign
+    return magnitude
 
 
 def signed_log_inverse(feature: np.ndarray) -> np.ndarray:

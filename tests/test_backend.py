@@ -10,7 +10,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from haptic_gym.backend import NUMPY, SCALAR, ops_for
-from haptic_gym.envs.core import _scalar_signed_log
 from haptic_gym.physics import quantize
 from haptic_gym.scenarios import batch_config, make_scenario, randomize
 from haptic_gym.servo import initial_state, sense, step
@@ -50,7 +49,10 @@ def test_scalar_ops_match_numpy_bit_for_bit(a: float, b: float, c: float) -> Non
 def test_float_path_helpers_match_their_array_versions(energy: float, position: float,
                                                        action: float) -> None:
     with np.errstate(over="ignore"):  # 1e308 J / 1e-4 J overflows on both paths alike
-        assert _same(_scalar_signed_log(energy), signed_log(np.array([energy])))
+        assert _same(signed_log(energy), signed_log(np.array([energy])))
+        block = np.array([[energy, -energy]])
+        signed_log(block, out=block)  # in place, as the vector env's observation uses it
+        assert _same(block[0, 0], signed_log(np.array([energy])))
     assert _same(quantize(position, 3e-5), quantize(np.array([position]), 3e-5))
     assert _same(action_to_damping(action, 1000.0), action_to_damping(np.array([action]), 1000.0))
 

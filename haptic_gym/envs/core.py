@@ -13,7 +13,6 @@ and vector envs give bit-identical trajectories.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -33,13 +32,13 @@ from haptic_gym.servo import (
 from haptic_gym.task import (
     FEATURES,
     OBS_BOUND,
-    OBS_ENERGY_UNIT,
     OBS_POSITION_SCALE,
     OBS_VELOCITY_SCALE,
     PRIVILEGED_FEATURES,
     RewardWeights,
     energy_scale,
     force_scale,
+    signed_log,
 )
 from haptic_gym.virtual_env import VirtualEnvironment
 
@@ -151,7 +150,6 @@ class HapticCore:
         self.sensed: Sensed = sense(self.config, self.state)
         #: Intention position at every sample of each env's episode [m], ``(num_envs, T + 1)``.
         self.intent = np.zeros((num_envs, 2))
-        self._intent_velocity = np.zeros((num_envs, 1))
         self.episode_steps = np.zeros(num_envs, dtype=np.int64)
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.rest_offset = np.zeros(num_envs)
@@ -161,8 +159,8 @@ class HapticCore:
         self.last_pc_force = np.zeros(num_envs)
         self.frames = np.zeros((num_envs, history, self.frame_dim))
         self._rows = np.arange(num_envs)
-        self._intent_by_step = self.intent.T.copy()
-        self._velocity_by_step = self._intent_velocity.T.copy()
+        self._intent_by_step = np.zeros((0, num_envs))  # filled by reset_envs
+        self._velocity_by_step = np.zeros((0, num_envs))
         #: When a list, every step's servo record is appended to it (see ``HapticEnv.record``).
         self.recorder: list[dict[str, np.ndarray]] | None = None
 
@@ -187,7 +185,6 @@ class HapticCore:
             self._to_batch()
         cfg = self.batch_config
         plant_rows = []
-        padded = False
         for row, rng in zip(index, rngs, strict=True):
             scenario = self.sampler.sample(rng)
             self._check_compatible(scenario)
@@ -212,26 +209,20 @@ class HapticCore:
             if steps + 1 > self.intent.shape[1]:
                 self.intent = np.pad(self.intent, ((0, 0), (0, steps + 1 - self.intent.shape[1])),
                                      mode="edge")
-                padded = True
             positions = scenario.intent_positions()
             self.intent[row, : steps + 1] = positions
             self.intent[row, steps + 1 :] = positions[-1]
             self.episode_steps[row] = steps
-        # The held intention velocity over each sample [m/s] (recomputed for the new rows only,
-        # unless the intention table grew).
-        dt = cfg.servo_dt
-        if padded or self._intent_velocity.shape[1] != self.intent.shape[1] - 1:
-            self._intent_velocity = (self.intent[:, 1:] - self.intent[:, :-1]) / dt
-        else:
-            self._intent_velocity[index] = (self.intent[index, 1:] - self.intent[index, :-1]) / dt
-        # The same tables step-major, (T, num_envs): the step's lookups are one np.take each,
-        # over neighbouring entries while the envs' clocks agree.
-        if self._intent_by_step.shape != self.intent.shape[::-1]:
-            self._intent_by_step = self.intent.T.copy()
-            self._velocity_by_step = self._intent_velocity.T.copy()
-        else:
-            self._intent_by_step[:, index] = self.intent[index].T
-            self._velocity_by_step[:, index] = self._intent_velocity[index].T
+        # The intention step-major, (T + 1, num_envs), and the held intention velocity over each
+        # sample [m/s]: the step's lookups are one np.take each, over neighbouring entries while
+        # the envs' clocks agree. Rewritten for the new rows, or whole if the table grew.
+        columns = slice(None) if self._intent_by_step.shape != self.intent.shape[::-1] else index
+        if columns is not index:
+            self._intent_by_step = np.empty(self.intent.shape[::-1])
+            self._velocity_by_step = np.empty((self.intent.shape[1] - 1, self.num_envs))
+        self._intent_by_step[:, columns] = self.intent[columns].T
+        by_step = self._intent_by_step[:, columns]
+        self._velocity_by_step[:, columns] = (by_step[1:] - by_step[:-1]) / cfg.servo_dt
         # The arrays were written in place: a fresh config recomputes what it derives from them
         # (the coupling damping, whether any env has friction).
         self.batch_config = cfg = dataclasses.replace(cfg)
@@ -239,6 +230,10 @@ class HapticCore:
         self.steps[index] = 0
         rows_cfg = self._select(index)
         fresh = initial_state(rows_cfg, np.stack(plant_rows))
+        # The last step handed the loop state's arrays and the PC force out in its info and
+        # record: write the new episodes into copies, not under the caller's feet.
+        self.state = _copied(self.state)
+        self.last_pc_force = self.last_pc_force.copy()
         self.state.assign(index, fresh)
         fresh_sensed = sense(rows_cfg, fresh)
         self.sensed = _merge_sensed(self.sensed, fresh_sensed, index)
@@ -257,8 +252,8 @@ class HapticCore:
             setattr(self, name, int(getattr(self, name)[0]))
         for name in ("rest_offset", "force_unit", "energy_unit", "reduced_mass", "last_pc_force"):
             setattr(self, name, float(getattr(self, name)[0]))
-        self._intent_list = self.intent[0].tolist()
-        self._intent_velocity_list = self._intent_velocity[0].tolist()
+        self._intent_list = self._intent_by_step[:, 0].tolist()
+        self._intent_velocity_list = self._velocity_by_step[:, 0].tolist()
         self._frame_lists = self.frames[0].tolist()
 
     def _to_batch(self) -> None:
@@ -290,7 +285,7 @@ class HapticCore:
         s = self.sensed
         if self.scalar:
             e, mf, f_unit = s.observed_energy, s.model_free_reference, self.force_unit
-            slog = _scalar_signed_log
+            slog = signed_log
             values = [s.position / OBS_POSITION_SCALE, s.velocity / OBS_VELOCITY_SCALE,
                       s.ve_force / f_unit, slog(e), slog(mf), slog(e - mf),
                       slog(s.predicted_energy), self.last_pc_force / f_unit,
@@ -314,11 +309,11 @@ class HapticCore:
         np.add(e, frame[6], out=frame[6])  # Sensed.predicted_energy
         np.divide(self.last_pc_force[index], f_unit, out=frame[7])
         frame[8] = s.in_contact[index]
-        _signed_log_in_place(frame[3:7])
+        signed_log(frame[3:7], out=frame[3:7])
         if self.privileged:
             frame[9] = s.model_reference[index]
             np.subtract(e, frame[9], out=frame[10])
-            _signed_log_in_place(frame[9:11])
+            signed_log(frame[9:11], out=frame[9:11])
         np.clip(frame, -OBS_BOUND, OBS_BOUND, out=frame)
         return frame.T
 
@@ -453,21 +448,12 @@ class HapticCore:
         self.state.plant[bad] = 0.0
 
 
-def _signed_log_in_place(block: np.ndarray) -> None:
-    """:func:`haptic_gym.task.signed_log` of ``block``, written over it (the same operations)."""
-    sign = np.sign(block)
-    np.abs(block, out=block)
-    block /= OBS_ENERGY_UNIT
-    np.log1p(block, out=block)
-    block *= sign
-
-
-def _scalar_signed_log(energy: float, _log1p: Callable[[float], Any] = np.log1p) -> float:
-    """:func:`haptic_gym.task.signed_log` of one float, bit-identical to it on arrays: the
-    arithmetic in Python, ``log1p`` through NumPy's own ufunc (its SIMD loop can differ from the
-    C library's ``math.log1p`` in the last bit; on a Python float it costs about 0.1 µs)."""
-    sign = 1.0 if energy > 0.0 else (-1.0 if energy < 0.0 else energy * 0.0 + 0.0)
-    return sign * float(_log1p(abs(energy) / OBS_ENERGY_UNIT))
+def _copied(state: ServoState) -> ServoState:
+    """``state`` with every array copied."""
+    return dataclasses.replace(
+        state, **{f.name: getattr(state, f.name).copy() for f in dataclasses.fields(state)
+                  if isinstance(getattr(state, f.name), np.ndarray)},
+        ve_state={key: value.copy() for key, value in state.ve_state.items()})
 
 
 def _batch_of_one(value: Any) -> Any:

@@ -136,10 +136,6 @@ class HapticVectorEnv(VectorEnv):
                 infos["final_info"] = {k: v.copy() for k, v in infos.items()
                                        if not k.startswith(("final", "_final"))}
                 infos["_final_info"] = done.copy()
-                # Some info arrays are the loop state's own arrays, which the reset overwrites
-                # in place: keep this step's values.
-                for key in info:
-                    infos[key] = infos[key].copy()
                 self.core.reset_envs(index, [self._rngs[i] for i in index])
                 obs = self.core.observation()
             else:
