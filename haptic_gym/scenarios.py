@@ -30,6 +30,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from haptic_gym.friction import friction_tables
 from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams, TimingParams
 from haptic_gym.physics import continuous_matrices, flexible_plant, kinematic_probe
 from haptic_gym.servo import ServoConfig, ServoState, initial_state, step
@@ -330,11 +331,11 @@ def _stack_ve(ves: Sequence[VirtualEnvironment]) -> VirtualEnvironment:
 
 
 def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
-                 coupling_margin: float = 1.5) -> ServoConfig:
+                 coupling_margin: float = 1.5, observer: str = "commanded") -> ServoConfig:
     """One servo configuration running ``scenarios`` side by side (one env each).
 
     All must share timing, VE type and device chain length; hands, devices and VE parameters may
-    differ per env.
+    differ per env. ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
     """
     first = scenarios[0]
     if any(s.timing != first.timing for s in scenarios):
@@ -353,18 +354,23 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
     resolutions = {s.device.encoder_resolution for s in scenarios}
     if len(resolutions) != 1:
         raise ValueError("a batch must share one encoder resolution")
+    friction_plant = None
+    if not first.kinematic and np.any(friction > 0):
+        friction_plant = friction_tables([s.device for s in scenarios],
+                                         [s.hand for s in scenarios], dt)
     return ServoConfig(
         plant=plant, ve=_stack_ve([s.ve for s in scenarios]), servo_dt=dt,
         delay_steps=first.timing.delay_steps,
         max_force=np.inf if first.kinematic else max_force,
         encoder_resolution=0.0 if first.kinematic else resolutions.pop(),
         coulomb_friction=0.0 if first.kinematic else friction,
-        pc=pc, coupling_margin=coupling_margin,
+        pc=pc, coupling_margin=coupling_margin, observer=observer,
+        friction_plant=friction_plant,
     )
 
 
 def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
-            coupling_margin: float = 1.5) -> dict[str, np.ndarray]:
+            coupling_margin: float = 1.5, observer: str = "commanded") -> dict[str, np.ndarray]:
     """Run a batch of episodes to the end with a baseline PC.
 
     Learned dissipators run through the Gymnasium env instead (:mod:`haptic_gym.evaluation`).
@@ -373,6 +379,7 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
         scenarios: one scenario or a batch (run side by side).
         pc: baseline PC law (:data:`haptic_gym.passivity.PC_NAMES`).
         coupling_margin: margin for ``pc="coupling"``.
+        observer: the port the PO watches, ``"commanded"`` (the paper's) or ``"delivered"``.
 
     Returns:
         Every record key of :func:`haptic_gym.servo.step` stacked over time ``(T, num_envs)``
@@ -382,7 +389,7 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
     batch = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
     if not batch:
         raise ValueError("rollout needs at least one scenario")
-    config = batch_config(batch, pc=pc, coupling_margin=coupling_margin)
+    config = batch_config(batch, pc=pc, coupling_margin=coupling_margin, observer=observer)
     steps = batch[0].num_steps
     if any(s.num_steps != steps for s in batch):
         raise ValueError("a batch must share one episode length")

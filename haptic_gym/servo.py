@@ -4,14 +4,30 @@ Per servo tick ``k`` (all arrays ``(num_envs,)``):
 
 1. encoder: ``x(k) = quantize(x_actuator(t_k))``; ``dx(k) = x(k) - x(k-1)``;
    backward-difference velocity ``v(k) = dx(k) / dT``;
-2. passivity observer: ``E_obsv(k) = E_obsv(k-1) + f_1(k-1) dx(k)`` with ``f_1`` the port force
-   actually applied over the last interval (after saturation and delay);
+2. passivity observer: ``E_obsv(k) = E_obsv(k-1) + f_1(k-1) dx(k)`` with ``f_1`` the network's
+   output applied over the last interval (the delay line carries it); which port it watches is
+   ``ServoConfig.observer`` (below);
 3. VE: ``f_2(k)``, ``S(k)``, ``D(k)``; model-free reference ``E_mf(k) = E_mf(k-1) + f_2(k) dx(k)``;
 4. dissipator: the baseline PC law named by ``pc`` and/or a damping ``alpha(k) >= 0`` from an
-   agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``;
-5. saturation ``|f_2 + f_PC| <= max_force``, then a computation delay of ``delay_steps`` samples;
-6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-f_1(k)``
-   (minus Coulomb friction, if any) and the held intention velocity.
+   agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``; the network's output is
+   ``f_1(k) = f_2(k) + f_PC(k)`` (paper Fig. 8, step 7);
+5. a computation delay of ``delay_steps`` samples, then the actuator saturation
+   ``|f_1| <= max_force`` (saturation and delay belong to the device, not to the network);
+6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-sat(f_1)``
+   and the held intention velocity; Coulomb friction on the actuator mass, if any, is exact
+   stick-slip (:mod:`haptic_gym.friction`).
+
+Observer port (``ServoConfig.observer``):
+
+- ``"commanded"`` (default, the paper's): the PO integrates ``f_1 = f_2 + f_PC`` as the network
+  computed it (Fig. 8, steps 4 and 7), aligned with the interval it is applied over. The
+  references (S + D, Eqn. 6) are the VE's own energies: the observer and the reference watch the
+  same port, the network's.
+- ``"delivered"``: the PO integrates the force after saturation, ``sat(f_1)``, and every
+  reference is the energy of the VE *as rendered* (:meth:`VirtualEnvironment.rendered_energy`;
+  for the spring ``integral of sat(K x) dx``; Eqn. 6 integrates ``sat(f_2)``), so again both watch
+  one port, the device's. Mixing the two (a delivered PO against an unsaturated reference) makes
+  ``W = E_obsv - S`` go negative for a reason the VE never caused.
 
 The single env, the vector env, the baseline evaluation and the figures all call :func:`step`.
 Everything is element-wise or a fixed-order sum, so each env's trajectory does not depend on
@@ -38,6 +54,7 @@ from haptic_gym.passivity import (
     pc_reference_following,
     pc_zero_threshold,
 )
+from haptic_gym.friction import FrictionTables, friction_step
 from haptic_gym.physics import LinearPlant, quantize
 from haptic_gym.virtual_env import VirtualEnvironment
 
@@ -54,9 +71,8 @@ __all__ = [
     "step",
 ]
 
-# Velocity scale of the smoothed Coulomb friction model [m/s].
-_FRICTION_VELOCITY_SCALE = 1e-3
-
+#: The ports the passivity observer can watch (see the module docstring).
+OBSERVER_PORTS = ("commanded", "delivered")
 
 def saturate(force: np.ndarray, max_force: np.ndarray | float) -> np.ndarray:
     """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
@@ -90,6 +106,11 @@ class ServoConfig:
         coulomb_friction: actuator Coulomb friction [N], scalar or ``(num_envs,)``.
         pc: the baseline PC law run inside the loop, one of :data:`PC_NAMES`.
         coupling_margin: margin over Colgate & Schenkel's bound for ``pc="coupling"``.
+        observer: the port the PO and the references watch, one of :data:`OBSERVER_PORTS`
+            (``"commanded"``, the paper's, by default).
+        friction_plant: the stick-slip tables of the plant
+            (:func:`haptic_gym.friction.friction_tables`), needed when any env has Coulomb
+            friction; built from ``plant``'s continuous model by the caller.
     """
 
     plant: LinearPlant
@@ -101,14 +122,26 @@ class ServoConfig:
     coulomb_friction: np.ndarray | float = 0.0
     pc: str = "none"
     coupling_margin: float = 1.5
+    observer: str = "commanded"
+    friction_plant: FrictionTables | None = None
 
     def __post_init__(self) -> None:
         if self.pc not in PC_NAMES:
             raise ValueError(f"unknown pc {self.pc!r}; choose one of {', '.join(PC_NAMES)}")
+        if self.observer not in OBSERVER_PORTS:
+            raise ValueError(f"unknown observer {self.observer!r}; choose one of "
+                             f"{', '.join(OBSERVER_PORTS)}")
         if not (np.isfinite(self.servo_dt) and self.servo_dt > 0):
             raise ValueError(f"servo_dt must be a positive period [s], got {self.servo_dt!r}")
         if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
             raise ValueError(f"delay_steps must be a whole number >= 0, got {self.delay_steps!r}")
+        if np.any(np.asarray(self.coulomb_friction) < 0) or not np.all(
+                np.isfinite(self.coulomb_friction)):
+            raise ValueError(f"coulomb_friction must be finite and >= 0 N, got "
+                             f"{self.coulomb_friction!r}")
+        if self.has_friction and self.friction_plant is None:
+            raise ValueError("Coulomb friction needs the plant's stick-slip tables: pass "
+                             "friction_plant=haptic_gym.friction.friction_tables(...)")
 
     @functools.cached_property
     def coupling(self) -> np.ndarray | float:
@@ -131,7 +164,9 @@ class ServoConfig:
         return dataclasses.replace(
             self, plant=self.plant.single(env), ve=self.ve.single(env),
             max_force=scalar(self.max_force), encoder_resolution=float(self.encoder_resolution),
-            coulomb_friction=scalar(self.coulomb_friction))
+            coulomb_friction=scalar(self.coulomb_friction),
+            friction_plant=(None if self.friction_plant is None
+                            else self.friction_plant.single(env)))
 
 
 @dataclass(eq=False, slots=True)
@@ -141,8 +176,10 @@ class ServoState:
     Attributes:
         plant: plant state ``z`` ``(num_envs, m)``.
         position: last encoder reading ``x(k-1)`` [m].
-        applied_force: port force applied over the current interval ``f_1`` [N].
-        delay_queue: port forces computed but not yet applied, oldest first ``(num_envs, d)``.
+        port_force: the network's output ``f_1`` applied over the current interval, before
+            saturation [N].
+        delay_queue: outputs ``f_1`` computed but not yet applied, oldest first
+            ``(num_envs, d)``.
         observed_energy: ``E_obsv`` [J].
         model_free_reference: ``E_mf`` (Eqn. 6) [J].
         dissipated_energy: ``D`` of the VE model [J].
@@ -152,7 +189,7 @@ class ServoState:
 
     plant: np.ndarray
     position: np.ndarray
-    applied_force: np.ndarray
+    port_force: np.ndarray
     delay_queue: np.ndarray
     observed_energy: np.ndarray
     model_free_reference: np.ndarray
@@ -162,7 +199,7 @@ class ServoState:
 
     def assign(self, index: np.ndarray, other: ServoState) -> None:
         """Overwrite the envs in ``index`` with ``other`` (a state for exactly those envs)."""
-        for name in ("plant", "position", "applied_force", "delay_queue", "observed_energy",
+        for name in ("plant", "position", "port_force", "delay_queue", "observed_energy",
                      "model_free_reference", "dissipated_energy", "step_count"):
             getattr(self, name)[index] = getattr(other, name)
         for key, value in other.ve_state.items():
@@ -173,7 +210,7 @@ class ServoState:
         delay line a tuple."""
         return ServoState(
             plant=self.plant[env].tolist(), position=float(self.position[env]),
-            applied_force=float(self.applied_force[env]),
+            port_force=float(self.port_force[env]),
             delay_queue=tuple(self.delay_queue[env].tolist()),
             observed_energy=float(self.observed_energy[env]),
             model_free_reference=float(self.model_free_reference[env]),
@@ -206,7 +243,7 @@ def initial_state(config: ServoConfig, plant_state: np.ndarray,
     return ServoState(
         plant=z,
         position=x0,
-        applied_force=zeros.copy(),
+        port_force=zeros.copy(),
         delay_queue=np.zeros((n, int(config.delay_steps))),
         observed_energy=zeros + initial_energy,
         model_free_reference=zeros.copy(),
@@ -228,7 +265,10 @@ class Sensed:
         velocity: backward-difference ``v(k)`` [m/s].
         observed_energy: ``E_obsv(k)`` [J] (up to ``f_1(k-1) dx(k)``).
         ve_force: ``f_2(k)`` [N].
-        model_reference: ``S(k) + D(k)`` [J].
+        reference_force: the VE force at the observed port: ``f_2(k)`` when the observer
+            watches the network's output, ``sat(f_2(k))`` when it watches the delivered force
+            [N]; what Eqn. 6 and the Eqn. 3 prediction integrate.
+        model_reference: ``S(k) + D(k)`` [J] (as rendered, for the delivered port).
         model_free_reference: ``E_mf(k)`` (Eqn. 6) [J].
         in_contact: the VE's contact flag.
         dissipated_energy: ``D(k)`` [J].
@@ -240,6 +280,7 @@ class Sensed:
     velocity: np.ndarray
     observed_energy: np.ndarray
     ve_force: np.ndarray
+    reference_force: np.ndarray
     model_reference: np.ndarray
     model_free_reference: np.ndarray
     in_contact: np.ndarray
@@ -248,8 +289,9 @@ class Sensed:
 
     @property
     def predicted_energy(self) -> np.ndarray:
-        """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J]."""
-        return self.observed_energy + self.ve_force * self.displacement
+        """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J], ``f_2`` at the observed
+        port."""
+        return self.observed_energy + self.reference_force * self.displacement
 
     def single(self, env: int = 0) -> Sensed:
         """Env ``env`` of this batch for the float path (Python floats and bools)."""
@@ -267,15 +309,25 @@ def sense(config: ServoConfig, state: ServoState) -> Sensed:
     x = quantize(xp.column(state.plant, config.plant.actuator_index), config.encoder_resolution)
     dx = x - state.position
     v = dx / dt
-    e_obsv = observed_energy_step(state.observed_energy, state.applied_force, dx)
+    delivered_port = config.observer == "delivered"
+    observed_force = (saturate(state.port_force, config.max_force) if delivered_port
+                      else state.port_force)
+    e_obsv = observed_energy_step(state.observed_energy, observed_force, dx)
     ve_out, ve_state = config.ve.evaluate(x, v, dx, state.ve_state, dt)
-    dissipated = state.dissipated_energy + ve_out.dissipation_increment
-    model_free = model_free_reference_step(state.model_free_reference, ve_out.force, dx)
+    if delivered_port:
+        reference_force = saturate(ve_out.force, config.max_force)
+        stored, dissipation_increment = config.ve.rendered_energy(x, v, dx, ve_out,
+                                                                  config.max_force)
+    else:
+        reference_force = ve_out.force
+        stored, dissipation_increment = ve_out.stored_energy, ve_out.dissipation_increment
+    dissipated = state.dissipated_energy + dissipation_increment
+    model_free = model_free_reference_step(state.model_free_reference, reference_force, dx)
     # Positional, in Sensed's field order (keywords cost three times as much, once per tick):
-    # position, displacement, velocity, observed_energy, ve_force, model_reference,
-    # model_free_reference, in_contact, dissipated_energy, ve_state.
-    return Sensed(x, dx, v, e_obsv, ve_out.force, ve_out.stored_energy + dissipated, model_free,
-                  ve_out.in_contact, dissipated, ve_state)
+    # position, displacement, velocity, observed_energy, ve_force, reference_force,
+    # model_reference, model_free_reference, in_contact, dissipated_energy, ve_state.
+    return Sensed(x, dx, v, e_obsv, ve_out.force, reference_force, stored + dissipated,
+                  model_free, ve_out.in_contact, dissipated, ve_state)
 
 
 def baseline_pc_force(config: ServoConfig, sensed: Sensed) -> np.ndarray:
@@ -290,7 +342,8 @@ def _no_pc(config: ServoConfig, sensed: Sensed) -> np.ndarray | float:
 #: Each ``pc=`` name and the law it runs, with the inputs the law reads.
 _BASELINE_LAWS = {
     "none": _no_pc,
-    "zero": lambda config, s: pc_zero_threshold(s.observed_energy, s.ve_force, s.displacement),
+    "zero": lambda config, s: pc_zero_threshold(s.observed_energy, s.reference_force,
+                                                s.displacement),
     "model": lambda config, s: pc_reference_following(s.observed_energy, s.model_reference,
                                                       s.displacement),
     "model-free": lambda config, s: pc_reference_following(
@@ -333,18 +386,20 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
     if agent_damping is not None:
         f_pc = f_pc + damping_force(agent_damping, dx, dt)
 
-    commanded = saturate(f_ve + f_pc, config.max_force)
+    # The network's output (Fig. 8, step 7); the device delays it, then saturates it.
+    port = f_ve + f_pc
     if config.delay_steps:
-        applied, queue = xp.shift_in(state.delay_queue, commanded)
+        applied_port, queue = xp.shift_in(state.delay_queue, port)
     else:
-        applied, queue = commanded, state.delay_queue
+        applied_port, queue = port, state.delay_queue
+    applied = saturate(applied_port, config.max_force)
 
-    actuator_force = -applied
-    if config.has_friction:
-        actuator_force = actuator_force - config.coulomb_friction * xp.tanh(
-            sensed.velocity / _FRICTION_VELOCITY_SCALE)
     z = state.plant
-    z_next = config.plant.step(z, actuator_force, intent_velocity)
+    if config.has_friction:
+        z_next = friction_step(config.friction_plant, z, -applied, intent_velocity,
+                               config.coulomb_friction)
+    else:
+        z_next = config.plant.step(z, -applied, intent_velocity)
 
     record = {
         "position": sensed.position,
@@ -352,6 +407,7 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
         "velocity": sensed.velocity,
         "ve_force": f_ve,
         "pc_force": f_pc,
+        "port_force": applied_port,
         "applied_force": applied,
         "observed_energy": sensed.observed_energy,
         "model_reference": sensed.model_reference,
@@ -360,9 +416,9 @@ def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity:
         "in_contact": sensed.in_contact,
         "plant": z,
     }
-    # Positional, in ServoState's field order: plant, position, applied_force, delay_queue,
+    # Positional, in ServoState's field order: plant, position, port_force, delay_queue,
     # observed_energy, model_free_reference, dissipated_energy, ve_state, step_count.
-    new_state = ServoState(z_next, sensed.position, applied, queue, sensed.observed_energy,
+    new_state = ServoState(z_next, sensed.position, applied_port, queue, sensed.observed_energy,
                            sensed.model_free_reference, sensed.dissipated_energy, sensed.ve_state,
                            state.step_count + 1)
     return new_state, record
@@ -380,8 +436,9 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
 
     Returns:
         The new state and a record of sample ``k`` (arrays ``(num_envs,)``): ``position``,
-        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``applied_force``
-        (port force applied over ``[t_k, t_k+1)``), ``observed_energy``, ``model_reference``
+        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``port_force`` (the network's
+        output ``f_1`` applied over ``[t_k, t_k+1)``, before saturation), ``applied_force``
+        (``sat(f_1)``, what the actuator delivered over it), ``observed_energy``, ``model_reference``
         (``S + D``), ``model_free_reference``, ``predicted_energy`` (Eqn. 3), ``in_contact``,
         ``plant`` (the plant state at ``t_k``).
     """

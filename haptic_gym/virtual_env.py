@@ -84,6 +84,17 @@ class VirtualEnvironment:
         estimate ``v(k)`` and the displacement ``dx(k) = x(k) - x(k-1)``."""
         raise NotImplementedError
 
+    def rendered_energy(self, position: Any, velocity: Any, displacement: Any, out: VEOutput,
+                        max_force: Any) -> tuple[Any, Any]:
+        """``S(k)`` and ``D(k) - D(k-1)`` of the VE *as rendered* through an actuator that
+        saturates at ``max_force`` [J]: the reference for an observer that watches the delivered
+        force (:mod:`haptic_gym.servo`, ``observer="delivered"``).
+
+        The default keeps the model's energies, exact while the VE's force stays below the
+        saturation; the walls override it with the closed form of their saturated spring.
+        """
+        return out.stored_energy, out.dissipation_increment
+
     def select(self, index: np.ndarray) -> VirtualEnvironment:
         """The same VE restricted to the envs in ``index`` (array parameters are sliced)."""
         kwargs = {}
@@ -99,6 +110,19 @@ class VirtualEnvironment:
             value = np.asarray(getattr(self, f.name), dtype=float)
             kwargs[f.name] = float(value if value.ndim == 0 else value[env])
         return type(self)(**kwargs)
+
+
+def _saturated_spring_energy(stiffness: Any, depth: Any, max_force: Any) -> Any:
+    """``integral_0^|d| min(K s, F) ds`` [J]: the energy a spring of stiffness K stores when
+    rendered through an actuator saturating at F, at deflection ``d``.
+
+    With ``d_lim = min(|d|, F / K)`` it is ``K d_lim (|d| - d_lim / 2)``: ``K d^2 / 2`` below
+    the saturation, ``F |d| - F^2 / (2 K)`` above it (and finite for ``F = inf``).
+    """
+    xp = ops_for(depth)
+    magnitude = abs(depth)
+    limited = xp.clip(magnitude, 0.0, max_force / stiffness)
+    return stiffness * limited * (magnitude - 0.5 * limited)
 
 
 @dataclass(frozen=True)
@@ -136,6 +160,16 @@ class SpringDamperWall(VirtualEnvironment):
         stored = xp.where(inside, 0.5 * self.stiffness * depth * depth, 0.0)
         dissip = xp.where(inside, xp.maximum(self.damping, 0.0) * velocity * displacement, 0.0)
         return VEOutput(force, stored, dissip, inside), state
+
+    def rendered_energy(self, position, velocity, displacement, out, max_force):
+        """The saturated spring's energy (:func:`_saturated_spring_energy`); ``dD`` counted only
+        while the force is not saturated (conservative: a clipped force dissipates less)."""
+        xp = ops_for(position)
+        depth = position - self.wall_position
+        stored = xp.where(depth < 0.0, _saturated_spring_energy(self.stiffness, depth,
+                                                                max_force), 0.0)
+        unsaturated = abs(out.force) <= max_force
+        return stored, xp.where(unsaturated, out.dissipation_increment, 0.0)
 
 
 @dataclass(frozen=True)
@@ -186,6 +220,15 @@ class DampedFieldWall(VirtualEnvironment):
         )
         return VEOutput(force, stored, dissip, inside), state
 
+    def rendered_energy(self, position, velocity, displacement, out, max_force):
+        """The wall's saturated spring energy (:func:`_saturated_spring_energy`); ``dD`` counted
+        only while the force is not saturated."""
+        xp = ops_for(position)
+        stored = xp.where(position < 0.0, _saturated_spring_energy(self.stiffness, position,
+                                                                   max_force), 0.0)
+        unsaturated = abs(out.force) <= max_force
+        return stored, xp.where(unsaturated, out.dissipation_increment, 0.0)
+
 
 @dataclass(frozen=True)
 class HuntCrossleyWall(VirtualEnvironment):
@@ -227,6 +270,19 @@ class HuntCrossleyWall(VirtualEnvironment):
             push > 0.0, self.damping_ratio * self.stiffness * pn * velocity * displacement, 0.0
         )
         return VEOutput(force, stored, dissip, inside), state
+
+    def rendered_energy(self, position, velocity, displacement, out, max_force):
+        """``integral_0^p min(K s^n, F) ds``: ``K p_l^(n+1) / (n+1) + K p_l^n (p - p_l)`` with
+        ``p_l = min(p, (F / K)^(1/n))``; ``dD`` counted only while the force is not saturated."""
+        xp = ops_for(position)
+        penetration = xp.maximum(-position, 0.0)
+        limit = xp.power(max_force / self.stiffness, 1.0 / self.exponent)
+        limited = xp.clip(penetration, 0.0, limit)
+        pn = xp.power(limited, self.exponent)
+        stored = self.stiffness * pn * (limited / (self.exponent + 1.0)
+                                        + (penetration - limited))
+        unsaturated = abs(out.force) <= max_force
+        return stored, xp.where(unsaturated, out.dissipation_increment, 0.0)
 
 
 @dataclass(frozen=True)

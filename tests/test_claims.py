@@ -67,20 +67,25 @@ def test_internal_mode_is_what_defeats_the_energy_pcs() -> None:
         assert stable_rigid >= stable_flex + 0.4, (pc, stable_flex, stable_rigid)
 
 
-@pytest.mark.parametrize(("speed", "saturates"), [(0.28, True), (0.05, False)])
-def test_impact_saturation_opens_a_deficit_the_model_pc_cannot_close(speed, saturates) -> None:
-    """At 0.28 m/s the impact needs more than the 8.5 N the actuator has, so S = K x^2 / 2
-    exceeds the energy actually delivered: W = E_obsv - S drops tens of mJ within 50 ms of
-    contact, a deficit no PC force can remove (C3/C4 fail on the flexible preset)."""
-    scenario = make_scenario("wall-contact", approach_speed=speed)
-    out = rollout(scenario, "model")
+@pytest.mark.parametrize("observer", ["commanded", "delivered"])
+def test_saturation_at_impact_opens_no_deficit_when_observer_and_reference_share_a_port(
+        observer: str) -> None:
+    """At 0.28 m/s the impact asks for more than the actuator's 8.5 N. With the PO and the
+    model reference at one port (the network's output against S = K x^2 / 2, or the delivered
+    force against the saturated spring's energy) W = E_obsv - S stays within a few encoder
+    counts' worth of energy over the first 50 ms of contact. A delivered PO against the
+    unsaturated S (the choice this benchmark once made) loses tens of mJ there, a deficit no PC
+    force can remove: computed here from the same rollout to show what the shared port avoids."""
+    scenario = make_scenario("wall-contact")
+    out = rollout(scenario, "model", observer=observer)
     contact = out["in_contact"][:, 0].astype(bool)
     first = int(np.argmax(contact))
     window = slice(first, first + 100)
+    assert np.abs(out["ve_force"][window, 0]).max() > scenario.device.max_force  # it saturates
     deficit = out["observed_energy"][window, 0] - out["model_reference"][window, 0]
-    saturated = np.abs(out["ve_force"][window, 0]).max() > scenario.device.max_force
-    assert saturated == saturates
-    if saturates:
-        assert deficit.min() < -0.02
-    else:
-        assert deficit.min() > -1e-3
+    assert deficit.min() > -1e-3
+    # The mixed ports: the delivered force's energy against the unsaturated spring's.
+    delivered = np.concatenate([[0.0], np.cumsum(out["applied_force"][:-1, 0]
+                                                 * out["displacement"][1:, 0])])
+    spring = 0.5 * 5000.0 * np.minimum(out["position"][:, 0], 0.0) ** 2
+    assert (delivered - spring)[window].min() < -0.01

@@ -314,28 +314,6 @@ def _episode_term_totals(pc: str, device: str = "phantom") -> dict[str, float]:
             return totals
 
 
-def test_required_reward_ranking_is_out_of_reach_of_any_non_negative_weights() -> None:
-    # The issue asks for default weights with model > zero > none on WallContact-v0. On this
-    # model's nominal episode each PC is at least as costly as the one below it on *every*
-    # reward term, so no non-negative weights can produce that ranking (README, "Reward
-    # ranking"). If the physics changes so that this no longer holds, the README must change.
-    none, zero, model = (_episode_term_totals(pc) for pc in ("none", "zero", "model"))
-    for name in REWARD_TERMS:
-        assert zero[name] >= none[name], name
-        assert model[name] >= zero[name], name
-    assert sum(zero.values()) > sum(none.values())
-
-
-def test_on_the_rigid_control_device_zero_pc_outscores_no_pc_but_model_does_not_outscore_zero(
-) -> None:
-    # Without the internal mode the paper's first inequality appears with the default weights;
-    # the second does not (Eqn. 5's force for a one-count move; README, "Reward ranking").
-    none, zero, model = (sum(_episode_term_totals(pc, "rigid").values())
-                         for pc in ("none", "zero", "model"))
-    assert zero < none  # costs: the zero PC scores above no PC
-    assert model > zero
-
-
 @pytest.mark.parametrize("options", [{}, {"privileged": True, "history": 3, "pc": "zero"}])
 def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options: dict) -> None:
     # num_envs=1 runs the float path; num_envs=2 the arrays. Across autoreset, every output of

@@ -50,12 +50,32 @@ def test_delay_applies_the_force_computed_delay_samples_earlier(delay: int) -> N
     np.testing.assert_array_equal(applied[:delay], 0.0)
 
 
-def test_observer_counts_applied_force_times_encoder_displacement() -> None:
+def test_observer_counts_the_networks_output_times_encoder_displacement() -> None:
+    # The paper's port (Fig. 8, steps 4 and 7): E_obsv integrates f_1 = f_2 + f_PC as computed,
+    # carried through the delay line to the interval it acts over, before saturation.
     recs = _drive(_probe_config(delay_steps=2, max_force=1.5), np.linspace(-0.3, 0.3, 40))
     energy = 0.0
+    saturated = 0
     for prev, rec in itertools.pairwise(recs):
+        energy += prev["port_force"][0] * rec["displacement"][0]
+        assert rec["observed_energy"][0] == pytest.approx(energy, abs=1e-15)
+        saturated += abs(prev["port_force"][0]) > 1.5
+    assert saturated > 5  # the case where the two ports differ is exercised
+
+
+def test_delivered_observer_counts_the_saturated_force() -> None:
+    config = dataclasses.replace(_probe_config(delay_steps=2, max_force=1.5), observer="delivered")
+    recs = _drive(config, np.linspace(-0.3, 0.3, 40))
+    energy = 0.0
+    for prev, rec in itertools.pairwise(recs):
+        np.testing.assert_array_equal(prev["applied_force"], np.clip(prev["port_force"], -1.5, 1.5))
         energy += prev["applied_force"][0] * rec["displacement"][0]
         assert rec["observed_energy"][0] == pytest.approx(energy, abs=1e-15)
+
+
+def test_unknown_observer_port_is_rejected() -> None:
+    with pytest.raises(ValueError, match="unknown observer 'network'"):
+        dataclasses.replace(_probe_config(), observer="network")
 
 
 def test_encoder_quantises_the_actuator_position() -> None:
@@ -92,22 +112,7 @@ def test_mixed_chain_lengths_are_rejected() -> None:
         flexible_plant([PHANTOM, one_mass], [HandParams(), HandParams()], 5e-4)
 
 
-def test_coulomb_friction_opposes_motion_and_removes_energy() -> None:
-    """The sampled friction option: a free device coasting at 0.2 m/s slows down faster with
-    0.04 N of backdrive friction than without, and never reverses because of it."""
-    from haptic_gym.physics import mechanical_energy
-    from haptic_gym.virtual_env import SpringDamperWall
-
-    energies = []
-    for friction in (0.0, 0.04):
-        device = dataclasses.replace(PHANTOM, coulomb_friction=friction)
-        config = ServoConfig(plant=flexible_plant(device, None, 5e-4),
-                             ve=SpringDamperWall(wall_position=-1.0), servo_dt=5e-4,
-                             encoder_resolution=device.encoder_resolution,
-                             coulomb_friction=friction)
-        state = initial_state(config, np.array([[0.0, 0.0, 0.2, 0.2, 0.0]]))
-        for _ in range(400):
-            state, _ = step(config, state, np.zeros(1))
-            assert state.plant[0, 2] > -1e-3  # friction never drives it backwards
-        energies.append(mechanical_energy(state.plant, device, None)[0])
-    assert energies[1] < 0.8 * energies[0]
+def test_friction_without_its_tables_is_rejected() -> None:
+    with pytest.raises(ValueError, match="stick-slip tables"):
+        ServoConfig(plant=flexible_plant(PHANTOM, None, 5e-4), ve=SpringDamperWall(),
+                    servo_dt=5e-4, coulomb_friction=0.04)

@@ -18,6 +18,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from haptic_gym.backend import NUMPY, SCALAR
+from haptic_gym.friction import friction_tables
 from haptic_gym.physics import LinearPlant, continuous_matrices, kinematic_probe, zoh_discretize
 from haptic_gym.scenarios import Scenario
 from haptic_gym.servo import (
@@ -106,11 +107,13 @@ class HapticCore:
         scalar: step the one env (``num_envs=1``) on Python floats instead of arrays
             (:mod:`haptic_gym.backend`): the same functions, bit-identical, several times faster
             for one env. Episodes are still drawn and reset on arrays, then converted.
+        observer: the port the passivity observer watches (:mod:`haptic_gym.servo`).
     """
 
     def __init__(self, num_envs: int, sampler: Sampler, pc: str, weights: RewardWeights,
                  privileged: bool, history: int, alpha_max: float,
-                 probe_rng: np.random.Generator, scalar: bool = False) -> None:
+                 probe_rng: np.random.Generator, scalar: bool = False,
+                 observer: str = "commanded") -> None:
         if scalar and num_envs != 1:
             raise ValueError(f"the float path steps one env, got num_envs={num_envs}")
         self.num_envs = num_envs
@@ -133,6 +136,14 @@ class HapticCore:
         plant = LinearPlant(ad=_column_major((num_envs, m, m), ad),
                             bd=_column_major((num_envs, m, 2), bd),
                             actuator_index=0, gripper_index=max(n_mass - 1, 0), num_masses=n_mass)
+        # Stick-slip tables, per env, when the device has Coulomb friction (every scenario a
+        # sampler draws then has it: the preset's friction is a property of the device).
+        friction_plant = None
+        if not template.kinematic and template.device.coulomb_friction > 0:
+            one = friction_tables([template.device], [template.hand], template.timing.servo_dt)
+            friction_plant = dataclasses.replace(
+                one, **{name: np.repeat(getattr(one, name), num_envs, axis=0)
+                        for name in ("slip", "stick", "holding_row")})
         #: The batch's configuration as arrays (episodes are drawn into it).
         self.batch_config = ServoConfig(
             plant=plant, ve=_ve_rows(template.ve, num_envs), servo_dt=template.timing.servo_dt,
@@ -140,7 +151,9 @@ class HapticCore:
             max_force=np.full(num_envs, np.inf if template.kinematic
                               else template.device.max_force),
             encoder_resolution=0.0 if template.kinematic else template.device.encoder_resolution,
-            coulomb_friction=np.zeros(num_envs), pc=pc,
+            coulomb_friction=np.full(num_envs, 0.0 if friction_plant is None
+                                     else template.device.coulomb_friction),
+            pc=pc, observer=observer, friction_plant=friction_plant,
         )
         #: The configuration the step runs on: ``batch_config``, or its float-path copy.
         self.config = self.batch_config
@@ -197,6 +210,14 @@ class HapticCore:
             if not scenario.kinematic:
                 cfg.max_force[row] = scenario.device.max_force  # type: ignore[index]
                 cfg.coulomb_friction[row] = scenario.device.coulomb_friction  # type: ignore[index]
+                if cfg.friction_plant is not None:
+                    one = friction_tables([scenario.device], [scenario.hand],
+                                          scenario.timing.servo_dt)
+                    for name in ("slip", "stick", "holding_row"):
+                        getattr(cfg.friction_plant, name)[row] = getattr(one, name)[0]
+                elif scenario.device.coulomb_friction > 0:
+                    raise ValueError("a sampler drew a device with Coulomb friction into a "
+                                     "batch built without it: give the template friction too")
                 masses = scenario.device.masses
                 self.reduced_mass[row] = (masses[0] * masses[1] / (masses[0] + masses[1])
                                           if len(masses) > 1 else 0.0)
@@ -276,6 +297,8 @@ class HapticCore:
             cfg, plant=plant, ve=cfg.ve.select(index),
             max_force=cfg.max_force[index],  # type: ignore[index]
             coulomb_friction=cfg.coulomb_friction[index],  # type: ignore[index]
+            friction_plant=(None if cfg.friction_plant is None
+                            else cfg.friction_plant.select(index)),
         )
 
     # ------------------------------------------------------------------ observation
@@ -305,7 +328,7 @@ class HapticCore:
         frame[3] = e
         frame[4] = mf
         np.subtract(e, mf, out=frame[5])
-        np.multiply(s.ve_force[index], s.displacement[index], out=frame[6])
+        np.multiply(s.reference_force[index], s.displacement[index], out=frame[6])
         np.add(e, frame[6], out=frame[6])  # Sensed.predicted_energy
         np.divide(self.last_pc_force[index], f_unit, out=frame[7])
         frame[8] = s.in_contact[index]
@@ -436,7 +459,8 @@ class HapticCore:
 
     def _sanitize(self, bad: Any) -> None:
         s = self.sensed
-        names = ("position", "velocity", "ve_force", "observed_energy", "model_free_reference",
+        names = ("position", "velocity", "ve_force", "reference_force", "observed_energy",
+                 "model_free_reference",
                  "model_reference", "displacement")
         if self.scalar:
             for name in names:

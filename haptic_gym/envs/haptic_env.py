@@ -15,6 +15,7 @@ from haptic_gym.envs.render import ScopeRenderer
 from haptic_gym.params import DEVICES
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario
+from haptic_gym.servo import OBSERVER_PORTS
 from haptic_gym.task import (
     DEFAULT_ALPHA_MAX,
     FEATURES,
@@ -137,7 +138,10 @@ class HapticEnv(gym.Env):
     ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``), ``weights``
     (:class:`RewardWeights` or a dict), ``privileged``, ``history`` (frames), ``alpha_max``
     [N s/m], ``device`` (``phantom``, the flexible preset; ``rigid``, the same 70 g, encoder and
-    saturation without the internal mode: the control case), ``render_mode`` (``rgb_array``).
+    saturation without the internal mode: the control case), ``observer`` (``commanded``, the
+    paper's: the PO integrates the network's output ``f_1 = f_2 + f_PC`` before saturation;
+    ``delivered``: the saturated force, against references of the VE as rendered),
+    ``render_mode`` (``rgb_array``).
 
     ## Info
     Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],
@@ -154,8 +158,12 @@ class HapticEnv(gym.Env):
                  randomize_hand: bool = False, pc: str = "none",
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
-                 device: str = "phantom", render_mode: str | None = None) -> None:
+                 device: str = "phantom", observer: str = "commanded",
+                 render_mode: str | None = None) -> None:
         super().__init__()
+        if observer not in OBSERVER_PORTS:
+            raise ValueError(f"unknown observer {observer!r}; choose one of "
+                             f"{', '.join(OBSERVER_PORTS)}")
         if pc not in PC_NAMES:
             raise ValueError(f"unknown pc {pc!r}; choose one of {', '.join(PC_NAMES)}")
         if not (isinstance(history, int) and history >= 1):
@@ -170,12 +178,14 @@ class HapticEnv(gym.Env):
         self.weights = weights or RewardWeights()
         self.render_mode = render_mode
         self.scenario_name, self.split, self.pc = scenario, split, pc
+        self.observer = observer
         self.alpha_max = float(alpha_max)
         # The float path of the one transition function (haptic_gym.backend): bit-identical to
         # the vector env, without NumPy's per-call overhead.
         self.core = HapticCore(1, make_sampler(scenario, split, randomize_hand, device), pc,
                                self.weights, privileged, history, self.alpha_max,
-                               probe_rng=np.random.default_rng(0), scalar=True)
+                               probe_rng=np.random.default_rng(0), scalar=True,
+                               observer=observer)
         dim = self.core.frame_dim * history
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)

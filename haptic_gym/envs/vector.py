@@ -35,6 +35,7 @@ class HapticVectorEnv(VectorEnv):
                  randomize_hand: bool = False, pc: str = "none",
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX, device: str = "phantom",
+                 observer: str = "commanded",
                  autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
                  render_mode: str | None = None) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
@@ -51,7 +52,7 @@ class HapticVectorEnv(VectorEnv):
         # One single env gives the spaces and validates the arguments the same way.
         single = HapticEnv(scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
                            weights=weights, privileged=privileged, history=history,
-                           alpha_max=alpha_max, device=device)
+                           alpha_max=alpha_max, device=device, observer=observer)
         self.weights, self.alpha_max = single.weights, single.alpha_max
         self.feature_names = single.feature_names
         self.num_envs = num_envs
@@ -62,7 +63,8 @@ class HapticVectorEnv(VectorEnv):
         # One env runs the core's float path (haptic_gym.backend), like the single env.
         self.core = HapticCore(num_envs, make_sampler(scenario, split, randomize_hand, device), pc,
                                self.weights, privileged, history, self.alpha_max,
-                               probe_rng=np.random.default_rng(0), scalar=num_envs == 1)
+                               probe_rng=np.random.default_rng(0), scalar=num_envs == 1,
+                               observer=observer)
         self._rngs: list[np.random.Generator] | None = None
         self._needs_reset = np.ones(num_envs, dtype=bool)
         self._every = np.ones(num_envs, dtype=bool)  # the info masks: shared, read-only

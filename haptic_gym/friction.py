@@ -1,0 +1,275 @@
+"""Exact Coulomb friction with stick and slip on the actuator mass, one servo period at a time.
+
+The PHANToM's backdrive friction acts where its motors are, on the actuator mass ``m_0``
+(:mod:`haptic_gym.physics`). Within a servo period the actuator force ``f_a`` and the intention
+velocity ``v_h`` are held, so between two *friction events* the plant is linear:
+
+- **slip** in direction ``s = sign(v_0)``: ``z' = A z + B [f_a - s f_c, v_h]`` (kinetic friction
+  ``f_c`` opposing the motion);
+- **stick** (``v_0 = 0``): the actuator mass is clamped, ``x_0' = v_0' = 0``, and the rest of the
+  chain moves against it; static friction supplies the holding force
+  ``F_hold = m_0 a_0,free = f_a - k_0 (x_0 - x_1) + b_0 v_1 + ...`` (the acceleration row of
+  ``A, B`` times ``m_0``) as long as ``|F_hold| <= f_c`` (static and kinetic levels equal).
+
+Events: during slip, ``v_0`` reaching zero (then the mass sticks if ``|F_hold| <= f_c``, else it
+slips on, in the direction of ``F_hold``); during stick, ``|F_hold|`` leaving ``[-f_c, f_c]``.
+Each segment is stepped with exact transition matrices ``expm([[A, B], [0, 0]] h)`` for the
+binary subdivisions ``h_j = dT / 2^j`` of the period (tabulated once per plant,
+:func:`friction_tables`), and an event is located by bisection on those exact segments to
+``dT / 2^(levels - 1)`` (about 60 ps at 2 kHz): the stitched trajectory is the analytic one up
+to that resolution. An event is detected from the segment's end state, so a velocity that
+reverses *and returns* within one trial segment is missed; the plant's fastest mode (about
+220 Hz, 4.5 ms) is nine servo periods long, so this needs a segment of a period or more whose
+velocity touches zero tangentially.
+
+Sign convention: ``f_a`` is the force on the actuator mass in the direction of ``+x`` (the servo
+loop passes ``-sat(f_1)``); friction always opposes the actuator's motion.
+
+The kernel is compiled with numba (one function per env, the batch a loop over it, so single and
+vector envs run the same code); ``NUMBA_DISABLE_JIT=1`` runs it as plain Python for debugging.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from haptic_gym.physics import continuous_matrices, zoh_discretize
+
+__all__ = ["FRICTION_LEVELS", "FrictionTables", "friction_step", "friction_tables"]
+
+#: Binary subdivision levels of the servo period: an event is located to ``dT / 2^(levels-1)``.
+FRICTION_LEVELS = 24
+#: Friction events handled within one period before the rest of it is stepped without event
+#: checks (a guard against chatter at a knife edge; never reached in the scenarios).
+MAX_EVENTS_PER_PERIOD = 32
+
+_STICK, _SLIP = 0, 1
+
+
+@dataclass(frozen=True, eq=False)
+class FrictionTables:
+    """Exact sub-period transitions of a batch of plants in their slip and stick regimes.
+
+    Attributes:
+        slip: ``(num_envs, levels, m, m + 2)``: ``[A_d | B_d]`` of the free plant for
+            ``h_j = dT / 2^j``; level 0 is the plant's own one-period step.
+        stick: the same with the actuator mass clamped (its acceleration row zeroed).
+        holding_row: ``(num_envs, m + 2)``: ``m_0 [A | B]`` of the actuator's acceleration row:
+            ``holding_row . [z, f_a, v_h]`` is the force static friction must supply to keep the
+            actuator at rest [N].
+        velocity_index: state column of the actuator velocity ``v_0``.
+        position_index: state column of the actuator position ``x_0``.
+    """
+
+    slip: np.ndarray
+    stick: np.ndarray
+    holding_row: np.ndarray
+    velocity_index: int
+    position_index: int
+
+    def select(self, index: np.ndarray | slice) -> FrictionTables:
+        """The tables of the envs in ``index``."""
+        return dataclasses.replace(self, slip=self.slip[index], stick=self.stick[index],
+                                   holding_row=self.holding_row[index])
+
+    def single(self, env: int = 0) -> FrictionTables:
+        """Env ``env``'s tables as a batch of one (what the float path passes the kernel)."""
+        return self.select(slice(env, env + 1))
+
+
+def _tables_one(a: np.ndarray, b: np.ndarray, servo_dt: float, velocity_index: int,
+                actuator_mass: float, levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    m = a.shape[0]
+    a_stick, b_stick = a.copy(), b.copy()
+    a_stick[velocity_index] = 0.0
+    b_stick[velocity_index] = 0.0
+    slip = np.empty((levels, m, m + 2))
+    stick = np.empty((levels, m, m + 2))
+    for j in range(levels):
+        h = servo_dt / 2.0**j
+        ad, bd = zoh_discretize(a, b, h)
+        slip[j, :, :m], slip[j, :, m:] = ad, bd
+        ad, bd = zoh_discretize(a_stick, b_stick, h)
+        stick[j, :, :m], stick[j, :, m:] = ad, bd
+    holding = actuator_mass * np.concatenate([a[velocity_index], b[velocity_index]])
+    return slip, stick, holding
+
+
+def friction_tables(devices: list, hands: list, servo_dt: float,
+                    levels: int = FRICTION_LEVELS) -> FrictionTables:
+    """Tabulate the exact slip and stick transitions of each env's device-hand plant.
+
+    Args:
+        devices: one :class:`~haptic_gym.params.DeviceParams` per env.
+        hands: one :class:`~haptic_gym.params.HandParams` (or ``None``) per env.
+        servo_dt: servo period [s].
+        levels: binary subdivision levels (:data:`FRICTION_LEVELS`).
+
+    Raises:
+        ValueError: on mismatched lengths, chains of different lengths, or ``levels < 2``.
+    """
+    if len(devices) != len(hands) or not devices:
+        raise ValueError(f"friction_tables needs one hand per device, got {len(devices)} "
+                         f"devices and {len(hands)} hands")
+    if levels < 2:
+        raise ValueError(f"friction_tables needs levels >= 2, got {levels!r}")
+    sizes = {d.num_masses for d in devices}
+    if len(sizes) != 1:
+        raise ValueError("all envs of one batch must have the same number of device masses")
+    n = sizes.pop()
+    parts = [_tables_one(*continuous_matrices(d, h), servo_dt, n, d.masses[0], levels)
+             for d, h in zip(devices, hands, strict=True)]
+    return FrictionTables(slip=np.stack([p[0] for p in parts]),
+                          stick=np.stack([p[1] for p in parts]),
+                          holding_row=np.stack([p[2] for p in parts]),
+                          velocity_index=n, position_index=0)
+
+
+@numba.njit(cache=True)
+def _apply(table: np.ndarray, z: np.ndarray, force: float, intent_velocity: float,
+           out: np.ndarray) -> None:
+    """``out = [A_d | B_d] [z, f, v_h]``, each row summed left to right, the inputs last (the
+    order of :meth:`haptic_gym.physics.LinearPlant.step`, so level 0 gives its bits)."""
+    m = z.shape[0]
+    for i in range(m):
+        acc = table[i, 0] * z[0]
+        for j in range(1, m):
+            acc += table[i, j] * z[j]
+        acc += table[i, m] * force
+        acc += table[i, m + 1] * intent_velocity
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _holding_force(row: np.ndarray, z: np.ndarray, force: float, intent_velocity: float) -> float:
+    m = z.shape[0]
+    acc = 0.0
+    for j in range(m):
+        acc += row[j] * z[j]
+    return acc + row[m] * force + row[m + 1] * intent_velocity
+
+
+@numba.njit(cache=True)
+def _regime(row: np.ndarray, z: np.ndarray, force: float, intent_velocity: float,
+            friction: float, vi: int) -> tuple[int, float]:
+    """The regime at the start of a segment: (stick, 0) or (slip, direction)."""
+    v = z[vi]
+    if v > 0.0:
+        return _SLIP, 1.0
+    if v < 0.0:
+        return _SLIP, -1.0
+    held = _holding_force(row, z, force, intent_velocity)
+    if abs(held) <= friction:
+        return _STICK, 0.0
+    return _SLIP, 1.0 if held > 0.0 else -1.0
+
+
+@numba.njit(cache=True)
+def _event(regime: int, direction: float, row: np.ndarray, z: np.ndarray, force: float,
+           intent_velocity: float, friction: float, vi: int) -> bool:
+    """Whether the segment that ended in ``z`` crossed a friction event."""
+    if regime == _SLIP:
+        return z[vi] * direction <= 0.0
+    return abs(_holding_force(row, z, force, intent_velocity)) > friction
+
+
+@numba.njit(cache=True)
+def _step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarray,
+              force: float, intent_velocity: float, friction: float, vi: int, pi: int,
+              out: np.ndarray) -> float:
+    """One servo period of one env with exact stick-slip friction; writes ``z(k+1)`` to
+    ``out`` and returns the work friction absorbed over the period, ``f_c`` times the
+    actuator's path length [J]."""
+    if friction == 0.0:  # frictionless: exactly the plant's own step
+        _apply(slip[0], z0, force, intent_velocity, out)
+        return 0.0
+    levels = slip.shape[0]
+    total = 1 << (levels - 1)  # the period in units of the finest subdivision
+    z = z0.copy()
+    trial = np.empty_like(z)
+    done = 0
+    work = 0.0
+    events = 0
+    while done < total:
+        regime, direction = _regime(row, z, force, intent_velocity, friction, vi)
+        table = slip if regime == _SLIP else stick
+        f_seg = force - direction * friction
+        check = events < MAX_EVENTS_PER_PERIOD
+        remaining = total - done
+        advanced = 0
+        hit = False
+        x_start = z[pi]
+        # Greedy over the binary subdivisions: the largest exact segment that fits and ends
+        # before the event is taken; after a rejected one, finer ones bisect towards the event.
+        for j in range(levels):
+            size = 1 << (levels - 1 - j)
+            if advanced + size > remaining:
+                continue
+            _apply(table[j], z, f_seg, intent_velocity, trial)
+            if check and _event(regime, direction, row, trial, force, intent_velocity,
+                                friction, vi):
+                hit = True
+                continue
+            z[:] = trial
+            advanced += size
+        if hit and advanced < remaining:
+            # The event lies within the next finest unit: take it, then apply the event.
+            _apply(table[levels - 1], z, f_seg, intent_velocity, trial)
+            z[:] = trial
+            advanced += 1
+            if regime == _SLIP:
+                z[vi] = 0.0  # the actuator stops; the next regime decides stick or reversal
+            events += 1
+        if regime == _SLIP:
+            work += friction * abs(z[pi] - x_start)
+        done += advanced
+    out[:] = z
+    return work
+
+
+@numba.njit(cache=True)
+def _step_batch(slip: np.ndarray, stick: np.ndarray, rows: np.ndarray, z: np.ndarray,
+                force: np.ndarray, intent_velocity: np.ndarray, friction: np.ndarray,
+                vi: int, pi: int, out: np.ndarray, work: np.ndarray) -> None:
+    for e in range(z.shape[0]):
+        work[e] = _step_env(slip[e], stick[e], rows[e], z[e], force[e], intent_velocity[e],
+                            friction[e], vi, pi, out[e])
+
+
+def friction_step(tables: FrictionTables, z: np.ndarray | list[float],
+                  actuator_force: np.ndarray | float, intent_velocity: np.ndarray | float,
+                  coulomb_friction: np.ndarray | float, *, return_work: bool = False):
+    """One exact servo period of the plant with stick-slip Coulomb friction on the actuator.
+
+    Args:
+        tables: :func:`friction_tables` of the batch (or its ``single`` env).
+        z: states ``(num_envs, m)``, or one env's state as a list (the float path).
+        actuator_force: held ``f_a`` on the actuator mass [N], ``(num_envs,)`` or a float.
+        intent_velocity: held ``v_h`` [m/s], likewise.
+        coulomb_friction: ``f_c`` [N] >= 0, likewise or a scalar for all.
+        return_work: also return the work friction absorbed over the period [J].
+
+    Returns:
+        ``z(k+1)`` in the form of ``z`` (and the absorbed work, ``(num_envs,)``, if asked). An
+        env with ``f_c = 0`` gets exactly :meth:`LinearPlant.step`'s bits.
+    """
+    single = type(z) is list
+    states = np.array([z], dtype=float) if single else np.ascontiguousarray(z, dtype=float)
+    count = states.shape[0]
+    force = np.broadcast_to(np.asarray(actuator_force, dtype=float), (count,))
+    velocity = np.broadcast_to(np.asarray(intent_velocity, dtype=float), (count,))
+    friction = np.broadcast_to(np.asarray(coulomb_friction, dtype=float), (count,))
+    if tables.slip.shape[0] != count:
+        raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, states for {count}")
+    out = np.empty_like(states)
+    work = np.empty(count)
+    _step_batch(tables.slip, tables.stick, tables.holding_row, states,
+                np.ascontiguousarray(force), np.ascontiguousarray(velocity),
+                np.ascontiguousarray(friction), tables.velocity_index, tables.position_index,
+                out, work)
+    result = out[0].tolist() if single else out
+    return (result, work) if return_work else result
