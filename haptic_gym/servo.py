@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from haptic_gym.backend import ops_for
+from haptic_gym.friction import FrictionTables, friction_step
 from haptic_gym.passivity import (
     PC_NAMES,
     coupling_damping,
@@ -54,7 +55,6 @@ from haptic_gym.passivity import (
     pc_reference_following,
     pc_zero_threshold,
 )
-from haptic_gym.friction import FrictionTables, friction_step
 from haptic_gym.physics import LinearPlant, quantize
 from haptic_gym.virtual_env import VirtualEnvironment
 
@@ -436,10 +436,10 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
 
     Returns:
         The new state and a record of sample ``k`` (arrays ``(num_envs,)``): ``position``,
-        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``port_force`` (the network's
-        output ``f_1`` applied over ``[t_k, t_k+1)``, before saturation), ``applied_force``
-        (``sat(f_1)``, what the actuator delivered over it), ``observed_energy``, ``model_reference``
-        (``S + D``), ``model_free_reference``, ``predicted_energy`` (Eqn. 3), ``in_contact``,
-        ``plant`` (the plant state at ``t_k``).
+        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``port_force``
+        (the network's output ``f_1`` applied over ``[t_k, t_k+1)``, before saturation),
+        ``applied_force`` (``sat(f_1)``, what the actuator delivered over it),
+        ``observed_energy``, ``model_reference`` (``S + D``), ``model_free_reference``,
+        ``predicted_energy`` (Eqn. 3), ``in_contact``, ``plant`` (the plant state at ``t_k``).
     """
     return act(config, state, sense(config, state), intent_velocity, agent_damping)

@@ -73,7 +73,7 @@ def _scenarios(name: str, count: int, **replace_timing: int) -> list:
     scenarios = []
     for _ in range(count):
         s = randomize(base, rng)
-        # Coulomb friction exercises the tanh branch of the loop.
+        # Coulomb friction exercises the stick-slip kernel on both number types.
         scenarios.append(dataclasses.replace(s, device=dataclasses.replace(
             s.device, coulomb_friction=float(rng.uniform(0.0, 0.05)))))
     return scenarios
