@@ -22,7 +22,7 @@ import numpy as np
 
 from baselines._progress import progress
 from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
-from haptic_gym.metrics import episode_metrics
+from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.params import DeviceParams
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import SCENARIO_NAMES, rollout
@@ -30,6 +30,7 @@ from haptic_gym.scenarios import SCENARIO_NAMES, rollout
 #: Metrics shown in the Markdown table (the JSON has all of them).
 TABLE_METRICS = (
     ("oscillation_amplitude", "osc. amp. [mm]", 1e3),
+    ("oscillation_counts", "osc. p-p [counts]", 1.0),
     ("max_penetration", "max pen. [mm]", 1e3),
     ("min_energy", "min E_obsv [mJ]", 1e3),
     ("pc_peak_force", "PC peak [N]", 1.0),
@@ -41,10 +42,12 @@ TABLE_METRICS = (
 
 
 def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequence[int],
-             show_progress: bool = True, device: DeviceParams | None = None) -> list[dict]:
+             show_progress: bool = True, device: DeviceParams | None = None,
+             observer: str = "commanded") -> list[dict]:
     """Roll out every controller on every scenario for every seed (one batch per pair).
 
-    ``device`` replaces the preset device before randomisation (e.g. the rigid control).
+    ``device`` replaces the preset device before randomisation (e.g. the rigid control);
+    ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
     """
     for name in scenarios:
         if name not in SCENARIO_NAMES:
@@ -56,7 +59,7 @@ def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequen
     pairs = [(s, c) for s in scenarios for c in controllers]
     for name, pc in progress(pairs, "evaluate", total=len(pairs), enabled=show_progress):
         batch = randomized_batch(name, seeds, device)
-        metrics = episode_metrics(rollout(batch, pc), batch)
+        metrics = episode_metrics(rollout(batch, pc, observer=observer), batch)
         for seed, m in zip(seeds, metrics, strict=True):
             records.append({"scenario": name, "controller": pc, "seed": int(seed), **m})
     return records
@@ -64,14 +67,16 @@ def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequen
 
 def summarize(records: Sequence[dict],
               group_keys: Sequence[str] = ("scenario", "controller")) -> list[dict]:
-    """Per group: episodes, stable fraction, mean and std of every numeric field."""
+    """Per group: episodes, the fraction of each stability class, mean and std of every numeric
+    field."""
     groups: dict[tuple, list[dict]] = {}
     for r in records:
         groups.setdefault(tuple(r[k] for k in group_keys), []).append(r)
     rows = []
     for key, group in groups.items():
         row = {**dict(zip(group_keys, key, strict=True)), "episodes": len(group),
-               "stable_fraction": float(np.mean([g["stable"] for g in group]))}
+               **{f"{c}_fraction": float(np.mean([g["stability"] == c for g in group]))
+                  for c in STABILITY_CLASSES}}
         for name, value in group[0].items():
             if isinstance(value, bool) or not isinstance(value, (int, float)) or name == "seed":
                 continue
@@ -92,11 +97,12 @@ def markdown_table(rows: Sequence[dict], columns: Sequence[tuple[str, str, float
                    group_keys: Sequence[str] = ("scenario", "controller")) -> str:
     """The summary as a Markdown table (mean ± std over seeds) of ``columns``
     ``(key, label, scale)``."""
-    header = [*group_keys, "stable"] + [label for _, label, _ in columns]
+    header = [*group_keys, "stable / limit-cycle / unstable"] + [label for _, label, _ in columns]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for row in rows:
         cells = [str(row[k]) for k in group_keys]
-        cells.append(f"{row['stable_fraction']:.2f} ({row['episodes']})")
+        cells.append(" / ".join(f"{row[c + '_fraction']:.2f}" for c in STABILITY_CLASSES)
+                     + f" ({row['episodes']})")
         for name, _, scale in columns:
             mean, std = row.get(name, math.nan), row.get(name + "_std", math.nan)
             cells.append("-" if not math.isfinite(mean) else

@@ -13,7 +13,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from haptic_gym.metrics import STABILITY_AMPLITUDE, energy_after_bounces, episode_metrics
+from haptic_gym.metrics import (
+    energy_after_bounces,
+    episode_metrics,
+    fast_motion,
+    stability_class,
+)
 from haptic_gym.params import RIGID_PHANTOM, DeviceParams
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import Scenario, make_scenario, randomize, rollout
@@ -27,22 +32,36 @@ __all__ = [
     "check_claims",
     "randomized_batch",
     "run_batch",
+    "settled",
 ]
 
 #: Length of the start of contact in which "temporarily unstable" is judged (C6) [s].
 TRANSIENT_WINDOW = 0.5
 
+
+def settled(metrics: dict) -> bool:
+    """"Stable" in the paper's sense: the stability class is not ``"unstable"``.
+
+    The paper's position plots (Figs. 3, 9, 10, 12) are drawn on a millimetre scale, on which a
+    limit cycle of a few 0.03 mm encoder counts cannot be told from rest, and it calls those
+    contacts stable; the claims therefore count ``"limit-cycle"`` as stable, and the tables
+    report the three classes apart.
+    """
+    return metrics["stability"] != "unstable"
+
 CLAIMS: dict[str, str] = {
     "C1": "wall-contact, no PC: unstable at the end of the hold and the PO goes negative",
-    "C2": "wall-contact, zero PC: stable at the end, with impulsive PC output "
+    "C2": "wall-contact, zero PC: not unstable at the end, with impulsive PC output "
           "(peak delivered PC force >= half the actuator limit)",
-    "C3": "wall-contact, model PC: stable; PC peak and impulse below zero PC's (impulse < 1/2) "
-          "and less internal-mode excitation than zero PC",
-    "C4": "wall-contact, model-free PC: stable; PC impulse above model PC's, below zero PC's",
+    "C3": "wall-contact, model PC: not unstable; PC peak and impulse below zero PC's "
+          "(impulse < 1/2) and less internal-mode excitation than zero PC",
+    "C4": "wall-contact, model-free PC: not unstable; PC impulse above model PC's, below zero "
+          "PC's",
     "C5": "active-wall: with B < 0 the PO after each bounce is below the one before; "
           "with B = 0 it stays within 2% of that drift",
-    "C6": "resetting: PO positive at contact; zero PC idle and contact oscillating in the first "
-          "0.5 s; model and model-free PCs act in it and are stable at the end",
+    "C6": "resetting: PO positive at contact; zero PC idle and contact unstable over the last "
+          "0.1 s of the first 0.5 s; model and model-free PCs act in it and are not unstable at "
+          "the end",
     "C7": "active-display: model and model-free PCs display > 80% of the intended release, "
           "zero PC < 20%",
 }
@@ -100,12 +119,12 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None
     c1, c2, c3, c4 = [], [], [], []
     for i, sc in enumerate(wall):
         none, zero, model, free = m["none"][i], m["zero"][i], m["model"][i], m["model-free"][i]
-        c1.append(not none["stable"] and none["min_energy"] < 0)
-        c2.append(zero["stable"] and zero["pc_peak_force"] >= 0.5 * sc.device.max_force)
-        c3.append(model["stable"] and model["pc_peak_force"] < zero["pc_peak_force"]
+        c1.append(not settled(none) and none["min_energy"] < 0)
+        c2.append(settled(zero) and zero["pc_peak_force"] >= 0.5 * sc.device.max_force)
+        c3.append(settled(model) and model["pc_peak_force"] < zero["pc_peak_force"]
                   and model["pc_impulse"] < 0.5 * zero["pc_impulse"]
                   and model["mode_excitation"] < zero["mode_excitation"])
-        c4.append(free["stable"] and model["pc_impulse"] < free["pc_impulse"] < zero["pc_impulse"])
+        c4.append(settled(free) and model["pc_impulse"] < free["pc_impulse"] < zero["pc_impulse"])
     result.update(C1=np.array(c1), C2=np.array(c2), C3=np.array(c3), C4=np.array(c4))
 
     active = randomized_batch("active-wall", seeds)
@@ -132,12 +151,13 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None
                                       sc.device.max_force)
             acted = bool(np.any(f_pc[window] != 0.0))
             if pc == "zero":
-                x = out["position"][window, i]
-                tail = x[-round(0.1 / sc.timing.servo_dt):]
+                tail = fast_motion(out["position"][window, i][-round(0.1 / sc.timing.servo_dt):],
+                                   sc.timing.servo_dt)
                 ok &= bool(out["observed_energy"][k0, i] > 0 and not acted
-                           and 0.5 * np.ptp(tail) > STABILITY_AMPLITUDE)
+                           and stability_class(tail, sc.device.encoder_resolution)
+                           == "unstable")
             else:
-                ok &= acted and metrics[i]["stable"]
+                ok &= acted and settled(metrics[i])
         c6.append(ok)
     result["C6"] = np.array(c6)
 

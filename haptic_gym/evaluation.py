@@ -53,6 +53,7 @@ def run_episode(env: HapticEnv, policy: Policy, seed: int) -> dict[str, Any]:
     env.record(False)
     if unstable:
         metrics["stable"] = False
+        metrics["stability"] = "unstable"
     return {"return": total, "steps": steps, "terminated_unstable": unstable,
             **{f"reward_{k}": v for k, v in terms.items()}, **metrics}
 

@@ -13,20 +13,45 @@ import numpy as np
 from haptic_gym.physics import internal_mode_frequency
 from haptic_gym.scenarios import Scenario
 from haptic_gym.servo import delivered_pc_force
-from haptic_gym.virtual_env import GRAVITY, HeldMass
+from haptic_gym.virtual_env import (
+    GRAVITY,
+    DampedFieldWall,
+    HeldMass,
+    HuntCrossleyWall,
+    SpringDamperWall,
+)
 
 __all__ = [
+    "GROWTH_RATIO",
+    "LIMIT_CYCLE_COUNTS",
     "METRIC_NAMES",
     "MODE_BAND",
-    "STABILITY_AMPLITUDE",
+    "REST_COUNTS",
+    "STABILITY_CLASSES",
     "STABILITY_WINDOW",
     "energy_after_bounces",
     "episode_metrics",
+    "fast_motion",
+    "stability_class",
 ]
 
-#: Half peak-to-peak actuator position in the final window below which contact is stable [m]
-#: (about three encoder counts of the PHANToM: a resting hand shows one or two).
-STABILITY_AMPLITUDE = 1.0e-4
+#: Stability classes, best first (Diolaiti, Niemeyer, Barbagli & Salisbury, IEEE T-RO 22(2)
+#: 2006, separate stable rest, bounded limit cycles of a few encoder quanta, and instability).
+STABILITY_CLASSES = ("stable", "limit-cycle", "unstable")
+#: At rest: the encoder reading's fast part spans at most this many counts peak to peak over
+#: the final window. One count is the reading toggling between two neighbouring counts, which a
+#: device at rest exactly on a count boundary does under any hand tremor; the half count above it
+#: absorbs the moving average's residue.
+REST_COUNTS = 1.5
+#: A bounded limit cycle: at most this many counts peak to peak. Quantisation and friction
+#: "buzz" is bounded by a few quanta (Diolaiti et al. 2006; Abbott & Okamura, IEEE T-RO 21(5)
+#: 2005, bound it by the energy of a count against the friction); ten counts (0.3 mm on the
+#: PHANToM) keeps those and calls anything larger, which the hand feels as a rattle of the
+#: wall, unstable.
+LIMIT_CYCLE_COUNTS = 10.0
+#: Oscillation counts as growing when its RMS over the last third of the final window exceeds
+#: the first third's by this factor (and it is above rest): unstable however small it still is.
+GROWTH_RATIO = 1.5
 #: Length of the final window of the intended contact in which stability is judged [s].
 STABILITY_WINDOW = 0.3
 #: Length of the moving average removed before judging oscillation [s]: motion slower than about
@@ -36,8 +61,10 @@ SLOW_MOTION_WINDOW = 0.05
 MODE_BAND = (0.7, 1.4)
 
 METRIC_NAMES = (
+    "stability",
     "stable",
     "oscillation_amplitude",
+    "oscillation_counts",
     "max_penetration",
     "min_energy",
     "min_energy_vs_reference",
@@ -56,14 +83,42 @@ def _window(time: np.ndarray, start: float, end: float) -> np.ndarray:
     return mask
 
 
-def _fast_amplitude(x: np.ndarray, mask: np.ndarray, servo_dt: float) -> float:
-    """Half peak-to-peak of ``x`` in ``mask`` after removing its centred moving average over
-    :data:`SLOW_MOTION_WINDOW` [m]."""
+def fast_motion(x: np.ndarray, servo_dt: float) -> np.ndarray:
+    """``x`` less its centred moving average over :data:`SLOW_MOTION_WINDOW` (the average
+    padded with ``x``'s end values at its ends)."""
     width = max(1, round(SLOW_MOTION_WINDOW / servo_dt))
     kernel = np.ones(width) / width
     padded = np.pad(x, (width // 2, width - 1 - width // 2), mode="edge")
-    fast = x - np.convolve(padded, kernel, mode="valid")
-    return float(0.5 * np.ptp(fast[mask]))
+    return x - np.convolve(padded, kernel, mode="valid")
+
+
+def stability_class(fast: np.ndarray, resolution: float, lost_contact: bool = False) -> str:
+    """The stability class of a final window from the fast part of the encoder position.
+
+    Args:
+        fast: encoder position less its slow motion over the final window [m].
+        resolution: the encoder quantum ``q`` [m]; for an ideal encoder (0) one micrometre
+            stands in for it.
+        lost_contact: the device left the wall while the hand was pushing into it (a
+            bounce-off): unstable whatever the amplitude.
+
+    Returns:
+        ``"unstable"`` if it bounced off, oscillates over :data:`LIMIT_CYCLE_COUNTS` counts
+        peak to peak, or grows (:data:`GROWTH_RATIO`) while above rest; ``"stable"`` if it
+        spans at most :data:`REST_COUNTS` counts; ``"limit-cycle"`` between the two.
+    """
+    q = resolution if resolution > 0 else 1e-6
+    if fast.size == 0 or not np.all(np.isfinite(fast)):
+        return "unstable"
+    counts = float(np.ptp(fast)) / q
+    if lost_contact or counts > LIMIT_CYCLE_COUNTS:
+        return "unstable"
+    if counts <= REST_COUNTS:
+        return "stable"
+    third = max(1, fast.size // 3)
+    early = float(np.sqrt(np.mean(fast[:third] ** 2)))
+    late = float(np.sqrt(np.mean(fast[-third:] ** 2)))
+    return "unstable" if late > GROWTH_RATIO * max(early, 0.25 * q) else "limit-cycle"
 
 
 def _mode_excitation(out: dict[str, np.ndarray], scenario: Scenario, env: int,
@@ -85,13 +140,16 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
     """Every metric of :data:`METRIC_NAMES` for each env of a rollout.
 
     Metrics (per env):
-        stable: bool; the half peak-to-peak of the encoder position, less its
-            :data:`SLOW_MOTION_WINDOW` moving average, over the last
-            :data:`STABILITY_WINDOW` s of the intended contact (``Scenario.settle_end``) is below
-            :data:`STABILITY_AMPLITUDE`, and every value stayed finite. For the kinematic probe
-            (Fig. 7), where the motion is imposed, ``stable`` means the port stayed passive:
-            final observed energy >= -1 mJ.
-        oscillation_amplitude: that half peak-to-peak amplitude [m].
+        stability: the class of :func:`stability_class` (``"stable"``, ``"limit-cycle"``,
+            ``"unstable"``) of the encoder position, less its :data:`SLOW_MOTION_WINDOW`
+            moving average, over the last :data:`STABILITY_WINDOW` s of the intended contact
+            (``Scenario.settle_end``); unstable too if any value went non-finite, or if the
+            device lost the wall in that window while the hand's intention was inside it. For
+            the kinematic probe (Fig. 7), where the motion is imposed, it is ``"stable"`` if
+            the port stayed passive (final observed energy >= -1 mJ), else ``"unstable"``.
+        stable: ``stability == "stable"``.
+        oscillation_amplitude: half the peak-to-peak of that fast part [m].
+        oscillation_counts: its peak-to-peak in encoder counts [-].
         max_penetration: deepest encoder position behind the wall surface ``x = 0`` [m].
         min_energy: min of ``E_obsv`` [J].
         min_energy_vs_reference: min of ``E_obsv - (S + D)`` [J] (model reference).
@@ -121,11 +179,18 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
         settle = end if scenario.settle_end is None else scenario.settle_end
         final = _window(time, settle - STABILITY_WINDOW, settle)
         finite = bool(np.all(np.isfinite(out["plant"][:, env])))
-        amplitude = _fast_amplitude(x, final, dt) if final.any() and finite else float("inf")
+        resolution = 0.0 if scenario.kinematic else scenario.device.encoder_resolution
+        # The slow motion is removed within the window: a centred average reaching past it
+        # would fold the hand's withdrawal after the hold into the "fast" part.
+        fast = fast_motion(x[final], dt) if final.any() and finite else np.array([np.inf])
+        amplitude = 0.5 * float(np.ptp(fast))
         if scenario.kinematic:
-            stable = finite and float(energy[-1]) >= -1e-3
+            stability = "stable" if finite and float(energy[-1]) >= -1e-3 else "unstable"
         else:
-            stable = finite and amplitude < STABILITY_AMPLITUDE
+            pushing = out["intent"][final, env] < 0.0 if _is_wall(scenario) else None
+            lost = bool(pushing is not None and np.any(
+                pushing & ~out["in_contact"][final, env].astype(bool)))
+            stability = stability_class(fast, resolution, lost) if finite else "unstable"
         ve_force = out["ve_force"][:, env]
         applied = out["applied_force"][:, env]
         release = float("nan")
@@ -138,8 +203,10 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
             release = float((energy[i0] - energy[i1]) / intended) if intended > 0 else float("nan")
         dx_next = out["displacement"][1:, env]
         results.append({
-            "stable": bool(stable),
+            "stability": stability,
+            "stable": stability == "stable",
             "oscillation_amplitude": amplitude,
+            "oscillation_counts": 2.0 * amplitude / resolution if resolution > 0 else 0.0,
             "max_penetration": float(max(0.0, -x.min())) if not isinstance(scenario.ve, HeldMass)
             else 0.0,
             "min_energy": float(energy.min()),
@@ -153,6 +220,11 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
             "displayed_release_fraction": release,
         })
     return results
+
+
+def _is_wall(scenario: Scenario) -> bool:
+    """Whether the scenario is a contact with a wall at ``x = 0`` that the hand pushes into."""
+    return isinstance(scenario.ve, (SpringDamperWall, DampedFieldWall, HuntCrossleyWall))
 
 
 def energy_after_bounces(out: dict[str, np.ndarray], env: int = 0) -> np.ndarray:
