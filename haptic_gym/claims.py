@@ -29,10 +29,12 @@ __all__ = [
     "CLAIMS",
     "RIGID_PHANTOM",
     "TRANSIENT_WINDOW",
+    "WALL_CONTROLLERS",
     "check_claims",
     "randomized_batch",
     "run_batch",
     "settled",
+    "wall_contact_claims",
 ]
 
 #: Length of the start of contact in which "temporarily unstable" is judged (C6) [s].
@@ -89,10 +91,12 @@ def randomized_batch(name: str, seeds: Sequence[int], device: DeviceParams | Non
     return batch
 
 
-def run_batch(scenarios: Sequence[Scenario], controllers: Sequence[str] = PC_NAMES
+def run_batch(scenarios: Sequence[Scenario], controllers: Sequence[str] = PC_NAMES,
+              observer: str = "commanded"
               ) -> dict[str, tuple[dict[str, np.ndarray], list[dict]]]:
     """Roll every controller out on the batch: ``{pc: (rollout, metrics per env)}``."""
-    return {pc: (out := rollout(scenarios, pc), episode_metrics(out, scenarios))
+    return {pc: (out := rollout(scenarios, pc, observer=observer),
+                 episode_metrics(out, scenarios))
             for pc in controllers}
 
 
@@ -105,27 +109,39 @@ def _first_contact_window(out: dict[str, np.ndarray], env: int, duration: float)
     return mask
 
 
-def check_claims(seeds: Sequence[int], device: DeviceParams | None = None
-                 ) -> dict[str, np.ndarray]:
-    """Evaluate C1-C7 on ``seeds``: ``{claim: bool array over seeds}``.
+#: The controllers claims C1-C4 compare.
+WALL_CONTROLLERS = ("none", "zero", "model", "model-free")
 
-    ``device`` replaces the preset device of the PHANToM scenarios (C5's probe has none).
-    """
-    result: dict[str, np.ndarray] = {}
 
-    wall = randomized_batch("wall-contact", seeds, device)
-    runs = run_batch(wall, ("none", "zero", "model", "model-free"))
-    m = {pc: runs[pc][1] for pc in runs}
+def wall_contact_claims(scenarios: Sequence[Scenario], metrics: dict[str, list[dict]]
+                        ) -> dict[str, np.ndarray]:
+    """C1-C4 per env of a ``wall-contact`` batch, from each controller's episode metrics
+    (``{pc: [metrics per env]}`` for :data:`WALL_CONTROLLERS`)."""
     c1, c2, c3, c4 = [], [], [], []
-    for i, sc in enumerate(wall):
-        none, zero, model, free = m["none"][i], m["zero"][i], m["model"][i], m["model-free"][i]
+    for i, sc in enumerate(scenarios):
+        none, zero = metrics["none"][i], metrics["zero"][i]
+        model, free = metrics["model"][i], metrics["model-free"][i]
         c1.append(not settled(none) and none["min_energy"] < 0)
         c2.append(settled(zero) and zero["pc_peak_force"] >= 0.5 * sc.device.max_force)
         c3.append(settled(model) and model["pc_peak_force"] < zero["pc_peak_force"]
                   and model["pc_impulse"] < 0.5 * zero["pc_impulse"]
                   and model["mode_excitation"] < zero["mode_excitation"])
         c4.append(settled(free) and model["pc_impulse"] < free["pc_impulse"] < zero["pc_impulse"])
-    result.update(C1=np.array(c1), C2=np.array(c2), C3=np.array(c3), C4=np.array(c4))
+    return {"C1": np.array(c1), "C2": np.array(c2), "C3": np.array(c3), "C4": np.array(c4)}
+
+
+def check_claims(seeds: Sequence[int], device: DeviceParams | None = None,
+                 observer: str = "commanded") -> dict[str, np.ndarray]:
+    """Evaluate C1-C7 on ``seeds``: ``{claim: bool array over seeds}``.
+
+    ``device`` replaces the preset device of the PHANToM scenarios (C5's probe has none);
+    ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
+    """
+    result: dict[str, np.ndarray] = {}
+
+    wall = randomized_batch("wall-contact", seeds, device)
+    runs = run_batch(wall, WALL_CONTROLLERS, observer)
+    result.update(wall_contact_claims(wall, {pc: runs[pc][1] for pc in runs}))
 
     active = randomized_batch("active-wall", seeds)
     passive = [dataclasses.replace(s, ve=dataclasses.replace(s.ve, damping=0.0)) for s in active]
@@ -139,7 +155,7 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None
     result["C5"] = np.array(c5)
 
     reset = randomized_batch("resetting", seeds, device)
-    runs = run_batch(reset, ("zero", "model", "model-free"))
+    runs = run_batch(reset, ("zero", "model", "model-free"), observer)
     c6 = []
     for i, sc in enumerate(reset):
         ok = True
@@ -162,7 +178,7 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None
     result["C6"] = np.array(c6)
 
     display = randomized_batch("active-display", seeds, device)
-    runs = run_batch(display, ("zero", "model", "model-free"))
+    runs = run_batch(display, ("zero", "model", "model-free"), observer)
     c7 = []
     for i in range(len(display)):
         frac = {pc: runs[pc][1][i]["displayed_release_fraction"] for pc in runs}

@@ -16,10 +16,23 @@ import numpy as np
 
 from haptic_gym.envs.core import REWARD_TERMS
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.metrics import episode_metrics
+from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.policies import BaselinePolicy
 
-__all__ = ["Policy", "baseline_factory", "evaluate_policy", "run_episode"]
+__all__ = ["PHYSICAL_METRICS", "Policy", "baseline_factory", "dominance_pairs",
+           "evaluate_policy", "run_episode"]
+
+#: The physical metrics a reward must respect, each lower-is-better, from an evaluation record:
+#: the stability class (its rank in STABILITY_CLASSES), the active energy (the deepest deficit of
+#: the observed energy below the model reference, J), the PC impulse (N s), the internal-mode
+#: excitation (J) and the transparency error (N).
+PHYSICAL_METRICS: dict[str, Callable[[dict], float]] = {
+    "stability": lambda r: float(STABILITY_CLASSES.index(r["stability"])),
+    "active_energy": lambda r: max(0.0, -float(r["min_energy_vs_reference"])),
+    "pc_impulse": lambda r: float(r["pc_impulse"]),
+    "mode_excitation": lambda r: float(r["mode_excitation"]),
+    "transparency_error": lambda r: float(r["transparency_error"]),
+}
 
 
 class Policy(Protocol):
@@ -75,3 +88,33 @@ def evaluate_policy(name: str, make_env: Callable[[], HapticEnv],
         records.append({"scenario": scenario_label, "controller": name, "seed": int(seed),
                         **result})
     return records
+
+
+def dominance_pairs(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Every pair of controllers on one seed where one dominates the other physically.
+
+    ``better`` dominates ``worse`` when it is at least as good on every metric of
+    :data:`PHYSICAL_METRICS` and strictly better on one. A valid reward scores every such
+    ``better`` higher: ``reward_agrees`` says whether it does.
+
+    Returns:
+        ``{seed, better, worse, better_return, worse_return, reward_agrees}`` per pair.
+    """
+    by_seed: dict[int, list[dict[str, Any]]] = {}
+    for record in records:
+        by_seed.setdefault(int(record["seed"]), []).append(record)
+    pairs = []
+    for seed, group in sorted(by_seed.items()):
+        values = [{k: f(r) for k, f in PHYSICAL_METRICS.items()} for r in group]
+        for a, ra in enumerate(group):
+            for b, rb in enumerate(group):
+                if a == b:
+                    continue
+                no_worse = all(values[a][k] <= values[b][k] for k in PHYSICAL_METRICS)
+                better = any(values[a][k] < values[b][k] for k in PHYSICAL_METRICS)
+                if no_worse and better:
+                    pairs.append({"seed": seed, "better": ra["controller"],
+                                  "worse": rb["controller"], "better_return": ra["return"],
+                                  "worse_return": rb["return"],
+                                  "reward_agrees": bool(ra["return"] > rb["return"])})
+    return pairs

@@ -1,0 +1,202 @@
+"""Identify the PHANToM preset from the paper's observations without a PC and with the zero PC.
+
+    python -m baselines.calibrate [--json FILE] [--seeds N] [--popsize P] [--maxiter G]
+
+The free parameters, each within a stated physical bound (:data:`BOUNDS`), are the tip mass and
+its actuator / gripper split, the cable-link stiffness and damping, the actuator's physical
+damping, its Coulomb backdrive friction, and the computation delay (0 or 1 sample, searched
+separately). The targets are the paper's observations of the two controllers that need no
+reference energy, on randomised hands of calibration seeds disjoint from the evaluation seeds
+(:data:`CALIBRATION_SEEDS`):
+
+- Fig. 2: without a PC, contact with the K = 5000 N/m wall is unstable (and the PO goes
+  negative): claim C1's test, the fraction of seeds where it fails;
+- Fig. 3: with the zero-threshold PC the contact is not unstable at the end of the hold, the
+  fraction where it is;
+- Fig. 3 (poor transient): with the zero PC the contact vibrates in the first half second, the
+  fraction where it does not (the first 0.5 s after the impact's first 0.05 s, judged by the
+  stability class);
+- Fig. 4: an internal mode near 200 Hz in contact, with the operator holding the stylus:
+  ``((f_mode(nominal hand) - 200 Hz) / 20 Hz)^2``, capped at 1;
+- Fig. 6: the zero PC's output is impulsive (peak delivered PC force at least half the actuator
+  limit), the fraction where it is not.
+
+The objective is their sum (0 is every target met on every seed), minimised by SciPy's
+differential evolution, one candidate population a batch of rollouts. The model-reference,
+model-free and resetting claims (Figs. 9-12: C3, C4, C6) take no part: they are evaluated on
+the result afterwards, as predictions (``python -m baselines.benchmark``).
+
+Writes a JSON record (parameters found, bounds, objective terms, the calibration fractions,
+search settings); ``baselines/results/calibration.json`` is the one the ``PHANTOM`` preset in
+:mod:`haptic_gym.params` is taken from (a test checks that they agree).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import scipy.optimize
+
+from baselines.evaluate import write_json
+from haptic_gym.claims import randomized_batch, settled
+from haptic_gym.metrics import episode_metrics, fast_motion, stability_class
+from haptic_gym.params import NOMINAL_HAND, PHANTOM, DeviceParams
+from haptic_gym.physics import internal_mode_frequency
+from haptic_gym.scenarios import Scenario, rollout
+
+#: Calibration seeds: disjoint from the evaluation seeds 0..19 of every table.
+CALIBRATION_SEEDS = tuple(range(1000, 1012))
+
+#: Search bounds, each physical: (low, high, unit, why).
+BOUNDS: dict[str, tuple[float, float, str, str]] = {
+    "tip_mass": (0.045, 0.075, "kg", "apparent tip mass; the datasheet gives under 75 g"),
+    "actuator_fraction": (0.1, 0.7, "-", "share of the tip mass on the actuator side "
+                                         "(motor inertia, capstan) of the cable link"),
+    "log10_link_stiffness": (3.5, 5.5, "log10 N/m", "cable / linkage stiffness, 3 kN/m-300 kN/m"),
+    "log10_link_damping": (-1.5, 0.7, "log10 N s/m", "cable / linkage damping, 0.03-5 N s/m"),
+    "actuator_damping": (0.0, 0.3, "N s/m", "motor viscous damping and amplifier back-EMF"),
+    "coulomb_friction": (0.02, 0.08, "N", "backdrive friction around the datasheet's 0.04 N"),
+}
+#: The paper's internal mode [Hz] (Fig. 4) and the width of its target [Hz].
+MODE_TARGET, MODE_WIDTH = 200.0, 20.0
+#: Objective terms, in the order they are summed.
+TERMS = ("fig2_no_pc_unstable", "fig3_zero_pc_settles", "fig3_zero_pc_poor_transient",
+         "fig4_mode_near_200_hz", "fig6_zero_pc_impulsive")
+#: The transient window of Fig. 3 [s]: after the first 0.05 s of contact, 0.5 s long.
+TRANSIENT = (0.05, 0.55)
+
+
+def device_from(vector: Sequence[float]) -> DeviceParams:
+    """The device of one parameter vector (in :data:`BOUNDS` order)."""
+    tip, fraction, log_k, log_b, damping, friction = (float(v) for v in vector)
+    return dataclasses.replace(
+        PHANTOM, masses=(tip * fraction, tip * (1.0 - fraction)),
+        link_stiffnesses=(10.0**log_k,), link_dampings=(10.0**log_b,),
+        ground_dampings=(damping, PHANTOM.ground_dampings[1]), coulomb_friction=friction)
+
+
+def _transient_vibrates(out: dict, env: int, scenario: Scenario) -> bool:
+    contact = out["in_contact"][:, env].astype(bool)
+    if not contact.any():
+        return False
+    dt = scenario.timing.servo_dt
+    first = int(np.argmax(contact))
+    window = slice(first + round(TRANSIENT[0] / dt), first + round(TRANSIENT[1] / dt))
+    fast = fast_motion(out["position"][window, env], dt)
+    return stability_class(fast, scenario.device.encoder_resolution) == "unstable"
+
+
+def evaluate_devices(devices: Sequence[DeviceParams], delay_steps: int,
+                     seeds: Sequence[int] = CALIBRATION_SEEDS) -> list[dict[str, float]]:
+    """The objective terms and the calibration fractions of each device, over ``seeds``.
+
+    All devices and seeds run as one batch per controller (``none``, ``zero``).
+    """
+    batch, owner = [], []
+    for d, device in enumerate(devices):
+        for scenario in randomized_batch("wall-contact", seeds, device):
+            batch.append(dataclasses.replace(
+                scenario, timing=dataclasses.replace(scenario.timing, delay_steps=delay_steps)))
+            owner.append(d)
+    out_none, out_zero = rollout(batch, "none"), rollout(batch, "zero")
+    m_none, m_zero = episode_metrics(out_none, batch), episode_metrics(out_zero, batch)
+    owner_array = np.array(owner)
+    results = []
+    for d, device in enumerate(devices):
+        rows = np.nonzero(owner_array == d)[0]
+        fig2 = np.mean([not settled(m_none[i]) and m_none[i]["min_energy"] < 0 for i in rows])
+        fig3 = np.mean([settled(m_zero[i]) for i in rows])
+        fig3t = np.mean([_transient_vibrates(out_zero, i, batch[i]) for i in rows])
+        fig6 = np.mean([m_zero[i]["pc_peak_force"] >= 0.5 * batch[i].device.max_force
+                        for i in rows])
+        mode = internal_mode_frequency(device, NOMINAL_HAND)
+        mode_term = min(1.0, ((mode - MODE_TARGET) / MODE_WIDTH) ** 2)
+        terms = dict(zip(TERMS, (1.0 - fig2, 1.0 - fig3, 1.0 - fig3t, mode_term, 1.0 - fig6),
+                         strict=True))
+        results.append({**{k: float(v) for k, v in terms.items()},
+                        "objective": float(sum(terms.values())),
+                        "fraction_fig2": float(fig2), "fraction_fig3_end": float(fig3),
+                        "fraction_fig3_transient": float(fig3t), "fraction_fig6": float(fig6),
+                        "mode_frequency_hz": float(mode)})
+    return results
+
+
+def calibrate(delay_steps: int, popsize: int, maxiter: int, seed: int,
+              seeds: Sequence[int] = CALIBRATION_SEEDS, log: bool = True) -> dict:
+    """Differential evolution over :data:`BOUNDS` at one delay; the best vector and its
+    terms."""
+    bounds = [(low, high) for low, high, _, _ in BOUNDS.values()]
+    history: list[float] = []
+
+    def objective(population: np.ndarray) -> np.ndarray:  # (params, candidates)
+        devices = [device_from(population[:, j]) for j in range(population.shape[1])]
+        values = np.array([r["objective"] for r in evaluate_devices(devices, delay_steps,
+                                                                    seeds)])
+        history.append(float(values.min()))
+        if log:
+            print(f"  delay {delay_steps}: batch of {len(devices)}, best so far "
+                  f"{min(history):.3f}", flush=True)
+        return values
+
+    start = time.time()
+    result = scipy.optimize.differential_evolution(
+        objective, bounds, popsize=popsize, maxiter=maxiter, seed=seed, polish=False,
+        vectorized=True, updating="deferred", tol=0.0, init="sobol")
+    best = evaluate_devices([device_from(result.x)], delay_steps, seeds)[0]
+    return {"delay_steps": delay_steps, "vector": [float(v) for v in result.x], **best,
+            "evaluations": int(result.nfev), "seconds": round(time.time() - start, 1),
+            "best_by_generation": history}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.calibrate", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--json", type=Path, default=Path("baselines/results/calibration.json"))
+    parser.add_argument("--popsize", type=int, default=10,
+                        help="differential evolution population per parameter")
+    parser.add_argument("--maxiter", type=int, default=20, help="generations")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the search")
+    parser.add_argument("--delays", type=int, nargs="+", default=[0, 1],
+                        help="computation delays to search [samples]")
+    args = parser.parse_args(argv)
+    if args.popsize < 1 or args.maxiter < 1 or any(d < 0 for d in args.delays):
+        print("error: --popsize and --maxiter must be >= 1, --delays >= 0", file=sys.stderr)
+        return 2
+    runs = [calibrate(d, args.popsize, args.maxiter, args.seed) for d in args.delays]
+    best = min(runs, key=lambda r: r["objective"])
+    device = device_from(best["vector"])
+    record = {
+        "targets": TERMS,
+        "calibration_seeds": list(CALIBRATION_SEEDS),
+        "bounds": {k: {"low": lo, "high": hi, "unit": unit, "why": why}
+                   for k, (lo, hi, unit, why) in BOUNDS.items()},
+        "search": {"method": "scipy.optimize.differential_evolution", "popsize": args.popsize,
+                   "maxiter": args.maxiter, "seed": args.seed, "init": "sobol"},
+        "runs": runs,
+        "chosen": {"delay_steps": best["delay_steps"],
+                   "masses": list(device.masses),
+                   "link_stiffnesses": list(device.link_stiffnesses),
+                   "link_dampings": list(device.link_dampings),
+                   "ground_dampings": list(device.ground_dampings),
+                   "coulomb_friction": device.coulomb_friction,
+                   "objective": best["objective"],
+                   **{k: best[k] for k in best if k.startswith("fraction_") or k in TERMS},
+                   "mode_frequency_hz": best["mode_frequency_hz"]},
+    }
+    write_json(args.json, record)
+    for run in runs:
+        print(f"delay {run['delay_steps']}: objective {run['objective']:.3f} "
+              + ", ".join(f"{k} {run[k]:.2f}" for k in TERMS))
+    print(f"chosen: delay {best['delay_steps']}, {device}")
+    print(args.json)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
