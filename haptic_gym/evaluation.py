@@ -23,12 +23,12 @@ __all__ = ["PHYSICAL_METRICS", "Policy", "baseline_factory", "dominance_pairs",
            "evaluate_policy", "run_episode"]
 
 #: The physical metrics a reward must respect, each lower-is-better, from an evaluation record:
-#: the stability class (its rank in STABILITY_CLASSES), the active energy (the deepest deficit of
-#: the observed energy below the model reference, J), the PC impulse (N s), the internal-mode
-#: excitation (J) and the transparency error (N).
+#: the stability class (its rank in STABILITY_CLASSES), the active energy generated beyond the
+#: model reference (J), the PC impulse (N s), the internal-mode excitation (J) and the
+#: transparency error (N).
 PHYSICAL_METRICS: dict[str, Callable[[dict], float]] = {
     "stability": lambda r: float(STABILITY_CLASSES.index(r["stability"])),
-    "active_energy": lambda r: max(0.0, -float(r["min_energy_vs_reference"])),
+    "active_energy": lambda r: float(r["active_energy"]),
     "pc_impulse": lambda r: float(r["pc_impulse"]),
     "mode_excitation": lambda r: float(r["mode_excitation"]),
     "transparency_error": lambda r: float(r["transparency_error"]),

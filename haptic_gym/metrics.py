@@ -68,6 +68,7 @@ METRIC_NAMES = (
     "max_penetration",
     "min_energy",
     "min_energy_vs_reference",
+    "active_energy",
     "pc_peak_force",
     "pc_impulse",
     "pc_force_rate",
@@ -153,6 +154,10 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
         max_penetration: deepest encoder position behind the wall surface ``x = 0`` [m].
         min_energy: min of ``E_obsv`` [J].
         min_energy_vs_reference: min of ``E_obsv - (S + D)`` [J] (model reference).
+        active_energy: energy the port generated beyond the model reference, the sum of the
+            rises of the deficit ``d = max(0, S + D - E_obsv)`` [J] (each burst of generation
+            counts; dissipation in between does not cancel it). The reward's active-energy
+            term is its per-step share.
         pc_peak_force: max of |delivered PC force| [N]
             (:func:`haptic_gym.servo.delivered_pc_force`).
         pc_impulse: integral of |delivered PC force| dt [N s].
@@ -211,6 +216,8 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
             else 0.0,
             "min_energy": float(energy.min()),
             "min_energy_vs_reference": float(np.min(energy - out["model_reference"][:, env])),
+            "active_energy": float(np.sum(np.maximum(0.0, np.diff(
+                np.maximum(0.0, out["model_reference"][:, env] - energy))))),
             "pc_peak_force": float(np.abs(f_pc).max()),
             "pc_impulse": float(np.abs(f_pc).sum() * dt),
             "pc_force_rate": float(np.abs(np.diff(f_pc)).max() / dt) if f_pc.size > 1 else 0.0,

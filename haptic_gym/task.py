@@ -141,8 +141,10 @@ class RewardWeights:
     task's force scale ``F`` (the actuator limit), energies in ``F^2 / (2 K)``.
 
     Attributes:
-        active_energy: deficit below the model reference, ``max(0, S + D - E_obsv) / E_unit``
-            (``info["cost"]``).
+        active_energy: active energy generated over the step, the rise of the deficit below the
+            model reference ``d = max(0, S + D - E_obsv)``: ``max(0, d(k+1) - d(k)) / E_unit``
+            (``info["cost"]``); its episode sum is the metric ``active_energy`` in units of
+            ``E_unit``.
         pc_impulse: ``|f_PC| / F`` (its sum over an episode is the PC impulse per ``F dT``).
         pc_magnitude: ``(f_PC / F)^2``, which weighs peaks.
         pc_rate: ``((f_PC(k) - f_PC(k-1)) / F)^2``, the broadband content that rings the mode.

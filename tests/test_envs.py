@@ -301,17 +301,44 @@ def test_history_stacks_the_latest_frames_first() -> None:
     np.testing.assert_array_equal(obs2[2 * frame :], obs0[:frame])
 
 
-def _episode_term_totals(pc: str, device: str = "phantom") -> dict[str, float]:
-    env = gym.make("HapticGym/WallContact-v0", pc=pc, device=device)
+def test_reward_scores_every_physically_dominant_controller_higher() -> None:
+    """Reward validity: on 20 held-out seeds, whenever one baseline is at least as good as
+    another on every physical metric (stability class, active energy, PC impulse, mode
+    excitation, transparency) and better on one, its return is higher."""
+    from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
+    from haptic_gym.passivity import PC_NAMES
+
+    kwargs = dict(haptic_gym.ENV_IDS["HapticGym/Randomized-v0"], privileged=True, split="test")
+    records = []
+    for pc in PC_NAMES:
+        records += evaluate_policy(pc, lambda: HapticEnv(**kwargs), baseline_factory(pc),
+                                   range(20), "Randomized-v0[test]")
+    pairs = dominance_pairs(records)
+    assert len(pairs) >= 20  # the property is exercised, not vacuous
+    wrong = [p for p in pairs if not p["reward_agrees"]]
+    assert not wrong, wrong
+    # The episode sum of the active-energy term is the active-energy metric, in E_unit.
+    for r in records:
+        assert r["reward_active_energy"] >= 0.0
+
+
+def test_active_energy_term_sums_to_the_generated_energy_metric() -> None:
+    env = HapticEnv(scenario="wall-contact", pc="zero", privileged=True)
+    env.record(True)
     env.reset(seed=0)
-    totals = dict.fromkeys(REWARD_TERMS, 0.0)
-    action = np.array([-1.0], dtype=np.float32)  # the baseline alone
+    total = 0.0
     while True:
-        _, _, terminated, truncated, info = env.step(action)
-        for name in REWARD_TERMS:
-            totals[name] += info[name]
+        _, _, terminated, truncated, info = env.step(np.array([-1.0], dtype=np.float32))
+        total += info["active_energy"]
         if terminated or truncated:
-            return totals
+            break
+    from haptic_gym.metrics import episode_metrics
+    from haptic_gym.task import energy_scale
+
+    metric = episode_metrics(env.recording(), [env.scenario])[0]["active_energy"]
+    assert metric > 0.0
+    # The env's sum also counts the rise after the last recorded sample; nothing else differs.
+    assert total * energy_scale(env.scenario) == pytest.approx(metric, rel=1e-3, abs=1e-9)
 
 
 @pytest.mark.parametrize("options", [{}, {"privileged": True, "history": 3, "pc": "zero"}])

@@ -394,8 +394,14 @@ class HapticCore:
         pc_share = delivered / f_unit
         pc_change = (delivered - self.last_pc_force) / f_unit
         transparency = (applied - sensed.ve_force) / f_unit
-        active_energy = xp.maximum(0.0, next_sensed.model_reference
-                                   - next_sensed.observed_energy) / e_unit
+        # Active energy generated over this step: the rise of the deficit below the model
+        # reference, d = max(0, S + D - E_obsv). Its episode sum is the energy the port
+        # generated beyond its reference (metrics' active_energy); a deficit that merely
+        # persists costs nothing more.
+        deficit_before = xp.maximum(0.0, sensed.model_reference - sensed.observed_energy)
+        deficit_after = xp.maximum(0.0, next_sensed.model_reference
+                                   - next_sensed.observed_energy)
+        active_energy = xp.maximum(0.0, deficit_after - deficit_before) / e_unit
         info = {  # the reward terms (REWARD_TERMS) first, then the diagnostics
             "active_energy": active_energy,
             "pc_impulse": abs(delivered) / f_unit,

@@ -115,7 +115,8 @@ class HapticEnv(gym.Env):
 
     ## Rewards
     Minus the weighted sum (:class:`haptic_gym.task.RewardWeights`) of: the active energy
-    ``max(0, S + D - E_obsv) / E_unit``, the PC impulse ``|f_PC| / F``, its square ``(f_PC / F)^2``,
+    generated over the step, the rise of the deficit ``d = max(0, S + D - E_obsv)``,
+    ``max(0, d(k+1) - d(k)) / E_unit``, the PC impulse ``|f_PC| / F``, its square ``(f_PC / F)^2``,
     its rate ``(df_PC / F)^2``, the internal mode's kinetic energy ``/ E_unit``, and the
     transparency error ``((f_applied - f_2) / F)^2`` (``E_unit = F^2 / 2K``). Each term is in
     ``info`` every step; ``info["cost"]`` is the active-energy term (Safety-Gymnasium's
