@@ -9,11 +9,13 @@ per scenario, controller and seed), ``DIR/claims.json`` and ``DIR/figures/*.png`
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import scipy.stats
 
 from baselines.evaluate import (
     claims_table,
@@ -29,6 +31,7 @@ from haptic_gym.metrics import energy_after_bounces
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
 from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario, rollout
+from haptic_gym.servo import OBSERVER_PORTS
 
 
 def bounce_report() -> str:
@@ -44,18 +47,53 @@ def bounce_report() -> str:
 
 def pc_ratio_report(records: Sequence[dict]) -> str:
     """Claims C3/C4 in numbers: reference-following PC output relative to the zero PC's, per
-    seed on ``wall-contact`` (median and range over seeds)."""
+    seed on ``wall-contact``: the median over seeds with a 95% bootstrap interval (10,000
+    resamples of the seeds, percentile method), and the range."""
     by = {(r["controller"], r["seed"]): r for r in records if r["scenario"] == "wall-contact"}
     seeds = sorted({seed for _, seed in by})
     lines = []
     for pc in ("model", "model-free"):
-        for metric in ("pc_peak_force", "pc_impulse"):
+        for metric in ("pc_peak_force", "pc_impulse", "mode_excitation"):
             ratios = np.array([by[(pc, s)][metric] / by[("zero", s)][metric] for s in seeds
                                if by[("zero", s)][metric] > 0])
-            if ratios.size:
-                lines.append(f"- {pc} / zero, {metric}: median {np.median(ratios):.2f} "
-                             f"(range {ratios.min():.2f}-{ratios.max():.2f}, {ratios.size} seeds;"
-                             f" the paper: well below 1)")
+            if ratios.size < 2:
+                continue
+            ci = scipy.stats.bootstrap((ratios,), np.median, n_resamples=10_000,
+                                       method="percentile", random_state=0).confidence_interval
+            lines.append(f"- {pc} / zero, {metric}: median {np.median(ratios):.2f} "
+                         f"(95% CI {ci.low:.2f}-{ci.high:.2f}; range {ratios.min():.2f}-"
+                         f"{ratios.max():.2f}; {ratios.size} seeds; the paper: well below 1)")
+    return "\n".join(lines)
+
+
+def calibration_report(path: Path, flexible: dict[str, float]) -> str:
+    """The calibration targets on the calibration seeds beside the same claims on the
+    evaluation seeds (from ``python -m baselines.calibrate``'s JSON)."""
+    if not path.exists():
+        return f"(no calibration record at {path})"
+    record = json.loads(path.read_text())
+    chosen = record["chosen"]
+    seeds = record["calibration_seeds"]
+    rows = [
+        ("Fig. 2: no PC unstable, PO negative (C1)", chosen["fraction_fig2"], flexible["C1"]),
+        ("Figs. 3, 6: zero PC not unstable at the end, impulsive (C2)",
+         min(chosen["fraction_fig3_end"], chosen["fraction_fig6"]), flexible["C2"]),
+        ("Fig. 3: zero PC not unstable at the end", chosen["fraction_fig3_end"], None),
+        ("Fig. 3: zero PC vibrates in the first 0.5 s", chosen["fraction_fig3_transient"],
+         None),
+        ("Fig. 6: zero PC peak >= half the actuator limit", chosen["fraction_fig6"], None),
+    ]
+    lines = [f"Calibration (`python -m baselines.calibrate`): {len(seeds)} calibration seeds "
+             f"({seeds[0]}-{seeds[-1]}), disjoint from the evaluation seeds; objective "
+             f"{chosen['objective']:.3f} (0: every target met on every seed); internal mode "
+             f"{chosen['mode_frequency_hz']:.1f} Hz with the nominal hand (target 200 Hz).", "",
+             "| target | calibration seeds | evaluation seeds |", "|---|---|---|"]
+    for label, calib, evaluation in rows:
+        shown = "-" if evaluation is None else f"{evaluation:.2f}"
+        lines.append(f"| {label} | {calib:.2f} | {shown} |")
+    lines.append("")
+    lines.append("(C2 on the calibration seeds is bounded by the smaller of its two parts; the "
+                 "search does not score the conjunction.)")
     return "\n".join(lines)
 
 
@@ -73,19 +111,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     seeds = list(range(args.seeds))
     records = evaluate(SCENARIO_NAMES, PC_NAMES, seeds, show_progress=not args.no_progress)
+    delivered_records = evaluate(["wall-contact", "resetting"], PC_NAMES, seeds,
+                                 show_progress=False, observer="delivered")
     rigid_records = evaluate(["wall-contact"], PC_NAMES, seeds, show_progress=False,
                              device=RIGID_PHANTOM)
-    flexible = {k: float(v.mean()) for k, v in check_claims(seeds).items()}
-    rigid = {k: float(v.mean()) for k, v in check_claims(seeds, RIGID_PHANTOM).items()}
+    claims: dict[str, dict[str, float]] = {}
+    for device_name, device in (("flexible", None), ("rigid", RIGID_PHANTOM)):
+        for observer in OBSERVER_PORTS:
+            claims[f"{device_name}, {observer}"] = {
+                k: float(v.mean()) for k, v in check_claims(seeds, device, observer).items()}
     text = "\n\n".join([
         f"### Baselines over {len(seeds)} randomised hands and devices (mean ± std)",
+        "Stability classes as fractions of seeds; the observer at the network's port (the "
+        "paper's).",
         markdown_table(summarize(records)),
-        "### Wall contact on the rigid control device (same 70 g, encoder, saturation, hands)",
+        "### The observer at the delivered (saturated) force",
+        markdown_table(summarize(delivered_records)),
+        "### Wall contact on the rigid control device (same tip mass, encoder, saturation, "
+        "friction, hands)",
         markdown_table(summarize(rigid_records)),
-        "### Claims on the flexible PHANToM preset",
-        claims_table(flexible, len(seeds)),
-        "### Claims on the rigid control device (same apparent mass, encoder, saturation)",
-        claims_table(rigid, len(seeds)),
+        "### Claims: both devices, both observer ports",
+        claims_table(claims, len(seeds)),
+        "### Calibration targets and the same claims on the evaluation seeds",
+        calibration_report(args.out / "calibration.json", claims["flexible, commanded"]),
         "### PC output of reference following relative to the zero PC (claims C3, C4)",
         pc_ratio_report(records),
         "### Fig. 7 probe, nominal wall (claim C5)",
@@ -94,9 +142,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "baselines.md").write_text(text + "\n")
-    write_json(args.out / "baselines.json", records)
-    write_json(args.out / "claims.json", {"seeds": len(seeds), "flexible": flexible,
-                                          "rigid": rigid})
+    write_json(args.out / "baselines.json", records + [
+        {**r, "observer": "delivered"} for r in delivered_records] + [
+        {**r, "device": "rigid"} for r in rigid_records])
+    write_json(args.out / "claims.json", {"seeds": len(seeds), "claims": claims})
     for path in make_figures(args.out / "figures"):
         print(path)
     returns = returns_table() + "\n\n" + returns_table(device="rigid")

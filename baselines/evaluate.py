@@ -111,11 +111,26 @@ def markdown_table(rows: Sequence[dict], columns: Sequence[tuple[str, str, float
     return "\n".join(lines)
 
 
-def claims_table(fractions: dict[str, float], seeds: int) -> str:
-    """The claim fractions as a Markdown table."""
-    lines = ["| claim | holds on | definition |", "|---|---|---|"]
+#: What each claim is to the PHANToM preset: a target of its calibration
+#: (``python -m baselines.calibrate``), or a prediction made from it afterwards.
+CLAIM_ROLES: dict[str, str] = {
+    "C1": "calibration (Fig. 2)", "C2": "calibration (Figs. 3, 6)", "C3": "prediction (Fig. 9)",
+    "C4": "prediction (Fig. 10)", "C5": "device-free (Fig. 7)", "C6": "prediction (Figs. 11-12)",
+    "C7": "prediction (Sec. IV.2)",
+}
+
+
+def claims_table(columns: dict[str, dict[str, float]], seeds: int) -> str:
+    """The claim fractions as a Markdown table, one column per setting (``{label: {claim:
+    fraction}}``), with each claim's role for the calibrated preset."""
+    labels = list(columns)
+    lines = ["| claim | role | " + " | ".join(labels) + " | definition |",
+             "|" + "---|" * (len(labels) + 3)]
     for key, text in CLAIMS.items():
-        lines.append(f"| {key} | {fractions[key]:.2f} of {seeds} | {text} |")
+        cells = [f"{columns[label][key]:.2f}" for label in labels]
+        lines.append(f"| {key} | {CLAIM_ROLES[key]} | " + " | ".join(cells) + f" | {text} |")
+    lines.append("")
+    lines.append(f"Fractions of {seeds} randomised seeds on which each claim holds.")
     return "\n".join(lines)
 
 
@@ -205,7 +220,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     text = markdown_table(summarize(records))
     if args.claims:
         fractions = {k: float(v.mean()) for k, v in check_claims(seeds).items()}
-        text += "\n\n" + claims_table(fractions, len(seeds))
+        text += "\n\n" + claims_table({"flexible": fractions}, len(seeds))
     if args.returns:
         text += "\n\n" + returns_table() + "\n\n" + returns_table(device="rigid")
     write_outputs(text, records, args.json, args.markdown)

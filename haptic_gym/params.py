@@ -6,11 +6,14 @@ from :func:`dataclasses.replace`, which re-runs the validation.
 
 The :data:`PHANTOM` preset models a PHANToM Premium 1.5 as the two-mass flexible system of the
 paper's Fig. 5: an actuator-side mass (the motors' reflected inertia and the capstan; the encoders
-sit on the motors, so this is where position is read and force is applied) joined through a cable /
-linkage spring-damper to a gripper-side mass (linkage and stylus) that the hand holds. Datasheet
-figures used: apparent tip mass under 75 g, peak force 8.5 N, nominal position resolution about
-0.03 mm, backdrive friction about 0.04 N. The link stiffness is chosen so that the internal mode
-sits near the ~200 Hz the paper measured (Fig. 4), with the hand attached and without it.
+sit on the motors, so this is where position is read, force is applied and backdrive friction
+acts) joined through a cable / linkage spring-damper to a gripper-side mass (linkage and stylus)
+that the hand holds. Its parameters are not set by hand: they are the result of a documented
+identification (``python -m baselines.calibrate``, record in
+``baselines/results/calibration.json``) within physical bounds (apparent tip mass under the
+datasheet's 75 g, friction around its 0.04 N, peak force 8.5 N and encoder 0.03 mm from the
+datasheet), against the paper's observations without a PC and with the zero-threshold PC only
+(Figs. 2, 3, 4, 6). ``tests/test_calibration.py`` checks that the two agree.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ __all__ = [
     "LIGHT_HAND",
     "NOMINAL_HAND",
     "PHANTOM",
+    "PHANTOM_TIMING",
     "RIGID_PHANTOM",
     "DeviceParams",
     "HandParams",
@@ -65,9 +69,9 @@ class DeviceParams:
         ground_dampings: viscous damping of each mass to ground [N s/m]; ``len(masses)`` entries.
         max_force: actuator force saturation, symmetric [N].
         encoder_resolution: position quantum of the encoder [m]; 0 means an ideal encoder.
-        coulomb_friction: Coulomb backdrive friction on the actuator mass [N]; 0 disables it.
-            It is nonlinear, so it is evaluated at each sample from the velocity estimate and
-            held over the period (an approximation; the linear part stays exact).
+        coulomb_friction: Coulomb backdrive friction on the actuator mass [N] (static and
+            kinetic alike); 0 disables it. Stepped exactly, with stick and slip
+            (:mod:`haptic_gym.friction`).
     """
 
     masses: tuple[float, ...] = (0.017, 0.053)
@@ -178,8 +182,27 @@ class TimingParams:
         return 1.0 / self.servo_dt
 
 
-#: PHANToM Premium 1.5 as a two-mass flexible device (see the module docstring).
-PHANTOM = DeviceParams()
+#: The calibration's result (``baselines/results/calibration.json``, ``chosen``), written out so
+#: the library needs no results file: ``tests/test_calibration.py`` checks they agree.
+CALIBRATED_MASSES = (0.039627059744460486, 0.021147343197203766)  # [kg]
+CALIBRATED_LINK_STIFFNESSES = (52512.555159422445,)  # [N/m]
+CALIBRATED_LINK_DAMPINGS = (3.910513715964795,)  # [N s/m]
+CALIBRATED_GROUND_DAMPINGS = (0.07566123634038822, 0.01)  # [N s/m]
+CALIBRATED_COULOMB_FRICTION = 0.05612302151204972  # [N]
+CALIBRATED_DELAY_STEPS = 1  # [samples]
+
+#: PHANToM Premium 1.5 as a two-mass flexible device, as calibrated (see the module docstring;
+#: the values are ``baselines/results/calibration.json``'s ``chosen`` record).
+PHANTOM = DeviceParams(
+    masses=CALIBRATED_MASSES,
+    link_stiffnesses=CALIBRATED_LINK_STIFFNESSES,
+    link_dampings=CALIBRATED_LINK_DAMPINGS,
+    ground_dampings=CALIBRATED_GROUND_DAMPINGS,
+    max_force=8.5, encoder_resolution=3.0e-5,
+    coulomb_friction=CALIBRATED_COULOMB_FRICTION,
+)
+#: The PHANToM scenarios' servo loop: 2 kHz, the calibrated computation delay.
+PHANTOM_TIMING = TimingParams(servo_dt=5.0e-4, delay_steps=CALIBRATED_DELAY_STEPS)
 
 #: The PHANToM preset made rigid: one mass of the same apparent mass, same encoder, saturation
 #: and friction; the control case that isolates the internal mode's role.

@@ -31,7 +31,14 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from haptic_gym.friction import friction_tables
-from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams, TimingParams
+from haptic_gym.params import (
+    HAND_RANGES,
+    PHANTOM,
+    PHANTOM_TIMING,
+    DeviceParams,
+    HandParams,
+    TimingParams,
+)
 from haptic_gym.physics import continuous_matrices, flexible_plant, kinematic_probe
 from haptic_gym.servo import ServoConfig, ServoState, initial_state, step
 from haptic_gym.virtual_env import (
@@ -180,7 +187,7 @@ def _wall_contact(overrides: dict[str, float]) -> Scenario:
     ve = SpringDamperWall(stiffness=overrides.pop("wall_stiffness", 5000.0),
                           damping=overrides.pop("wall_damping", 0.0))
     return Scenario(
-        name="wall-contact", device=PHANTOM, hand=HandParams(), timing=TimingParams(),
+        name="wall-contact", device=PHANTOM, hand=HandParams(), timing=PHANTOM_TIMING,
         ve=ve, intent=PiecewiseLinearIntent(times, (start, start, depth, depth, start)),
         duration=times[-1] + 0.25, contact_window=(0.05 + start / speed, times[3] + 0.0),
         description="PHANToM pushed at 0.28 m/s into a K=5000 N/m wall, held 2 s (Figs. 2-3, 9-10)",
@@ -219,7 +226,7 @@ def _resetting(overrides: dict[str, float]) -> Scenario:
     ve = DampedFieldWall(stiffness=overrides.pop("wall_stiffness", 5000.0),
                          field_damping=overrides.pop("field_damping", 15.0))
     return Scenario(
-        name="resetting", device=PHANTOM, hand=HandParams(), timing=TimingParams(),
+        name="resetting", device=PHANTOM, hand=HandParams(), timing=PHANTOM_TIMING,
         ve=ve, intent=PiecewiseLinearIntent(tuple(times), tuple(positions)),
         duration=times[-1] + 0.25, contact_window=(contact_start, times[-2]),
         description="strokes in a 15 N s/m field, then the K=5000 N/m wall (Figs. 11-12)",
@@ -231,7 +238,7 @@ def _active_display(overrides: dict[str, float]) -> Scenario:
     times = (0.0, 0.3, 0.3 + lower_time, 0.3 + lower_time + 1.0)
     ve = HeldMass(mass=overrides.pop("held_mass", 0.4))
     return Scenario(
-        name="active-display", device=PHANTOM, hand=HandParams(), timing=TimingParams(),
+        name="active-display", device=PHANTOM, hand=HandParams(), timing=PHANTOM_TIMING,
         ve=ve, intent=PiecewiseLinearIntent(times, (0.0, 0.0, -drop, -drop)),
         duration=times[-1], contact_window=(0.3, 0.3 + lower_time), settle_end=times[-1],
         description="a held 0.4 kg virtual mass lowered 0.15 m: intended release (Sec. IV.2)",

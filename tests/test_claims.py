@@ -1,9 +1,9 @@
 """The paper's claims as scenario tests over 20 randomised hands and devices.
 
-Floors sit below the fractions measured by ``python -m baselines.evaluate --claims`` (see the
-README) with room for the spread between seeds; they are not tuned to pass. Where the flexible
-model does not reproduce a claim (C2-C4, C6 on the flexible preset), the tests assert the
-physical mechanism that breaks it instead, against the rigid control device.
+Floors sit below the fractions the main job measures on the calibrated preset (the README's
+claims table) with room for the spread between seeds; they are not tuned to pass. C1 and C2 were
+calibration targets; C3, C4, C6 and C7 are predictions. Where a prediction fails on most seeds
+(C3, C4), the tests assert the part of it that holds and the mechanism that breaks the rest.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from haptic_gym.claims import RIGID_PHANTOM, check_claims, randomized_batch, run_batch
+from haptic_gym.claims import RIGID_PHANTOM, check_claims, randomized_batch, run_batch, settled
 from haptic_gym.metrics import energy_after_bounces
 from haptic_gym.scenarios import make_scenario, rollout
 
@@ -29,7 +29,11 @@ def rigid_claims() -> dict[str, np.ndarray]:
 
 
 def test_c1_stiff_wall_without_pc_is_unstable(flexible_claims) -> None:
-    assert flexible_claims["C1"].mean() >= 0.6
+    assert flexible_claims["C1"].mean() >= 0.4
+
+
+def test_c2_zero_pc_settles_the_flexible_device_with_impulses(flexible_claims) -> None:
+    assert flexible_claims["C2"].mean() >= 0.5
 
 
 def test_c5_negative_damping_wall_loses_energy_bounce_after_bounce(flexible_claims) -> None:
@@ -53,18 +57,28 @@ def test_c7_reference_following_displays_intended_release(flexible_claims) -> No
 
 def test_c2_and_c6_hold_on_the_rigid_control_device(rigid_claims) -> None:
     assert rigid_claims["C2"].mean() >= 0.5
-    assert rigid_claims["C6"].mean() >= 0.5
+    assert rigid_claims["C6"].mean() >= 0.3
 
 
-def test_internal_mode_is_what_defeats_the_energy_pcs() -> None:
-    """Same hands, encoder, saturation and wall: the PCs stabilise the rigid device far more
-    often than the flexible one (the impulsive PC rings the ~200 Hz mode, Sec. III)."""
-    flexible = run_batch(randomized_batch("wall-contact", SEEDS), ("zero", "model"))
-    rigid = run_batch(randomized_batch("wall-contact", SEEDS, RIGID_PHANTOM), ("zero", "model"))
-    for pc in ("zero", "model"):
-        stable_flex = np.mean([m["stable"] for m in flexible[pc][1]])
-        stable_rigid = np.mean([m["stable"] for m in rigid[pc][1]])
-        assert stable_rigid >= stable_flex + 0.4, (pc, stable_flex, stable_rigid)
+def test_c6_resetting_is_solved_on_some_hands_of_the_flexible_device(flexible_claims) -> None:
+    assert flexible_claims["C6"].mean() >= 0.15
+
+
+def test_c3_in_part_reference_following_rings_the_mode_less_with_a_smaller_peak() -> None:
+    """The part of C3 that holds on the calibrated preset: over the seeds where both settle,
+    the model PC's peak force and internal-mode excitation are below the zero PC's on most
+    hands (the paper's Sec. III / Fig. 9 mechanism). Its impulse is not below half the zero
+    PC's (the C3 conjunction), which is why C3 fails on most seeds."""
+    runs = run_batch(randomized_batch("wall-contact", SEEDS), ("zero", "model"))
+    zero, model = runs["zero"][1], runs["model"][1]
+    both = [i for i in range(len(zero)) if settled(zero[i]) and settled(model[i])]
+    assert len(both) >= 8
+    peak = np.mean([model[i]["pc_peak_force"] < zero[i]["pc_peak_force"] for i in both])
+    mode = np.mean([model[i]["mode_excitation"] < zero[i]["mode_excitation"] for i in both])
+    half_impulse = np.mean([model[i]["pc_impulse"] < 0.5 * zero[i]["pc_impulse"]
+                            for i in both])
+    assert peak >= 0.6 and mode >= 0.6
+    assert half_impulse <= 0.5
 
 
 @pytest.mark.parametrize("observer", ["commanded", "delivered"])

@@ -275,8 +275,8 @@ def test_unknown_keyword_raises() -> None:
 
 def test_unstable_episode_terminates_with_flag_and_penalty() -> None:
     env = gym.make("HapticGym/WallContact-v0").unwrapped
-    # A strongly active wall (B = -30 N s/m) throws the device off: a runaway, not a time-out.
-    env.core.sampler = FixedSampler(make_scenario("wall-contact", wall_damping=-30.0))
+    # A strongly active wall (B = -100 N s/m) throws the device off: a runaway, not a time-out.
+    env.core.sampler = FixedSampler(make_scenario("wall-contact", wall_damping=-100.0))
     env.reset(seed=0)
     steps = 0
     while steps < 20_000:

@@ -57,10 +57,14 @@ def test_zoh_step_matches_tight_ode_solution() -> None:
     assert worst < 1e-8, worst
 
 
-@pytest.mark.parametrize("hand", [None, NOMINAL_HAND, LIGHT_HAND, FIRM_HAND])
-def test_phantom_internal_mode_is_near_200_hz(hand: HandParams | None) -> None:
+@pytest.mark.parametrize("hand", [NOMINAL_HAND, LIGHT_HAND, FIRM_HAND])
+def test_phantom_internal_mode_is_near_200_hz_in_contact_with_the_hand_holding(
+        hand: HandParams) -> None:
+    # The paper reports ~200 Hz during contact, with the operator holding the stylus (Fig. 4);
+    # nothing about the free device, whose mode is higher (the gripper side is lighter).
     freq = internal_mode_frequency(PHANTOM, hand)
     assert 180.0 <= freq <= 220.0, freq
+    assert internal_mode_frequency(PHANTOM, None) > freq
 
 
 def test_phantom_preset_matches_datasheet() -> None:
