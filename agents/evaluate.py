@@ -21,7 +21,7 @@ import haptic_gym
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_outputs
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import baseline_factory, evaluate_policy
+from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
 
@@ -77,6 +77,21 @@ def agent_note(path: Path) -> str:
             f"machine (`agent.json`: `{meta.get('command', '')}`)")
 
 
+def validity_note(records: Sequence[dict]) -> str:
+    """Reward validity on these records: how many controller pairs one seed's physical metrics
+    order, and on how many of them the return agrees (:func:`dominance_pairs`); the
+    disagreements listed."""
+    pairs = dominance_pairs(records)
+    agree = sum(p["reward_agrees"] for p in pairs)
+    lines = [f"Reward validity: on {len(pairs)} (seed, controller pair)s where one controller is "
+             f"at least as good on every physical metric and better on one, the return ranks "
+             f"it higher on {agree}."]
+    lines += [f"- seed {p['seed']}: {p['better']} dominates {p['worse']} physically, but its "
+              f"return {p['better_return']:.4g} is not above {p['worse_return']:.4g}"
+              for p in pairs if not p["reward_agrees"]]
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -105,6 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     notes = [agent_note(path) for path in args.agent]
     if notes:
         text = "\n".join(notes) + "\n\n" + text
+    text += "\n\n" + validity_note(records)
     write_outputs(text, records, args.json, args.markdown)
     if args.readme:
         replace_block(args.readme, "agents", text)

@@ -149,8 +149,10 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
             the kinematic probe (Fig. 7), where the motion is imposed, it is ``"stable"`` if
             the port stayed passive (final observed energy >= -1 mJ), else ``"unstable"``.
         stable: ``stability == "stable"``.
-        oscillation_amplitude: half the peak-to-peak of that fast part [m].
-        oscillation_counts: its peak-to-peak in encoder counts [-].
+        oscillation_amplitude: half the peak-to-peak of that fast part [m] (``nan`` for the
+            kinematic probe, whose motion is imposed).
+        oscillation_counts: its peak-to-peak in encoder counts [-] (``nan`` without an
+            encoder).
         max_penetration: deepest encoder position behind the wall surface ``x = 0`` [m].
         min_energy: min of ``E_obsv`` [J].
         min_energy_vs_reference: min of ``E_obsv - (S + D)`` [J] (model reference).
@@ -188,7 +190,8 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
         # The slow motion is removed within the window: a centred average reaching past it
         # would fold the hand's withdrawal after the hold into the "fast" part.
         fast = fast_motion(x[final], dt) if final.any() and finite else np.array([np.inf])
-        amplitude = 0.5 * float(np.ptp(fast))
+        # The kinematic probe's motion is imposed: it has no oscillation of its own.
+        amplitude = float("nan") if scenario.kinematic else 0.5 * float(np.ptp(fast))
         if scenario.kinematic:
             stability = "stable" if finite and float(energy[-1]) >= -1e-3 else "unstable"
         else:
@@ -211,7 +214,8 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
             "stability": stability,
             "stable": stability == "stable",
             "oscillation_amplitude": amplitude,
-            "oscillation_counts": 2.0 * amplitude / resolution if resolution > 0 else 0.0,
+            "oscillation_counts": (2.0 * amplitude / resolution if resolution > 0
+                                   else float("nan")),
             "max_penetration": float(max(0.0, -x.min())) if not isinstance(scenario.ve, HeldMass)
             else 0.0,
             "min_energy": float(energy.min()),
