@@ -257,8 +257,14 @@ def friction_step(tables: FrictionTables, z: np.ndarray | list[float],
         ``z(k+1)`` in the form of ``z`` (and the absorbed work, ``(num_envs,)``, if asked). An
         env with ``f_c = 0`` gets exactly :meth:`LinearPlant.step`'s bits.
     """
-    single = type(z) is list
-    states = np.array([z], dtype=float) if single else np.ascontiguousarray(z, dtype=float)
+    if type(z) is list:  # the float path: one env, the same compiled per-env step
+        out_one = np.empty(len(z))
+        work_one = _step_env(tables.slip[0], tables.stick[0], tables.holding_row[0],
+                             np.array(z), float(actuator_force), float(intent_velocity),
+                             float(coulomb_friction), tables.velocity_index,
+                             tables.position_index, out_one)
+        return (out_one.tolist(), np.array([work_one])) if return_work else out_one.tolist()
+    states = np.ascontiguousarray(z, dtype=float)
     count = states.shape[0]
     force = np.broadcast_to(np.asarray(actuator_force, dtype=float), (count,))
     velocity = np.broadcast_to(np.asarray(intent_velocity, dtype=float), (count,))
@@ -271,5 +277,4 @@ def friction_step(tables: FrictionTables, z: np.ndarray | list[float],
                 np.ascontiguousarray(force), np.ascontiguousarray(velocity),
                 np.ascontiguousarray(friction), tables.velocity_index, tables.position_index,
                 out, work)
-    result = out[0].tolist() if single else out
-    return (result, work) if return_work else result
+    return (out, work) if return_work else out
