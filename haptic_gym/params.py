@@ -54,6 +54,15 @@ def _check_nonnegative(obj: object, name: str, value: float) -> None:
         raise ValueError(f"{type(obj).__name__}.{name} must be >= 0, got {value!r}")
 
 
+#: The calibration's result (``baselines/results/calibration.json``, ``chosen``), written out so
+#: the library needs no results file: ``tests/test_calibration.py`` checks they agree.
+CALIBRATED_MASSES = (0.039627059744460486, 0.021147343197203766)  # [kg]
+CALIBRATED_LINK_STIFFNESSES = (52512.555159422445,)  # [N/m]
+CALIBRATED_LINK_DAMPINGS = (3.910513715964795,)  # [N s/m]
+CALIBRATED_GROUND_DAMPINGS = (0.07566123634038822, 0.01)  # [N s/m]
+CALIBRATED_COULOMB_FRICTION = 0.05612302151204972  # [N]
+CALIBRATED_DELAY_STEPS = 1  # [samples]
+
 @dataclass(frozen=True)
 class DeviceParams:
     """A flexible haptic device as a chain of lumped masses (paper, Fig. 5).
@@ -74,13 +83,13 @@ class DeviceParams:
             (:mod:`haptic_gym.friction`).
     """
 
-    masses: tuple[float, ...] = (0.017, 0.053)
-    link_stiffnesses: tuple[float, ...] = (2.4e4,)
-    link_dampings: tuple[float, ...] = (1.0,)
-    ground_dampings: tuple[float, ...] = (0.01, 0.01)
+    masses: tuple[float, ...] = CALIBRATED_MASSES
+    link_stiffnesses: tuple[float, ...] = CALIBRATED_LINK_STIFFNESSES
+    link_dampings: tuple[float, ...] = CALIBRATED_LINK_DAMPINGS
+    ground_dampings: tuple[float, ...] = CALIBRATED_GROUND_DAMPINGS
     max_force: float = 8.5
     encoder_resolution: float = 3.0e-5
-    coulomb_friction: float = 0.0
+    coulomb_friction: float = CALIBRATED_COULOMB_FRICTION
 
     def __post_init__(self) -> None:
         for name in ("masses", "link_stiffnesses", "link_dampings", "ground_dampings"):
@@ -182,25 +191,10 @@ class TimingParams:
         return 1.0 / self.servo_dt
 
 
-#: The calibration's result (``baselines/results/calibration.json``, ``chosen``), written out so
-#: the library needs no results file: ``tests/test_calibration.py`` checks they agree.
-CALIBRATED_MASSES = (0.039627059744460486, 0.021147343197203766)  # [kg]
-CALIBRATED_LINK_STIFFNESSES = (52512.555159422445,)  # [N/m]
-CALIBRATED_LINK_DAMPINGS = (3.910513715964795,)  # [N s/m]
-CALIBRATED_GROUND_DAMPINGS = (0.07566123634038822, 0.01)  # [N s/m]
-CALIBRATED_COULOMB_FRICTION = 0.05612302151204972  # [N]
-CALIBRATED_DELAY_STEPS = 1  # [samples]
-
-#: PHANToM Premium 1.5 as a two-mass flexible device, as calibrated (see the module docstring;
-#: the values are ``baselines/results/calibration.json``'s ``chosen`` record).
-PHANTOM = DeviceParams(
-    masses=CALIBRATED_MASSES,
-    link_stiffnesses=CALIBRATED_LINK_STIFFNESSES,
-    link_dampings=CALIBRATED_LINK_DAMPINGS,
-    ground_dampings=CALIBRATED_GROUND_DAMPINGS,
-    max_force=8.5, encoder_resolution=3.0e-5,
-    coulomb_friction=CALIBRATED_COULOMB_FRICTION,
-)
+#: PHANToM Premium 1.5 as a two-mass flexible device, as calibrated: the dataclass's defaults
+#: (see the module docstring; the values are ``baselines/results/calibration.json``'s
+#: ``chosen`` record).
+PHANTOM = DeviceParams()
 #: The PHANToM scenarios' servo loop: 2 kHz, the calibrated computation delay.
 PHANTOM_TIMING = TimingParams(servo_dt=5.0e-4, delay_steps=CALIBRATED_DELAY_STEPS)
 
