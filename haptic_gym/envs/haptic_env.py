@@ -79,8 +79,11 @@ class HapticEnv(gym.Env):
 
     ## Physics
     Device and hand are integrated exactly over each servo period (zero-order-hold force, held
-    intention velocity, ``expm`` of the augmented system); the encoder quantises (0.03 mm), the
-    actuator saturates (8.5 N); see :mod:`haptic_gym.physics` and :mod:`haptic_gym.servo`. Sign
+    intention velocity, ``expm`` of the augmented system), with exact stick-slip Coulomb friction
+    on the actuator mass (:mod:`haptic_gym.friction`); the encoder quantises (0.03 mm), the
+    force reaches the actuator one sample late (the calibrated delay) and saturates (8.5 N); the
+    passivity observer watches the network's output ``f_1`` (``observer``); see
+    :mod:`haptic_gym.physics` and :mod:`haptic_gym.servo`. Sign
     convention: power into the VE port is positive; forces are port forces (the force on the
     device is their negative). This env steps those functions on Python floats (the float path of
     :mod:`haptic_gym.backend`); the vector env steps the same functions on arrays, and the two
