@@ -85,12 +85,16 @@ def _window(time: np.ndarray, start: float, end: float) -> np.ndarray:
 
 
 def fast_motion(x: np.ndarray, servo_dt: float) -> np.ndarray:
-    """``x`` less its centred moving average over :data:`SLOW_MOTION_WINDOW` (the average
-    padded with ``x``'s end values at its ends)."""
-    width = max(1, round(SLOW_MOTION_WINDOW / servo_dt))
-    kernel = np.ones(width) / width
-    padded = np.pad(x, (width // 2, width - 1 - width // 2), mode="edge")
-    return x - np.convolve(padded, kernel, mode="valid")
+    """``x`` less its centred moving average over :data:`SLOW_MOTION_WINDOW` (an odd number of
+    samples, centred exactly), over the samples where that average lies wholly inside ``x``
+    (so ``len(x) - 2 * half-width`` samples: padding the ends would fold the end values into
+    the fast part). A signal shorter than the average is returned less its mean."""
+    half = max(0, round(SLOW_MOTION_WINDOW / (2.0 * servo_dt)))
+    width = 2 * half + 1
+    if x.size <= width:
+        return x - np.mean(x) if x.size else x
+    average = np.convolve(x, np.ones(width) / width, mode="valid")
+    return x[half : x.size - half] - average
 
 
 def stability_class(fast: np.ndarray, resolution: float, lost_contact: bool = False) -> str:
