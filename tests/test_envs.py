@@ -103,15 +103,23 @@ def test_vector_env_is_bit_identical_to_single_envs_across_autoreset(env_id: str
 
 
 def test_vector_env_same_step_autoreset_reports_final_observation() -> None:
+    # final_obs must be the terminal observation: the one a single env with the same seed and
+    # actions returns on its last step (and not the reset observation the vector env returns).
     venv = gym.make_vec("HapticGym/ActiveDisplay-v0", num_envs=2)
+    single = gym.make("HapticGym/ActiveDisplay-v0")
     venv.reset(seed=0)
+    single.reset(seed=0)
+    action = np.full((2, 1), -1.0, dtype=np.float32)
     for _ in range(10_000):
-        _, _, term, trunc, infos = venv.step(np.full((2, 1), -1.0, dtype=np.float32))
+        obs, _, term, trunc, infos = venv.step(action)
+        s_obs, _, s_term, s_trunc, s_info = single.step(action[0])
         if np.any(term | trunc):
-            assert "final_obs" in infos and "final_info" in infos
-            done = term | trunc
-            assert all(infos["final_obs"][i] is not None for i in np.nonzero(done)[0])
+            assert term[0] == s_term and trunc[0] == s_trunc
+            np.testing.assert_array_equal(infos["final_obs"][0], s_obs)
+            assert infos["final_info"]["position"][0] == s_info["position"]
+            assert not np.array_equal(infos["final_obs"][0], obs[0])  # obs is the new episode's
             return
+        np.testing.assert_array_equal(obs[0], s_obs)
     pytest.fail("no episode ended")
 
 
@@ -186,7 +194,7 @@ def test_nan_action_raises_and_out_of_range_is_clipped() -> None:
     assert info["damping"] == 0.0
 
 
-def test_info_values_are_python_scalars_and_cost_is_active_energy() -> None:
+def test_info_values_are_python_scalars_and_cost_is_the_active_energy_term() -> None:
     env = gym.make("HapticGym/WallContact-v0")
     env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(np.array([0.0], dtype=np.float32))
@@ -203,8 +211,16 @@ def test_rgb_array_render_is_a_uint8_image() -> None:
     for _ in range(400):
         env.step(np.array([-1.0], dtype=np.float32))
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
-    assert frame.min() < 255  # something was drawn
+    assert frame.dtype == np.uint8 and frame.shape == (240, 320, 3)
+    # Each panel's traces in their own colours, across the width (the PC force is drawn over
+    # the applied force where they coincide, so panel 1 counts either).
+    panels = {0: [(40, 110, 220)], 1: [(220, 60, 40), (240, 170, 0)], 2: [(30, 160, 70)]}
+    for panel, colours in panels.items():
+        rows = frame[panel * 80 : panel * 80 + 79]
+        drawn = np.any([np.all(rows == c, axis=2) for c in colours], axis=0)
+        assert drawn.any(axis=0).sum() > 300, panel  # nearly every column carries a trace
+    assert np.all(np.all(frame[1 * 80 : 1 * 80 + 79] == (220, 60, 40), axis=2).any(axis=0)
+                  .sum() > 0)  # the applied force shows where it differs from the PC's
 
 
 def test_action_mapping_is_logarithmic_and_invertible() -> None:
@@ -269,7 +285,7 @@ def test_bad_arguments_raise_value_error(kwargs: dict, match: str) -> None:
 
 
 def test_unknown_keyword_raises() -> None:
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="wall_stifness"):
         gym.make("HapticGym/WallContact-v0", wall_stifness=1.0)
 
 
