@@ -92,6 +92,16 @@ def test_coupling_follows_colgate_schenkel_bound() -> None:
     assert coupling_damping(710.0, -50.0, 1e-3, margin=2.0) == pytest.approx(2 * (0.355 + 50))
     with pytest.raises(ValueError, match="margin"):
         coupling_damping(1.0, 0.0, 1e-3, margin=0.0)
+    # The documented default margin is 1.5 over the bound.
+    assert coupling_damping(5000.0, 0.0, 5e-4) == pytest.approx(1.5 * 1.25)
+
+
+def test_equivalent_damping_is_zero_where_the_device_did_not_move() -> None:
+    force = np.array([2.0, -1.0, 3.0])
+    dx = np.array([1e-4, -5e-5, 0.0])
+    alpha = equivalent_damping(force, dx, 5e-4)
+    assert alpha.dtype == np.float64
+    np.testing.assert_allclose(alpha, [2.0 * 5e-4 / 1e-4, 1.0 * 5e-4 / 5e-5, 0.0])
 
 
 def test_model_pc_deficit_is_amplified_by_a_velocity_reversal() -> None:
