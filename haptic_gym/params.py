@@ -56,11 +56,11 @@ def _check_nonnegative(obj: object, name: str, value: float) -> None:
 
 #: The calibration's result (``baselines/results/calibration.json``, ``chosen``), written out so
 #: the library needs no results file: ``tests/test_calibration.py`` checks they agree.
-CALIBRATED_MASSES = (0.039627059744460486, 0.021147343197203766)  # [kg]
-CALIBRATED_LINK_STIFFNESSES = (52512.555159422445,)  # [N/m]
-CALIBRATED_LINK_DAMPINGS = (3.910513715964795,)  # [N s/m]
-CALIBRATED_GROUND_DAMPINGS = (0.07566123634038822, 0.01)  # [N s/m]
-CALIBRATED_COULOMB_FRICTION = 0.05612302151204972  # [N]
+CALIBRATED_MASSES = (0.03884511707234227, 0.02961242566197589)  # [kg]
+CALIBRATED_LINK_STIFFNESSES = (55027.79416363353,)  # [N/m]
+CALIBRATED_LINK_DAMPINGS = (4.617501318274951,)  # [N s/m]
+CALIBRATED_GROUND_DAMPINGS = (0.06738203018750562, 0.01)  # [N s/m]
+CALIBRATED_COULOMB_FRICTION = 0.06166639063314384  # [N]
 CALIBRATED_DELAY_STEPS = 1  # [samples]
 
 @dataclass(frozen=True)
