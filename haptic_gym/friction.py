@@ -18,9 +18,9 @@ binary subdivisions ``h_j = dT / 2^j`` of the period (tabulated once per plant,
 :func:`friction_tables`), and an event is located by bisection on those exact segments to
 ``dT / 2^(levels - 1)`` (about 60 ps at 2 kHz): the stitched trajectory is the analytic one up
 to that resolution. An event is detected from the segment's end state, so a velocity that
-reverses *and returns* within one trial segment is missed; the plant's fastest mode (about
-220 Hz, 4.5 ms) is nine servo periods long, so this needs a segment of a period or more whose
-velocity touches zero tangentially.
+reverses *and returns* within one trial segment is missed; the plant's fastest mode (under
+300 Hz, over 3 ms) spans more than six servo periods, so this needs a segment of a period or
+more whose velocity touches zero tangentially.
 
 Sign convention: ``f_a`` is the force on the actuator mass in the direction of ``+x`` (the servo
 loop passes ``-sat(f_1)``); friction always opposes the actuator's motion.
