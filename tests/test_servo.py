@@ -124,3 +124,22 @@ def test_coupling_pc_uses_the_documented_margin_over_colgate_schenkel() -> None:
     assert config.coupling == pytest.approx(1.5 * (1000.0 * 1e-3 / 2 + 2.0))
     wider = dataclasses.replace(config, coupling_margin=3.0)
     assert wider.coupling == pytest.approx(3.0 * (1000.0 * 1e-3 / 2 + 2.0))
+
+
+@pytest.mark.parametrize(("pc", "reference"), [("model", "model_reference"),
+                                               ("model-free", "model_free_reference")])
+def test_reference_following_baselines_follow_their_own_reference(pc: str, reference: str
+                                                                  ) -> None:
+    # Each law's commanded force is Eqn. 5 against its own reference, sample by sample; the
+    # two references differ on this rollout, so feeding one law the other's would show.
+    from haptic_gym.passivity import pc_reference_following
+
+    out = rollout(make_scenario("wall-contact"), pc)
+    expected = pc_reference_following(out["observed_energy"][:, 0], out[reference][:, 0],
+                                      out["displacement"][:, 0])
+    np.testing.assert_array_equal(out["pc_force"][:, 0], expected)
+    assert np.any(out["model_reference"][:, 0] != out["model_free_reference"][:, 0])
+    other = "model_free_reference" if reference == "model_reference" else "model_reference"
+    wrong = pc_reference_following(out["observed_energy"][:, 0], out[other][:, 0],
+                                   out["displacement"][:, 0])
+    assert np.any(wrong != expected)
