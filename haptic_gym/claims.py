@@ -167,8 +167,10 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None,
                                       sc.device.max_force)
             acted = bool(np.any(f_pc[window] != 0.0))
             if pc == "zero":
-                tail = fast_motion(out["position"][window, i][-round(0.1 / sc.timing.servo_dt):],
-                                   sc.timing.servo_dt)
+                # The fast part over the whole window, then its last 0.1 s (the 50 ms average
+                # ends 25 ms inside the window, so the judged stretch does too).
+                fast = fast_motion(out["position"][window, i], sc.timing.servo_dt)
+                tail = fast[-round(0.1 / sc.timing.servo_dt):]
                 ok &= bool(out["observed_energy"][k0, i] > 0 and not acted
                            and stability_class(tail, sc.device.encoder_resolution)
                            == "unstable")

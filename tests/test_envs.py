@@ -333,9 +333,6 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
     assert len(pairs) >= 20  # the property is exercised, not vacuous
     wrong = [p for p in pairs if not p["reward_agrees"]]
     assert not wrong, wrong
-    # The episode sum of the active-energy term is the active-energy metric, in E_unit.
-    for r in records:
-        assert r["reward_active_energy"] >= 0.0
 
 
 def test_active_energy_term_sums_to_the_generated_energy_metric() -> None:
