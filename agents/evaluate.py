@@ -17,6 +17,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 import haptic_gym
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_outputs
@@ -92,6 +94,43 @@ def validity_note(records: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
+def per_seed_note(records: Sequence[dict]) -> str:
+    """How each agent's score compares with every other controller seed by seed (a mean can be
+    won on a few costly seeds), its stability classes against the baselines', and every
+    controller's median PC peak force: the statements the README makes of the agent table."""
+    by_seed: dict[int, dict[str, dict]] = {}
+    for r in records:
+        by_seed.setdefault(r["seed"], {})[r["controller"]] = r
+    controllers = list(dict.fromkeys(r["controller"] for r in records))
+    agents = [c for c in controllers if c.startswith("agent:")]
+    seeds = sorted(by_seed)
+    lines = []
+    for agent in agents:
+        others = [c for c in controllers if c != agent]
+        best = sum(all(by_seed[s][agent]["return"] > by_seed[s][c]["return"] for c in others)
+                   for s in seeds)
+        wins = {c: sum(by_seed[s][agent]["return"] > by_seed[s][c]["return"] for s in seeds)
+                for c in others}
+        above = ", ".join(f"`{c}` {n}" for c, n in wins.items())
+        unstable = [s for s in seeds if by_seed[s][agent]["stability"] == "unstable"]
+        baselines = [c for c in others if not c.startswith("agent:")]
+        company = ", ".join(
+            f"{s}: {sum(by_seed[s][c]['stability'] == 'unstable' for c in baselines)} of "
+            f"{len(baselines)}" for s in unstable)
+        lines.append(f"- `{agent}`, seed by seed ({len(seeds)} seeds): its return is the best "
+                     f"of all controllers on {best}; above each other controller on: {above}. "
+                     f"It ends `unstable` on seeds {unstable or 'none'}"
+                     + (f" (baselines also `unstable` there: {company})." if unstable else "."))
+    all_cycle = [s for s in seeds
+                 if all(r["stability"] == "limit-cycle" for r in by_seed[s].values())]
+    lines.append(f"- Seeds on which every controller ends in a limit cycle: {all_cycle or 'none'}.")
+    peaks = ", ".join(
+        f"`{c}` {np.median([by_seed[s][c]['pc_peak_force'] for s in seeds]):.2g} N"
+        for c in controllers)
+    lines.append(f"- Median PC peak force: {peaks}.")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.evaluate", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -120,7 +159,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     notes = [agent_note(path) for path in args.agent]
     if notes:
         text = "\n".join(notes) + "\n\n" + text
-    text += "\n\n" + validity_note(records)
+    text += "\n\n" + per_seed_note(records) + "\n\n" + validity_note(records)
     write_outputs(text, records, args.json, args.markdown)
     if args.readme:
         replace_block(args.readme, "agents", text)

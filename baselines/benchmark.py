@@ -26,7 +26,14 @@ from baselines.evaluate import (
     write_json,
 )
 from baselines.figures import make_figures
-from haptic_gym.claims import RIGID_PHANTOM, check_claims
+from haptic_gym.claims import (
+    RIGID_PHANTOM,
+    WALL_CONTROLLERS,
+    check_claims,
+    randomized_batch,
+    run_batch,
+    wall_contact_claim_parts,
+)
 from haptic_gym.metrics import energy_after_bounces
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
@@ -64,6 +71,35 @@ def pc_ratio_report(records: Sequence[dict]) -> str:
                          f"(95% CI {ci.low:.2f}-{ci.high:.2f}; range {ratios.min():.2f}-"
                          f"{ratios.max():.2f}; {ratios.size} seeds; the paper: well below 1)")
     return "\n".join(lines)
+
+
+def claim_parts_report(seeds: Sequence[int]) -> str:
+    """On the flexible preset, observer at the network's port: the fraction of seeds on which
+    each part of the wall-contact claims C1-C4 holds (a claim is their conjunction)."""
+    wall = randomized_batch("wall-contact", seeds)
+    runs = run_batch(wall, WALL_CONTROLLERS)
+    parts = wall_contact_claim_parts(wall, {pc: runs[pc][1] for pc in runs})
+    lines = ["| claim | part | fraction of seeds |", "|---|---|---|"]
+    for claim, named in parts.items():
+        for name, holds in named.items():
+            lines.append(f"| {claim} | {name} | {holds.mean():.2f} |")
+    return "\n".join(lines)
+
+
+def all_unstable_report(records: Sequence[dict]) -> str:
+    """Seeds of the wall contact on which every baseline ends ``unstable``, per device (the
+    observer at the network's port)."""
+    lines = []
+    for device in ("flexible", "rigid"):
+        by_seed: dict[int, list[str]] = {}
+        for r in records:
+            if (r["scenario"] == "wall-contact" and r.get("device", "flexible") == device
+                    and r.get("observer", "commanded") == "commanded"):
+                by_seed.setdefault(r["seed"], []).append(r["stability"])
+        seeds = sorted(s for s, classes in by_seed.items()
+                       if all(c == "unstable" for c in classes))
+        lines.append(f"- {device} device: seeds {seeds or 'none'} of {len(by_seed)}")
+    return "Wall-contact seeds on which every baseline ends `unstable`:\n" + "\n".join(lines)
 
 
 def calibration_report(path: Path, flexible: dict[str, float]) -> str:
@@ -132,12 +168,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         markdown_table(summarize(rigid_records)),
         "### Claims: both devices, both observer ports",
         claims_table(claims, len(seeds)),
+        "Parts of the wall-contact claims, flexible device, observer at the network's port:",
+        claim_parts_report(seeds),
         "### Calibration targets and the same claims on the evaluation seeds",
         calibration_report(args.out / "calibration.json", claims["flexible, commanded"]),
         "### PC output of reference following relative to the zero PC (claims C3, C4)",
         pc_ratio_report(records),
         "### Fig. 7 probe, nominal wall (claim C5)",
         bounce_report(),
+        "### Seeds no baseline holds",
+        all_unstable_report(records + [{**r, "device": "rigid"} for r in rigid_records]),
     ])
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)

@@ -36,6 +36,7 @@ from haptic_gym.claims import WALL_CONTROLLERS, randomized_batch, settled, wall_
 from haptic_gym.metrics import episode_metrics
 from haptic_gym.params import PHANTOM, TimingParams
 from haptic_gym.passivity import PC_NAMES
+from haptic_gym.reporting import replace_block
 from haptic_gym.scenarios import make_scenario, rollout
 
 #: The claims drawn on the maps (the wall-contact ones).
@@ -105,6 +106,41 @@ def mass_delay_plane(seeds: Sequence[int], size: int, delays: Sequence[int] = (0
             "values": rows}
 
 
+def summary(planes: dict, seeds: int) -> str:
+    """The readings of the maps the README's text relies on, computed from the cells: each
+    baseline's settled fraction per delay (averaged over the mass-share axis), and on
+    Diolaiti's plane the friction range of the cells where each claim holds on at least half
+    of the hands, with what C1 does there."""
+    delay = planes["mass_delay"]
+    lines = [f"Phenomenon-map readings ({seeds} hands per cell; `baselines/results/maps.json`):",
+             "", "| baseline | " + " | ".join(f"delay {int(d)}" for d in delay["y"]) + " |",
+             "|---|" + "---|" * len(delay["y"])]
+    for pc in PC_NAMES:
+        means = np.asarray(delay["values"][pc]).mean(axis=1)
+        lines.append(f"| {pc} | " + " | ".join(f"{m:.2f}" for m in means) + " |")
+    lines += ["", "(fraction of hands not unstable at the end of the hold, mean over the "
+              "actuator-share axis)", ""]
+    plane = planes["diolaiti"]
+    friction = np.asarray(plane["x"])
+    c1 = np.asarray(plane["values"]["C1"])
+    for claim in MAP_CLAIMS:
+        grid = np.asarray(plane["values"][claim])
+        rows, cols = np.nonzero(grid >= 0.5)
+        if rows.size == 0:
+            lines.append(f"- {claim} holds on half of the hands or more in no cell.")
+            continue
+        best_row, best_col = np.unravel_index(grid.argmax(), grid.shape)
+        lines.append(
+            f"- {claim} holds on half of the hands or more in {rows.size} of {grid.size} cells, "
+            f"at f_c / (K q) from {friction[cols].min():.2f} to {friction[cols].max():.2f}; "
+            f"its best cell: {grid.max():.2f} (f_c / (K q) {friction[best_col]:.2f}, "
+            f"b / (K T) {plane['y'][best_row]:.2f}), where C1 holds on "
+            f"{c1[best_row, best_col]:.2f}.")
+    lines.append(f"- The preset: f_c / (K q) {plane['preset'][0]:.2f}, "
+                 f"b / (K T) {plane['preset'][1]:.3f}.")
+    return "\n".join(lines)
+
+
 def draw(plane: dict, title: str, path: Path) -> Path:
     """One heatmap per baseline and claim, the preset marked, a shared colour bar."""
     import matplotlib
@@ -158,6 +194,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=4, help="randomised hands per cell")
     parser.add_argument("--cells", type=int, default=7, help="cells per axis")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--readme", type=Path, help="also replace the README's maps block")
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.cells < 2:
         print("error: --seeds must be >= 1 and --cells >= 2", file=sys.stderr)
@@ -172,6 +209,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(draw(plane, titles[name], args.out / f"map_{name}.png"))
     write_json(args.json, {"seeds": len(seeds), "planes": planes})
     print(args.json)
+    text = summary(planes, len(seeds))
+    print(text)
+    if args.readme:
+        replace_block(args.readme, "maps", text)
     return 0
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "randomized_batch",
     "run_batch",
     "settled",
+    "wall_contact_claim_parts",
     "wall_contact_claims",
 ]
 
@@ -113,21 +114,43 @@ def _first_contact_window(out: dict[str, np.ndarray], env: int, duration: float)
 WALL_CONTROLLERS = ("none", "zero", "model", "model-free")
 
 
-def wall_contact_claims(scenarios: Sequence[Scenario], metrics: dict[str, list[dict]]
-                        ) -> dict[str, np.ndarray]:
-    """C1-C4 per env of a ``wall-contact`` batch, from each controller's episode metrics
+def wall_contact_claim_parts(scenarios: Sequence[Scenario], metrics: dict[str, list[dict]]
+                             ) -> dict[str, dict[str, np.ndarray]]:
+    """The parts of C1-C4 per env of a ``wall-contact`` batch (each claim is their
+    conjunction, :func:`wall_contact_claims`), from each controller's episode metrics
     (``{pc: [metrics per env]}`` for :data:`WALL_CONTROLLERS`)."""
-    c1, c2, c3, c4 = [], [], [], []
+    rows: dict[str, dict[str, list[bool]]] = {}
+
+    def part(claim: str, name: str, value: bool) -> None:
+        rows.setdefault(claim, {}).setdefault(name, []).append(bool(value))
+
     for i, sc in enumerate(scenarios):
         none, zero = metrics["none"][i], metrics["zero"][i]
         model, free = metrics["model"][i], metrics["model-free"][i]
-        c1.append(not settled(none) and none["min_energy"] < 0)
-        c2.append(settled(zero) and zero["pc_peak_force"] >= 0.5 * sc.device.max_force)
-        c3.append(settled(model) and model["pc_peak_force"] < zero["pc_peak_force"]
-                  and model["pc_impulse"] < 0.5 * zero["pc_impulse"]
-                  and model["mode_excitation"] < zero["mode_excitation"])
-        c4.append(settled(free) and model["pc_impulse"] < free["pc_impulse"] < zero["pc_impulse"])
-    return {"C1": np.array(c1), "C2": np.array(c2), "C3": np.array(c3), "C4": np.array(c4)}
+        part("C1", "no PC unstable", not settled(none))
+        part("C1", "PO negative", none["min_energy"] < 0)
+        part("C2", "zero PC not unstable", settled(zero))
+        part("C2", "zero PC peak >= half the actuator limit",
+             zero["pc_peak_force"] >= 0.5 * sc.device.max_force)
+        part("C3", "model PC not unstable", settled(model))
+        part("C3", "model PC peak < zero PC's", model["pc_peak_force"] < zero["pc_peak_force"])
+        part("C3", "model PC impulse < half zero PC's",
+             model["pc_impulse"] < 0.5 * zero["pc_impulse"])
+        part("C3", "model PC mode excitation < zero PC's",
+             model["mode_excitation"] < zero["mode_excitation"])
+        part("C4", "model-free PC not unstable", settled(free))
+        part("C4", "model-free PC impulse > model PC's", free["pc_impulse"] > model["pc_impulse"])
+        part("C4", "model-free PC impulse < zero PC's", free["pc_impulse"] < zero["pc_impulse"])
+    return {claim: {name: np.array(values) for name, values in parts.items()}
+            for claim, parts in rows.items()}
+
+
+def wall_contact_claims(scenarios: Sequence[Scenario], metrics: dict[str, list[dict]]
+                        ) -> dict[str, np.ndarray]:
+    """C1-C4 per env of a ``wall-contact`` batch: the conjunction of each claim's parts
+    (:func:`wall_contact_claim_parts`)."""
+    return {claim: np.logical_and.reduce(list(parts.values()))
+            for claim, parts in wall_contact_claim_parts(scenarios, metrics).items()}
 
 
 def check_claims(seeds: Sequence[int], device: DeviceParams | None = None,

@@ -137,8 +137,9 @@ def energy_scale(scenario: Scenario) -> float:
 class RewardWeights:
     """Weights of the per-step cost; the reward is minus the weighted sum.
 
-    Every term is dimensionless (see :meth:`terms` of the env core): forces in units of the
-    task's force scale ``F`` (the actuator limit), energies in ``F^2 / (2 K)``.
+    Every term is dimensionless (computed in :meth:`haptic_gym.envs.core.HapticCore.step`):
+    forces in units of the task's force scale ``F`` (the actuator limit), energies in
+    ``F^2 / (2 K)``.
 
     Attributes:
         active_energy: active energy generated over the step, the rise of the deficit below the

@@ -101,3 +101,21 @@ def test_unknown_algorithm_or_env_id_is_a_value_error(tmp_path) -> None:
         train("a2c", ENV_ID, timesteps=10, out=tmp_path)
     with pytest.raises(ValueError, match="unknown env id"):
         train("ppo", "HapticGym/Moon-v0", timesteps=10, out=tmp_path)
+
+
+def test_per_seed_note_counts_wins_seed_by_seed() -> None:
+    from agents.evaluate import per_seed_note
+
+    def record(controller: str, seed: int, ret: float, stability: str, peak: float) -> dict:
+        return {"controller": controller, "seed": seed, "return": ret, "stability": stability,
+                "pc_peak_force": peak}
+
+    records = [record("zero", 0, -5.0, "stable", 10.0),
+               record("zero", 1, -1.0, "limit-cycle", 12.0),
+               record("agent:ppo:a", 0, -2.0, "unstable", 1.0),
+               record("agent:ppo:a", 1, -3.0, "limit-cycle", 3.0)]
+    note = per_seed_note(records)
+    assert "best of all controllers on 1;" in note and "`zero` 1." in note
+    assert "`unstable` on seeds [0] (baselines also `unstable` there: 0: 0 of 1)" in note
+    assert "every controller ends in a limit cycle: [1]" in note
+    assert "`zero` 11 N, `agent:ppo:a` 2 N" in note
