@@ -230,3 +230,94 @@ def test_every_reward_term_matches_an_independent_recomputation() -> None:
     assert any(info["pc_force"] != 0.0 for info in infos)  # the PC terms were exercised
     assert any(info["active_energy"] > 0.0 for info in infos)
     assert dataclasses.asdict(env.weights)["active_energy"] == 1.0  # default weights used
+
+
+# Crafted final windows (encoder quantum 1) at the edges of each class: the thresholds are
+# inclusive where the docstrings say "at most", and the growth test compares the RMS of the
+# first and last thirds.
+@pytest.mark.parametrize(("fast", "expected"), [
+    ([0.75, -0.75] * 3, "stable"),                     # exactly REST_COUNTS peak to peak
+    ([5.0, -5.0] * 3, "limit-cycle"),                  # exactly LIMIT_CYCLE_COUNTS, steady
+    ([2, -2, 2, -2, 0, 0, 0, 0, 3, -3, 3, -3], "limit-cycle"),  # late RMS exactly 1.5x early
+    ([2, -2, 2, -2, 0, 0, 0, 0, 4, -4, 4, -4], "unstable"),     # last third grows; middle quiet
+    ([2, -2, 2, 0, 0, 0, 0, 0, 3, -3, 3, -3], "unstable"),      # thirds of four samples
+    ([0.0, 2.0, -2.0], "unstable"),                    # thirds of one sample: 0 -> 2
+])
+def test_stability_class_at_the_edges_of_each_class(fast: list, expected: str) -> None:
+    assert stability_class(np.array(fast, dtype=float), 1.0) == expected
+
+
+def test_stability_class_of_an_empty_or_non_finite_window_is_unstable() -> None:
+    assert stability_class(np.array([]), Q) == "unstable"
+    assert stability_class(np.array([0.0, np.nan, 0.0]), Q) == "unstable"
+    assert stability_class(np.array([0.0, 1e-6, 0.0]), Q, lost_contact=True) == "unstable"
+
+
+def test_an_ideal_encoder_counts_in_micrometres() -> None:
+    assert stability_class(np.array([0.0, 1.4e-6] * 3), 0.0) == "stable"
+    assert stability_class(np.array([0.0, 5e-6] * 3), 0.0) == "limit-cycle"
+    assert stability_class(np.array([0.0, 11e-6] * 3), 0.0) == "unstable"
+
+
+def test_kinematic_probe_is_classed_by_the_passivity_of_its_port() -> None:
+    probe = make_scenario("active-wall")
+    steps = probe.num_steps
+    for final_energy, expected in ((-0.9e-3, "stable"), (-1.1e-3, "unstable")):
+        energy = np.linspace(0.0, final_energy, steps)
+        # A large VE force that an actuator limit would clip: the probe has none.
+        m = episode_metrics(_synthetic(probe, observed_energy=energy,
+                                       ve_force=np.full(steps, 100.0),
+                                       pc_force=np.full(steps, -50.0)), [probe])[0]
+        assert m["stability"] == expected and m["stable"] == (expected == "stable")
+        assert np.isnan(m["oscillation_amplitude"]) and np.isnan(m["oscillation_counts"])
+        assert m["pc_peak_force"] == pytest.approx(50.0)
+
+
+def test_a_non_finite_rollout_is_unstable_with_no_finite_oscillation(wall: Scenario) -> None:
+    plant = np.zeros((wall.num_steps, 1, 5))
+    plant[-1, 0, 0] = np.inf
+    m = episode_metrics(_synthetic(wall, plant=plant), [wall])[0]
+    assert m["stability"] == "unstable" and not m["stable"]
+    # The encoder positions stayed finite, but the state did not: no amplitude is reported.
+    assert not np.isfinite(m["oscillation_amplitude"])
+
+
+def test_the_final_window_ends_where_the_scenario_says_stability_is_judged() -> None:
+    held = make_scenario("active-display")  # settle_end: the end of the episode, after contact
+    time = np.arange(held.num_steps) * held.timing.servo_dt
+    settle = held.settle_end
+    assert settle is not None and settle > held.contact_window[1] + STABILITY_WINDOW
+    # Oscillating only in the last STABILITY_WINDOW s before settle_end (counts well above the
+    # limit cycle's): judged there, so unstable; judged before it, it would look at rest.
+    x = np.where(time >= settle - STABILITY_WINDOW, 20 * Q * np.sign(np.sin(2e3 * time)), 0.0)
+    m = episode_metrics(_synthetic(held, position=x), [held])[0]
+    assert m["stability"] == "unstable"
+    assert m["oscillation_counts"] > LIMIT_CYCLE_COUNTS
+
+
+def test_mode_excitation_reads_the_link_deflection_only(wall: Scenario) -> None:
+    time = np.arange(wall.num_steps) * DT
+    mode = internal_mode_frequency(wall.device, wall.hand)
+    tone = 1e-6 * np.sin(2 * np.pi * mode * time)
+    plant = np.zeros((wall.num_steps, 1, 5))
+    # The whole device moving together at the mode frequency does not deflect the link; the
+    # other states (the hand, the velocities) are not deflection either.
+    plant[:, 0, 0] = 5 * tone + tone
+    plant[:, 0, 1] = 5 * tone
+    plant[:, 0, 2:] = 1e-3 * np.cos(2 * np.pi * mode * time)[:, None]
+    m = episode_metrics(_synthetic(wall, plant=plant), [wall])[0]
+    expected = 0.5 * wall.device.link_stiffnesses[0] * (1e-6) ** 2 / 2
+    assert m["mode_excitation"] == pytest.approx(expected, rel=0.05)
+    rigid = dataclasses.replace(wall, device=dataclasses.replace(
+        wall.device, masses=(sum(wall.device.masses),), link_stiffnesses=(),
+        link_dampings=(), ground_dampings=wall.device.ground_dampings[:1]))
+    out = _synthetic(rigid)
+    out["plant"] = np.zeros((rigid.num_steps, 1, 3))
+    out["plant"][:, 0, 0] = tone
+    assert episode_metrics(out, [rigid])[0]["mode_excitation"] == 0.0  # no internal mode
+
+
+def test_pc_force_rate_of_a_single_sample_is_zero(wall: Scenario) -> None:
+    short = dataclasses.replace(wall, duration=DT)
+    m = episode_metrics(_synthetic(short, pc_force=np.array([3.0])), [short])[0]
+    assert m["pc_force_rate"] == 0.0 and m["pc_peak_force"] == 3.0
