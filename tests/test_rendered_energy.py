@@ -125,3 +125,22 @@ def test_energy_after_bounces_reads_the_po_where_each_contact_ends() -> None:
     np.testing.assert_array_equal(energy_after_bounces(out), [-3.0, -6.0])
     # A contact still going at the end is not a finished bounce; the env column is honoured.
     np.testing.assert_array_equal(energy_after_bounces(out, env=1), [-10.0, -50.0, -70.0])
+
+
+@settings(max_examples=100, deadline=None)
+@given(exponent=st.floats(1.0, 2.5), stiffness=st.floats(1e4, 5e5))
+def test_hunt_crossley_design_stiffness_is_its_tangent_at_one_millimetre(exponent: float,
+                                                                         stiffness: float) -> None:
+    # The fixed coupling is designed for the contact's local stiffness at haptic depths: the
+    # slope of the VE's own force at 1 mm penetration, by central difference.
+    ve = HuntCrossleyWall(stiffness=stiffness, exponent=exponent, damping_ratio=0.2)
+    h = 1e-8
+
+    def force(position: float) -> float:
+        out, _ = ve.evaluate(np.array([position]), np.zeros(1), np.zeros(1), {}, 5e-4)
+        return float(out.force[0])
+
+    slope = (force(-1e-3 + h) - force(-1e-3 - h)) / (2 * h)
+    assert float(ve.design_stiffness()) == pytest.approx(slope, rel=1e-6)
+    # Its damping vanishes at the surface, so the coupling condition sees none.
+    assert ve.design_damping() == 0.0

@@ -1,0 +1,172 @@
+"""The damped-field wall region by region, the parameter checks of the VEs and the task, the
+hand checkerboard of the train/test split, the samplers, and the device's stored energy with a
+hand, each against values worked out by hand."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from haptic_gym.params import HAND_RANGES, NOMINAL_HAND, PHANTOM, HandParams
+from haptic_gym.physics import internal_mode_frequency, mechanical_energy
+from haptic_gym.scenarios import make_scenario
+from haptic_gym.task import (
+    SPLIT_CELLS,
+    FixedSampler,
+    RandomizedWallSampler,
+    RewardWeights,
+    split_of,
+)
+from haptic_gym.virtual_env import DampedFieldWall
+
+DT = 5e-4
+FIELD = DampedFieldWall(stiffness=5000.0, damping=2.0, field_damping=15.0, field_start=0.02,
+                        field_end=0.08)
+
+
+def _evaluate(ve, position: float, velocity: float):
+    out, _ = ve.evaluate(np.array([position]), np.array([velocity]),
+                         np.array([velocity * DT]), {}, DT)
+    return tuple(float(np.asarray(value)[0]) for value in out)
+
+
+@pytest.mark.parametrize(("position", "velocity", "force", "stored", "dissipated", "contact"), [
+    # Inside the wall: f = K x + B v, S = K x^2 / 2, dD = B v dx.
+    (-1e-3, -0.1, 5000.0 * -1e-3 + 2.0 * -0.1, 0.5 * 5000.0 * 1e-6, 2.0 * 0.01 * DT, True),
+    # In the field, both edges included: f = B_f v, dD = B_f v dx, nothing stored.
+    (0.05, 0.2, 15.0 * 0.2, 0.0, 15.0 * 0.04 * DT, False),
+    (0.02, -0.2, 15.0 * -0.2, 0.0, 15.0 * 0.04 * DT, False),
+    (0.08, 0.2, 15.0 * 0.2, 0.0, 15.0 * 0.04 * DT, False),
+    # Free space, between the wall and the field, and beyond the field.
+    (0.01, 0.3, 0.0, 0.0, 0.0, False),
+    (0.09, 0.3, 0.0, 0.0, 0.0, False),
+    # The wall's surface itself is outside it (x < 0 is inside).
+    (0.0, -0.3, 0.0, 0.0, 0.0, False),
+])
+def test_damped_field_wall_region_by_region(position: float, velocity: float, force: float,
+                                            stored: float, dissipated: float,
+                                            contact: bool) -> None:
+    got = _evaluate(FIELD, position, velocity)
+    assert got[0] == pytest.approx(force, rel=1e-12, abs=0.0)
+    assert got[1] == pytest.approx(stored, rel=1e-12, abs=0.0)
+    assert got[2] == pytest.approx(dissipated, rel=1e-12, abs=0.0)
+    assert got[3] == contact
+
+
+def test_damped_field_wall_credits_only_its_passive_damping() -> None:
+    active = dataclasses.replace(FIELD, damping=-2.0)
+    force, _, dissipated, _ = _evaluate(active, -1e-3, -0.1)
+    assert force == pytest.approx(-5.0 + 0.2) and dissipated == 0.0
+
+
+@pytest.mark.parametrize(("kwargs", "field"), [
+    ({"stiffness": 0.0}, "stiffness"), ({"field_damping": -1.0}, "field_damping"),
+    ({"field_start": 0.0}, "field_start"), ({"field_end": -0.1}, "field_end"),
+    ({"damping": math.nan}, "damping"),
+])
+def test_damped_field_wall_rejects_bad_parameters_naming_the_field(kwargs: dict,
+                                                                   field: str) -> None:
+    with pytest.raises(ValueError, match=rf"DampedFieldWall\.{field} must be"):
+        dataclasses.replace(FIELD, **kwargs)
+
+
+@pytest.mark.parametrize("end", [0.02, 0.01])
+def test_damped_field_must_end_above_where_it_starts(end: float) -> None:
+    with pytest.raises(ValueError, match=r"DampedFieldWall\.field_end must be above field_start"):
+        dataclasses.replace(FIELD, field_start=0.02, field_end=end)
+
+
+@pytest.mark.parametrize("value", [-1.0, math.nan, math.inf, "1"])
+def test_reward_weights_reject_what_is_not_a_finite_non_negative_number(value) -> None:
+    with pytest.raises(ValueError, match=r"RewardWeights\.pc_rate must be a finite number >= 0"):
+        RewardWeights(pc_rate=value)
+
+
+def test_reward_weights_accept_zero_and_fractions() -> None:
+    weights = RewardWeights(active_energy=0.0, pc_rate=0.5)
+    assert weights.per_step_bound == pytest.approx(4.5)
+
+
+def _hand(mass_cell: float, damping_cell: float) -> HandParams:
+    """A hand at fractional checkerboard coordinates (0..SPLIT_CELLS) of log mass, log damping."""
+    def at(key: str, u: float) -> float:
+        lo, hi = HAND_RANGES[key]
+        return math.exp(math.log(lo) + u / SPLIT_CELLS * (math.log(hi) - math.log(lo)))
+
+    return dataclasses.replace(NOMINAL_HAND, mass=at("mass", mass_cell),
+                               damping=at("damping", damping_cell))
+
+
+@pytest.mark.parametrize(("cell", "split"), [
+    ((0.5, 0.5), "train"), ((1.5, 0.5), "test"), ((0.5, 1.5), "test"), ((1.5, 1.5), "train"),
+    ((3.5, 0.5), "test"), ((3.5, 3.5), "train"), ((2.5, 1.5), "test"), ((0.5, 3.5), "test"),
+    # The range's ends belong to the edge cells, and a hand beyond them to the nearest cell.
+    ((0.0, 0.0), "train"), ((4.0, 4.0), "train"), ((4.0, 0.0), "test"), ((-1.0, 5.0), "test"),
+])
+def test_split_is_a_checkerboard_over_log_mass_and_log_damping(cell: tuple, split: str) -> None:
+    assert split_of(_hand(*cell)) == split
+
+
+@settings(max_examples=200, deadline=None)
+@given(i=st.integers(0, SPLIT_CELLS - 1), j=st.integers(0, SPLIT_CELLS - 1),
+       du=st.floats(0.05, 0.95), dv=st.floats(0.05, 0.95))
+def test_crossing_one_cell_boundary_changes_the_split(i: int, j: int, du: float,
+                                                      dv: float) -> None:
+    # Inside a cell (away from its edges, which a log-exp round trip can move by one ulp).
+    here = split_of(_hand(i + du, j + dv))
+    assert here == ("train" if (i + j) % 2 == 0 else "test")
+    neighbour = i + 1 if i < SPLIT_CELLS - 1 else i - 1
+    assert split_of(_hand(neighbour + du, j + dv)) != here
+    assert split_of(_hand(i + du, j + dv + (1 if j < SPLIT_CELLS - 1 else -1))) != here
+
+
+@pytest.mark.parametrize("split", ["train", "test"])
+def test_randomized_sampler_draws_only_its_split_on_the_given_device(split: str) -> None:
+    device = dataclasses.replace(PHANTOM, max_force=6.0)
+    sampler = RandomizedWallSampler(split, device=device)
+    rng = np.random.default_rng(0)
+    draws = [sampler.sample(rng) for _ in range(20)]
+    assert all(split_of(s.hand) == split for s in draws)
+    assert all(s.device.max_force == 6.0 for s in draws)  # scale factors act on this device
+    assert len({s.hand.mass for s in draws}) == 20
+
+
+def test_randomized_sampler_rejects_an_unknown_split() -> None:
+    with pytest.raises(ValueError, match="split must be 'train' or 'test', got 'val'"):
+        RandomizedWallSampler("val")
+
+
+def test_fixed_sampler_randomises_the_hand_only_when_asked() -> None:
+    preset = make_scenario("resetting")
+    fixed = FixedSampler(preset)
+    assert fixed.sample(np.random.default_rng(0)) is preset
+    varied = FixedSampler(preset, randomize_hand=True)
+    a, b = (varied.sample(np.random.default_rng(seed)) for seed in (0, 1))
+    assert a.hand != preset.hand and a.hand != b.hand
+    assert a.ve == preset.ve and a.intent == preset.intent
+
+
+def test_stored_energy_of_the_device_and_the_hand_by_hand() -> None:
+    # Two masses with the hand on the gripper: kinetic energy with the hand's mass added to the
+    # gripper's, the link spring's, and the arm spring's to the intention point.
+    z = np.array([1e-3, -2e-3, 0.1, -0.3, 5e-3])
+    m0, m1 = PHANTOM.masses
+    k = PHANTOM.link_stiffnesses[0]
+    expected = (0.5 * m0 * 0.1**2 + 0.5 * (m1 + NOMINAL_HAND.mass) * 0.3**2
+                + 0.5 * k * (3e-3) ** 2 + 0.5 * NOMINAL_HAND.stiffness * (7e-3) ** 2)
+    assert float(mechanical_energy(z, PHANTOM, NOMINAL_HAND)[0]) == pytest.approx(expected,
+                                                                                  rel=1e-12)
+    free = 0.5 * m0 * 0.1**2 + 0.5 * m1 * 0.3**2 + 0.5 * k * (3e-3) ** 2
+    assert float(mechanical_energy(z[:4], PHANTOM, None)[0]) == pytest.approx(free, rel=1e-12)
+
+
+def test_a_rigid_device_has_no_internal_mode() -> None:
+    rigid = dataclasses.replace(PHANTOM, masses=(sum(PHANTOM.masses),), link_stiffnesses=(),
+                                link_dampings=(), ground_dampings=PHANTOM.ground_dampings[:1])
+    assert math.isnan(internal_mode_frequency(rigid))
+    assert math.isnan(internal_mode_frequency(rigid, NOMINAL_HAND))
