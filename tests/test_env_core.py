@@ -158,10 +158,14 @@ def test_a_non_finite_env_ends_alone_with_a_finite_observation(scalar: bool) -> 
         core.state.plant[0, 0] = np.nan
     rewards, terminated, truncated, info = core.step(0.0 if scalar else np.zeros(n))
     assert np.all(np.isfinite(rewards)) and np.all(np.isfinite(core.observation()))
+    # The bad env's state and sensed values are zeroed: its frame reads position, velocity,
+    # VE force and every energy feature as 0 (the last PC force and contact flag are the step's).
+    frame = core.observation()[0, : core.frame_dim]
+    np.testing.assert_array_equal(frame[[0, 1, 2, 3, 4, 5, 6, 9, 10]], 0.0)
+    assert np.all(np.atleast_2d(np.asarray(core.state.plant, dtype=float))[0] == 0.0)
     terminated = np.atleast_1d(terminated)
     assert terminated[0] and not np.atleast_1d(truncated)[0]
     assert np.atleast_1d(info["unstable"])[0]
     if not scalar:
         assert not terminated[1] and np.isfinite(batch.state.plant[1]).all()
-        assert np.all(batch.state.plant[0] == 0.0)  # sanitised, not left NaN
         assert rewards[0] < rewards[1]  # the cut-short episode pays the penalty

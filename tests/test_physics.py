@@ -142,6 +142,8 @@ def test_kinematic_probe_follows_intention_exactly() -> None:
     z = np.zeros((1, 1))
     z = probe.step(z, np.array([100.0]), np.array([0.5]))
     assert z[0, 0] == pytest.approx(5e-4)
+    # A point, not a device: no masses, so no internal mode, its one state read as both ends.
+    assert (probe.num_masses, probe.actuator_index, probe.gripper_index) == (0, 0, 0)
 
 
 @pytest.mark.parametrize(

@@ -165,6 +165,15 @@ def test_stored_energy_of_the_device_and_the_hand_by_hand() -> None:
     assert float(mechanical_energy(z[:4], PHANTOM, None)[0]) == pytest.approx(free, rel=1e-12)
 
 
+def test_stored_energy_of_a_three_mass_chain_counts_each_link_once() -> None:
+    chain = dataclasses.replace(PHANTOM, masses=(0.02, 0.03, 0.04),
+                                link_stiffnesses=(1e4, 2e4), link_dampings=(1.0, 1.0),
+                                ground_dampings=(0.1, 0.0, 0.0))
+    z = np.array([1e-3, -1e-3, 4e-3, 0.0, 0.0, 0.0])
+    expected = 0.5 * 1e4 * (2e-3) ** 2 + 0.5 * 2e4 * (5e-3) ** 2
+    assert float(mechanical_energy(z, chain, None)[0]) == pytest.approx(expected, rel=1e-12)
+
+
 def test_a_rigid_device_has_no_internal_mode() -> None:
     rigid = dataclasses.replace(PHANTOM, masses=(sum(PHANTOM.masses),), link_stiffnesses=(),
                                 link_dampings=(), ground_dampings=PHANTOM.ground_dampings[:1])
