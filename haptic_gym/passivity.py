@@ -26,12 +26,13 @@ __all__ = [
     "model_free_reference_step",
     "observed_energy_eqn2_step",
     "observed_energy_step",
+    "pc_damping_limited",
     "pc_reference_following",
     "pc_zero_threshold",
 ]
 
 #: Names of the PC baselines.
-PC_NAMES = ("none", "zero", "model", "model-free", "coupling")
+PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited")
 
 #: Displacements smaller than this count as no motion [m] (a picometre, far below any encoder
 #: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
@@ -99,6 +100,24 @@ def pc_reference_following(observed_energy: np.ndarray, reference: np.ndarray,
     (as the paper specifies). ``f_PC dx = -W``.
     """
     return _force_for_deficit(observed_energy - reference, displacement)
+
+
+def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt: float,
+                       max_damping: np.ndarray | float) -> np.ndarray:
+    """A series PC whose damping is capped, as the PO/PC is run on real devices (Ryu,
+    Preusche, Hannaford & Hirzinger 2005, Sec. III; Ryu, Kim & Hannaford 2004).
+
+    The law's force ``f_PC`` (here the zero-threshold PC's, Eqn. 3) is limited to the damping
+    ``alpha_max`` [N s/m]: ``|f_PC(k)| <= alpha_max |dx(k)| / dT``, keeping its sign, so
+    ``f_PC dx >= 0`` still (it only absorbs). What the cap leaves undissipated is not dropped:
+    the observer integrates only the force that was commanded, so the unmet deficit stays in
+    ``E_obsv`` and is carried into the next samples' predictions.
+
+    ``max_damping`` must be finite (``inf * 0`` would make the limit NaN at rest); "no cap"
+    is the largest float.
+    """
+    limit = max_damping * abs(displacement) / servo_dt
+    return ops_for(displacement).clip(pc_force, -limit, limit)
 
 
 def damping_force(damping: np.ndarray | float, displacement: np.ndarray,

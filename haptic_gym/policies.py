@@ -18,6 +18,7 @@ import numpy as np
 from haptic_gym.passivity import (
     PC_NAMES,
     equivalent_damping,
+    pc_damping_limited,
     pc_reference_following,
     pc_zero_threshold,
 )
@@ -55,6 +56,9 @@ class BaselinePolicy:
             raise ValueError("the model baseline needs the model reference: make the env with "
                              "privileged=True")
         self.coupling = float(np.max(base.core.config.coupling)) if pc == "coupling" else 0.0
+        # The damping cap of pc-limited, from the nominal device the env exposes.
+        self.damping_limit = (float(np.max(base.core.config.pc_damping_limit))
+                              if pc == "pc-limited" else 0.0)
 
     def damping(self, obs: np.ndarray) -> np.ndarray:
         """The law's damping ``alpha`` [N s/m] for a batch of observations ``(n, obs_dim)``."""
@@ -64,11 +68,13 @@ class BaselinePolicy:
             return np.zeros(len(frame))
         if self.pc == "coupling":
             return np.full(len(frame), self.coupling)
-        if self.pc == "zero":
+        if self.pc in ("zero", "pc-limited"):
             predicted = signed_log_inverse(frame[:, _INDEX["predicted_energy"]])
             # pc_zero_threshold takes E_obsv and f_2 separately; with f_2 = 0 and E_obsv equal
             # to the predicted energy it computes exactly -E_pred / dx.
             f_pc = pc_zero_threshold(predicted, np.zeros_like(dx), dx)
+            if self.pc == "pc-limited":
+                f_pc = pc_damping_limited(f_pc, dx, self.servo_dt, self.damping_limit)
         else:
             key = "model_deficit" if self.pc == "model" else "deficit"
             deficit = signed_log_inverse(frame[:, _INDEX[key]])

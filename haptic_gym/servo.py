@@ -52,6 +52,7 @@ from haptic_gym.passivity import (
     damping_force,
     model_free_reference_step,
     observed_energy_step,
+    pc_damping_limited,
     pc_reference_following,
     pc_zero_threshold,
 )
@@ -70,6 +71,9 @@ __all__ = [
     "sense",
     "step",
 ]
+
+#: "No cap" for the damping-limited PC, finite so that ``cap * 0`` is 0.
+_NO_CAP = float(np.finfo(float).max)
 
 #: The ports the passivity observer can watch (see the module docstring).
 OBSERVER_PORTS = ("commanded", "delivered")
@@ -148,6 +152,18 @@ class ServoConfig:
         """The fixed virtual damping of ``pc="coupling"`` [N s/m]."""
         value = coupling_damping(self.ve.design_stiffness(), self.ve.design_damping(),
                                  self.servo_dt, self.coupling_margin)
+        return float(value) if np.ndim(value) == 0 else value
+
+    @functools.cached_property
+    def pc_damping_limit(self) -> np.ndarray | float:
+        """The damping cap ``alpha_max`` of ``pc="pc-limited"`` [N s/m]: ``F_max dT / q``, the
+        damping at which a one-count move already asks the actuator's whole force (any PC force
+        beyond it on the smallest measurable motion is saturated away). Without an encoder or
+        an actuator limit (the kinematic probe) there is no such bound: the largest float."""
+        if self.encoder_resolution <= 0:
+            return _NO_CAP
+        value = np.minimum(np.asarray(self.max_force, dtype=float) * self.servo_dt
+                           / self.encoder_resolution, _NO_CAP)
         return float(value) if np.ndim(value) == 0 else value
 
     @functools.cached_property
@@ -350,6 +366,9 @@ _BASELINE_LAWS = {
         s.observed_energy, s.model_free_reference, s.displacement),
     "coupling": lambda config, s: damping_force(config.coupling, s.displacement,
                                                 config.servo_dt),
+    "pc-limited": lambda config, s: pc_damping_limited(
+        pc_zero_threshold(s.observed_energy, s.reference_force, s.displacement),
+        s.displacement, config.servo_dt, config.pc_damping_limit),
 }
 
 

@@ -81,7 +81,7 @@ def _scenarios(name: str, count: int, **replace_timing: int) -> list:
 
 @pytest.mark.parametrize("name", ["wall-contact", "nonlinear-wall", "resetting",
                                   "active-display", "active-wall"])
-@pytest.mark.parametrize("pc", ["none", "zero", "model", "model-free", "coupling"])
+@pytest.mark.parametrize("pc", ["none", "zero", "model", "model-free", "coupling", "pc-limited"])
 def test_float_path_tick_is_bit_identical_to_the_batch(name: str, pc: str) -> None:
     # Every VE, every PC law, one sample of computation delay, a random learned damping.
     scenarios = _scenarios(name, 3, delay_steps=1)

@@ -231,7 +231,7 @@ def test_action_mapping_is_logarithmic_and_invertible() -> None:
     np.testing.assert_allclose(damping_to_action(alpha, 1000.0), a, atol=1e-9)
 
 
-@pytest.mark.parametrize("pc", ["zero", "model", "model-free", "coupling"])
+@pytest.mark.parametrize("pc", ["zero", "model", "model-free", "coupling", "pc-limited"])
 def test_baseline_policy_reproduces_the_pc_plug(pc: str) -> None:
     """On the Fig. 7 probe (imposed motion, so the loop is not chaotic) a baseline acting
     through the action space gives the plug's energy trajectory to float32 precision."""

@@ -15,6 +15,7 @@ from haptic_gym.passivity import (
     model_free_reference_step,
     observed_energy_eqn2_step,
     observed_energy_step,
+    pc_damping_limited,
     pc_reference_following,
     pc_zero_threshold,
 )
@@ -200,3 +201,64 @@ def test_model_free_reference_stays_positive_on_a_passive_nonlinear_contact() ->
     assert np.all(free >= -1e-12)
     assert np.all(free >= stored - 1e-9)
     assert free.max() > 1e-4
+
+
+@settings(max_examples=1000, deadline=None)
+@given(energy=energies, ve_force=forces, dx=displacements, cap=st.floats(1.0, 1000.0))
+def test_damping_limited_pc_absorbs_within_its_cap_and_carries_the_rest(energy, ve_force, dx,
+                                                                        cap) -> None:
+    dt = 5e-4
+    zero = pc_zero_threshold(np.array([energy]), np.array([ve_force]), np.array([dx]))
+    f_pc = float(pc_damping_limited(zero, np.array([dx]), dt, cap)[0])
+    assert np.isfinite(f_pc) and f_pc * dx >= 0.0
+    assert abs(f_pc) <= cap * abs(dx) / dt * (1 + 1e-12)
+    predicted = energy + ve_force * dx
+    if abs(float(zero[0])) <= cap * abs(dx) / dt:
+        assert f_pc == float(zero[0])  # under the cap it is the zero-threshold PC itself
+    else:
+        # Capped: it absorbs alpha_max dx^2 / dT and the rest of the deficit stays observed.
+        assert f_pc * dx == pytest.approx(cap * dx * dx / dt, rel=1e-9)
+        assert predicted + f_pc * dx < 0.0
+
+
+def test_damping_limited_pc_without_a_cap_is_the_zero_pc_bit_for_bit() -> None:
+    rng = np.random.default_rng(0)
+    energy, force = rng.normal(0, 1e-2, 1000), rng.normal(0, 5, 1000)
+    dx = rng.choice([0.0, 3e-5, -3e-5, 6e-5], 1000)
+    zero = pc_zero_threshold(energy, force, dx)
+    no_cap = float(np.finfo(float).max)
+    np.testing.assert_array_equal(pc_damping_limited(zero, dx, 5e-4, no_cap), zero)
+    # At rest the cap is zero and so is the force, never NaN.
+    assert pc_damping_limited(np.zeros(1), np.zeros(1), 5e-4, no_cap)[0] == 0.0
+
+
+def test_pc_limited_cap_is_the_damping_a_one_count_move_saturates() -> None:
+    scenario = make_scenario("wall-contact")
+    config = ServoConfig(plant=kinematic_probe(5e-4), ve=scenario.ve, servo_dt=5e-4,
+                         max_force=8.5, encoder_resolution=3e-5, pc="pc-limited")
+    assert config.pc_damping_limit == pytest.approx(8.5 * 5e-4 / 3e-5)
+    # One count in one sample at that damping asks exactly the actuator's limit.
+    assert float(damping_force(config.pc_damping_limit, 3e-5, 5e-4)) == pytest.approx(8.5)
+    ideal = ServoConfig(plant=kinematic_probe(5e-4), ve=scenario.ve, servo_dt=5e-4,
+                        max_force=np.inf, encoder_resolution=0.0, pc="pc-limited")
+    assert ideal.pc_damping_limit == np.finfo(float).max
+
+
+def test_pc_limited_baseline_policy_caps_the_zero_policy_damping() -> None:
+    from haptic_gym.envs.haptic_env import HapticEnv
+    from haptic_gym.policies import BaselinePolicy
+
+    env = HapticEnv(scenario="wall-contact", pc="none", privileged=True)
+    zero, limited = BaselinePolicy("zero", env), BaselinePolicy("pc-limited", env)
+    assert limited.damping_limit == pytest.approx(8.5 * 5e-4 / 3e-5)
+    obs, _ = env.reset(seed=0)
+    frames = []
+    for _ in range(1500):  # through the impact, no PC acting
+        obs, *_ = env.step(np.array([-1.0], dtype=np.float32))
+        frames.append(obs)
+    frames = np.array(frames)
+    a_zero, a_limited = zero.damping(frames), limited.damping(frames)
+    np.testing.assert_allclose(a_limited, np.minimum(a_zero, limited.damping_limit),
+                               rtol=1e-9, atol=1e-12)
+    assert np.any(a_zero > limited.damping_limit)  # the cap was exercised
+    assert np.any((a_zero > 0) & (a_zero < limited.damping_limit))

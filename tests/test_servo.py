@@ -88,7 +88,7 @@ def test_encoder_quantises_the_actuator_position() -> None:
     assert np.all(np.abs(out["position"][:, 0] - true_x) <= res / 2 + 1e-12)
 
 
-@pytest.mark.parametrize("pc", ["none", "zero", "model", "model-free", "coupling"])
+@pytest.mark.parametrize("pc", ["none", "zero", "model", "model-free", "coupling", "pc-limited"])
 def test_batched_loop_equals_single_runs_bit_for_bit(pc: str) -> None:
     base = make_scenario("wall-contact")
     rng = np.random.default_rng(0)

@@ -139,7 +139,8 @@ class HapticEnv(gym.Env):
     ## Arguments
     ``scenario`` (``wall-contact``, ``active-wall``, ``resetting``, ``active-display``,
     ``randomized``), ``split`` (``train`` / ``test``, randomized only), ``randomize_hand``,
-    ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``), ``weights``
+    ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``, ``pc-limited``: the
+    zero PC with its damping capped at ``F_max dT / q``), ``weights``
     (:class:`RewardWeights` or a dict), ``privileged``, ``history`` (frames), ``alpha_max``
     [N s/m], ``device`` (``phantom``, the flexible preset; ``rigid``, the same 70 g, encoder and
     saturation without the internal mode: the control case), ``observer`` (``commanded``, the
