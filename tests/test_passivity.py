@@ -262,3 +262,18 @@ def test_pc_limited_baseline_policy_caps_the_zero_policy_damping() -> None:
                                rtol=1e-9, atol=1e-12)
     assert np.any(a_zero > limited.damping_limit)  # the cap was exercised
     assert np.any((a_zero > 0) & (a_zero < limited.damping_limit))
+
+
+def test_capping_the_zero_pc_spreads_its_action_over_many_more_samples() -> None:
+    # The README's reading of the pc-limited rows: what the cap leaves undissipated stays in the
+    # observer, so the PC keeps acting sample after sample instead of in a few impulses.
+    scenario = make_scenario("wall-contact")
+    zero = rollout([scenario], "zero")
+    limited = rollout([scenario], "pc-limited")
+    cap = 8.5 * scenario.timing.servo_dt / scenario.device.encoder_resolution
+    limited_force = limited["pc_force"][:, 0]
+    assert np.all(np.abs(limited_force) <= cap * np.abs(limited["displacement"][:, 0])
+                  / scenario.timing.servo_dt * (1 + 1e-12))
+    acting_zero = int(np.count_nonzero(zero["pc_force"][:, 0]))
+    acting_limited = int(np.count_nonzero(limited_force))
+    assert acting_zero > 0 and acting_limited > 5 * acting_zero
