@@ -29,7 +29,8 @@ Observer port (``ServoConfig.observer``):
   one port, the device's. Mixing the two (a delivered PO against an unsaturated reference) makes
   ``W = E_obsv - S`` go negative for a reason the VE never caused.
 
-The single env, the vector env, the baseline evaluation and the figures all call :func:`step`.
+The baseline evaluation and the figures call :func:`step`; the env core calls its two halves,
+:func:`sense` and :func:`act`, so that the observation can be built between them.
 Everything is element-wise or a fixed-order sum, so each env's trajectory does not depend on
 the batch it is in. The same functions also run one env on Python floats (the single env's float
 path, :mod:`haptic_gym.backend`; ``ServoConfig.single``, ``ServoState.single``, ``Sensed.single``

@@ -169,3 +169,13 @@ def test_a_non_finite_env_ends_alone_with_a_finite_observation(scalar: bool) -> 
     if not scalar:
         assert not terminated[1] and np.isfinite(batch.state.plant[1]).all()
         assert rewards[0] < rewards[1]  # the cut-short episode pays the penalty
+
+
+def test_sb3_adapter_answers_per_env_queries_for_every_index_form() -> None:
+    from haptic_gym.envs.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("HapticGym/WallContact-v0", num_envs=3, seed=0)
+    assert venv.get_attr("servo_dt") == [venv.venv.servo_dt] * 3
+    assert venv.get_attr("servo_dt", indices=1) == [venv.venv.servo_dt]
+    assert venv.env_is_wrapped(object, indices=[0, 2]) == [False, False]
+    venv.close()
