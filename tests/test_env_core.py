@@ -179,3 +179,38 @@ def test_sb3_adapter_answers_per_env_queries_for_every_index_form() -> None:
     assert venv.get_attr("servo_dt", indices=1) == [venv.venv.servo_dt]
     assert venv.env_is_wrapped(object, indices=[0, 2]) == [False, False]
     venv.close()
+
+
+@pytest.mark.parametrize(("name", "pc", "observer"), [
+    ("wall-contact", "zero", "commanded"), ("wall-contact", "coupling", "delivered"),
+    ("active-wall", "zero", "commanded"), ("resetting", "model", "commanded"),
+    ("active-display", "model-free", "commanded"), ("active-display", "none", "delivered"),
+    ("nonlinear-wall", "pc-limited", "commanded"),
+])
+@pytest.mark.parametrize("scalar", [False, True])
+def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str,
+                                                              observer: str,
+                                                              scalar: bool) -> None:
+    # The env core builds its loop configuration itself (per-env matrix layout, limits,
+    # friction tables, the PC and observer options); with no agent damping it must give the
+    # very trajectory haptic_gym.scenarios.rollout gives for the scenarios it drew.
+    from haptic_gym.scenarios import rollout
+    from haptic_gym.task import FixedSampler
+
+    base = make_scenario(name)
+    short = dataclasses.replace(base, duration=min(base.duration, base.contact_window[0] + 0.15))
+    sampler = FixedSampler(short, randomize_hand=not short.kinematic)
+    n = 1 if scalar else 2
+    core = HapticCore(n, sampler, pc, WEIGHTS, True, 1, 1000.0,
+                      probe_rng=np.random.default_rng(0), scalar=scalar, observer=observer)
+    core.reset_envs(np.arange(n), [np.random.default_rng(10 + i) for i in range(n)])
+    core.recorder = []
+    for _ in range(short.num_steps):
+        *_, truncated, _ = core.step(0.0 if scalar else np.zeros(n))
+    assert np.all(truncated)
+    expected = rollout(core.scenarios, pc, observer=observer)
+    for key, value in expected.items():
+        if key in ("time", "intent"):
+            continue
+        got = np.stack([r[key] for r in core.recorder])
+        np.testing.assert_array_equal(got.reshape(value.shape), value, err_msg=key)
