@@ -214,3 +214,66 @@ def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str
             continue
         got = np.stack([r[key] for r in core.recorder])
         np.testing.assert_array_equal(got.reshape(value.shape), value, err_msg=key)
+
+
+class _Alternating:
+    """Draws ``first`` for the batch's layout, then ``then`` for every episode."""
+
+    def __init__(self, first: Scenario, then: Scenario) -> None:
+        self.scenarios, self.calls = (first, then), 0
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        self.calls += 1
+        return self.scenarios[0] if self.calls == 1 else self.scenarios[1]
+
+
+@pytest.mark.parametrize("change", ["timing", "ve", "chain", "encoder"])
+def test_a_sampler_drawing_an_incompatible_scenario_is_a_value_error(change: str) -> None:
+    from haptic_gym.params import TimingParams
+    from haptic_gym.virtual_env import HuntCrossleyWall
+
+    base = make_scenario("wall-contact")
+    device = base.device
+    other = {
+        "timing": dataclasses.replace(base, timing=TimingParams(servo_dt=1e-3, delay_steps=1)),
+        "ve": dataclasses.replace(base, ve=HuntCrossleyWall()),
+        "chain": dataclasses.replace(base, device=dataclasses.replace(
+            device, masses=(sum(device.masses),), link_stiffnesses=(), link_dampings=(),
+            ground_dampings=device.ground_dampings[:1])),
+        "encoder": dataclasses.replace(base, device=dataclasses.replace(
+            device, encoder_resolution=1e-5)),
+    }[change]
+    core = HapticCore(1, _Alternating(base, other), "none", WEIGHTS, False, 1, 1000.0,
+                      probe_rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="sharing servo period, delay, encoder, VE type and "
+                                         "device chain length"):
+        core.reset_envs(np.array([0]), [np.random.default_rng(0)])
+
+
+def test_friction_drawn_into_a_batch_built_without_it_is_a_value_error() -> None:
+    base = make_scenario("wall-contact")
+    smooth = dataclasses.replace(base, device=dataclasses.replace(base.device,
+                                                                  coulomb_friction=0.0))
+    core = HapticCore(1, _Alternating(smooth, base), "none", WEIGHTS, False, 1, 1000.0,
+                      probe_rng=np.random.default_rng(0))
+    with pytest.raises(ValueError, match="Coulomb friction into a batch built without it"):
+        core.reset_envs(np.array([0]), [np.random.default_rng(0)])
+
+
+@pytest.mark.parametrize("scalar", [False, True])
+def test_a_device_without_an_internal_mode_pays_no_mode_vibration(scalar: bool) -> None:
+    from haptic_gym.params import RIGID_PHANTOM
+    from haptic_gym.task import FixedSampler
+
+    rigid = dataclasses.replace(make_scenario("wall-contact"), device=RIGID_PHANTOM,
+                                duration=0.3)
+    n = 1 if scalar else 2
+    core = HapticCore(n, FixedSampler(rigid, randomize_hand=True), "zero", WEIGHTS, False, 1,
+                      1000.0, probe_rng=np.random.default_rng(0), scalar=scalar)
+    core.reset_envs(np.arange(n), [np.random.default_rng(i) for i in range(n)])
+    transparency = 0.0
+    for _ in range(rigid.num_steps):
+        *_, info = core.step(0.0 if scalar else np.zeros(n))
+        assert np.all(np.asarray(info["mode_vibration"]) == 0.0)
+        transparency += float(np.sum(info["transparency"]))
+    assert transparency > 0.0  # the other terms still count
