@@ -88,7 +88,7 @@ def fast_motion(x: np.ndarray, servo_dt: float) -> np.ndarray:
     """``x`` less its centred moving average over :data:`SLOW_MOTION_WINDOW` (an odd number of
     samples, centred exactly), over the samples where that average lies wholly inside ``x``
     (so ``len(x) - 2 * half-width`` samples: padding the ends would fold the end values into
-    the fast part). A signal shorter than the average is returned less its mean."""
+    the fast part). A signal no longer than the average is returned less its mean."""
     half = max(0, round(SLOW_MOTION_WINDOW / (2.0 * servo_dt)))
     width = 2 * half + 1
     if x.size <= width:

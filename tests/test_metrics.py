@@ -37,7 +37,7 @@ def _synthetic(scenario: Scenario, **signals: np.ndarray) -> dict[str, np.ndarra
     out["intent"][:] = -1e-2
     out["in_contact"] = np.ones((steps, 1), dtype=bool)
     out["plant"] = np.zeros((steps, 1, scenario.device.num_masses * 2 + 1))
-    out["time"] = np.arange(steps) * DT
+    out["time"] = np.arange(steps) * scenario.timing.servo_dt
     for key, value in signals.items():
         out[key] = np.asarray(value, dtype=float).reshape(out[key].shape)
     return out
@@ -321,3 +321,49 @@ def test_pc_force_rate_of_a_single_sample_is_zero(wall: Scenario) -> None:
     short = dataclasses.replace(wall, duration=DT)
     m = episode_metrics(_synthetic(short, pc_force=np.array([3.0])), [short])[0]
     assert m["pc_force_rate"] == 0.0 and m["pc_peak_force"] == 3.0
+
+
+def test_energy_against_the_model_reference(wall: Scenario) -> None:
+    energy = np.zeros(wall.num_steps)
+    energy[10:15] = -1e-3 * np.array([1.0, 2.0, 1.0, 3.0, 0.5])
+    reference = np.zeros(wall.num_steps)
+    reference[13] = 1e-3  # the model expected 1 mJ stored where the PO reads -3 mJ
+    m = episode_metrics(_synthetic(wall, observed_energy=energy, model_reference=reference),
+                        [wall])[0]
+    assert m["min_energy"] == pytest.approx(-3e-3)
+    assert m["min_energy_vs_reference"] == pytest.approx(-4e-3)
+    # Deficits 1, 2, 1, 4, 0.5 mJ: rises of 1, 1 and 3 mJ.
+    assert m["active_energy"] == pytest.approx(5e-3)
+
+
+def test_oscillation_before_the_final_window_does_not_count(wall: Scenario) -> None:
+    time = np.arange(wall.num_steps) * DT
+    final = _final_window(wall, time)
+    before = time < time[final][0] - 0.1
+    x = np.where(before, 20 * Q * np.sign(np.sin(2e3 * time)), 0.0) - 1e-3
+    m = episode_metrics(_synthetic(wall, position=x), [wall])[0]
+    assert m["stability"] == "stable" and m["oscillation_amplitude"] == 0.0
+
+
+def test_displayed_release_is_read_at_the_last_sample_when_the_lowering_outlasts_the_episode(
+) -> None:
+    base = make_scenario("active-display")
+    start = base.contact_window[0]
+    scenario = dataclasses.replace(base, contact_window=(start, base.duration + 1.0))
+    time = np.arange(scenario.num_steps) * scenario.timing.servo_dt
+    intent = scenario.intent.position(time)
+    intended = float(scenario.ve.mass) * GRAVITY * (intent[np.searchsorted(time, start)]
+                                                    - intent[-1])
+    energy = np.zeros(scenario.num_steps)
+    energy[-1] = -0.5 * intended  # all of the release shows on the very last sample
+    m = episode_metrics(_synthetic(scenario, observed_energy=energy, intent=intent),
+                        [scenario])[0]
+    assert m["displayed_release_fraction"] == pytest.approx(0.5, rel=1e-9)
+
+
+@pytest.mark.parametrize("extra", [0, -40])
+def test_a_window_no_longer_than_the_average_is_returned_less_its_mean(extra: int) -> None:
+    width = 2 * round(0.05 / (2 * DT)) + 1  # 101 samples of 0.5 ms
+    x = 1e-3 + np.linspace(0.0, 1e-4, width + extra)
+    np.testing.assert_allclose(fast_motion(x, DT), x - x.mean(), rtol=0, atol=1e-18)
+    assert fast_motion(np.array([]), DT).size == 0
