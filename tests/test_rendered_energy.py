@@ -62,6 +62,11 @@ def test_spring_walls_render_the_saturated_spring_energy(depth: float, max_force
         assert stored == pytest.approx(expected, rel=1e-9, abs=1e-15)
         # Outside the wall nothing is stored, whatever the saturation.
         assert _rendered(ve, depth, 0.0, max_force)[1] == 0.0
+    # A wall whose surface is not at the origin measures the depth from its surface.
+    moved = SpringDamperWall(stiffness=stiffness, damping=damping, wall_position=5e-3)
+    assert _rendered(moved, 5e-3 - depth, 0.0, max_force)[1] == pytest.approx(
+        expected, rel=1e-9, abs=1e-15)
+    assert _rendered(moved, 5e-3 + depth, 0.0, max_force)[1] == 0.0
 
 
 @settings(max_examples=200, deadline=None)

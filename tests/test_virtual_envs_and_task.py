@@ -179,3 +179,61 @@ def test_a_rigid_device_has_no_internal_mode() -> None:
                                 link_dampings=(), ground_dampings=PHANTOM.ground_dampings[:1])
     assert math.isnan(internal_mode_frequency(rigid))
     assert math.isnan(internal_mode_frequency(rigid, NOMINAL_HAND))
+
+
+def test_hunt_crossley_force_energy_and_dissipation_by_hand() -> None:
+    from haptic_gym.virtual_env import HuntCrossleyWall
+
+    k, n, lam = 1.58e5, 1.5, 0.2
+    wall = HuntCrossleyWall(stiffness=k, exponent=n, damping_ratio=lam)
+    p, v = 1e-3, -0.1  # 1 mm in, pressing further in
+    force, stored, dissipated, contact = _evaluate(wall, -p, v)
+    push = k * p**n * (1.0 + lam * 0.1)  # K p^n + lambda K p^n p', with p' = -v
+    assert force == pytest.approx(-push, rel=1e-12)
+    assert stored == pytest.approx(k * p ** (n + 1) / (n + 1), rel=1e-12)
+    assert dissipated == pytest.approx(lam * k * p**n * v * v * DT, rel=1e-12)
+    assert contact
+    # Pulling out fast enough, the clamped wall does not pull back and dissipates nothing.
+    force, stored, dissipated, contact = _evaluate(wall, -p, 1.0 / lam + 1.0)
+    assert force == 0.0 and dissipated == 0.0 and contact
+    # Outside the wall: no force, nothing stored, no contact (the surface itself is outside).
+    assert _evaluate(wall, 0.0, -0.1) == (0.0, 0.0, 0.0, False)
+
+
+@pytest.mark.parametrize(("cls", "kwargs", "field"), [
+    ("HuntCrossleyWall", {"stiffness": -1.0}, "stiffness"),
+    ("HuntCrossleyWall", {"exponent": 0.0}, "exponent"),
+    ("HuntCrossleyWall", {"damping_ratio": math.inf}, "damping_ratio"),
+    ("HeldMass", {"mass": 0.0}, "mass"),
+    ("HeldMass", {"coupling_stiffness": -5.0}, "coupling_stiffness"),
+    ("HeldMass", {"coupling_damping": math.nan}, "coupling_damping"),
+])
+def test_ve_parameters_are_checked_naming_the_field(cls: str, kwargs: dict, field: str) -> None:
+    import haptic_gym.virtual_env as ve
+
+    with pytest.raises(ValueError, match=rf"{cls}\.{field} must be"):
+        getattr(ve, cls)(**kwargs)
+
+
+def test_held_mass_energy_and_dissipation_by_hand() -> None:
+    from haptic_gym.virtual_env import GRAVITY, HeldMass
+
+    held = HeldMass(mass=0.4, coupling_stiffness=800.0, coupling_damping=2.0)
+    x0 = np.array([0.1])
+    state = held.initial_state(x0)
+    sag = 0.4 * GRAVITY / 800.0
+    assert float(state["mass_position"][0]) == pytest.approx(0.1 - sag, rel=1e-12)
+    # Move the mass and the device by hand: S is the change of kinetic, potential and spring
+    # energy from the initial state, dD the coupling damper's dissipation over one sample.
+    state = {"mass_position": np.array([0.09]), "mass_velocity": np.array([0.2]),
+             "energy0": state["energy0"]}
+    out, _ = held.evaluate(np.array([0.1]), np.array([-0.3]), np.array([-0.3 * DT]), state, DT)
+    e0 = 0.4 * GRAVITY * (0.1 - sag) + 0.5 * 800.0 * sag**2
+    e1 = 0.5 * 0.4 * 0.2**2 + 0.4 * GRAVITY * 0.09 + 0.5 * 800.0 * 0.01**2
+    assert float(out.stored_energy[0]) == pytest.approx(e1 - e0, rel=1e-9)
+    assert float(out.dissipation_increment[0]) == pytest.approx(2.0 * 0.5**2 * DT, rel=1e-12)
+    assert float(out.force[0]) == pytest.approx(800.0 * 0.01 + 2.0 * -0.5, rel=1e-12)
+    active = HeldMass(coupling_damping=-2.0)
+    out, _ = active.evaluate(np.array([0.1]), np.array([-0.3]), np.array([-0.3 * DT]), state,
+                             DT)
+    assert float(out.dissipation_increment[0]) == 0.0  # an active damper dissipates nothing
