@@ -277,3 +277,25 @@ def test_a_device_without_an_internal_mode_pays_no_mode_vibration(scalar: bool) 
         assert np.all(np.asarray(info["mode_vibration"]) == 0.0)
         transparency += float(np.sum(info["transparency"]))
     assert transparency > 0.0  # the other terms still count
+
+
+@pytest.mark.parametrize("scalar", [False, True])
+def test_the_agent_damping_acts_as_a_series_pc(scalar: bool) -> None:
+    # With no baseline PC the commanded PC force is the agent's damper alone,
+    # f_PC = alpha dx / dT, on every step (haptic_gym.passivity.damping_force).
+    from haptic_gym.passivity import damping_force
+
+    sampler = ShortEpisodes(RandomizedWallSampler("train"), (0.3,))
+    n = 1 if scalar else 2
+    core = HapticCore(n, sampler, "none", WEIGHTS, False, 1, 1000.0,
+                      probe_rng=np.random.default_rng(0), scalar=scalar)
+    core.reset_envs(np.arange(n), [np.random.default_rng(i) for i in range(n)])
+    core.recorder = []
+    alpha = np.array([20.0, 60.0])[:n]
+    for _ in range(500):
+        core.step(float(alpha[0]) if scalar else alpha)
+    dt = core.config.servo_dt
+    pc = np.stack([r["pc_force"] for r in core.recorder])
+    dx = np.stack([r["displacement"] for r in core.recorder])
+    np.testing.assert_array_equal(pc, damping_force(alpha, dx, dt))
+    assert np.count_nonzero(pc) > 50  # it moved, so the damper pushed back

@@ -237,3 +237,33 @@ def test_held_mass_energy_and_dissipation_by_hand() -> None:
     out, _ = active.evaluate(np.array([0.1]), np.array([-0.3]), np.array([-0.3 * DT]), state,
                              DT)
     assert float(out.dissipation_increment[0]) == 0.0  # an active damper dissipates nothing
+
+
+def test_spring_damper_wall_surface_is_outside() -> None:
+    from haptic_gym.virtual_env import SpringDamperWall
+
+    wall = SpringDamperWall(stiffness=5000.0, damping=2.0)
+    assert _evaluate(wall, 0.0, -0.3) == (0.0, 0.0, 0.0, False)
+    force, stored, dissipated, contact = _evaluate(wall, -1e-3, -0.1)
+    assert (force, contact) == (pytest.approx(-5.0 - 0.2), True)
+    assert stored == pytest.approx(2.5e-3) and dissipated == pytest.approx(2.0 * 0.01 * DT)
+
+
+def test_a_zero_period_is_refused_when_discretising() -> None:
+    from haptic_gym.physics import flexible_plant
+
+    for period in (0.0, -1e-3, math.nan):
+        with pytest.raises(ValueError, match="servo_dt must be a positive finite period"):
+            flexible_plant(PHANTOM, NOMINAL_HAND, period)
+
+
+def test_the_loop_accepts_zero_agent_damping_and_refuses_negative() -> None:
+    from haptic_gym.scenarios import batch_config
+    from haptic_gym.servo import initial_state, step
+
+    scenario = make_scenario("wall-contact")
+    config = batch_config([scenario])
+    state = initial_state(config, scenario.initial_plant_state()[None])
+    step(config, state, np.zeros(1), np.zeros(1))  # alpha = 0: no PC, not an error
+    with pytest.raises(ValueError, match="agent_damping must be finite and >= 0"):
+        step(config, state, np.zeros(1), np.array([-1.0]))
