@@ -143,3 +143,24 @@ def test_reference_following_baselines_follow_their_own_reference(pc: str, refer
     wrong = pc_reference_following(out["observed_energy"][:, 0], out[other][:, 0],
                                    out["displacement"][:, 0])
     assert np.any(wrong != expected)
+
+
+@pytest.mark.parametrize("pc", ["zero", "pc-limited"])
+def test_zero_threshold_plugs_use_the_eqn3_prediction(pc: str) -> None:
+    # The zero PC's force is -E_pred / dx with E_pred = E_obsv(k) + f_2(k) dx(k) (Eqn. 3), sample
+    # by sample; without the f_2 dx term the forces differ on this rollout.
+    from haptic_gym.passivity import pc_damping_limited, pc_zero_threshold
+
+    scenario = make_scenario("wall-contact")
+    out = rollout(scenario, pc)
+    energy, force = out["observed_energy"][:, 0], out["ve_force"][:, 0]
+    dx = out["displacement"][:, 0]
+    expected = pc_zero_threshold(energy, force, dx)
+    blind = pc_zero_threshold(energy, np.zeros_like(force), dx)
+    if pc == "pc-limited":
+        cap = scenario.device.max_force * scenario.timing.servo_dt \
+            / scenario.device.encoder_resolution
+        expected = pc_damping_limited(expected, dx, scenario.timing.servo_dt, cap)
+        blind = pc_damping_limited(blind, dx, scenario.timing.servo_dt, cap)
+    np.testing.assert_array_equal(out["pc_force"][:, 0], expected)
+    assert np.any(blind != expected)
