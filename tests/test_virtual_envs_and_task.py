@@ -267,3 +267,31 @@ def test_the_loop_accepts_zero_agent_damping_and_refuses_negative() -> None:
     step(config, state, np.zeros(1), np.zeros(1))  # alpha = 0: no PC, not an error
     with pytest.raises(ValueError, match="agent_damping must be finite and >= 0"):
         step(config, state, np.zeros(1), np.array([-1.0]))
+
+
+def test_reward_units_are_the_actuator_limit_and_the_walls_energy_at_it() -> None:
+    from haptic_gym.task import energy_scale, force_scale
+
+    wall = make_scenario("wall-contact")
+    assert force_scale(wall) == wall.device.max_force == 8.5
+    assert energy_scale(wall) == pytest.approx(8.5**2 / (2 * 5000.0))  # 7.2 mJ, as documented
+    probe = make_scenario("active-wall")  # no actuator: the wall force at the probe's amplitude
+    amplitude = probe.intent.amplitude
+    assert force_scale(probe) == pytest.approx(float(probe.ve.stiffness) * amplitude)
+    assert energy_scale(probe) == pytest.approx(float(probe.ve.stiffness) * amplitude**2 / 2)
+
+
+def test_loop_option_errors_name_the_option_and_its_choices() -> None:
+    from haptic_gym.physics import kinematic_probe
+    from haptic_gym.servo import ServoConfig
+    from haptic_gym.virtual_env import SpringDamperWall
+
+    def config(**kwargs) -> ServoConfig:
+        return ServoConfig(plant=kinematic_probe(1e-3), ve=SpringDamperWall(), servo_dt=1e-3,
+                           **kwargs)
+
+    with pytest.raises(ValueError, match="unknown observer 'port'; choose one of commanded, "
+                                         "delivered"):
+        config(observer="port")
+    with pytest.raises(ValueError, match=r"delay_steps must be a whole number >= 0, got 1\.5"):
+        config(delay_steps=1.5)
