@@ -110,8 +110,8 @@ def test_damping_to_action_inverts_the_action_map(action: float, alpha_max: floa
     damping = action_to_damping(np.array([action]), alpha_max)
     assert float(damping_to_action(damping, alpha_max)[0]) == pytest.approx(action, abs=1e-9)
     # Beyond the map's range it clips to the ends instead of extrapolating.
-    ends = damping_to_action(np.array([0.0, alpha_max, 2 * alpha_max]), alpha_max)
-    np.testing.assert_allclose(ends, [-1.0, 1.0, 1.0], atol=1e-12)
+    ends = damping_to_action(np.array([-1.0, 0.0, alpha_max, 2 * alpha_max]), alpha_max)
+    np.testing.assert_allclose(ends, [-1.0, -1.0, 1.0, 1.0], atol=1e-12)
 
 
 @settings(max_examples=200, deadline=None)
