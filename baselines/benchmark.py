@@ -26,14 +26,7 @@ from baselines.evaluate import (
     write_json,
 )
 from baselines.figures import make_figures
-from haptic_gym.claims import (
-    RIGID_PHANTOM,
-    WALL_CONTROLLERS,
-    check_claims,
-    randomized_batch,
-    run_batch,
-    wall_contact_claim_parts,
-)
+from haptic_gym.claims import RIGID_PHANTOM, check_claims_and_parts
 from haptic_gym.metrics import energy_after_bounces
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
@@ -73,12 +66,9 @@ def pc_ratio_report(records: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
-def claim_parts_report(seeds: Sequence[int]) -> str:
-    """On the flexible preset, observer at the network's port: the fraction of seeds on which
-    each part of the wall-contact claims C1-C4 holds (a claim is their conjunction)."""
-    wall = randomized_batch("wall-contact", seeds)
-    runs = run_batch(wall, WALL_CONTROLLERS)
-    parts = wall_contact_claim_parts(wall, {pc: runs[pc][1] for pc in runs})
+def claim_parts_report(parts: dict[str, dict[str, np.ndarray]]) -> str:
+    """The fraction of seeds on which each part of the wall-contact claims C1-C4 holds (a claim
+    is their conjunction; :func:`haptic_gym.claims.check_claims_and_parts`)."""
     lines = ["| claim | part | fraction of seeds |", "|---|---|---|"]
     for claim, named in parts.items():
         for name, holds in named.items():
@@ -152,10 +142,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     rigid_records = evaluate(["wall-contact"], PC_NAMES, seeds, show_progress=False,
                              device=RIGID_PHANTOM)
     claims: dict[str, dict[str, float]] = {}
+    parts: dict[str, dict[str, dict[str, np.ndarray]]] = {}
     for device_name, device in (("flexible", None), ("rigid", RIGID_PHANTOM)):
         for observer in OBSERVER_PORTS:
-            claims[f"{device_name}, {observer}"] = {
-                k: float(v.mean()) for k, v in check_claims(seeds, device, observer).items()}
+            key = f"{device_name}, {observer}"
+            result, parts[key] = check_claims_and_parts(seeds, device, observer)
+            claims[key] = {k: float(v.mean()) for k, v in result.items()}
     text = "\n\n".join([
         f"### Baselines over {len(seeds)} randomised hands and devices (mean ± std)",
         "Stability classes as fractions of seeds; the observer at the network's port (the "
@@ -169,7 +161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "### Claims: both devices, both observer ports",
         claims_table(claims, len(seeds)),
         "Parts of the wall-contact claims, flexible device, observer at the network's port:",
-        claim_parts_report(seeds),
+        claim_parts_report(parts["flexible, commanded"]),
         "### Calibration targets and the same claims on the evaluation seeds",
         calibration_report(args.out / "calibration.json", claims["flexible, commanded"]),
         "### PC output of reference following relative to the zero PC (claims C3, C4)",

@@ -31,6 +31,7 @@ __all__ = [
     "TRANSIENT_WINDOW",
     "WALL_CONTROLLERS",
     "check_claims",
+    "check_claims_and_parts",
     "randomized_batch",
     "run_batch",
     "settled",
@@ -149,8 +150,12 @@ def wall_contact_claims(scenarios: Sequence[Scenario], metrics: dict[str, list[d
                         ) -> dict[str, np.ndarray]:
     """C1-C4 per env of a ``wall-contact`` batch: the conjunction of each claim's parts
     (:func:`wall_contact_claim_parts`)."""
-    return {claim: np.logical_and.reduce(list(parts.values()))
-            for claim, parts in wall_contact_claim_parts(scenarios, metrics).items()}
+    return _conjunction(wall_contact_claim_parts(scenarios, metrics))
+
+
+def _conjunction(parts: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """Each claim per env: all of its parts hold."""
+    return {claim: np.logical_and.reduce(list(named.values())) for claim, named in parts.items()}
 
 
 def check_claims(seeds: Sequence[int], device: DeviceParams | None = None,
@@ -160,11 +165,20 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None,
     ``device`` replaces the preset device of the PHANToM scenarios (C5's probe has none);
     ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
     """
+    return check_claims_and_parts(seeds, device, observer)[0]
+
+
+def check_claims_and_parts(seeds: Sequence[int], device: DeviceParams | None = None,
+                           observer: str = "commanded"
+                           ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, np.ndarray]]]:
+    """:func:`check_claims`, and the parts of C1-C4 (:func:`wall_contact_claim_parts`) from the
+    same wall-contact rollouts."""
     result: dict[str, np.ndarray] = {}
 
     wall = randomized_batch("wall-contact", seeds, device)
     runs = run_batch(wall, WALL_CONTROLLERS, observer)
-    result.update(wall_contact_claims(wall, {pc: runs[pc][1] for pc in runs}))
+    parts = wall_contact_claim_parts(wall, {pc: runs[pc][1] for pc in runs})
+    result.update(_conjunction(parts))
 
     active = randomized_batch("active-wall", seeds)
     passive = [dataclasses.replace(s, ve=dataclasses.replace(s.ve, damping=0.0)) for s in active]
@@ -209,4 +223,4 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None,
         frac = {pc: runs[pc][1][i]["displayed_release_fraction"] for pc in runs}
         c7.append(frac["model"] > 0.8 and frac["model-free"] > 0.8 and frac["zero"] < 0.2)
     result["C7"] = np.array(c7)
-    return result
+    return result, parts
