@@ -141,9 +141,9 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
     deterministic, one seed suffices), on the device preset ``device`` (``phantom`` or the
     ``rigid`` control case)."""
     import haptic_gym
-    from haptic_gym.envs.core import REWARD_TERMS
     from haptic_gym.envs.haptic_env import HapticEnv
     from haptic_gym.evaluation import baseline_factory, evaluate_policy
+    from haptic_gym.task import REWARD_TERMS
 
     if env_id not in haptic_gym.ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}")

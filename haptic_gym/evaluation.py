@@ -14,10 +14,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from haptic_gym.envs.core import REWARD_TERMS
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.policies import BaselinePolicy
+from haptic_gym.task import REWARD_TERMS
 
 __all__ = ["PHYSICAL_METRICS", "Policy", "baseline_factory", "dominance_pairs",
            "evaluate_policy", "run_episode"]

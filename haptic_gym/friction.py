@@ -25,8 +25,10 @@ more whose velocity touches zero tangentially.
 Sign convention: ``f_a`` is the force on the actuator mass in the direction of ``+x`` (the servo
 loop passes ``-sat(f_1)``); friction always opposes the actuator's motion.
 
-The kernel is compiled with numba (one function per env, the batch a loop over it, so single and
-vector envs run the same code); ``NUMBA_DISABLE_JIT=1`` runs it as plain Python for debugging.
+The kernel is compiled with numba (:func:`step_env`, one env; the servo tick calls it per env, so
+single and vector envs run the same code); ``NUMBA_DISABLE_JIT=1`` runs it as plain Python for
+debugging. Level 0 of the slip table is the plant's own one-period ``[A_d | B_d]``, stepped by the
+same :func:`haptic_gym.physics.transition_step`: without friction an env gets its bits exactly.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from haptic_gym.physics import continuous_matrices, zoh_discretize
+from haptic_gym.physics import continuous_matrices, transition_step, zoh_discretize
 
 __all__ = ["FRICTION_LEVELS", "FrictionTables", "friction_step", "friction_tables"]
 
@@ -77,7 +79,7 @@ class FrictionTables:
                                    holding_row=self.holding_row[index])
 
     def single(self, env: int = 0) -> FrictionTables:
-        """Env ``env``'s tables as a batch of one (what the float path passes the kernel)."""
+        """Env ``env``'s tables as a batch of one."""
         return self.select(slice(env, env + 1))
 
 
@@ -130,21 +132,6 @@ def friction_tables(devices: list, hands: list, servo_dt: float,
 
 
 @numba.njit(cache=True)
-def _apply(table: np.ndarray, z: np.ndarray, force: float, intent_velocity: float,
-           out: np.ndarray) -> None:
-    """``out = [A_d | B_d] [z, f, v_h]``, each row summed left to right, the inputs last (the
-    order of :meth:`haptic_gym.physics.LinearPlant.step`, so level 0 gives its bits)."""
-    m = z.shape[0]
-    for i in range(m):
-        acc = table[i, 0] * z[0]
-        for j in range(1, m):
-            acc += table[i, j] * z[j]
-        acc += table[i, m] * force
-        acc += table[i, m + 1] * intent_velocity
-        out[i] = acc
-
-
-@numba.njit(cache=True)
 def _holding_force(row: np.ndarray, z: np.ndarray, force: float, intent_velocity: float) -> float:
     m = z.shape[0]
     acc = 0.0
@@ -178,14 +165,14 @@ def _event(regime: int, direction: float, row: np.ndarray, z: np.ndarray, force:
 
 
 @numba.njit(cache=True)
-def _step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarray,
+def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarray,
               force: float, intent_velocity: float, friction: float, vi: int, pi: int,
               out: np.ndarray) -> float:
     """One servo period of one env with exact stick-slip friction; writes ``z(k+1)`` to
     ``out`` and returns the work friction absorbed over the period, ``f_c`` times the
     actuator's path length [J]."""
     if friction == 0.0:  # frictionless: exactly the plant's own step
-        _apply(slip[0], z0, force, intent_velocity, out)
+        transition_step(slip[0], z0, force, intent_velocity, out)
         return 0.0
     levels = slip.shape[0]
     total = 1 << (levels - 1)  # the period in units of the finest subdivision
@@ -209,7 +196,7 @@ def _step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarr
             size = 1 << (levels - 1 - j)
             if advanced + size > remaining:
                 continue
-            _apply(table[j], z, f_seg, intent_velocity, trial)
+            transition_step(table[j], z, f_seg, intent_velocity, trial)
             if check and _event(regime, direction, row, trial, force, intent_velocity,
                                 friction, vi):
                 hit = True
@@ -218,7 +205,7 @@ def _step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarr
             advanced += size
         if hit and advanced < remaining:
             # The event lies within the next finest unit: take it, then apply the event.
-            _apply(table[levels - 1], z, f_seg, intent_velocity, trial)
+            transition_step(table[levels - 1], z, f_seg, intent_velocity, trial)
             z[:] = trial
             advanced += 1
             if regime == _SLIP:
@@ -236,34 +223,27 @@ def _step_batch(slip: np.ndarray, stick: np.ndarray, rows: np.ndarray, z: np.nda
                 force: np.ndarray, intent_velocity: np.ndarray, friction: np.ndarray,
                 vi: int, pi: int, out: np.ndarray, work: np.ndarray) -> None:
     for e in range(z.shape[0]):
-        work[e] = _step_env(slip[e], stick[e], rows[e], z[e], force[e], intent_velocity[e],
+        work[e] = step_env(slip[e], stick[e], rows[e], z[e], force[e], intent_velocity[e],
                             friction[e], vi, pi, out[e])
 
 
-def friction_step(tables: FrictionTables, z: np.ndarray | list[float],
+def friction_step(tables: FrictionTables, z: np.ndarray,
                   actuator_force: np.ndarray | float, intent_velocity: np.ndarray | float,
                   coulomb_friction: np.ndarray | float, *, return_work: bool = False):
     """One exact servo period of the plant with stick-slip Coulomb friction on the actuator.
 
     Args:
         tables: :func:`friction_tables` of the batch (or its ``single`` env).
-        z: states ``(num_envs, m)``, or one env's state as a list (the float path).
+        z: states ``(num_envs, m)``.
         actuator_force: held ``f_a`` on the actuator mass [N], ``(num_envs,)`` or a float.
         intent_velocity: held ``v_h`` [m/s], likewise.
         coulomb_friction: ``f_c`` [N] >= 0, likewise or a scalar for all.
         return_work: also return the work friction absorbed over the period [J].
 
     Returns:
-        ``z(k+1)`` in the form of ``z`` (and the absorbed work, ``(num_envs,)``, if asked). An
+        ``z(k+1)``, ``(num_envs, m)`` (and the absorbed work, ``(num_envs,)``, if asked). An
         env with ``f_c = 0`` gets exactly :meth:`LinearPlant.step`'s bits.
     """
-    if type(z) is list:  # the float path: one env, the same compiled per-env step
-        out_one = np.empty(len(z))
-        work_one = _step_env(tables.slip[0], tables.stick[0], tables.holding_row[0],
-                             np.array(z), float(actuator_force), float(intent_velocity),
-                             float(coulomb_friction), tables.velocity_index,
-                             tables.position_index, out_one)
-        return (out_one.tolist(), np.array([work_one])) if return_work else out_one.tolist()
     states = np.ascontiguousarray(z, dtype=float)
     count = states.shape[0]
     force = np.broadcast_to(np.asarray(actuator_force, dtype=float), (count,))

@@ -3,19 +3,21 @@
 Sign convention (paper Sec. II): power *into* the VE port is positive. Forces are port forces
 (:mod:`haptic_gym.virtual_env`): ``f_1`` is the force the device actually exerted on the VE port
 over an interval (the VE force plus the PC force, after saturation and delay), ``dx(k) = x(k) -
-x(k-1)`` the encoder displacement over it. All functions are element-wise over ``(num_envs,)``
-arrays or, for one env on the float path, Python floats (:mod:`haptic_gym.backend`). Every PC
-law here is a **series PC with impedance causality** (paper Fig. 8): it adds a
-force ``f_PC`` to the VE force, ``f_1 = f_2 + f_PC``, with ``f_PC * dx >= 0`` (it only absorbs).
+x(k-1)`` the encoder displacement over it. Each law is compiled once (numba) as a NumPy ufunc:
+element-wise over ``(num_envs,)`` arrays from Python, and called per env, on floats, inside the
+compiled servo tick (:mod:`haptic_gym.servo`). Every PC law here is a **series PC with
+impedance causality** (paper Fig. 8): it adds a force ``f_PC`` to the VE force,
+``f_1 = f_2 + f_PC``, with ``f_PC * dx >= 0`` (it only absorbs).
 
 The env's built-in ``pc=`` plug, the baseline policies and the metrics all call these functions.
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from haptic_gym.backend import ops_for
+import numba
+import numpy as np
 
 __all__ = [
     "MIN_DISPLACEMENT",
@@ -38,7 +40,12 @@ PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited")
 #: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
 MIN_DISPLACEMENT = 1e-12
 
+_TWO = ["float64(float64, float64)"]
+_THREE = ["float64(float64, float64, float64)"]
+_FOUR = ["float64(float64, float64, float64, float64)"]
 
+
+@numba.vectorize(_THREE, cache=True)
 def observed_energy_step(energy: np.ndarray, applied_force: np.ndarray,
                          displacement: np.ndarray) -> np.ndarray:
     """Passivity observer on position increments (Eqn. 3's ``W``; Sec. IV step 4).
@@ -50,6 +57,7 @@ def observed_energy_step(energy: np.ndarray, applied_force: np.ndarray,
     return energy + applied_force * displacement
 
 
+@numba.vectorize(_FOUR, cache=True)
 def observed_energy_eqn2_step(energy: np.ndarray, force: np.ndarray, velocity: np.ndarray,
                               servo_dt: float) -> np.ndarray:
     """The original passivity observer, Eqn. 2: ``E(k) = E(k-1) + dT f(t_k) v(t_k)``.
@@ -60,6 +68,7 @@ def observed_energy_eqn2_step(energy: np.ndarray, force: np.ndarray, velocity: n
     return energy + servo_dt * force * velocity
 
 
+@numba.vectorize(_THREE, cache=True)
 def model_free_reference_step(reference: np.ndarray, ve_force: np.ndarray,
                               displacement: np.ndarray) -> np.ndarray:
     """Model-free reference energy, Eqn. 6: ``E_ref(k) = E_ref(k-1) + f_2(k) dx(k)``.
@@ -71,15 +80,19 @@ def model_free_reference_step(reference: np.ndarray, ve_force: np.ndarray,
     return reference + ve_force * displacement
 
 
-def _force_for_deficit(deficit: np.ndarray, displacement: np.ndarray) -> np.ndarray:
+@numba.njit(cache=True)
+def _force_for_deficit(deficit: float, displacement: float) -> float:
     """``-deficit / dx`` where the deficit is negative and the device moved
     (``|dx| >= MIN_DISPLACEMENT``); 0 elsewhere (no NaN, no overflow)."""
-    xp = ops_for(displacement)
-    act = xp.logical_and(deficit < 0.0, abs(displacement) >= MIN_DISPLACEMENT)
-    safe_dx = xp.where(act, displacement, 1.0)
-    return xp.where(act, -deficit / safe_dx, 0.0)
+    act = deficit < 0.0 and abs(displacement) >= MIN_DISPLACEMENT
+    # Written without a branch around the division: the compiler evaluates it speculatively,
+    # and -deficit / 0 on a branch not taken would raise NumPy's divide-by-zero warning. The
+    # divisor is dx itself wherever the law acts (|dx| >= MIN_DISPLACEMENT there).
+    numerator = -deficit if act else 0.0
+    return numerator / math.copysign(max(abs(displacement), MIN_DISPLACEMENT), displacement)
 
 
+@numba.vectorize(_THREE, cache=True)
 def pc_zero_threshold(observed_energy: np.ndarray, ve_force: np.ndarray,
                       displacement: np.ndarray) -> np.ndarray:
     """Zero-threshold series PC with one-step-ahead prediction (Hannaford & Ryu 2002; Eqn. 3).
@@ -91,6 +104,7 @@ def pc_zero_threshold(observed_energy: np.ndarray, ve_force: np.ndarray,
     return _force_for_deficit(observed_energy + ve_force * displacement, displacement)
 
 
+@numba.vectorize(_THREE, cache=True)
 def pc_reference_following(observed_energy: np.ndarray, reference: np.ndarray,
                            displacement: np.ndarray) -> np.ndarray:
     """Reference-energy-following series PC, Eqn. 5.
@@ -102,6 +116,7 @@ def pc_reference_following(observed_energy: np.ndarray, reference: np.ndarray,
     return _force_for_deficit(observed_energy - reference, displacement)
 
 
+@numba.vectorize(_FOUR, cache=True)
 def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt: float,
                        max_damping: np.ndarray | float) -> np.ndarray:
     """A series PC whose damping is capped, as the PO/PC is run on real devices (Ryu,
@@ -117,9 +132,12 @@ def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt:
     is the largest float.
     """
     limit = max_damping * abs(displacement) / servo_dt
-    return ops_for(displacement).clip(pc_force, -limit, limit)
+    if pc_force != pc_force:  # NaN passes through, as np.clip would let it
+        return pc_force
+    return min(max(pc_force, -limit), limit)
 
 
+@numba.vectorize(_THREE, cache=True)
 def damping_force(damping: np.ndarray | float, displacement: np.ndarray,
                   servo_dt: float) -> np.ndarray:
     """A series PC as a time-varying damper: ``f_PC = alpha * dx / dT`` (alpha >= 0 [N s/m]).

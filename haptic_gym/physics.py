@@ -20,23 +20,20 @@ intention positions at the two samples). The one-period step is therefore exact:
 
 with state ``z = [x_0..x_n-1, x_0'..x_n-1', x_h]``. No Euler sub-stepping anywhere.
 
-Everything is batched: states are shaped ``(num_envs, state_dim)`` and the discrete matrices
-``(num_envs, state_dim, state_dim)`` or, when every env shares them, ``(state_dim, state_dim)``.
-The product is written as an explicit, fixed-order sum of element-wise terms, so a batch of N and N
-batches of one give bit-identical trajectories (a BLAS matrix product would not promise that).
+The servo tick (:mod:`haptic_gym.servo`) steps one env at a time with the compiled
+:func:`transition_step`, the batch being a loop over envs: a batch of N and N batches of one run
+the same function on the same numbers and give the same bits. The product is a fixed-order sum
+(a BLAS matrix product would not promise that).
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
-from collections.abc import Callable
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import scipy.linalg
 
-from haptic_gym.backend import SCALAR
 from haptic_gym.params import DeviceParams, HandParams
 
 __all__ = [
@@ -47,14 +44,16 @@ __all__ = [
     "kinematic_probe",
     "mechanical_energy",
     "mode_frequencies",
+    "mode_kinetic_energy",
     "quantize",
+    "transition_step",
     "zoh_discretize",
 ]
 
+_SMALLEST_FLOAT = 5e-324  # the smallest positive (subnormal) double
+
 #: Input columns of every plant: actuator force [N], intention velocity [m/s].
 INPUT_FORCE, INPUT_INTENT_VELOCITY = 0, 1
-
-_rint = SCALAR.rint  # the encoder's rounding on the float path
 
 
 def continuous_matrices(
@@ -156,42 +155,60 @@ def mechanical_energy(
     return energy
 
 
-def quantize(position: np.ndarray | float, resolution: float) -> np.ndarray | float:
-    """Encoder reading: position rounded to the nearest multiple of ``resolution`` [m].
+@numba.vectorize(["float64(float64, float64)"], cache=True)
+def quantize(position: float, resolution: float) -> float:
+    """Encoder reading: ``x = q rint(x_true / q)``, the position rounded (half to even) to the
+    nearest multiple of the resolution ``q`` [m]; ``q = 0`` is an ideal encoder.
 
-    A resolution of 0 is an ideal encoder. Takes an array or one Python float
-    (:mod:`haptic_gym.backend`).
+    A NumPy ufunc: element-wise on arrays, and called per env inside the compiled tick.
     """
-    if type(position) is float:
-        return resolution * _rint(position / resolution) if resolution > 0.0 else position
-    if resolution <= 0.0:
-        return np.asarray(position, dtype=float).copy()
-    return resolution * np.rint(np.asarray(position, dtype=float) / resolution)
+    ideal = not resolution > 0.0
+    # No branch around the division: the compiler evaluates it speculatively, and x / 0 for the
+    # ideal encoder would raise NumPy's divide-by-zero warning. Any positive resolution is at
+    # least the smallest float, so the divisor is the resolution itself wherever it is used.
+    counts = np.rint((0.0 if ideal else position) / max(resolution, _SMALLEST_FLOAT))
+    return position if ideal else resolution * counts
 
 
-def _columns(matrix: np.ndarray, j: int) -> np.ndarray:
-    """Column ``j`` of a shared ``(m, k)`` or per-env ``(num_envs, m, k)`` matrix, as ``(m, 1)``
-    or ``(m, num_envs)``."""
-    column = matrix[..., j]
-    return column[:, None] if column.ndim == 1 else column.T
+@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+def mode_kinetic_energy(reduced_mass: float, actuator_velocity: float,
+                        gripper_velocity: float) -> float:
+    """Kinetic energy of the internal mode, ``mu (v_0 - v_1)^2 / 2`` [J], with ``mu`` the reduced
+    mass ``m_0 m_1 / (m_0 + m_1)`` of the link's two ends [kg] (0 for a rigid device)."""
+    relative = actuator_velocity - gripper_velocity
+    return 0.5 * reduced_mass * relative * relative
 
 
-@functools.cache
-def _unrolled_matvec(m: int) -> Callable[..., list[float]]:
-    """``A_d z + B_d [f, v_h]`` for one env of state size ``m`` on Python floats, written out.
+@numba.njit(cache=True)
+def transition_step(transition: np.ndarray, z: np.ndarray, force: float,
+                    intent_velocity: float, out: np.ndarray) -> None:
+    """One exact servo period of one env: ``z(k+1) = A_d z(k) + B_d [f_a(k), v_h(k)]``.
 
-    Generated once per ``m``: a Python loop over 35 products costs three times as much. Each row
-    is summed left to right, column 0 first, then the two inputs: exactly the order of the
-    batched :meth:`LinearPlant.step`, so both give the same bits.
+    Args:
+        transition: ``[A_d | B_d]``, ``(m, m + 2)``.
+        z: the state ``(m,)``.
+        force: held actuator force ``f_a`` over the period [N].
+        intent_velocity: held intention velocity ``v_h`` [m/s].
+        out: ``(m,)``, receives ``z(k+1)`` (may not be ``z``).
+
+    Each row is summed left to right, column 0 first, then the two inputs: a fixed order, so
+    every caller gets the same bits for the same numbers.
     """
-    names = ", ".join(f"z{j}" for j in range(m))
-    rows = [" + ".join([f"a[{i * m + j}] * z{j}" for j in range(m)]
-                       + [f"b[{2 * i}] * f", f"b[{2 * i + 1}] * w"]) for i in range(m)]
-    source = (f"def matvec(a, b, z, f, w):\n    {names}, = z\n"
-              f"    return [{', '.join(rows)}]\n")
-    namespace: dict[str, Callable[..., list[float]]] = {}
-    exec(source, namespace)  # the source is built from integers only
-    return namespace["matvec"]
+    m = z.shape[0]
+    for i in range(m):
+        acc = transition[i, 0] * z[0]
+        for j in range(1, m):
+            acc += transition[i, j] * z[j]
+        acc += transition[i, m] * force
+        acc += transition[i, m + 1] * intent_velocity
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _transition_batch(transitions: np.ndarray, z: np.ndarray, force: np.ndarray,
+                      intent_velocity: np.ndarray, out: np.ndarray) -> None:
+    for env in range(z.shape[0]):
+        transition_step(transitions[env], z[env], force[env], intent_velocity[env], out[env])
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,41 +232,33 @@ class LinearPlant:
     @property
     def state_dim(self) -> int:
         """Length of the plant state vector."""
-        return len(self.bd) // 2 if isinstance(self.bd, tuple) else int(self.ad.shape[-1])
+        return int(self.ad.shape[-1])
 
-    def step(self, z: np.ndarray | list[float], force: np.ndarray | float,
-             intent_velocity: np.ndarray | float) -> np.ndarray | list[float]:
-        """One exact servo period: ``z(k+1) = A_d z(k) + B_d [f_a(k), v_h(k)]``.
+    def transitions(self, num_envs: int) -> np.ndarray:
+        """``[A_d | B_d]`` of every env, ``(num_envs, m, m + 2)``."""
+        both = np.concatenate([self.ad, self.bd], axis=-1)
+        return np.ascontiguousarray(np.broadcast_to(both, (num_envs, *both.shape[-2:])))
+
+    def step(self, z: np.ndarray, force: np.ndarray | float,
+             intent_velocity: np.ndarray | float) -> np.ndarray:
+        """One exact servo period of every env (:func:`transition_step`).
 
         Args:
-            z: states ``(num_envs, m)``; or one env's state as a list of floats, with ``ad`` and
-                ``bd`` as row-major tuples (:meth:`single`).
+            z: states ``(num_envs, m)``.
             force: held actuator force over the period [N], ``(num_envs,)`` or a float.
             intent_velocity: held intention velocity over the period [m/s], likewise.
-        """
-        ad, bd = self.ad, self.bd
-        # Fixed-order accumulation, column 0 first, then the inputs: identical bits for any
-        # batch size and for the float path.
-        if type(z) is list:
-            return _unrolled_matvec(len(z))(ad, bd, z, force, intent_velocity)
-        # Accumulated as (m, num_envs) blocks, returned as its (num_envs, m) transpose: every
-        # operand row is then contiguous when ad is laid out (column, row, env), as the env core
-        # lays it out, and the next step's state columns z[:, j] are contiguous too.
-        out = _columns(ad, 0) * z[:, 0]
-        product = np.empty_like(out)
-        for j in range(1, z.shape[1]):
-            out += np.multiply(_columns(ad, j), z[:, j], out=product)
-        out += np.multiply(_columns(bd, INPUT_FORCE), force, out=product)
-        out += np.multiply(_columns(bd, INPUT_INTENT_VELOCITY), intent_velocity, out=product)
-        return out.T
 
-    def single(self, env: int = 0) -> LinearPlant:
-        """Env ``env``'s plant for the float path: ``ad``, ``bd`` as row-major tuples of
-        floats."""
-        ad = self.ad if self.ad.ndim == 2 else self.ad[env]
-        bd = self.bd if self.bd.ndim == 2 else self.bd[env]
-        return dataclasses.replace(self, ad=tuple(ad.ravel().tolist()),
-                                   bd=tuple(bd.ravel().tolist()))
+        Returns:
+            ``z(k+1)``, ``(num_envs, m)``.
+        """
+        states = np.ascontiguousarray(z, dtype=float)
+        n = states.shape[0]
+        out = np.empty_like(states)
+        _transition_batch(self.transitions(n), states,
+                          np.ascontiguousarray(np.broadcast_to(force, (n,)), dtype=float),
+                          np.ascontiguousarray(np.broadcast_to(intent_velocity, (n,)),
+                                               dtype=float), out)
+        return out
 
 
 def flexible_plant(

@@ -51,13 +51,14 @@ class BaselinePolicy:
         self.pc = pc
         self.servo_dt = float(base.servo_dt)
         self.alpha_max = float(base.alpha_max)
-        self.frame_dim = int(base.core.frame_dim)
-        if pc == "model" and not base.core.privileged:
+        self.frame_dim = int(base.env_config.frame_dim)
+        if pc == "model" and not base.env_config.privileged:
             raise ValueError("the model baseline needs the model reference: make the env with "
                              "privileged=True")
-        self.coupling = float(np.max(base.core.config.coupling)) if pc == "coupling" else 0.0
+        self.coupling = (float(np.max(base.core.params["coupling_damping"]))
+                         if pc == "coupling" else 0.0)
         # The damping cap of pc-limited, from the nominal device the env exposes.
-        self.damping_limit = (float(np.max(base.core.config.pc_damping_limit))
+        self.damping_limit = (float(np.max(base.core.params["pc_damping_limit"]))
                               if pc == "pc-limited" else 0.0)
 
     def damping(self, obs: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ intention trajectory and the duration. The presets follow the paper:
 ==================  =====================================================================
 
 :func:`randomize` draws hands and devices from documented ranges; :func:`rollout` runs a batch of
-scenarios through the one servo transition (:func:`haptic_gym.servo.step`).
+scenarios through the one compiled servo tick (:func:`haptic_gym.servo.rollout_batch`).
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 
+import numba
 import numpy as np
 
 from haptic_gym.friction import friction_tables
@@ -40,7 +41,13 @@ from haptic_gym.params import (
     TimingParams,
 )
 from haptic_gym.physics import continuous_matrices, flexible_plant, kinematic_probe
-from haptic_gym.servo import ServoConfig, ServoState, initial_state, step
+from haptic_gym.servo import (
+    RECORD_KEYS,
+    ServoConfig,
+    initial_state,
+    record_dtype,
+    rollout_batch,
+)
 from haptic_gym.virtual_env import (
     DampedFieldWall,
     HeldMass,
@@ -51,15 +58,69 @@ from haptic_gym.virtual_env import (
 
 __all__ = [
     "DEVICE_RANGES",
+    "MAX_WAYPOINTS",
     "SCENARIO_NAMES",
     "PiecewiseLinearIntent",
     "Scenario",
     "SinusoidalIntent",
     "batch_config",
     "make_scenario",
+    "piecewise_linear_position",
     "randomize",
     "rollout",
+    "sinusoid_position",
 ]
+
+#: Most waypoints an intention may have (the env keeps them per episode, not a table per step).
+MAX_WAYPOINTS = 32
+
+
+@numba.njit(cache=True)
+def piecewise_linear_position(times: np.ndarray, positions: np.ndarray, count: int,
+                              t: float) -> float:
+    """The intention at time ``t`` [s] through the first ``count`` waypoints, linear between
+    them and held beyond the ends [m]: ``np.interp``'s arithmetic (the slope of the segment,
+    times the time since its start, plus its start)."""
+    if t >= times[count - 1]:
+        return positions[count - 1]
+    if t < times[0]:
+        return positions[0]
+    low, high = 0, count - 1  # times[low] <= t < times[high]
+    while high - low > 1:
+        middle = (low + high) // 2
+        if times[middle] <= t:
+            low = middle
+        else:
+            high = middle
+    if times[low] == t:
+        return positions[low]
+    slope = (positions[low + 1] - positions[low]) / (times[low + 1] - times[low])
+    return slope * (t - times[low]) + positions[low]
+
+
+@numba.njit(cache=True)
+def sinusoid_position(amplitude: float, angular_frequency: float, offset: float,
+                      t: float) -> float:
+    """``offset + amplitude sin(omega t)`` [m] at time ``t`` [s]."""
+    return offset + amplitude * np.sin(angular_frequency * t)
+
+
+@numba.njit(cache=True)
+def _piecewise_linear_positions(times: np.ndarray, positions: np.ndarray,
+                                t: np.ndarray) -> np.ndarray:
+    out = np.empty(t.shape[0])
+    for i in range(t.shape[0]):
+        out[i] = piecewise_linear_position(times, positions, times.shape[0], t[i])
+    return out
+
+
+@numba.njit(cache=True)
+def _sinusoid_positions(amplitude: float, angular_frequency: float, offset: float,
+                        t: np.ndarray) -> np.ndarray:
+    out = np.empty(t.shape[0])
+    for i in range(t.shape[0]):
+        out[i] = sinusoid_position(amplitude, angular_frequency, offset, t[i])
+    return out
 
 
 @dataclass(frozen=True)
@@ -78,14 +139,21 @@ class PiecewiseLinearIntent:
         t = np.asarray(self.times, dtype=float)
         if len(self.times) != len(self.positions) or len(self.times) < 2:
             raise ValueError("PiecewiseLinearIntent needs matching times and positions (>= 2)")
+        if len(self.times) > MAX_WAYPOINTS:
+            raise ValueError(f"PiecewiseLinearIntent has {len(self.times)} waypoints, at most "
+                             f"{MAX_WAYPOINTS} are supported")
         if not np.all(np.isfinite(t)) or not np.all(np.isfinite(self.positions)):
             raise ValueError("PiecewiseLinearIntent waypoints must be finite")
         if t[0] != 0.0 or np.any(np.diff(t) <= 0):
             raise ValueError("PiecewiseLinearIntent.times must start at 0 and increase")
 
     def position(self, t: np.ndarray) -> np.ndarray:
-        """Intention position [m] at times ``t`` [s] (held at the last waypoint after it)."""
-        return np.interp(t, self.times, self.positions)
+        """Intention position [m] at times ``t`` [s] (held at the last waypoint after it;
+        :func:`piecewise_linear_position`)."""
+        times = np.asarray(t, dtype=float)
+        return _piecewise_linear_positions(np.array(self.times, dtype=float),
+                                           np.array(self.positions, dtype=float),
+                                           times.ravel()).reshape(times.shape)
 
 
 @dataclass(frozen=True)
@@ -103,8 +171,10 @@ class SinusoidalIntent:
     offset: float = 0.0
 
     def position(self, t: np.ndarray) -> np.ndarray:
-        """Intention position [m] at times ``t`` [s]."""
-        return self.offset + self.amplitude * np.sin(self.angular_frequency * np.asarray(t))
+        """Intention position [m] at times ``t`` [s] (:func:`sinusoid_position`)."""
+        times = np.asarray(t, dtype=float)
+        return _sinusoid_positions(float(self.amplitude), float(self.angular_frequency),
+                                   float(self.offset), times.ravel()).reshape(times.shape)
 
 
 Intent = PiecewiseLinearIntent | SinusoidalIntent
@@ -401,14 +471,13 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
     if any(s.num_steps != steps for s in batch):
         raise ValueError("a batch must share one episode length")
     intent = np.stack([s.intent_positions() for s in batch], axis=1)
-    intent_velocity = np.diff(intent, axis=0) / config.servo_dt
-    state: ServoState = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
-    records: dict[str, list[np.ndarray]] = {}
-    for k in range(steps):
-        state, record = step(config, state, intent_velocity[k])
-        for key, value in record.items():
-            records.setdefault(key, []).append(value)
-    out = {key: np.stack(values) for key, values in records.items()}
+    intent_velocity = np.ascontiguousarray(np.diff(intent, axis=0) / config.servo_dt)
+    state = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
+    packed = config.pack(len(batch))
+    records = np.zeros((steps, len(batch)), dtype=record_dtype(config.plant.state_dim))
+    rollout_batch(packed.loop, packed.params, state.data, packed.slip, packed.stick,
+                  packed.holding, intent_velocity, records)
+    out = {key: np.ascontiguousarray(records[key]) for key in RECORD_KEYS}
     out["time"] = np.arange(steps) * config.servo_dt
     out["intent"] = intent[:-1]
     return out

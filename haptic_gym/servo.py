@@ -1,6 +1,6 @@
-"""The sampled-data servo loop: one batched transition function for every caller.
+"""The sampled-data servo loop: one compiled tick for every caller.
 
-Per servo tick ``k`` (all arrays ``(num_envs,)``):
+Per servo tick ``k``, per env:
 
 1. encoder: ``x(k) = quantize(x_actuator(t_k))``; ``dx(k) = x(k) - x(k-1)``;
    backward-difference velocity ``v(k) = dx(k) / dT``;
@@ -8,7 +8,7 @@ Per servo tick ``k`` (all arrays ``(num_envs,)``):
    output applied over the last interval (the delay line carries it); which port it watches is
    ``ServoConfig.observer`` (below);
 3. VE: ``f_2(k)``, ``S(k)``, ``D(k)``; model-free reference ``E_mf(k) = E_mf(k-1) + f_2(k) dx(k)``;
-4. dissipator: the baseline PC law named by ``pc`` and/or a damping ``alpha(k) >= 0`` from an
+4. dissipator: the baseline PC law named by ``pc`` and a damping ``alpha(k) >= 0`` from an
    agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``; the network's output is
    ``f_1(k) = f_2(k) + f_PC(k)`` (paper Fig. 8, step 7);
 5. a computation delay of ``delay_steps`` samples, then the actuator saturation
@@ -17,6 +17,12 @@ Per servo tick ``k`` (all arrays ``(num_envs,)``):
    and the held intention velocity; Coulomb friction on the actuator mass, if any, is exact
    stick-slip (:mod:`haptic_gym.friction`).
 
+Steps 1-3 are :func:`sense_env`, steps 4-6 :func:`act_env`; both are compiled (numba) and take
+one env's records, so the single env, the vector env (a loop over envs), :func:`step` and
+:func:`haptic_gym.scenarios.rollout` run the same machine code on the same numbers, and an env's
+trajectory does not depend on the batch it is in. ``NUMBA_DISABLE_JIT=1`` runs the same source as
+plain Python, for a debugger.
+
 Observer port (``ServoConfig.observer``):
 
 - ``"commanded"`` (default, the paper's): the PO integrates ``f_1 = f_2 + f_PC`` as the network
@@ -24,29 +30,30 @@ Observer port (``ServoConfig.observer``):
   references (S + D, Eqn. 6) are the VE's own energies: the observer and the reference watch the
   same port, the network's.
 - ``"delivered"``: the PO integrates the force after saturation, ``sat(f_1)``, and every
-  reference is the energy of the VE *as rendered* (:meth:`VirtualEnvironment.rendered_energy`;
-  for the spring ``integral of sat(K x) dx``; Eqn. 6 integrates ``sat(f_2)``), so again both watch
+  reference is the energy of the VE *as rendered*
+  (:func:`haptic_gym.virtual_env.ve_rendered_energy`; for the spring ``integral of sat(K x)
+  dx``; Eqn. 6 integrates ``sat(f_2)``), so again both watch
   one port, the device's. Mixing the two (a delivered PO against an unsaturated reference) makes
   ``W = E_obsv - S`` go negative for a reason the VE never caused.
 
-The baseline evaluation and the figures call :func:`step`; the env core calls its two halves,
-:func:`sense` and :func:`act`, so that the observation can be built between them.
-Everything is element-wise or a fixed-order sum, so each env's trajectory does not depend on
-the batch it is in. The same functions also run one env on Python floats (the single env's float
-path, :mod:`haptic_gym.backend`; ``ServoConfig.single``, ``ServoState.single``, ``Sensed.single``
-make its inputs), bit-identical to the batch.
+Data: a batch is three structured arrays, one record per env. The **loop** record holds what
+every env shares (:data:`LOOP_DTYPE`), the **parameter** records what is fixed during an episode
+(:func:`params_dtype`), the **state** records the loop after sensing sample ``k``
+(:func:`state_dtype`): the plant at ``t_k``, the encoder reading, the observer, the references
+and the VE's force and state. The stick-slip tables, when a device has friction, are arrays
+beside them (:class:`haptic_gym.friction.FrictionTables`).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from haptic_gym.backend import ops_for
-from haptic_gym.friction import FrictionTables, friction_step
+from haptic_gym.friction import FrictionTables, step_env
 from haptic_gym.passivity import (
     PC_NAMES,
     coupling_damping,
@@ -57,19 +64,31 @@ from haptic_gym.passivity import (
     pc_reference_following,
     pc_zero_threshold,
 )
-from haptic_gym.physics import LinearPlant, quantize
-from haptic_gym.virtual_env import VirtualEnvironment
+from haptic_gym.physics import LinearPlant, quantize, transition_step
+from haptic_gym.virtual_env import (
+    VE_PARAM_DIM,
+    VE_STATE_FIELDS,
+    VirtualEnvironment,
+    ve_evaluate,
+    ve_initial_state,
+    ve_rendered_energy,
+)
 
 __all__ = [
-    "Sensed",
+    "LOOP_DTYPE",
+    "OBSERVER_PORTS",
+    "RECORD_KEYS",
+    "PackedLoop",
     "ServoConfig",
     "ServoState",
-    "act",
-    "baseline_pc_force",
+    "act_env",
     "delivered_pc_force",
     "initial_state",
+    "params_dtype",
+    "record_dtype",
     "saturate",
-    "sense",
+    "sense_env",
+    "state_dtype",
     "step",
 ]
 
@@ -78,14 +97,81 @@ _NO_CAP = float(np.finfo(float).max)
 
 #: The ports the passivity observer can watch (see the module docstring).
 OBSERVER_PORTS = ("commanded", "delivered")
+_DELIVERED = 1
 
-def saturate(force: np.ndarray, max_force: np.ndarray | float) -> np.ndarray:
+#: The compiled tick's codes of the PC laws: the position in :data:`PC_NAMES`.
+(PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED) = range(6)
+assert PC_NAMES == ("none", "zero", "model", "model-free", "coupling", "pc-limited")
+
+#: What every env of a batch shares.
+LOOP_DTYPE = np.dtype([
+    ("servo_dt", "f8"),            # dT [s]
+    ("encoder_resolution", "f8"),  # q [m], 0: ideal
+    ("ve_kind", "i8"),             # VirtualEnvironment.KIND
+    ("pc_law", "i8"),              # position in PC_NAMES
+    ("observer", "i8"),            # position in OBSERVER_PORTS
+    ("velocity_index", "i8"),      # state column of the actuator velocity (stick-slip)
+])
+
+
+@functools.cache
+def params_dtype(state_dim: int) -> np.dtype:
+    """One env's parameters, fixed during an episode, for a plant of ``state_dim`` states."""
+    return np.dtype([
+        ("transition", "f8", (state_dim, state_dim + 2)),  # [A_d | B_d]
+        ("max_force", "f8"),          # actuator saturation [N]
+        ("coulomb_friction", "f8"),   # f_c [N]
+        ("ve", "f8", (VE_PARAM_DIM,)),  # the VE's packed parameters
+        ("coupling_damping", "f8"),   # pc="coupling"'s fixed damper [N s/m]
+        ("pc_damping_limit", "f8"),   # pc="pc-limited"'s alpha_max [N s/m]
+    ])
+
+
+@functools.cache
+def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
+    """One env's loop state after sensing sample ``k``."""
+    return np.dtype([
+        ("plant", "f8", (state_dim,)),   # z(t_k)
+        ("position", "f8"),              # x(k) [m]
+        ("displacement", "f8"),          # dx(k) [m]
+        ("velocity", "f8"),              # v(k) = dx / dT [m/s]
+        ("observed_energy", "f8"),       # E_obsv(k) [J]
+        ("ve_force", "f8"),              # f_2(k) [N]
+        ("reference_force", "f8"),       # f_2 at the observed port [N]
+        ("model_reference", "f8"),       # S(k) + D(k) [J]
+        ("model_free_reference", "f8"),  # E_mf(k), Eqn. 6 [J]
+        ("dissipated_energy", "f8"),     # D(k) [J]
+        ("in_contact", "?"),
+        ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
+        ("port_force", "f8"),            # f_1 applied over [t_k-1, t_k) [N]
+        ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
+    ])
+
+
+#: The record of one tick (:func:`step`, :func:`haptic_gym.scenarios.rollout`).
+RECORD_KEYS = ("position", "displacement", "velocity", "ve_force", "pc_force", "port_force",
+               "applied_force", "observed_energy", "model_reference", "model_free_reference",
+               "predicted_energy", "in_contact", "plant")
+
+
+@functools.cache
+def record_dtype(state_dim: int) -> np.dtype:
+    """One env's record of sample ``k`` (:data:`RECORD_KEYS`)."""
+    return np.dtype([(key, "?") if key == "in_contact" else
+                     (key, "f8", (state_dim,)) if key == "plant" else (key, "f8")
+                     for key in RECORD_KEYS])
+
+
+@numba.vectorize(["float64(float64, float64)"], cache=True)
+def saturate(force: float, max_force: float) -> float:
     """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
-    return ops_for(force).clip(force, -max_force, max_force)
+    if force != force:
+        return force
+    return min(max(force, -max_force), max_force)
 
 
-def delivered_pc_force(ve_force: np.ndarray, pc_force: np.ndarray,
-                       max_force: np.ndarray | float) -> np.ndarray:
+@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+def delivered_pc_force(ve_force: float, pc_force: float, max_force: float) -> float:
     """The PC's share of the commanded force after saturation: ``sat(f_2 + f_PC) - sat(f_2)`` [N].
 
     This is what the actuator could actually deliver of the PC's command; the commanded
@@ -94,12 +180,26 @@ def delivered_pc_force(ve_force: np.ndarray, pc_force: np.ndarray,
     return saturate(ve_force + pc_force, max_force) - saturate(ve_force, max_force)
 
 
+class PackedLoop(NamedTuple):
+    """A configuration as the compiled tick reads it.
+
+    Attributes:
+        loop: ``(1,)`` :data:`LOOP_DTYPE`.
+        params: ``(num_envs,)`` :func:`params_dtype`.
+        slip, stick, holding: the stick-slip tables (:class:`FrictionTables`), ``(num_envs,
+            ...)``; zero levels when no env has friction.
+    """
+
+    loop: np.ndarray
+    params: np.ndarray
+    slip: np.ndarray
+    stick: np.ndarray
+    holding: np.ndarray
+
+
 @dataclass(frozen=True, eq=False)
 class ServoConfig:
     """Everything fixed during an episode of a batch of envs.
-
-    Derived values (``coupling``, ``has_friction``) are computed once per instance: a caller that
-    writes new episodes into the arrays in place makes a fresh copy with ``dataclasses.replace``.
 
     Attributes:
         plant: the sampled plant (shared or per-env matrices).
@@ -116,6 +216,11 @@ class ServoConfig:
         friction_plant: the stick-slip tables of the plant
             (:func:`haptic_gym.friction.friction_tables`), needed when any env has Coulomb
             friction; built from ``plant``'s continuous model by the caller.
+
+    Raises:
+        ValueError: on an unknown ``pc`` or ``observer``, a non-positive ``servo_dt``, a
+            negative or fractional ``delay_steps``, a negative or non-finite friction, or
+            friction without its tables.
     """
 
     plant: LinearPlant
@@ -169,82 +274,235 @@ class ServoConfig:
 
     @functools.cached_property
     def has_friction(self) -> bool:
-        """Whether any env has Coulomb friction (the loop skips the friction model if not)."""
+        """Whether any env has Coulomb friction."""
         return bool(np.any(self.coulomb_friction))
 
-    def single(self, env: int = 0) -> ServoConfig:
-        """Env ``env`` of this batch for the float path: every per-env value a Python float."""
-        def scalar(value: np.ndarray | float) -> float:
-            value = np.asarray(value, dtype=float)
-            return float(value if value.ndim == 0 else value[env])
+    def pack(self, num_envs: int) -> PackedLoop:
+        """This configuration for ``num_envs`` envs as the compiled tick reads it."""
+        m = self.plant.state_dim
+        loop = np.zeros(1, dtype=LOOP_DTYPE)
+        loop["servo_dt"] = self.servo_dt
+        loop["encoder_resolution"] = self.encoder_resolution
+        loop["ve_kind"] = self.ve.KIND
+        loop["pc_law"] = PC_NAMES.index(self.pc)
+        loop["observer"] = OBSERVER_PORTS.index(self.observer)
+        params = np.zeros(num_envs, dtype=params_dtype(m))
+        params["transition"] = self.plant.transitions(num_envs)
+        params["max_force"] = self.max_force
+        params["coulomb_friction"] = self.coulomb_friction
+        params["ve"] = self.ve.packed(num_envs)
+        params["coupling_damping"] = self.coupling
+        params["pc_damping_limit"] = self.pc_damping_limit
+        tables = self.friction_plant
+        if tables is None or not self.has_friction:
+            none = np.zeros((num_envs, 0, m, m + 2))
+            return PackedLoop(loop, params, none, none.copy(), np.zeros((num_envs, m + 2)))
+        if tables.slip.shape[0] != num_envs:
+            raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch has "
+                             f"{num_envs}")
+        loop["velocity_index"] = tables.velocity_index
+        return PackedLoop(loop, params, np.ascontiguousarray(tables.slip),
+                          np.ascontiguousarray(tables.stick),
+                          np.ascontiguousarray(tables.holding_row))
 
-        return dataclasses.replace(
-            self, plant=self.plant.single(env), ve=self.ve.single(env),
-            max_force=scalar(self.max_force), encoder_resolution=float(self.encoder_resolution),
-            coulomb_friction=scalar(self.coulomb_friction),
-            friction_plant=(None if self.friction_plant is None
-                            else self.friction_plant.single(env)))
 
-
-@dataclass(eq=False, slots=True)
 class ServoState:
-    """The loop's state for a batch of envs (all leading dimensions ``num_envs``).
+    """The loop's state for a batch of envs after sensing sample ``k``: a structured array
+    ``data`` with one :func:`state_dtype` record per env; each field reads as an attribute
+    (``state.plant`` is ``(num_envs, m)``, ``state.observed_energy`` ``(num_envs,)``)."""
 
-    Attributes:
-        plant: plant state ``z`` ``(num_envs, m)``.
-        position: last encoder reading ``x(k-1)`` [m].
-        port_force: the network's output ``f_1`` applied over the current interval, before
-            saturation [N].
-        delay_queue: outputs ``f_1`` computed but not yet applied, oldest first
-            ``(num_envs, d)``.
-        observed_energy: ``E_obsv`` [J].
-        model_free_reference: ``E_mf`` (Eqn. 6) [J].
-        dissipated_energy: ``D`` of the VE model [J].
-        ve_state: internal state of the VE.
-        step_count: samples taken.
+    __slots__ = ("data",)
+
+    def __init__(self, data: np.ndarray) -> None:
+        self.data = data
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[name]
+        except (KeyError, ValueError):
+            raise AttributeError(f"ServoState has no field {name!r}") from None
+
+    @property
+    def predicted_energy(self) -> np.ndarray:
+        """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J], ``f_2`` at the observed
+        port."""
+        return self.data["observed_energy"] + self.data["reference_force"] * self.data[
+            "displacement"]
+
+
+@numba.njit(cache=True)
+def sense_env(loop, params, state) -> None:
+    """Steps 1-3 of the tick for one env: encoder, passivity observer, VE and references at
+    sample ``k``, written into its state record (which held sample ``k - 1`` and the plant at
+    ``t_k``)."""
+    dt = loop.servo_dt
+    max_force = params.max_force
+    x = quantize(state.plant[0], loop.encoder_resolution)
+    dx = x - state.position
+    v = dx / dt
+    delivered_port = loop.observer == _DELIVERED
+    observed_force = (saturate(state.port_force, max_force) if delivered_port
+                      else state.port_force)
+    state.observed_energy = observed_energy_step(state.observed_energy, observed_force, dx)
+    force, stored, dissipation, in_contact = ve_evaluate(loop.ve_kind, params.ve, x, v, dx,
+                                                         state.ve_state, dt)
+    reference_force = force
+    if delivered_port:
+        reference_force = saturate(force, max_force)
+        stored, dissipation = ve_rendered_energy(loop.ve_kind, params.ve, x, force, stored,
+                                                 dissipation, max_force)
+    state.dissipated_energy = state.dissipated_energy + dissipation
+    state.model_free_reference = model_free_reference_step(state.model_free_reference,
+                                                           reference_force, dx)
+    state.position = x
+    state.displacement = dx
+    state.velocity = v
+    state.ve_force = force
+    state.reference_force = reference_force
+    state.model_reference = stored + state.dissipated_energy
+    state.in_contact = in_contact
+
+
+@numba.njit(cache=True)
+def baseline_pc_force(loop, params, state) -> float:
+    """The force ``f_PC(k)`` of the loop's baseline PC law at sample ``k`` [N]."""
+    law = loop.pc_law
+    e_obsv, dx = state.observed_energy, state.displacement
+    if law == PC_ZERO:
+        return pc_zero_threshold(e_obsv, state.reference_force, dx)
+    if law == PC_MODEL:
+        return pc_reference_following(e_obsv, state.model_reference, dx)
+    if law == PC_MODEL_FREE:
+        return pc_reference_following(e_obsv, state.model_free_reference, dx)
+    if law == PC_COUPLING:
+        return damping_force(params.coupling_damping, dx, loop.servo_dt)
+    if law == PC_LIMITED:
+        return pc_damping_limited(pc_zero_threshold(e_obsv, state.reference_force, dx), dx,
+                                  loop.servo_dt, params.pc_damping_limit)
+    return 0.0
+
+
+@numba.njit(cache=True)
+def act_env(loop, params, state, slip, stick, holding, intent_velocity: float,
+            agent_damping: float, scratch: np.ndarray) -> tuple[float, float, float]:
+    """Steps 4-6 of the tick for one env: dissipator, delay, saturation and the exact plant
+    step over ``[t_k, t_k+1)``; the state record then holds the plant at ``t_k+1``.
+
+    Args:
+        loop, params, state: the env's records (the state sensed at sample ``k``).
+        slip, stick, holding: its stick-slip tables (read only if it has friction).
+        intent_velocity: held intention velocity over the period [m/s].
+        agent_damping: series-PC damping ``alpha(k) >= 0`` of a learned dissipator [N s/m],
+            added to the baseline PC's force.
+        scratch: ``(m,)`` work space.
+
+    Returns:
+        ``f_PC(k)`` (commanded), the network output ``f_1`` applied over the period (before
+        saturation) and the applied force ``sat(f_1)`` [N].
     """
+    dx = state.displacement
+    pc_force = (baseline_pc_force(loop, params, state)
+                + damping_force(agent_damping, dx, loop.servo_dt))
+    # The network's output (Fig. 8, step 7); the device delays it, then saturates it.
+    port = state.ve_force + pc_force
+    queue = state.delay_queue
+    applied_port = port
+    if queue.shape[0] > 0:
+        applied_port = queue[0]
+        for j in range(queue.shape[0] - 1):
+            queue[j] = queue[j + 1]
+        queue[queue.shape[0] - 1] = port
+    applied = saturate(applied_port, params.max_force)
+    if params.coulomb_friction > 0.0:
+        step_env(slip, stick, holding, state.plant, -applied, intent_velocity,
+                 params.coulomb_friction, loop.velocity_index, 0, scratch)
+    else:
+        transition_step(params.transition, state.plant, -applied, intent_velocity, scratch)
+    state.plant[:] = scratch
+    state.port_force = applied_port
+    return pc_force, applied_port, applied
 
-    plant: np.ndarray
-    position: np.ndarray
-    port_force: np.ndarray
-    delay_queue: np.ndarray
-    observed_energy: np.ndarray
-    model_free_reference: np.ndarray
-    dissipated_energy: np.ndarray
-    ve_state: dict[str, np.ndarray] = field(default_factory=dict)
-    step_count: np.ndarray | None = None
 
-    def assign(self, index: np.ndarray, other: ServoState) -> None:
-        """Overwrite the envs in ``index`` with ``other`` (a state for exactly those envs)."""
-        for name in ("plant", "position", "port_force", "delay_queue", "observed_energy",
-                     "model_free_reference", "dissipated_energy", "step_count"):
-            getattr(self, name)[index] = getattr(other, name)
-        for key, value in other.ve_state.items():
-            self.ve_state[key][index] = value
+@numba.njit(cache=True)
+def write_record(state, pc_force: float, port_force: float, applied_force: float,
+                 record) -> None:
+    """The record of sample ``k`` (:data:`RECORD_KEYS`) from the state sensed at ``k`` and what
+    :func:`act_env` returned; call it before :func:`act_env` steps the plant, or pass the plant
+    at ``t_k`` in the record already."""
+    record.position = state.position
+    record.displacement = state.displacement
+    record.velocity = state.velocity
+    record.ve_force = state.ve_force
+    record.pc_force = pc_force
+    record.port_force = port_force
+    record.applied_force = applied_force
+    record.observed_energy = state.observed_energy
+    record.model_reference = state.model_reference
+    record.model_free_reference = state.model_free_reference
+    record.predicted_energy = state.observed_energy + state.reference_force * state.displacement
+    record.in_contact = state.in_contact
 
-    def single(self, env: int = 0) -> ServoState:
-        """Env ``env`` of this batch for the float path: floats, the plant state a list, the
-        delay line a tuple."""
-        return ServoState(
-            plant=self.plant[env].tolist(), position=float(self.position[env]),
-            port_force=float(self.port_force[env]),
-            delay_queue=tuple(self.delay_queue[env].tolist()),
-            observed_energy=float(self.observed_energy[env]),
-            model_free_reference=float(self.model_free_reference[env]),
-            dissipated_energy=float(self.dissipated_energy[env]),
-            ve_state={key: float(value[env]) for key, value in self.ve_state.items()},
-            step_count=int(self.step_count[env]) if self.step_count is not None else None,
-        )
+
+@numba.njit(cache=True)
+def tick_batch(loop, params, state, slip, stick, holding, intent_velocity: np.ndarray,
+               agent_damping: np.ndarray, record) -> None:
+    """One servo tick of every env: act on sample ``k``, record it, sense ``k + 1``."""
+    settings = loop[0]
+    scratch = np.empty(state[0].plant.shape[0])
+    for env in range(state.shape[0]):
+        s, p, r = state[env], params[env], record[env]
+        r.plant[:] = s.plant
+        pc_force, port_force, applied = act_env(settings, p, s, slip[env], stick[env],
+                                                holding[env], intent_velocity[env],
+                                                agent_damping[env], scratch)
+        write_record(s, pc_force, port_force, applied, r)
+        sense_env(settings, p, s)
+
+
+@numba.njit(cache=True)
+def rollout_batch(loop, params, state, slip, stick, holding, intent_velocity: np.ndarray,
+                  records) -> None:
+    """:func:`tick_batch` for every sample of ``intent_velocity`` ``(T, num_envs)``, no agent;
+    ``records`` ``(T, num_envs)`` receives every tick's record."""
+    no_damping = np.zeros(state.shape[0])
+    for k in range(intent_velocity.shape[0]):
+        tick_batch(loop, params, state, slip, stick, holding, intent_velocity[k], no_damping,
+                   records[k])
+
+
+@numba.njit(cache=True)
+def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: float) -> None:
+    """Write the loop at rest before sample 0 into ``state``, then sense sample 0."""
+    state.plant[:] = plant_state
+    x0 = quantize(plant_state[0], loop.encoder_resolution)
+    state.position = x0
+    state.port_force = 0.0
+    state.delay_queue[:] = 0.0
+    state.observed_energy = initial_energy
+    state.model_free_reference = 0.0
+    state.dissipated_energy = 0.0
+    ve_initial_state(loop.ve_kind, params.ve, x0, state.ve_state)
+    sense_env(loop, params, state)
+
+
+@numba.njit(cache=True)
+def _start_batch(loop, params, state, plant_state: np.ndarray,
+                 initial_energy: np.ndarray) -> None:
+    for env in range(state.shape[0]):
+        start_env(loop[0], params[env], state[env], plant_state[env], initial_energy[env])
 
 
 def initial_state(config: ServoConfig, plant_state: np.ndarray,
                   initial_energy: np.ndarray | float = 0.0) -> ServoState:
-    """The loop's state at rest before sample 0.
+    """The loop at rest before sample 0, sensed at sample 0.
 
     Args:
         config: the loop.
         plant_state: initial plant states ``(num_envs, m)``.
         initial_energy: initial PO energy [J] (0: a fresh observer).
+
+    Raises:
+        ValueError: on a plant state of the wrong shape or non-finite values.
     """
     z = np.array(plant_state, dtype=float, copy=True)
     if z.ndim != 2 or z.shape[1] != config.plant.state_dim:
@@ -255,211 +513,55 @@ def initial_state(config: ServoConfig, plant_state: np.ndarray,
     if not np.all(np.isfinite(initial_energy)):
         raise ValueError(f"initial_energy must be finite, got {initial_energy!r}")
     n = z.shape[0]
-    x0 = quantize(z[:, config.plant.actuator_index], config.encoder_resolution)
-    zeros = np.zeros(n)
-    return ServoState(
-        plant=z,
-        position=x0,
-        port_force=zeros.copy(),
-        delay_queue=np.zeros((n, int(config.delay_steps))),
-        observed_energy=zeros + initial_energy,
-        model_free_reference=zeros.copy(),
-        dissipated_energy=zeros.copy(),
-        ve_state=config.ve.initial_state(x0),
-        step_count=np.zeros(n, dtype=np.int64),
-    )
+    packed = _packed(config, n)
+    data = np.zeros(n, dtype=state_dtype(z.shape[1], int(config.delay_steps)))
+    _start_batch(packed.loop, packed.params, data, z,
+                 np.ascontiguousarray(np.broadcast_to(initial_energy, (n,)), dtype=float))
+    return ServoState(data)
 
 
-@dataclass(eq=False, slots=True)
-class Sensed:
-    """What the loop knows at sample ``k`` before the dissipator acts (all ``(num_envs,)``, or
-    floats on the float path). Treated as immutable; not frozen only because a frozen
-    dataclass costs microseconds to build, once per tick.
-
-    Attributes:
-        position: encoder reading ``x(k)`` [m].
-        displacement: ``dx(k)`` [m].
-        velocity: backward-difference ``v(k)`` [m/s].
-        observed_energy: ``E_obsv(k)`` [J] (up to ``f_1(k-1) dx(k)``).
-        ve_force: ``f_2(k)`` [N].
-        reference_force: the VE force at the observed port: ``f_2(k)`` when the observer
-            watches the network's output, ``sat(f_2(k))`` when it watches the delivered force
-            [N]; what Eqn. 6 and the Eqn. 3 prediction integrate.
-        model_reference: ``S(k) + D(k)`` [J] (as rendered, for the delivered port).
-        model_free_reference: ``E_mf(k)`` (Eqn. 6) [J].
-        in_contact: the VE's contact flag.
-        dissipated_energy: ``D(k)`` [J].
-        ve_state: the VE's state after sample ``k``.
-    """
-
-    position: np.ndarray
-    displacement: np.ndarray
-    velocity: np.ndarray
-    observed_energy: np.ndarray
-    ve_force: np.ndarray
-    reference_force: np.ndarray
-    model_reference: np.ndarray
-    model_free_reference: np.ndarray
-    in_contact: np.ndarray
-    dissipated_energy: np.ndarray
-    ve_state: dict[str, np.ndarray]
-
-    @property
-    def predicted_energy(self) -> np.ndarray:
-        """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J], ``f_2`` at the observed
-        port."""
-        return self.observed_energy + self.reference_force * self.displacement
-
-    def single(self, env: int = 0) -> Sensed:
-        """Env ``env`` of this batch for the float path (Python floats and bools)."""
-        values = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-        out = {name: (value[env].item() if name != "ve_state"
-                      else {key: float(v[env]) for key, v in value.items()})
-               for name, value in values.items()}
-        return Sensed(**out)
-
-
-def sense(config: ServoConfig, state: ServoState) -> Sensed:
-    """Steps 1-3 of the tick: encoder, passivity observer, VE and references at sample ``k``."""
-    dt = config.servo_dt
-    xp = ops_for(state.position)
-    x = quantize(xp.column(state.plant, config.plant.actuator_index), config.encoder_resolution)
-    dx = x - state.position
-    v = dx / dt
-    delivered_port = config.observer == "delivered"
-    observed_force = (saturate(state.port_force, config.max_force) if delivered_port
-                      else state.port_force)
-    e_obsv = observed_energy_step(state.observed_energy, observed_force, dx)
-    ve_out, ve_state = config.ve.evaluate(x, v, dx, state.ve_state, dt)
-    if delivered_port:
-        reference_force = saturate(ve_out.force, config.max_force)
-        stored, dissipation_increment = config.ve.rendered_energy(x, v, dx, ve_out,
-                                                                  config.max_force)
-    else:
-        reference_force = ve_out.force
-        stored, dissipation_increment = ve_out.stored_energy, ve_out.dissipation_increment
-    dissipated = state.dissipated_energy + dissipation_increment
-    model_free = model_free_reference_step(state.model_free_reference, reference_force, dx)
-    # Positional, in Sensed's field order (keywords cost three times as much, once per tick):
-    # position, displacement, velocity, observed_energy, ve_force, reference_force,
-    # model_reference, model_free_reference, in_contact, dissipated_energy, ve_state.
-    return Sensed(x, dx, v, e_obsv, ve_out.force, reference_force, stored + dissipated,
-                  model_free, ve_out.in_contact, dissipated, ve_state)
-
-
-def baseline_pc_force(config: ServoConfig, sensed: Sensed) -> np.ndarray:
-    """The force ``f_PC(k)`` of the baseline law ``config.pc`` at sample ``k`` [N]."""
-    return _BASELINE_LAWS[config.pc](config, sensed)
-
-
-def _no_pc(config: ServoConfig, sensed: Sensed) -> np.ndarray | float:
-    return ops_for(sensed.displacement).full_like(sensed.displacement, 0.0)
-
-
-#: Each ``pc=`` name and the law it runs, with the inputs the law reads.
-_BASELINE_LAWS = {
-    "none": _no_pc,
-    "zero": lambda config, s: pc_zero_threshold(s.observed_energy, s.reference_force,
-                                                s.displacement),
-    "model": lambda config, s: pc_reference_following(s.observed_energy, s.model_reference,
-                                                      s.displacement),
-    "model-free": lambda config, s: pc_reference_following(
-        s.observed_energy, s.model_free_reference, s.displacement),
-    "coupling": lambda config, s: damping_force(config.coupling, s.displacement,
-                                                config.servo_dt),
-    "pc-limited": lambda config, s: pc_damping_limited(
-        pc_zero_threshold(s.observed_energy, s.reference_force, s.displacement),
-        s.displacement, config.servo_dt, config.pc_damping_limit),
-}
-
-
-def act(config: ServoConfig, state: ServoState, sensed: Sensed, intent_velocity: np.ndarray,
-        agent_damping: np.ndarray | None = None, *,
-        check_inputs: bool = True) -> tuple[ServoState, dict[str, np.ndarray]]:
-    """Steps 4-6 of the tick: dissipator, saturation, delay and the exact plant step.
-
-    Args:
-        config: the loop.
-        state: its state before sample ``k``; not modified.
-        sensed: :func:`sense` of ``state``.
-        intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s].
-        agent_damping: extra series-PC damping ``alpha(k) >= 0`` [N s/m] from a learned
-            dissipator, added to the baseline PC's force; ``None`` for none.
-        check_inputs: raise ValueError on a non-finite intention velocity or a negative or
-            non-finite damping. The env core, whose inputs are validated where they enter
-            (the action, the scenario's waypoints), skips the check.
-
-    Returns:
-        The new state and the record of sample ``k`` (see :func:`step`).
-    """
-    dt = config.servo_dt
-    dx, f_ve = sensed.displacement, sensed.ve_force
-    xp = ops_for(dx)
-    if check_inputs:
-        if not xp.all_finite(intent_velocity):
-            raise ValueError("intent_velocity holds NaN or inf")
-        if agent_damping is not None and not (xp.all_finite(agent_damping)
-                                              and xp.all(agent_damping >= 0.0)):
-            raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only "
-                             "dissipates)")
-    f_pc = baseline_pc_force(config, sensed)
-    if agent_damping is not None:
-        f_pc = f_pc + damping_force(agent_damping, dx, dt)
-
-    # The network's output (Fig. 8, step 7); the device delays it, then saturates it.
-    port = f_ve + f_pc
-    if config.delay_steps:
-        applied_port, queue = xp.shift_in(state.delay_queue, port)
-    else:
-        applied_port, queue = port, state.delay_queue
-    applied = saturate(applied_port, config.max_force)
-
-    z = state.plant
-    if config.has_friction:
-        z_next = friction_step(config.friction_plant, z, -applied, intent_velocity,
-                               config.coulomb_friction)
-    else:
-        z_next = config.plant.step(z, -applied, intent_velocity)
-
-    record = {
-        "position": sensed.position,
-        "displacement": dx,
-        "velocity": sensed.velocity,
-        "ve_force": f_ve,
-        "pc_force": f_pc,
-        "port_force": applied_port,
-        "applied_force": applied,
-        "observed_energy": sensed.observed_energy,
-        "model_reference": sensed.model_reference,
-        "model_free_reference": sensed.model_free_reference,
-        "predicted_energy": sensed.predicted_energy,
-        "in_contact": sensed.in_contact,
-        "plant": z,
-    }
-    # Positional, in ServoState's field order: plant, position, port_force, delay_queue,
-    # observed_energy, model_free_reference, dissipated_energy, ve_state, step_count.
-    new_state = ServoState(z_next, sensed.position, applied_port, queue, sensed.observed_energy,
-                           sensed.model_free_reference, sensed.dissipated_energy, sensed.ve_state,
-                           state.step_count + 1)
-    return new_state, record
+def _packed(config: ServoConfig, num_envs: int) -> PackedLoop:
+    # Packed once per config and batch size (the config is frozen).
+    cache = config.__dict__.setdefault("_packed", {})
+    if num_envs not in cache:
+        cache[num_envs] = config.pack(num_envs)
+    return cache[num_envs]
 
 
 def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
          agent_damping: np.ndarray | None = None) -> tuple[ServoState, dict[str, np.ndarray]]:
-    """Advance every env by one servo period: :func:`act` after :func:`sense`.
+    """Advance every env by one servo period (:func:`act_env`, then :func:`sense_env`).
 
     Args:
         config: the loop.
-        state: its state before sample ``k``; not modified.
-        intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s].
+        state: its state sensed at sample ``k``; not modified.
+        intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s], ``(num_envs,)``.
         agent_damping: extra series-PC damping ``alpha(k) >= 0`` [N s/m]; ``None`` for none.
 
     Returns:
-        The new state and a record of sample ``k`` (arrays ``(num_envs,)``): ``position``,
-        ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded), ``port_force``
-        (the network's output ``f_1`` applied over ``[t_k, t_k+1)``, before saturation),
-        ``applied_force`` (``sat(f_1)``, what the actuator delivered over it),
+        The state sensed at ``k + 1`` and a record of sample ``k`` (arrays ``(num_envs,)``):
+        ``position``, ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded),
+        ``port_force`` (the network's output ``f_1`` applied over ``[t_k, t_k+1)``, before
+        saturation), ``applied_force`` (``sat(f_1)``, what the actuator delivered over it),
         ``observed_energy``, ``model_reference`` (``S + D``), ``model_free_reference``,
         ``predicted_energy`` (Eqn. 3), ``in_contact``, ``plant`` (the plant state at ``t_k``).
+
+    Raises:
+        ValueError: on a non-finite intention velocity or a negative or non-finite damping.
     """
-    return act(config, state, sense(config, state), intent_velocity, agent_damping)
+    n = state.data.shape[0]
+    velocity = np.ascontiguousarray(np.broadcast_to(intent_velocity, (n,)), dtype=float)
+    if not np.all(np.isfinite(velocity)):
+        raise ValueError("intent_velocity holds NaN or inf")
+    damping = np.zeros(n)
+    if agent_damping is not None:
+        damping = np.ascontiguousarray(np.broadcast_to(agent_damping, (n,)), dtype=float)
+        if not (np.all(np.isfinite(damping)) and np.all(damping >= 0.0)):
+            raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only "
+                             "dissipates)")
+    packed = _packed(config, n)
+    new = state.data.copy()
+    record = np.zeros(n, dtype=record_dtype(config.plant.state_dim))
+    tick_batch(packed.loop, packed.params, new, packed.slip, packed.stick, packed.holding,
+               velocity, damping, record)
+    return ServoState(new), {key: record[key] for key in RECORD_KEYS}

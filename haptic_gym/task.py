@@ -1,8 +1,11 @@
-"""The task role: which episode to run, what the agent sees, and what it is paid.
+"""The task role: which episode to run, what the agent sees, what it is paid, when it ends.
 
 Nothing here integrates the plant (that is :mod:`haptic_gym.physics` and
-:mod:`haptic_gym.servo`); the Gymnasium envs only wire a sampler, an observation and a reward
-around the servo loop.
+:mod:`haptic_gym.servo`). The observation (:func:`write_frame`), the reward terms
+(:func:`reward_terms`) and the termination (:func:`episode_end`) are compiled functions over
+what the servo tick sensed and a per-episode record (:data:`EPISODE_DTYPE`); the env core
+(:mod:`haptic_gym.envs.core`) calls them once per env per tick, and the Gymnasium envs only wire a
+sampler, the tick and these functions together.
 """
 
 from __future__ import annotations
@@ -11,27 +14,47 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
-from haptic_gym.scenarios import DEVICE_RANGES, Scenario, make_scenario, randomize
+from haptic_gym.physics import mode_kinetic_energy
+from haptic_gym.scenarios import (
+    DEVICE_RANGES,
+    MAX_WAYPOINTS,
+    PiecewiseLinearIntent,
+    Scenario,
+    make_scenario,
+    piecewise_linear_position,
+    randomize,
+    sinusoid_position,
+)
 from haptic_gym.virtual_env import SpringDamperWall
 
 __all__ = [
     "ACTION_RANGE_RATIO",
     "DEFAULT_ALPHA_MAX",
+    "EPISODE_DTYPE",
     "FEATURES",
     "PRIVILEGED_FEATURES",
     "RANDOMIZED_RANGES",
+    "REWARD_TERMS",
+    "RUNAWAY_DISTANCE",
+    "RUNAWAY_VELOCITY",
     "FixedSampler",
     "RandomizedWallSampler",
     "RewardWeights",
     "action_to_damping",
     "damping_to_action",
     "energy_scale",
+    "episode_end",
     "force_scale",
+    "intent_position",
+    "reward_terms",
     "signed_log",
     "signed_log_inverse",
+    "start_episode",
+    "write_frame",
 ]
 
 #: Upper end of the learned series-PC damping [N s/m]: a one-count (0.03 mm) move per 0.5 ms
@@ -69,22 +92,16 @@ PRIVILEGED_FEATURES: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def signed_log(energy: np.ndarray | float, out: np.ndarray | None = None) -> np.ndarray | float:
-    """``sign(E) log(1 + |E| / 1e-4 J)``: order one from microjoules to joules.
-
-    Takes an array (written into ``out`` if given, which may be ``energy`` itself) or one Python
-    float. ``log1p`` is NumPy's ufunc on both: its SIMD loop can differ from ``math.log1p`` in the
-    last bit, and the single env's float path must match the vector env.
-    """
-    if type(energy) is float:
-        sign = 1.0 if energy > 0.0 else (-1.0 if energy < 0.0 else energy * 0.0 + 0.0)
-        return sign * float(np.log1p(abs(energy) / OBS_ENERGY_UNIT))
-    sign = np.sign(energy)
-    magnitude = np.abs(energy, out=out)
-    magnitude /= OBS_ENERGY_UNIT
-    np.log1p(magnitude, out=magnitude)
-    magnitude *= sign
-    return magnitude
+@numba.vectorize(["float64(float64)"], cache=True)
+def signed_log(energy: float) -> float:
+    """``sign(E) log(1 + |E| / 1e-4 J)``: order one from microjoules to joules (a NumPy ufunc,
+    so ``out=`` works on arrays)."""
+    magnitude = np.log1p(abs(energy) / OBS_ENERGY_UNIT)
+    if energy > 0.0:
+        return magnitude
+    if energy < 0.0:
+        return -magnitude
+    return energy * 0.0  # 0, or NaN for NaN
 
 
 def signed_log_inverse(feature: np.ndarray) -> np.ndarray:
@@ -92,22 +109,17 @@ def signed_log_inverse(feature: np.ndarray) -> np.ndarray:
     return np.sign(feature) * np.expm1(np.abs(feature)) * OBS_ENERGY_UNIT
 
 
-def action_to_damping(action: np.ndarray | float,
-                      alpha_max: float = DEFAULT_ALPHA_MAX) -> np.ndarray | float:
+@numba.vectorize(["float64(float64, float64)"], cache=True)
+def action_to_damping(action: float, alpha_max: float) -> float:
     """Map ``a`` in [-1, 1] to the series-PC damping ``alpha`` in [0, alpha_max] [N s/m].
 
     ``alpha = alpha_max (r^((a+1)/2) - 1) / (r - 1)`` with ``r = 1e4``: logarithmic over four
     decades, exactly 0 at ``a = -1`` and ``alpha_max`` at ``a = +1``; dissipative by construction.
-    Computed as ``expm1(u ln r)`` (capped at ``alpha_max`` against a last-bit overshoot): a
-    one-argument ufunc, which NumPy evaluates on a Python float as fast as ``math`` does and with
-    the same bits as on an array, so the single env's float path matches the vector env.
+    Computed as ``expm1(u ln r)``, capped at ``alpha_max`` against a last-bit overshoot. A NumPy
+    ufunc; ``alpha_max`` is :data:`DEFAULT_ALPHA_MAX` in the envs.
     """
-    r = ACTION_RANGE_RATIO
-    if type(action) is float:  # the single env's float path, same operations
-        alpha = alpha_max * float(np.expm1((action + 1.0) / 2.0 * _LOG_RANGE)) / (r - 1.0)
-        return alpha if alpha < alpha_max else alpha_max
-    u = (np.asarray(action, dtype=float) + 1.0) / 2.0
-    return np.minimum(alpha_max * np.expm1(u * _LOG_RANGE) / (r - 1.0), alpha_max)
+    alpha = alpha_max * np.expm1((action + 1.0) / 2.0 * _LOG_RANGE) / (ACTION_RANGE_RATIO - 1.0)
+    return min(alpha, alpha_max)
 
 
 def damping_to_action(damping: np.ndarray, alpha_max: float = DEFAULT_ALPHA_MAX) -> np.ndarray:
@@ -178,6 +190,167 @@ class RewardWeights:
         """Sum of the weights of the per-step terms (the cost of one step at full scale)."""
         return (self.active_energy + self.pc_impulse + self.pc_magnitude + self.pc_rate
                 + self.mode_vibration + self.transparency)
+
+
+#: Device further than this from where the hand's intention would hold it (its offset at the
+#: start of the episode, e.g. a held mass's static sag) ends the episode as unstable [m].
+RUNAWAY_DISTANCE = 0.05
+#: Actuator speed above this ends the episode as unstable [m/s].
+RUNAWAY_VELOCITY = 5.0
+#: Names of the reward terms (each reported in ``info``), in the order they are summed.
+REWARD_TERMS = ("active_energy", "pc_impulse", "pc_magnitude", "pc_rate", "mode_vibration",
+                "transparency")
+#: ``info`` of every step, in the order the compiled step writes them: the reward terms, then
+#: the diagnostics (``unstable`` is a flag, the rest floats).
+INFO_KEYS = (*REWARD_TERMS, "cost", "unstable", "pc_force", "applied_force", "observed_energy",
+             "model_reference", "position", "damping")
+
+_WAYPOINTS, _SINUSOID = 0, 1
+
+#: The per-episode record of one env: its clock, its units and its intention (waypoints or a
+#: sinusoid, from which the intention is computed each tick).
+EPISODE_DTYPE = np.dtype([
+    ("step", "i8"),                   # samples taken this episode
+    ("episode_steps", "i8"),          # samples in the episode
+    ("rest_offset", "f8"),            # x_0 - x_h at rest [m] (a held mass's sag)
+    ("force_unit", "f8"),             # F [N]
+    ("energy_unit", "f8"),            # F^2 / 2K [J]
+    ("reduced_mass", "f8"),           # mu of the internal mode [kg] (0: none)
+    ("last_pc_force", "f8"),          # delivered f_PC(k-1) [N]
+    ("intent_kind", "i8"),            # waypoints or sinusoid
+    ("waypoint_count", "i8"),
+    ("waypoint_times", "f8", (MAX_WAYPOINTS,)),      # [s]
+    ("waypoint_positions", "f8", (MAX_WAYPOINTS,)),  # [m]
+    ("sine_amplitude", "f8"),         # [m]
+    ("sine_angular_frequency", "f8"),  # [rad/s]
+    ("sine_offset", "f8"),            # [m]
+])
+
+
+def start_episode(scenario: Scenario, episode: np.void) -> None:
+    """Write a new episode of ``scenario`` into its record ``episode`` (one
+    :data:`EPISODE_DTYPE` element, written in place)."""
+    episode["step"] = 0
+    episode["episode_steps"] = scenario.num_steps
+    z0 = scenario.initial_plant_state()
+    episode["rest_offset"] = z0[0] - z0[-1]
+    episode["force_unit"] = force_scale(scenario)
+    episode["energy_unit"] = energy_scale(scenario)
+    masses = () if scenario.kinematic else scenario.device.masses
+    episode["reduced_mass"] = (masses[0] * masses[1] / (masses[0] + masses[1])
+                               if len(masses) > 1 else 0.0)
+    episode["last_pc_force"] = 0.0
+    intent = scenario.intent
+    episode["waypoint_times"] = 0.0
+    episode["waypoint_positions"] = 0.0
+    if isinstance(intent, PiecewiseLinearIntent):
+        count = len(intent.times)
+        episode["intent_kind"] = _WAYPOINTS
+        episode["waypoint_count"] = count
+        episode["waypoint_times"][:count] = intent.times
+        episode["waypoint_positions"][:count] = intent.positions
+    else:
+        episode["intent_kind"] = _SINUSOID
+        episode["waypoint_count"] = 0
+        episode["sine_amplitude"] = intent.amplitude
+        episode["sine_angular_frequency"] = intent.angular_frequency
+        episode["sine_offset"] = intent.offset
+
+
+@numba.njit(cache=True)
+def intent_position(episode, step: int, servo_dt: float) -> float:
+    """The hand's intention at sample ``step`` of the episode [m] (its waypoints or sinusoid
+    at ``t = step dT``, as :meth:`Scenario.intent_positions` tabulates it)."""
+    t = step * servo_dt
+    if episode.intent_kind == _WAYPOINTS:
+        return piecewise_linear_position(episode.waypoint_times, episode.waypoint_positions,
+                                         episode.waypoint_count, t)
+    return sinusoid_position(episode.sine_amplitude, episode.sine_angular_frequency,
+                             episode.sine_offset, t)
+
+
+@numba.njit(cache=True)
+def _clipped(value: float) -> float:
+    if value != value:
+        return value
+    return min(max(value, -OBS_BOUND), OBS_BOUND)
+
+
+@numba.njit(cache=True)
+def write_frame(state, last_pc_force: float, force_unit: float, privileged: bool,
+                frame: np.ndarray) -> None:
+    """One observation frame (:data:`FEATURES`, then :data:`PRIVILEGED_FEATURES` if
+    ``privileged``) from the state the servo tick sensed, each feature clipped to
+    ``[-OBS_BOUND, OBS_BOUND]`` and written into ``frame`` (float32)."""
+    e_obsv, e_mf = state.observed_energy, state.model_free_reference
+    predicted = e_obsv + state.reference_force * state.displacement  # Eqn. 3
+    frame[0] = _clipped(state.position / OBS_POSITION_SCALE)
+    frame[1] = _clipped(state.velocity / OBS_VELOCITY_SCALE)
+    frame[2] = _clipped(state.ve_force / force_unit)
+    frame[3] = _clipped(signed_log(e_obsv))
+    frame[4] = _clipped(signed_log(e_mf))
+    frame[5] = _clipped(signed_log(e_obsv - e_mf))
+    frame[6] = _clipped(signed_log(predicted))
+    frame[7] = _clipped(last_pc_force / force_unit)
+    frame[8] = 1.0 if state.in_contact else 0.0
+    if privileged:
+        frame[9] = _clipped(signed_log(state.model_reference))
+        frame[10] = _clipped(signed_log(e_obsv - state.model_reference))
+
+
+@numba.njit(cache=True)
+def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_force: float,
+                 deficit_before: float, deficit_after: float, actuator_velocity: float,
+                 gripper_velocity: float, terms: np.ndarray) -> None:
+    """The reward terms of one step (:data:`REWARD_TERMS`, :class:`RewardWeights` defines
+    each), dimensionless, written into ``terms``.
+
+    Args:
+        episode: the env's episode record (units, the last delivered PC force).
+        ve_force: ``f_2(k)`` [N].
+        delivered_pc_force: ``sat(f_2 + f_PC) - sat(f_2)`` [N].
+        applied_force: ``sat(f_1)`` [N].
+        deficit_before, deficit_after: ``max(0, S + D - E_obsv)`` at ``k`` and ``k + 1`` [J].
+        actuator_velocity, gripper_velocity: ``v_0, v_1`` at ``t_k+1`` [m/s] (the internal
+            mode's ends).
+        terms: ``(len(REWARD_TERMS),)``.
+    """
+    f_unit, e_unit = episode.force_unit, episode.energy_unit
+    pc_share = delivered_pc_force / f_unit
+    pc_change = (delivered_pc_force - episode.last_pc_force) / f_unit
+    transparency = (applied_force - ve_force) / f_unit
+    # Active energy generated over this step: the rise of the deficit below the model
+    # reference. Its episode sum is the energy the port generated beyond its reference
+    # (metrics' active_energy); a deficit that merely persists costs nothing more.
+    terms[0] = max(0.0, deficit_after - deficit_before) / e_unit
+    terms[1] = abs(delivered_pc_force) / f_unit
+    terms[2] = pc_share * pc_share
+    terms[3] = pc_change * pc_change
+    terms[4] = (mode_kinetic_energy(episode.reduced_mass, actuator_velocity, gripper_velocity)
+                / e_unit)
+    terms[5] = transparency * transparency
+
+
+@numba.njit(cache=True)
+def episode_end(episode, position: float, velocity: float, intent_next: float,
+                finite: bool) -> tuple[bool, bool]:
+    """``(terminated, truncated)`` after a step: terminated (unstable) when the state went
+    non-finite, the device strayed more than :data:`RUNAWAY_DISTANCE` from where the hand's
+    intention would hold it, or moved faster than :data:`RUNAWAY_VELOCITY`; truncated at the
+    episode's end otherwise.
+
+    Args:
+        episode: the env's record, its clock already advanced.
+        position: actuator position at ``t_k+1`` [m] (true, not the encoder's).
+        velocity: the velocity estimate at ``k + 1`` [m/s].
+        intent_next: the intention at ``k + 1`` [m].
+        finite: whether the plant state and the observer are finite.
+    """
+    if not finite:
+        return True, False
+    runaway = (abs(position - intent_next - episode.rest_offset) > RUNAWAY_DISTANCE
+               or abs(velocity) > RUNAWAY_VELOCITY)
+    return runaway, (not runaway) and episode.step >= episode.episode_steps
 
 
 class FixedSampler:

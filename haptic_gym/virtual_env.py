@@ -5,10 +5,10 @@ the device exerts on the VE, so that ``f * v`` is the power flowing *into* the V
 actuator exerts on the device is ``-f``. A wall occupying ``x < 0`` therefore has
 ``f = K x + B v`` there (both negative when pushing in), and stores ``S = K x^2 / 2 >= 0``.
 
-Every VE is batched over envs: positions and velocities are ``(num_envs,)`` arrays and every
-numeric parameter may be a float (shared) or a ``(num_envs,)`` array (one per env); on the float
-path of one env (:mod:`haptic_gym.backend`, :meth:`VirtualEnvironment.single`) everything is a
-Python float. A VE returns
+Each VE is a frozen dataclass of its parameters (a float shared by every env, or a
+``(num_envs,)`` array, one per env) and one compiled law (numba), evaluated per env inside the
+servo tick (:func:`ve_evaluate`, dispatched on the VE's :attr:`~VirtualEnvironment.KIND`);
+:meth:`VirtualEnvironment.evaluate` runs that same law over a batch from Python. A VE returns
 its force and, for the model-based reference (paper Sec. IV.1, Eqn. 4), its stored energy ``S(k)``
 relative to its initial state and the increment of its dissipated energy ``D``. ``D`` counts only
 the *passive* part of the model (negative damping is the defect the reference must not copy: the
@@ -18,20 +18,32 @@ paper's Fig. 7 reference is the same wall with ``B = 0``); it is accumulated by 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
+import numba
 import numpy as np
 
-from haptic_gym.backend import ops_for
-
 __all__ = [
+    "VE_PARAM_DIM",
+    "VE_STATE_FIELDS",
     "DampedFieldWall",
     "HeldMass",
     "HuntCrossleyWall",
     "SpringDamperWall",
     "VEOutput",
     "VirtualEnvironment",
+    "ve_evaluate",
+    "ve_initial_state",
+    "ve_rendered_energy",
 ]
+
+#: Length of the packed parameter vector every VE kind fits in (its fields, in order, then 0).
+VE_PARAM_DIM = 5
+#: The VE's internal state, per env (only the held mass has one; the walls leave it at 0).
+VE_STATE_FIELDS = ("mass_position", "mass_velocity", "energy0")
+
+#: The compiled laws' dispatch codes, one per VE class (its ``KIND``).
+SPRING_DAMPER_WALL, DAMPED_FIELD_WALL, HUNT_CROSSLEY_WALL, HELD_MASS = 0, 1, 2, 3
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -62,66 +74,100 @@ class VEOutput(NamedTuple):
 
 
 class VirtualEnvironment:
-    """Protocol of a batched VE. Subclasses are frozen dataclasses of their parameters."""
+    """Protocol of a batched VE. Subclasses are frozen dataclasses of their parameters, whose
+    fields (in order) are the packed parameters of the compiled law ``KIND``."""
 
-    #: Stiffness [N/m] used to design a fixed virtual coupling (Colgate & Schenkel).
+    #: Dispatch code of the compiled law (:func:`ve_evaluate`).
+    KIND: ClassVar[int] = -1
+
     def design_stiffness(self) -> np.ndarray | float:
+        """Stiffness [N/m] used to design a fixed virtual coupling (Colgate & Schenkel)."""
         raise NotImplementedError
 
     def design_damping(self) -> np.ndarray | float:
         """Magnitude of the VE's own damping [N s/m] for the coupling condition."""
         return 0.0
 
+    def packed(self, num_envs: int) -> np.ndarray:
+        """The parameters of every env as the compiled law reads them, ``(num_envs,
+        VE_PARAM_DIM)``: the dataclass fields in order, zero-padded."""
+        out = np.zeros((num_envs, VE_PARAM_DIM))
+        for column, f in enumerate(fields(self)):  # type: ignore[arg-type]
+            out[:, column] = getattr(self, f.name)
+        return out
+
     def initial_state(self, position: np.ndarray) -> dict[str, np.ndarray]:
-        """Internal state of the VE for envs starting at ``position`` [m]."""
-        return {}
+        """Internal state of the VE for envs starting at ``position`` [m]
+        (:func:`ve_initial_state`), by :data:`VE_STATE_FIELDS` name; empty for a VE without
+        one."""
+        x = np.atleast_1d(np.asarray(position, dtype=float))
+        state = np.zeros((x.size, len(VE_STATE_FIELDS)))
+        _initial_state_batch(self.KIND, self.packed(x.size), x, state)
+        return self._state_dict(state)
+
+    def _state_dict(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        if self.KIND != HELD_MASS:
+            return {}
+        return {name: state[:, j].copy() for j, name in enumerate(VE_STATE_FIELDS)}
 
     def evaluate(
         self, position: np.ndarray, velocity: np.ndarray, displacement: np.ndarray,
         state: dict[str, np.ndarray], servo_dt: float,
     ) -> tuple[VEOutput, dict[str, np.ndarray]]:
         """Force and energies at sample ``k`` from the encoder position ``x(k)``, the velocity
-        estimate ``v(k)`` and the displacement ``dx(k) = x(k) - x(k-1)``."""
-        raise NotImplementedError
+        estimate ``v(k)`` and the displacement ``dx(k) = x(k) - x(k-1)`` (the compiled law,
+        :func:`ve_evaluate`, over a batch).
+
+        Args:
+            position, velocity, displacement: ``(num_envs,)`` [m], [m/s], [m].
+            state: the VE's state (:meth:`initial_state`); not modified.
+            servo_dt: servo period [s].
+
+        Returns:
+            The output at sample ``k`` and the VE's state after it.
+        """
+        x = np.atleast_1d(np.asarray(position, dtype=float))
+        n = x.size
+        v = np.ascontiguousarray(np.broadcast_to(velocity, (n,)), dtype=float)
+        dx = np.ascontiguousarray(np.broadcast_to(displacement, (n,)), dtype=float)
+        ve_state = np.zeros((n, len(VE_STATE_FIELDS)))
+        for j, name in enumerate(VE_STATE_FIELDS):
+            if name in state:
+                ve_state[:, j] = state[name]
+        out = np.empty((3, n))
+        contact = np.empty(n, dtype=np.bool_)
+        _evaluate_batch(self.KIND, self.packed(n), x, v, dx, ve_state, float(servo_dt), out,
+                        contact)
+        return VEOutput(out[0], out[1], out[2], contact), self._state_dict(ve_state)
 
     def rendered_energy(self, position: Any, velocity: Any, displacement: Any, out: VEOutput,
                         max_force: Any) -> tuple[Any, Any]:
         """``S(k)`` and ``D(k) - D(k-1)`` of the VE *as rendered* through an actuator that
-        saturates at ``max_force`` [J]: the reference for an observer that watches the delivered
-        force (:mod:`haptic_gym.servo`, ``observer="delivered"``).
+        saturates at ``max_force`` [J] (:func:`ve_rendered_energy` over a batch): the reference
+        for an observer that watches the delivered force (:mod:`haptic_gym.servo`,
+        ``observer="delivered"``)."""
+        x = np.atleast_1d(np.asarray(position, dtype=float))
+        n = x.size
 
-        The default keeps the model's energies, exact while the VE's force stays below the
-        saturation; the walls override it with the closed form of their saturated spring.
-        """
-        return out.stored_energy, out.dissipation_increment
+        def row(value: Any) -> np.ndarray:
+            return np.ascontiguousarray(np.broadcast_to(value, (n,)), dtype=float)
 
-    def select(self, index: np.ndarray) -> VirtualEnvironment:
-        """The same VE restricted to the envs in ``index`` (array parameters are sliced)."""
-        kwargs = {}
-        for f in fields(self):  # type: ignore[arg-type]
-            value = getattr(self, f.name)
-            kwargs[f.name] = value[index] if isinstance(value, np.ndarray) else value
-        return type(self)(**kwargs)
-
-    def single(self, env: int = 0) -> VirtualEnvironment:
-        """The VE of env ``env`` with every parameter a Python float, for the float path."""
-        kwargs = {}
-        for f in fields(self):  # type: ignore[arg-type]
-            value = np.asarray(getattr(self, f.name), dtype=float)
-            kwargs[f.name] = float(value if value.ndim == 0 else value[env])
-        return type(self)(**kwargs)
+        result = np.empty((2, n))
+        _rendered_batch(self.KIND, self.packed(n), x, row(out.force), row(out.stored_energy),
+                        row(out.dissipation_increment), row(max_force), result)
+        return result[0], result[1]
 
 
-def _saturated_spring_energy(stiffness: Any, depth: Any, max_force: Any) -> Any:
+@numba.njit(cache=True)
+def _saturated_spring_energy(stiffness: float, depth: float, max_force: float) -> float:
     """``integral_0^|d| min(K s, F) ds`` [J]: the energy a spring of stiffness K stores when
     rendered through an actuator saturating at F, at deflection ``d``.
 
     With ``d_lim = min(|d|, F / K)`` it is ``K d_lim (|d| - d_lim / 2)``: ``K d^2 / 2`` below
     the saturation, ``F |d| - F^2 / (2 K)`` above it (and finite for ``F = inf``).
     """
-    xp = ops_for(depth)
     magnitude = abs(depth)
-    limited = xp.clip(magnitude, 0.0, max_force / stiffness)
+    limited = min(max(magnitude, 0.0), max_force / stiffness)
     return stiffness * limited * (magnitude - 0.5 * limited)
 
 
@@ -131,13 +177,17 @@ class SpringDamperWall(VirtualEnvironment):
 
     ``f = K (x - x_w) + B v`` inside, 0 outside (paper Sec. IV: K = 710 N/m, B = -50 N s/m for
     Fig. 7; K = 5000 N/m, B = 0 for the PHANToM experiments). Model reference (Sec. IV.1):
-    ``S = K (x - x_w)^2 / 2``, ``dD = max(B, 0) v dx`` inside.
+    ``S = K (x - x_w)^2 / 2``, ``dD = max(B, 0) v dx`` inside. As rendered through a saturating
+    actuator: the saturated spring's energy (:func:`_saturated_spring_energy`), ``dD`` counted
+    only while the force is not saturated (conservative: a clipped force dissipates less).
 
     Attributes:
         stiffness: K [N/m].
         damping: B [N s/m], any sign (negative damping makes the wall active).
         wall_position: x_w [m].
     """
+
+    KIND: ClassVar[int] = SPRING_DAMPER_WALL
 
     stiffness: float | np.ndarray = 5000.0
     damping: float | np.ndarray = 0.0
@@ -152,24 +202,15 @@ class SpringDamperWall(VirtualEnvironment):
     def design_damping(self) -> np.ndarray | float:
         return np.abs(self.damping)
 
-    def evaluate(self, position, velocity, displacement, state, servo_dt):
-        xp = ops_for(position)
-        depth = position - self.wall_position
-        inside = depth < 0.0
-        force = xp.where(inside, self.stiffness * depth + self.damping * velocity, 0.0)
-        stored = xp.where(inside, 0.5 * self.stiffness * depth * depth, 0.0)
-        dissip = xp.where(inside, xp.maximum(self.damping, 0.0) * velocity * displacement, 0.0)
-        return VEOutput(force, stored, dissip, inside), state
 
-    def rendered_energy(self, position, velocity, displacement, out, max_force):
-        """The saturated spring's energy (:func:`_saturated_spring_energy`); ``dD`` counted only
-        while the force is not saturated (conservative: a clipped force dissipates less)."""
-        xp = ops_for(position)
-        depth = position - self.wall_position
-        stored = xp.where(depth < 0.0, _saturated_spring_energy(self.stiffness, depth,
-                                                                max_force), 0.0)
-        unsaturated = abs(out.force) <= max_force
-        return stored, xp.where(unsaturated, out.dissipation_increment, 0.0)
+@numba.njit(cache=True)
+def _spring_damper_wall(stiffness: float, damping: float, wall_position: float, position: float,
+                        velocity: float, displacement: float) -> tuple[float, float, float, bool]:
+    depth = position - wall_position
+    if depth < 0.0:
+        return (stiffness * depth + damping * velocity, 0.5 * stiffness * depth * depth,
+                max(damping, 0.0) * velocity * displacement, True)
+    return 0.0, 0.0, 0.0, False
 
 
 @dataclass(frozen=True)
@@ -179,7 +220,8 @@ class DampedFieldWall(VirtualEnvironment):
 
     Inside ``field_start <= x <= field_end`` the VE is a pure damper ``f = B_f v`` (it dissipates,
     so the PO builds up positive energy there); inside ``x < 0`` it is the spring wall
-    ``f = K x`` (+ ``B v``).
+    ``f = K x`` (+ ``B v``). As rendered: the wall's saturated spring energy, ``dD`` counted only
+    while the force is not saturated.
 
     Attributes:
         stiffness: wall K [N/m].
@@ -188,6 +230,8 @@ class DampedFieldWall(VirtualEnvironment):
         field_start: lower edge of the field [m], > 0 (the field does not overlap the wall).
         field_end: upper edge of the field [m].
     """
+
+    KIND: ClassVar[int] = DAMPED_FIELD_WALL
 
     stiffness: float | np.ndarray = 5000.0
     damping: float | np.ndarray = 0.0
@@ -207,27 +251,17 @@ class DampedFieldWall(VirtualEnvironment):
     def design_damping(self) -> np.ndarray | float:
         return np.maximum(np.abs(self.damping), self.field_damping)
 
-    def evaluate(self, position, velocity, displacement, state, servo_dt):
-        xp = ops_for(position)
-        inside = position < 0.0
-        in_field = xp.logical_and(position >= self.field_start, position <= self.field_end)
-        wall_force = self.stiffness * position + self.damping * velocity
-        force = xp.where(inside, wall_force, xp.where(in_field, self.field_damping * velocity, 0.0))
-        stored = xp.where(inside, 0.5 * self.stiffness * position * position, 0.0)
-        dissip = xp.where(
-            inside, xp.maximum(self.damping, 0.0) * velocity * displacement,
-            xp.where(in_field, self.field_damping * velocity * displacement, 0.0),
-        )
-        return VEOutput(force, stored, dissip, inside), state
 
-    def rendered_energy(self, position, velocity, displacement, out, max_force):
-        """The wall's saturated spring energy (:func:`_saturated_spring_energy`); ``dD`` counted
-        only while the force is not saturated."""
-        xp = ops_for(position)
-        stored = xp.where(position < 0.0, _saturated_spring_energy(self.stiffness, position,
-                                                                   max_force), 0.0)
-        unsaturated = abs(out.force) <= max_force
-        return stored, xp.where(unsaturated, out.dissipation_increment, 0.0)
+@numba.njit(cache=True)
+def _damped_field_wall(stiffness: float, damping: float, field_damping: float,
+                       field_start: float, field_end: float, position: float, velocity: float,
+                       displacement: float) -> tuple[float, float, float, bool]:
+    if position < 0.0:
+        return (stiffness * position + damping * velocity, 0.5 * stiffness * position * position,
+                max(damping, 0.0) * velocity * displacement, True)
+    if field_start <= position <= field_end:
+        return field_damping * velocity, 0.0, field_damping * velocity * displacement, False
+    return 0.0, 0.0, 0.0, False
 
 
 @dataclass(frozen=True)
@@ -237,13 +271,17 @@ class HuntCrossleyWall(VirtualEnvironment):
     With penetration ``p = max(-x, 0)`` the wall pushes out with
     ``F = max(K p^n + lambda p^n p', 0)`` (never pulls), so the port force is ``f = -F``.
     Model reference: ``S = K p^(n+1) / (n+1)``, ``dD = lambda p^n v dx`` while pushing
-    (the elastic part has a closed form, the clamped dissipation only approximately).
+    (the elastic part has a closed form, the clamped dissipation only approximately). As
+    rendered: ``integral_0^p min(K s^n, F) ds = K p_l^(n+1) / (n+1) + K p_l^n (p - p_l)`` with
+    ``p_l = min(p, (F / K)^(1/n))``; ``dD`` counted only while the force is not saturated.
 
     Attributes:
         stiffness: K [N/m^n].
         exponent: n [-], typically 1.5 (Hertzian).
         damping_ratio: lambda / K [s/m].
     """
+
+    KIND: ClassVar[int] = HUNT_CROSSLEY_WALL
 
     stiffness: float | np.ndarray = 1.58e5
     exponent: float | np.ndarray = 1.5
@@ -256,33 +294,21 @@ class HuntCrossleyWall(VirtualEnvironment):
         # Tangent stiffness at 1 mm penetration, the scale of haptic contact.
         return self.exponent * self.stiffness * 1e-3 ** (self.exponent - 1.0)
 
-    def evaluate(self, position, velocity, displacement, state, servo_dt):
-        xp = ops_for(position)
-        penetration = xp.maximum(-position, 0.0)
-        pn = xp.power(penetration, self.exponent)
-        elastic = self.stiffness * pn
-        push = xp.maximum(elastic - self.damping_ratio * elastic * velocity, 0.0)
-        inside = penetration > 0.0
-        force = xp.where(inside, -push, 0.0)
-        stored = (self.stiffness * xp.power(penetration, self.exponent + 1.0)
-                  / (self.exponent + 1.0))
-        dissip = xp.where(
-            push > 0.0, self.damping_ratio * self.stiffness * pn * velocity * displacement, 0.0
-        )
-        return VEOutput(force, stored, dissip, inside), state
 
-    def rendered_energy(self, position, velocity, displacement, out, max_force):
-        """``integral_0^p min(K s^n, F) ds``: ``K p_l^(n+1) / (n+1) + K p_l^n (p - p_l)`` with
-        ``p_l = min(p, (F / K)^(1/n))``; ``dD`` counted only while the force is not saturated."""
-        xp = ops_for(position)
-        penetration = xp.maximum(-position, 0.0)
-        limit = xp.power(max_force / self.stiffness, 1.0 / self.exponent)
-        limited = xp.clip(penetration, 0.0, limit)
-        pn = xp.power(limited, self.exponent)
-        stored = self.stiffness * pn * (limited / (self.exponent + 1.0)
-                                        + (penetration - limited))
-        unsaturated = abs(out.force) <= max_force
-        return stored, xp.where(unsaturated, out.dissipation_increment, 0.0)
+@numba.njit(cache=True)
+def _hunt_crossley_wall(stiffness: float, exponent: float, damping_ratio: float,
+                        position: float, velocity: float,
+                        displacement: float) -> tuple[float, float, float, bool]:
+    penetration = max(-position, 0.0)
+    pn = penetration ** exponent
+    elastic = stiffness * pn
+    push = max(elastic - damping_ratio * elastic * velocity, 0.0)
+    inside = penetration > 0.0
+    force = -push if inside else 0.0
+    stored = stiffness * penetration ** (exponent + 1.0) / (exponent + 1.0)
+    dissipation = (damping_ratio * stiffness * pn * velocity * displacement if push > 0.0
+                   else 0.0)
+    return force, stored, dissipation, inside
 
 
 @dataclass(frozen=True)
@@ -297,13 +323,16 @@ class HeldMass(VirtualEnvironment):
 
     Lowering the mass releases its potential energy into the hand: the port energy goes negative,
     and that release is meant to be felt. Model reference: ``S = m y'^2/2 + m g (y - y_0) +
-    k_c (x - y)^2 / 2`` relative to its initial value, ``dD = b_c (v - y')^2 dt``.
+    k_c (x - y)^2 / 2`` relative to its initial value, ``dD = b_c (v - y')^2 dt``. It starts at
+    rest at its static sag below the device.
 
     Attributes:
         mass: m [kg].
         coupling_stiffness: k_c [N/m].
-        coupling_damping: b_c [N s/m].
+        coupling_damping: b_c [N s/m] (the VE's own damper, not a passivity controller's).
     """
+
+    KIND: ClassVar[int] = HELD_MASS
 
     mass: float | np.ndarray = 0.4
     coupling_stiffness: float | np.ndarray = 800.0
@@ -322,24 +351,114 @@ class HeldMass(VirtualEnvironment):
         """Coupling deflection ``x - y`` that holds the mass still [m]."""
         return self.mass * GRAVITY / self.coupling_stiffness
 
-    def _energy(self, x, y, w):
-        stretch = x - y
-        return (0.5 * self.mass * w * w + self.mass * GRAVITY * y
-                + 0.5 * self.coupling_stiffness * (stretch * stretch))
 
-    def initial_state(self, position: np.ndarray) -> dict[str, np.ndarray]:
-        y = position - self.static_sag()
-        w = np.zeros_like(position)
-        return {"mass_position": y, "mass_velocity": w, "energy0": self._energy(position, y, w)}
+@numba.njit(cache=True)
+def _held_mass_energy(mass: float, coupling_stiffness: float, position: float,
+                      mass_position: float, mass_velocity: float) -> float:
+    """``m y'^2 / 2 + m g y + k_c (x - y)^2 / 2`` [J]."""
+    stretch = position - mass_position
+    return (0.5 * mass * mass_velocity * mass_velocity + mass * GRAVITY * mass_position
+            + 0.5 * coupling_stiffness * (stretch * stretch))
 
-    def evaluate(self, position, velocity, displacement, state, servo_dt):
-        xp = ops_for(position)
-        y, w = state["mass_position"], state["mass_velocity"]
-        rel_v = velocity - w
-        force = self.coupling_stiffness * (position - y) + self.coupling_damping * rel_v
-        w_next = w + servo_dt * (force / self.mass - GRAVITY)
-        y_next = y + servo_dt * w_next
-        stored = self._energy(position, y, w) - state["energy0"]
-        dissip = xp.maximum(self.coupling_damping, 0.0) * rel_v * rel_v * servo_dt
-        new_state = {"mass_position": y_next, "mass_velocity": w_next, "energy0": state["energy0"]}
-        return VEOutput(force, stored, dissip, xp.full_like(position, True)), new_state
+
+@numba.njit(cache=True)
+def _held_mass(mass: float, coupling_stiffness: float, coupling_damping: float,
+               position: float, velocity: float, state: np.ndarray,
+               servo_dt: float) -> tuple[float, float, float, bool]:
+    y, w = state[0], state[1]
+    relative_velocity = velocity - w
+    force = coupling_stiffness * (position - y) + coupling_damping * relative_velocity
+    w_next = w + servo_dt * (force / mass - GRAVITY)
+    state[0] = y + servo_dt * w_next
+    state[1] = w_next
+    stored = _held_mass_energy(mass, coupling_stiffness, position, y, w) - state[2]
+    dissipation = max(coupling_damping, 0.0) * relative_velocity * relative_velocity * servo_dt
+    return force, stored, dissipation, True
+
+
+@numba.njit(cache=True)
+def ve_initial_state(kind: int, params: np.ndarray, position: float, state: np.ndarray) -> None:
+    """Write the VE's state for an env starting at ``position`` [m] into ``state``
+    (:data:`VE_STATE_FIELDS`; zeros for a VE without one)."""
+    state[:] = 0.0
+    if kind == HELD_MASS:
+        mass, stiffness = params[0], params[1]
+        state[0] = position - mass * GRAVITY / stiffness
+        state[2] = _held_mass_energy(mass, stiffness, position, state[0], 0.0)
+
+
+@numba.njit(cache=True)
+def ve_evaluate(kind: int, params: np.ndarray, position: float, velocity: float,
+                displacement: float, state: np.ndarray,
+                servo_dt: float) -> tuple[float, float, float, bool]:
+    """The VE of kind ``kind`` at sample ``k``: port force ``f_2(k)`` [N], stored energy
+    ``S(k)`` [J], dissipation increment ``D(k) - D(k-1)`` [J] and the contact flag.
+
+    Args:
+        kind: the VE class's ``KIND``.
+        params: its packed parameters (:meth:`VirtualEnvironment.packed`).
+        position, velocity, displacement: ``x(k)`` [m], ``v(k)`` [m/s], ``dx(k)`` [m].
+        state: the VE's state, advanced in place to after sample ``k``.
+        servo_dt: servo period [s].
+    """
+    if kind == SPRING_DAMPER_WALL:
+        return _spring_damper_wall(params[0], params[1], params[2], position, velocity,
+                                   displacement)
+    if kind == DAMPED_FIELD_WALL:
+        return _damped_field_wall(params[0], params[1], params[2], params[3], params[4],
+                                  position, velocity, displacement)
+    if kind == HUNT_CROSSLEY_WALL:
+        return _hunt_crossley_wall(params[0], params[1], params[2], position, velocity,
+                                   displacement)
+    return _held_mass(params[0], params[1], params[2], position, velocity, state, servo_dt)
+
+
+@numba.njit(cache=True)
+def ve_rendered_energy(kind: int, params: np.ndarray, position: float, force: float,
+                       stored: float, dissipation: float,
+                       max_force: float) -> tuple[float, float]:
+    """``S(k)`` and ``D(k) - D(k-1)`` of the VE *as rendered* through an actuator saturating
+    at ``max_force`` [J] (each class's docstring gives its closed form); the held mass keeps its
+    model energies, exact while its force stays below the saturation."""
+    unsaturated = abs(force) <= max_force
+    if kind == SPRING_DAMPER_WALL or kind == DAMPED_FIELD_WALL:
+        depth = position - params[2] if kind == SPRING_DAMPER_WALL else position
+        rendered = (_saturated_spring_energy(params[0], depth, max_force) if depth < 0.0
+                    else 0.0)
+        return rendered, dissipation if unsaturated else 0.0
+    if kind == HUNT_CROSSLEY_WALL:
+        stiffness, exponent = params[0], params[1]
+        penetration = max(-position, 0.0)
+        limit = (max_force / stiffness) ** (1.0 / exponent)
+        limited = min(max(penetration, 0.0), limit)
+        pn = limited ** exponent
+        rendered = stiffness * pn * (limited / (exponent + 1.0) + (penetration - limited))
+        return rendered, dissipation if unsaturated else 0.0
+    return stored, dissipation
+
+
+@numba.njit(cache=True)
+def _initial_state_batch(kind: int, params: np.ndarray, position: np.ndarray,
+                         state: np.ndarray) -> None:
+    for env in range(position.shape[0]):
+        ve_initial_state(kind, params[env], position[env], state[env])
+
+
+@numba.njit(cache=True)
+def _evaluate_batch(kind: int, params: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+                    displacement: np.ndarray, state: np.ndarray, servo_dt: float,
+                    out: np.ndarray, contact: np.ndarray) -> None:
+    for env in range(position.shape[0]):
+        out[0, env], out[1, env], out[2, env], contact[env] = ve_evaluate(
+            kind, params[env], position[env], velocity[env], displacement[env], state[env],
+            servo_dt)
+
+
+@numba.njit(cache=True)
+def _rendered_batch(kind: int, params: np.ndarray, position: np.ndarray, force: np.ndarray,
+                    stored: np.ndarray, dissipation: np.ndarray, max_force: np.ndarray,
+                    out: np.ndarray) -> None:
+    for env in range(position.shape[0]):
+        out[0, env], out[1, env] = ve_rendered_energy(
+            kind, params[env], position[env], force[env], stored[env], dissipation[env],
+            max_force[env])

@@ -1,10 +1,11 @@
-"""The env core's array path (vector env) against its float path (single env), on short episodes.
+"""The env core: a batch against cores of one env, and against the scenarios' rollout.
 
-``tests/test_metrics.py`` recomputes every reward term of the float path from its info and state;
-these tests hold the array path, row by row, to the float path's bits, across partial resets,
-episodes of different lengths, runaway termination and a non-finite env. They are cheap enough for
-the mutation-testing subset (``[tool.mutmut]`` in ``pyproject.toml``), which the slow whole-episode
-tests in ``tests/test_envs.py`` are not.
+``tests/test_metrics.py`` recomputes every reward term of a one-env core from its info and state;
+these tests hold a batch, row by row, to one-env cores' bits, across partial resets, episodes of
+different lengths, runaway termination and a non-finite env, and the core's servo records to
+:func:`haptic_gym.scenarios.rollout`. They are cheap enough for the mutation-testing subset
+(``[tool.mutmut]`` in ``pyproject.toml``), which the slow whole-episode tests in
+``tests/test_envs.py`` are not.
 """
 
 from __future__ import annotations
@@ -14,15 +15,21 @@ import dataclasses
 import numpy as np
 import pytest
 
-from haptic_gym.envs.core import REWARD_TERMS, RUNAWAY_DISTANCE, HapticCore
+from haptic_gym.envs.config import EnvConfig
+from haptic_gym.envs.core import HapticCore
 from haptic_gym.scenarios import Scenario, make_scenario, randomize
-from haptic_gym.task import RandomizedWallSampler, RewardWeights, action_to_damping
+from haptic_gym.task import (
+    INFO_KEYS,
+    REWARD_TERMS,
+    RUNAWAY_DISTANCE,
+    RandomizedWallSampler,
+    RewardWeights,
+    damping_to_action,
+)
 
 # Weights with every reward term on, so a mistake in any of them moves the reward.
 WEIGHTS = RewardWeights(active_energy=1.0, pc_impulse=0.3, pc_magnitude=0.2, pc_rate=0.1,
                         mode_vibration=0.4, transparency=0.05)
-INFO_KEYS = (*REWARD_TERMS, "cost", "unstable", "pc_force", "applied_force", "observed_energy",
-             "model_reference", "position")
 
 
 class ShortEpisodes:
@@ -42,14 +49,17 @@ class ShortEpisodes:
         return dataclasses.replace(scenario, duration=float(rng.choice(self.durations)))
 
 
-def _cores(sampler, num_envs: int, **options) -> tuple[HapticCore, list[HapticCore]]:
-    def core(n: int, scalar: bool) -> HapticCore:
-        return HapticCore(n, sampler, options.get("pc", "none"), WEIGHTS,
-                          options.get("privileged", True), options.get("history", 2),
-                          1000.0, probe_rng=np.random.default_rng(0), scalar=scalar,
-                          observer=options.get("observer", "commanded"))
+def _core(sampler, num_envs: int, **options) -> HapticCore:
+    config = EnvConfig(pc=options.get("pc", "none"), weights=WEIGHTS,
+                       privileged=options.get("privileged", True),
+                       history=options.get("history", 2),
+                       observer=options.get("observer", "commanded"))
+    return HapticCore(num_envs, config, probe_rng=np.random.default_rng(0), sampler=sampler)
 
-    return core(num_envs, False), [core(1, True) for _ in range(num_envs)]
+
+def _cores(sampler, num_envs: int, **options) -> tuple[HapticCore, list[HapticCore]]:
+    return _core(sampler, num_envs, **options), [_core(sampler, 1, **options)
+                                                 for _ in range(num_envs)]
 
 
 def _same(a, b) -> None:
@@ -58,7 +68,7 @@ def _same(a, b) -> None:
 
 def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
                       action_high: float = 0.5, **options) -> dict[str, int]:
-    """Step a batch and one float-path core per row with the same draws and actions; every
+    """Step a batch and one one-env core per row with the same draws and actions; every
     output must agree bit for bit. Returns how many episodes ended each way."""
     batch, singles = _cores(sampler, num_envs, **options)
     batch_rngs = [np.random.default_rng(seed + i) for i in range(num_envs)]
@@ -66,18 +76,19 @@ def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
     batch.reset_envs(np.arange(num_envs), batch_rngs)
     for i, core in enumerate(singles):
         core.reset_envs(np.array([0]), [single_rngs[i]])
-    _same(batch.observation(), np.concatenate([c.observation() for c in singles]))
+    _same(batch.observation, np.concatenate([c.observation for c in singles]))
     actions = np.random.default_rng(seed).uniform(-1.0, action_high, (steps, num_envs))
     ended = {"terminated": 0, "truncated": 0}
     for t in range(steps):
-        rewards, terminated, truncated, info = batch.step(action_to_damping(actions[t], 1000.0))
+        batch.step(actions[t])
         for i, core in enumerate(singles):
-            r, term, trunc, single_info = core.step(action_to_damping(float(actions[t, i]),
-                                                                      1000.0))
-            assert (rewards[i], terminated[i], truncated[i]) == (r, term, trunc), (t, i)
-            for key in INFO_KEYS:
-                assert np.asarray(info[key])[i] == single_info[key], (t, i, key)
-        _same(batch.observation(), np.concatenate([c.observation() for c in singles]))
+            core.step(actions[t, i : i + 1])
+            assert (batch.rewards[i], batch.terminated[i], batch.truncated[i]) == (
+                core.rewards[0], core.terminated[0], core.truncated[0]), (t, i)
+            _same(batch.info[i], core.info[0])
+            assert batch.record[i : i + 1].tobytes() == core.record.tobytes(), (t, i)
+        _same(batch.observation, np.concatenate([c.observation for c in singles]))
+        terminated, truncated = batch.terminated.copy(), batch.truncated.copy()
         done = np.nonzero(terminated | truncated)[0]
         ended["terminated"] += int(terminated.sum())
         ended["truncated"] += int(truncated.sum())
@@ -85,8 +96,12 @@ def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
             batch.reset_envs(done, [batch_rngs[i] for i in done])
             for i in done:
                 singles[i].reset_envs(np.array([0]), [single_rngs[i]])
-            _same(batch.observation(), np.concatenate([c.observation() for c in singles]))
+            _same(batch.observation, np.concatenate([c.observation for c in singles]))
     return ended
+
+
+def _info(core: HapticCore) -> dict[str, np.ndarray]:
+    return dict(zip(INFO_KEYS, core.info.T, strict=True))
 
 
 @pytest.mark.parametrize("options", [
@@ -94,16 +109,16 @@ def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
     {"pc": "model", "history": 1, "privileged": False},
     {"pc": "coupling", "observer": "delivered"},
 ])
-def test_array_path_matches_float_path_across_partial_resets(options: dict) -> None:
+def test_a_batch_matches_one_env_cores_across_partial_resets(options: dict) -> None:
     # Randomised walls of 0.2-0.35 s: the impact (at about 0.12 s), episodes of unequal length
-    # (the intention table grows on reset), resets of some rows only.
+    # (each with its own waypoints), resets of some rows only.
     sampler = ShortEpisodes(RandomizedWallSampler("train"), (0.2, 0.27, 0.35))
     ended = _run_side_by_side(sampler, 3, 1500, **options)
     assert ended["truncated"] >= 6
 
 
 @pytest.mark.parametrize("name", ["resetting", "active-display", "nonlinear-wall"])
-def test_array_path_matches_float_path_for_every_ve(name: str) -> None:
+def test_a_batch_matches_one_env_cores_for_every_ve(name: str) -> None:
     base = make_scenario(name)
     start = base.contact_window[0]
     sampler = ShortEpisodes(base, (start + 0.08, start + 0.12))
@@ -112,7 +127,7 @@ def test_array_path_matches_float_path_for_every_ve(name: str) -> None:
     assert ended["truncated"] >= 2
 
 
-def test_array_path_matches_float_path_through_runaway_terminations() -> None:
+def test_a_batch_matches_one_env_cores_through_runaway_terminations() -> None:
     # Some episodes are violently active walls: their envs end as unstable while the others
     # run on, so the per-env termination selections and the penalty are exercised.
     sampler = ShortEpisodes(RandomizedWallSampler("train"), (0.45, 0.6), runaway_every=2)
@@ -123,52 +138,53 @@ def test_array_path_matches_float_path_through_runaway_terminations() -> None:
 
 def test_runaway_reward_is_the_cost_plus_the_remaining_steps_penalty() -> None:
     sampler = ShortEpisodes(RandomizedWallSampler("train"), (0.6,), runaway_every=1)
-    batch, _ = _cores(sampler, 2, pc="none")
+    batch = _core(sampler, 2, pc="none")
     batch.reset_envs(np.arange(2), [np.random.default_rng(i) for i in range(2)])
     rate = WEIGHTS.termination * WEIGHTS.per_step_bound
-    for _ in range(batch.episode_steps[0]):
-        rewards, terminated, truncated, info = batch.step(np.zeros(2))
-        if terminated.any():
+    for _ in range(int(batch.episodes["episode_steps"][0])):
+        batch.step(-np.ones(2))
+        if batch.terminated.any():
             break
+    terminated, truncated, info = batch.terminated, batch.truncated, _info(batch)
     assert terminated.any() and not truncated.any()
     assert np.array_equal(info["unstable"], terminated)
-    cost = sum(w * info[t] for w, t in zip(batch._term_weights, REWARD_TERMS, strict=True))
-    remaining = batch.episode_steps - batch.steps
+    weights = [getattr(WEIGHTS, t) for t in REWARD_TERMS]
+    cost = sum(w * info[t] for w, t in zip(weights, REWARD_TERMS, strict=True))
+    remaining = batch.episodes["episode_steps"] - batch.episodes["step"]
     expected = -cost - np.where(terminated, rate * (remaining + 1), 0.0)
-    np.testing.assert_allclose(rewards, expected, rtol=1e-12)
+    np.testing.assert_allclose(batch.rewards, expected, rtol=1e-12)
     i = int(np.argmax(terminated))
     # It ended because the device left the wall it was pushed against (or flew off at speed).
-    runaway_distance = abs(batch.state.plant[i, 0] - batch._intent_by_step[batch.steps[i], i]
-                           - batch.rest_offset[i])
-    assert runaway_distance > RUNAWAY_DISTANCE or abs(batch.sensed.velocity[i]) > 5.0
+    scenario = batch.scenarios[i]
+    step = int(batch.episodes["step"][i])
+    intent = scenario.intent_positions()[step]
+    runaway_distance = abs(batch.state["plant"][i, 0] - intent
+                           - batch.episodes["rest_offset"][i])
+    assert runaway_distance > RUNAWAY_DISTANCE or abs(batch.state["velocity"][i]) > 5.0
 
 
-@pytest.mark.parametrize("scalar", [False, True])
-def test_a_non_finite_env_ends_alone_with_a_finite_observation(scalar: bool) -> None:
+@pytest.mark.parametrize("num_envs", [1, 2])
+def test_a_non_finite_env_ends_alone_with_a_finite_observation(num_envs: int) -> None:
     sampler = ShortEpisodes(RandomizedWallSampler("train"), (0.3,))
-    batch, singles = _cores(sampler, 2, pc="zero")
-    core = singles[0] if scalar else batch
-    n = 1 if scalar else 2
+    core = _core(sampler, num_envs, pc="zero")
+    n = num_envs
     core.reset_envs(np.arange(n), [np.random.default_rng(i) for i in range(n)])
     for _ in range(50):
-        core.step(0.0 if scalar else np.zeros(n))
-    if scalar:
-        core.state.plant = [float("nan"), *core.state.plant[1:]]
-    else:
-        core.state.plant[0, 0] = np.nan
-    rewards, terminated, truncated, info = core.step(0.0 if scalar else np.zeros(n))
-    assert np.all(np.isfinite(rewards)) and np.all(np.isfinite(core.observation()))
+        core.step(-np.ones(n))
+    core.state["plant"][0, 0] = np.nan
+    core.step(-np.ones(n))
+    assert np.all(np.isfinite(core.rewards)) and np.all(np.isfinite(core.observation))
     # The bad env's state and sensed values are zeroed: its frame reads position, velocity,
-    # VE force and every energy feature as 0 (the last PC force and contact flag are the step's).
-    frame = core.observation()[0, : core.frame_dim]
-    np.testing.assert_array_equal(frame[[0, 1, 2, 3, 4, 5, 6, 9, 10]], 0.0)
-    assert np.all(np.atleast_2d(np.asarray(core.state.plant, dtype=float))[0] == 0.0)
-    terminated = np.atleast_1d(terminated)
-    assert terminated[0] and not np.atleast_1d(truncated)[0]
-    assert np.atleast_1d(info["unstable"])[0]
-    if not scalar:
-        assert not terminated[1] and np.isfinite(batch.state.plant[1]).all()
-        assert rewards[0] < rewards[1]  # the cut-short episode pays the penalty
+    # VE force, every energy feature and the last PC force as 0 (the contact flag is the
+    # step's).
+    frame = core.observation[0, : core.config.frame_dim]
+    np.testing.assert_array_equal(frame[[0, 1, 2, 3, 4, 5, 6, 7, 9, 10]], 0.0)
+    assert np.all(core.state["plant"][0] == 0.0)
+    assert core.terminated[0] and not core.truncated[0]
+    assert _info(core)["unstable"][0] == 1.0
+    if n > 1:
+        assert not core.terminated[1] and np.isfinite(core.state["plant"][1]).all()
+        assert core.rewards[0] < core.rewards[1]  # the cut-short episode pays the penalty
 
 
 def test_sb3_adapter_answers_per_env_queries_for_every_index_form() -> None:
@@ -187,33 +203,31 @@ def test_sb3_adapter_answers_per_env_queries_for_every_index_form() -> None:
     ("active-display", "model-free", "commanded"), ("active-display", "none", "delivered"),
     ("nonlinear-wall", "pc-limited", "commanded"),
 ])
-@pytest.mark.parametrize("scalar", [False, True])
+@pytest.mark.parametrize("num_envs", [1, 2])
 def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str,
                                                               observer: str,
-                                                              scalar: bool) -> None:
-    # The env core builds its loop configuration itself (per-env matrix layout, limits,
-    # friction tables, the PC and observer options); with no agent damping it must give the
-    # very trajectory haptic_gym.scenarios.rollout gives for the scenarios it drew.
+                                                              num_envs: int) -> None:
+    # The env core builds its loop configuration itself (per-env parameters, limits,
+    # friction tables, the PC and observer options, the intention from waypoints); with no agent
+    # damping it must give the very trajectory haptic_gym.scenarios.rollout gives for the
+    # scenarios it drew.
     from haptic_gym.scenarios import rollout
     from haptic_gym.task import FixedSampler
 
     base = make_scenario(name)
     short = dataclasses.replace(base, duration=min(base.duration, base.contact_window[0] + 0.15))
     sampler = FixedSampler(short, randomize_hand=not short.kinematic)
-    n = 1 if scalar else 2
-    core = HapticCore(n, sampler, pc, WEIGHTS, True, 1, 1000.0,
-                      probe_rng=np.random.default_rng(0), scalar=scalar, observer=observer)
+    n = num_envs
+    core = _core(sampler, n, pc=pc, observer=observer, history=1)
     core.reset_envs(np.arange(n), [np.random.default_rng(10 + i) for i in range(n)])
     core.recorder = []
     for _ in range(short.num_steps):
-        *_, truncated, _ = core.step(0.0 if scalar else np.zeros(n))
-    assert np.all(truncated)
+        core.step(-np.ones(n))
+    assert np.all(core.truncated)
     expected = rollout(core.scenarios, pc, observer=observer)
+    got = core.recording()
     for key, value in expected.items():
-        if key in ("time", "intent"):
-            continue
-        got = np.stack([r[key] for r in core.recorder])
-        np.testing.assert_array_equal(got.reshape(value.shape), value, err_msg=key)
+        np.testing.assert_array_equal(got[key], value, err_msg=key)
 
 
 class _Alternating:
@@ -243,8 +257,7 @@ def test_a_sampler_drawing_an_incompatible_scenario_is_a_value_error(change: str
         "encoder": dataclasses.replace(base, device=dataclasses.replace(
             device, encoder_resolution=1e-5)),
     }[change]
-    core = HapticCore(1, _Alternating(base, other), "none", WEIGHTS, False, 1, 1000.0,
-                      probe_rng=np.random.default_rng(0))
+    core = _core(_Alternating(base, other), 1)
     with pytest.raises(ValueError, match="sharing servo period, delay, encoder, VE type and "
                                          "device chain length"):
         core.reset_envs(np.array([0]), [np.random.default_rng(0)])
@@ -254,48 +267,50 @@ def test_friction_drawn_into_a_batch_built_without_it_is_a_value_error() -> None
     base = make_scenario("wall-contact")
     smooth = dataclasses.replace(base, device=dataclasses.replace(base.device,
                                                                   coulomb_friction=0.0))
-    core = HapticCore(1, _Alternating(smooth, base), "none", WEIGHTS, False, 1, 1000.0,
-                      probe_rng=np.random.default_rng(0))
+    core = _core(_Alternating(smooth, base), 1)
     with pytest.raises(ValueError, match="Coulomb friction into a batch built without it"):
         core.reset_envs(np.array([0]), [np.random.default_rng(0)])
 
 
-@pytest.mark.parametrize("scalar", [False, True])
-def test_a_device_without_an_internal_mode_pays_no_mode_vibration(scalar: bool) -> None:
+@pytest.mark.parametrize("num_envs", [1, 2])
+def test_a_device_without_an_internal_mode_pays_no_mode_vibration(num_envs: int) -> None:
     from haptic_gym.params import RIGID_PHANTOM
     from haptic_gym.task import FixedSampler
 
     rigid = dataclasses.replace(make_scenario("wall-contact"), device=RIGID_PHANTOM,
                                 duration=0.3)
-    n = 1 if scalar else 2
-    core = HapticCore(n, FixedSampler(rigid, randomize_hand=True), "zero", WEIGHTS, False, 1,
-                      1000.0, probe_rng=np.random.default_rng(0), scalar=scalar)
+    n = num_envs
+    core = _core(FixedSampler(rigid, randomize_hand=True), n, pc="zero")
     core.reset_envs(np.arange(n), [np.random.default_rng(i) for i in range(n)])
     transparency = 0.0
     for _ in range(rigid.num_steps):
-        *_, info = core.step(0.0 if scalar else np.zeros(n))
-        assert np.all(np.asarray(info["mode_vibration"]) == 0.0)
+        core.step(-np.ones(n))
+        info = _info(core)
+        assert np.all(info["mode_vibration"] == 0.0)
         transparency += float(np.sum(info["transparency"]))
     assert transparency > 0.0  # the other terms still count
 
 
-@pytest.mark.parametrize("scalar", [False, True])
-def test_the_agent_damping_acts_as_a_series_pc(scalar: bool) -> None:
+@pytest.mark.parametrize("num_envs", [1, 2])
+def test_the_agent_damping_acts_as_a_series_pc(num_envs: int) -> None:
     # With no baseline PC the commanded PC force is the agent's damper alone,
-    # f_PC = alpha dx / dT, on every step (haptic_gym.passivity.damping_force).
+    # f_PC = alpha dx / dT, on every step (haptic_gym.passivity.damping_force), with alpha the
+    # action's damping (reported in info).
     from haptic_gym.passivity import damping_force
 
     sampler = ShortEpisodes(RandomizedWallSampler("train"), (0.3,))
-    n = 1 if scalar else 2
-    core = HapticCore(n, sampler, "none", WEIGHTS, False, 1, 1000.0,
-                      probe_rng=np.random.default_rng(0), scalar=scalar)
+    n = num_envs
+    core = _core(sampler, n, pc="none")
     core.reset_envs(np.arange(n), [np.random.default_rng(i) for i in range(n)])
     core.recorder = []
-    alpha = np.array([20.0, 60.0])[:n]
+    actions = damping_to_action(np.array([20.0, 60.0])[:n])
+    dampings = []
     for _ in range(500):
-        core.step(float(alpha[0]) if scalar else alpha)
-    dt = core.config.servo_dt
-    pc = np.stack([r["pc_force"] for r in core.recorder])
-    dx = np.stack([r["displacement"] for r in core.recorder])
-    np.testing.assert_array_equal(pc, damping_force(alpha, dx, dt))
+        core.step(actions)
+        dampings.append(_info(core)["damping"].copy())
+    alpha = np.stack(dampings)
+    np.testing.assert_allclose(alpha[0], [20.0, 60.0][:n], rtol=1e-12)
+    recorded = core.recording()
+    pc, dx = recorded["pc_force"], recorded["displacement"]
+    np.testing.assert_array_equal(pc, damping_force(alpha, dx, core.servo_dt))
     assert np.count_nonzero(pc) > 50  # it moved, so the damper pushed back

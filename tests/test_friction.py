@@ -168,7 +168,7 @@ def test_zero_friction_gives_the_plants_own_step_bit_for_bit(state, force, inten
     assert np.array_equal(got, expected)
 
 
-def test_one_env_as_a_list_gives_the_batch_row_bit_for_bit() -> None:
+def test_one_env_alone_gives_the_batch_row_bit_for_bit() -> None:
     device = dataclasses.replace(PHANTOM, coulomb_friction=0.04)
     hands = [HandParams(), HandParams(mass=0.1, stiffness=60.0, damping=0.6)]
     tables = friction_tables([device, device], hands, DT)
@@ -178,9 +178,9 @@ def test_one_env_as_a_list_gives_the_batch_row_bit_for_bit() -> None:
     forces, intents = np.array([0.03, -0.5]), np.array([0.0, 0.01])
     batch = friction_step(tables, z, forces, intents, 0.04)
     for env in range(2):
-        alone = friction_step(tables.single(env), z[env].tolist(), float(forces[env]),
-                              float(intents[env]), 0.04)
-        assert alone == batch[env].tolist()
+        alone = friction_step(tables.single(env), z[env : env + 1], forces[env : env + 1],
+                              intents[env : env + 1], 0.04)
+        assert alone.tolist() == batch[env : env + 1].tolist()
 
 
 def test_bad_table_arguments_are_rejected() -> None:

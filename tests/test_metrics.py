@@ -201,7 +201,7 @@ def test_every_reward_term_matches_an_independent_recomputation() -> None:
     for _ in range(1500):  # through the impact
         _, reward, terminated, truncated, info = env.step(rng.uniform(-1, -0.3, 1))
         infos.append({**info, "reward": reward})
-        planes.append(list(env.core.state.plant))
+        planes.append(env.core.state["plant"][0].tolist())
         assert not (terminated or truncated)
     previous_pc = 0.0
     for k, info in enumerate(infos):

@@ -1,52 +1,29 @@
-"""The single Gymnasium env: the batched core with one env, stepped on Python floats."""
+"""The single Gymnasium env: the batched core with one env."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-from haptic_gym.envs.core import HapticCore, Sampler
+from haptic_gym.envs.config import EnvConfig, make_sampler
+from haptic_gym.envs.core import HapticCore
 from haptic_gym.envs.render import ScopeRenderer
-from haptic_gym.params import DEVICES
-from haptic_gym.passivity import PC_NAMES
-from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario
-from haptic_gym.servo import OBSERVER_PORTS
-from haptic_gym.task import (
-    DEFAULT_ALPHA_MAX,
-    FEATURES,
-    OBS_BOUND,
-    PRIVILEGED_FEATURES,
-    FixedSampler,
-    RandomizedWallSampler,
-    RewardWeights,
-    action_to_damping,
-)
+from haptic_gym.task import DEFAULT_ALPHA_MAX, INFO_KEYS, RewardWeights
 
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
 
-
-def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = False,
-                 device: str = "phantom") -> Sampler:
-    """The episode sampler for a scenario name, or ``"randomized"`` for the training mix, on the
-    device preset named ``device`` (:data:`haptic_gym.params.DEVICES`)."""
-    if device not in DEVICES:
-        raise ValueError(f"unknown device {device!r}; choose one of {', '.join(DEVICES)}")
-    if scenario == "randomized":
-        return RandomizedWallSampler(split, device=DEVICES[device])
-    if scenario not in SCENARIO_NAMES:
-        raise ValueError(f"unknown scenario {scenario!r}; choose one of "
-                         f"{', '.join((*SCENARIO_NAMES, 'randomized'))}")
-    preset = dataclasses.replace(make_scenario(scenario), device=DEVICES[device])
-    return FixedSampler(preset, randomize_hand=randomize_hand)
+_UNSTABLE = INFO_KEYS.index("unstable")
 
 
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """The action as a float array of ``shape`` clipped to [-1, 1]; NaN/inf raise ValueError."""
+    """The action as a float array of ``shape`` clipped to [-1, 1].
+
+    Raises:
+        ValueError: on the wrong number of elements, or NaN or infinite entries.
+    """
     a = np.asarray(action, dtype=float)
     if a.size != int(np.prod(shape)):
         raise ValueError(f"action must have shape {shape}, got {a.shape}")
@@ -57,7 +34,11 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def validate_single_action(action: Any) -> float:
-    """:func:`validate_action` of a one-element action, as a Python float."""
+    """:func:`validate_action` of a one-element action, as a Python float.
+
+    Raises:
+        ValueError: as :func:`validate_action`.
+    """
     if type(action) is np.ndarray and action.shape == (1,):
         value = float(action[0])
         if not math.isfinite(value):
@@ -85,9 +66,9 @@ class HapticEnv(gym.Env):
     passivity observer watches the network's output ``f_1`` (``observer``); see
     :mod:`haptic_gym.physics` and :mod:`haptic_gym.servo`. Sign
     convention: power into the VE port is positive; forces are port forces (the force on the
-    device is their negative). This env steps those functions on Python floats (the float path of
-    :mod:`haptic_gym.backend`); the vector env steps the same functions on arrays, and the two
-    give the same bits.
+    device is their negative). This env runs the compiled tick on one env
+    (:func:`haptic_gym.envs.core.step_envs`); the vector env runs the same function over many,
+    and the two give the same bits.
 
     ## Action Space
     ``Box(-1, 1, (1,), float32)``: ``alpha = alpha_max (1e4^((a+1)/2) - 1) / (1e4 - 1)`` N s/m,
@@ -166,43 +147,28 @@ class HapticEnv(gym.Env):
                  device: str = "phantom", observer: str = "commanded",
                  render_mode: str | None = None) -> None:
         super().__init__()
-        if observer not in OBSERVER_PORTS:
-            raise ValueError(f"unknown observer {observer!r}; choose one of "
-                             f"{', '.join(OBSERVER_PORTS)}")
-        if pc not in PC_NAMES:
-            raise ValueError(f"unknown pc {pc!r}; choose one of {', '.join(PC_NAMES)}")
-        if not (isinstance(history, int) and history >= 1):
-            raise ValueError(f"history must be a whole number >= 1, got {history!r}")
-        if not (np.isfinite(alpha_max) and alpha_max > 0):
-            raise ValueError(f"alpha_max must be a positive damping in N s/m, got {alpha_max!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
                              f"got {render_mode!r}")
-        if isinstance(weights, dict):
-            weights = RewardWeights(**weights)
-        self.weights = weights or RewardWeights()
-        self.render_mode = render_mode
+        self.env_config = config = EnvConfig(
+            scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
+            weights=weights, privileged=privileged, history=history, alpha_max=alpha_max,
+            device=device, observer=observer)
+        self.weights, self.alpha_max = config.weights, config.alpha_max
         self.scenario_name, self.split, self.pc = scenario, split, pc
         self.observer = observer
-        self.alpha_max = float(alpha_max)
-        # The float path of the one transition function (haptic_gym.backend): bit-identical to
-        # the vector env, without NumPy's per-call overhead.
-        self.core = HapticCore(1, make_sampler(scenario, split, randomize_hand, device), pc,
-                               self.weights, privileged, history, self.alpha_max,
-                               probe_rng=np.random.default_rng(0), scalar=True,
-                               observer=observer)
-        dim = self.core.frame_dim * history
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (dim,), np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        self.feature_names = tuple(name for name, _, _ in
-                                   (FEATURES + (PRIVILEGED_FEATURES if privileged else ())))
+        self.render_mode = render_mode
+        self.core = HapticCore(1, config, probe_rng=np.random.default_rng(0))
+        self.observation_space = config.observation_space
+        self.action_space = config.action_space
+        self.feature_names = config.feature_names
         self._renderer = ScopeRenderer() if render_mode == "rgb_array" else None
         self._episode_over = True  # until the first reset
 
     @property
     def servo_dt(self) -> float:
         """Servo period [s] (one env step)."""
-        return self.core.config.servo_dt
+        return self.core.servo_dt
 
     @property
     def scenario(self):
@@ -217,18 +183,20 @@ class HapticEnv(gym.Env):
             self.core.recorder.clear()
         if self._renderer is not None:
             self._renderer.clear()
-        return self.core.single_observation(), {}
+        return self.core.observation[0].copy(), {}
 
     def step(self, action):
         if self._episode_over:
             raise RuntimeError("the episode has ended: call reset() before step()")
-        damping = action_to_damping(validate_single_action(action), self.alpha_max)
-        reward, terminated, truncated, info = self.core.step(damping)
+        core = self.core
+        core.step(validate_single_action(action))
+        terminated, truncated = bool(core.terminated[0]), bool(core.truncated[0])
         self._episode_over = terminated or truncated
-        info["damping"] = damping
+        info = dict(zip(INFO_KEYS, core.info[0].tolist(), strict=True))
+        info["unstable"] = terminated
         if self._renderer is not None:
             self._renderer.push(info)
-        return self.core.single_observation(), float(reward), terminated, truncated, info
+        return core.observation[0].copy(), float(core.rewards[0]), terminated, truncated, info
 
     def record(self, enabled: bool = True) -> None:
         """Start (or stop) keeping every servo record of the episode, for :meth:`recording`."""
@@ -236,15 +204,12 @@ class HapticEnv(gym.Env):
 
     def recording(self) -> dict[str, np.ndarray]:
         """The recorded steps as a rollout (``(T, 1)`` arrays, ``time``, ``intent``) that
-        :func:`haptic_gym.metrics.episode_metrics` accepts."""
-        if not self.core.recorder:
-            raise RuntimeError("nothing recorded: call record() before reset() and step()")
-        out = {key: np.stack([r[key] for r in self.core.recorder])
-               for key in self.core.recorder[0]}
-        steps = out["position"].shape[0]
-        out["time"] = np.arange(steps) * self.servo_dt
-        out["intent"] = self.core.intent[:1, :steps].T.copy()
-        return out
+        :func:`haptic_gym.metrics.episode_metrics` accepts.
+
+        Raises:
+            RuntimeError: when nothing was recorded.
+        """
+        return self.core.recording()
 
     def render(self):
         if self._renderer is None:

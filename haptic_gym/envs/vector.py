@@ -9,10 +9,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from haptic_gym.envs.config import EnvConfig
 from haptic_gym.envs.core import HapticCore
-from haptic_gym.envs.haptic_env import HapticEnv, make_sampler, validate_action
-from haptic_gym.passivity import PC_NAMES
-from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, action_to_damping
+from haptic_gym.envs.haptic_env import validate_action
+from haptic_gym.task import DEFAULT_ALPHA_MAX, INFO_KEYS, RewardWeights
 
 __all__ = ["HapticVectorEnv"]
 
@@ -40,8 +40,6 @@ class HapticVectorEnv(VectorEnv):
                  render_mode: str | None = None) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
             raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
-        if pc not in PC_NAMES:
-            raise ValueError(f"unknown pc {pc!r}; choose one of {', '.join(PC_NAMES)}")
         if render_mode is not None:
             raise ValueError("the vector env does not render; use the single env's rgb_array")
         mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
@@ -49,22 +47,18 @@ class HapticVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode must be SAME_STEP or DISABLED, got {mode!r}")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
-        # One single env gives the spaces and validates the arguments the same way.
-        single = HapticEnv(scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
-                           weights=weights, privileged=privileged, history=history,
-                           alpha_max=alpha_max, device=device, observer=observer)
-        self.weights, self.alpha_max = single.weights, single.alpha_max
-        self.feature_names = single.feature_names
+        self.env_config = config = EnvConfig(
+            scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
+            weights=weights, privileged=privileged, history=history, alpha_max=alpha_max,
+            device=device, observer=observer)
+        self.weights, self.alpha_max = config.weights, config.alpha_max
+        self.feature_names = config.feature_names
         self.num_envs = num_envs
-        self.single_observation_space = single.observation_space
-        self.single_action_space = single.action_space
+        self.single_observation_space = config.observation_space
+        self.single_action_space = config.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        # One env runs the core's float path (haptic_gym.backend), like the single env.
-        self.core = HapticCore(num_envs, make_sampler(scenario, split, randomize_hand, device), pc,
-                               self.weights, privileged, history, self.alpha_max,
-                               probe_rng=np.random.default_rng(0), scalar=num_envs == 1,
-                               observer=observer)
+        self.core = HapticCore(num_envs, config, probe_rng=np.random.default_rng(0))
         self._rngs: list[np.random.Generator] | None = None
         self._needs_reset = np.ones(num_envs, dtype=bool)
         self._every = np.ones(num_envs, dtype=bool)  # the info masks: shared, read-only
@@ -74,7 +68,7 @@ class HapticVectorEnv(VectorEnv):
     @property
     def servo_dt(self) -> float:
         """Servo period [s] (one env step)."""
-        return self.core.config.servo_dt
+        return self.core.servo_dt
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):
@@ -100,7 +94,7 @@ class HapticVectorEnv(VectorEnv):
         index = np.nonzero(mask)[0]
         self.core.reset_envs(index, [self._rngs[i] for i in index])
         self._needs_reset[index] = False
-        return self.core.observation(), {}
+        return self.core.observation.copy(), {}
 
     def step(self, actions):
         if self._rngs is None:
@@ -109,24 +103,19 @@ class HapticVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.DISABLED and self._needs_reset.any():
             raise RuntimeError("some envs ended and were not reset (autoreset DISABLED): call "
                                "reset(options={'reset_mask': mask}) first")
-        if self.core.scalar:
-            alpha = action_to_damping(float(a[0, 0]), self.alpha_max)
-            reward, ended_unstable, time_up, single_info = self.core.step(alpha)
-            rewards, terminated, truncated = (np.array([reward]), np.array([ended_unstable]),
-                                              np.array([time_up]))
-            info = {key: np.array([value]) for key, value in single_info.items()}
-            info["damping"] = np.array([alpha])
-        else:
-            damping = action_to_damping(a[:, 0], self.alpha_max)
-            rewards, terminated, truncated, info = self.core.step(damping)
-            info = dict(info, damping=damping)
+        core = self.core
+        core.step(a[:, 0])
+        rewards, terminated, truncated = (core.rewards.copy(), core.terminated.copy(),
+                                          core.truncated.copy())
+        columns = core.info.T.copy()
         infos: dict[str, Any] = {}
         every = self._every  # every env reports every key
-        for key, value in info.items():
+        for key, value in zip(INFO_KEYS, columns, strict=True):
             infos[key] = value
             infos["_" + key] = every
+        infos["unstable"] = terminated.copy()
         done = terminated | truncated
-        obs = self.core.observation()
+        obs = core.observation.copy()
         if done.any():
             if self.autoreset_mode == AutoresetMode.SAME_STEP:
                 final_obs = np.full(self.num_envs, None, dtype=object)
@@ -138,8 +127,8 @@ class HapticVectorEnv(VectorEnv):
                 infos["final_info"] = {k: v.copy() for k, v in infos.items()
                                        if not k.startswith(("final", "_final"))}
                 infos["_final_info"] = done.copy()
-                self.core.reset_envs(index, [self._rngs[i] for i in index])
-                obs = self.core.observation()
+                core.reset_envs(index, [self._rngs[i] for i in index])
+                obs = core.observation.copy()
             else:
                 self._needs_reset |= done
-        return obs, rewards.astype(np.float64), terminated.copy(), truncated.copy(), infos
+        return obs, rewards, terminated, truncated, infos

@@ -1,0 +1,148 @@
+"""One frozen, validated configuration of an env, shared by the single and the vector env."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from gymnasium import spaces
+
+from haptic_gym.params import DEVICES
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.scenarios import SCENARIO_NAMES, Scenario, make_scenario
+from haptic_gym.servo import OBSERVER_PORTS
+from haptic_gym.task import (
+    DEFAULT_ALPHA_MAX,
+    FEATURES,
+    OBS_BOUND,
+    PRIVILEGED_FEATURES,
+    FixedSampler,
+    RandomizedWallSampler,
+    RewardWeights,
+)
+
+__all__ = ["SCENARIO_CHOICES", "EnvConfig", "Sampler", "make_sampler"]
+
+#: The ``scenario=`` names of the envs: the presets and the randomised training mix.
+SCENARIO_CHOICES = (*SCENARIO_NAMES, "randomized")
+
+
+class Sampler(Protocol):
+    """Draws the scenario of each new episode."""
+
+    def sample(self, rng: np.random.Generator) -> Scenario: ...
+
+
+def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = False,
+                 device: str = "phantom") -> Sampler:
+    """The episode sampler for a scenario name, or ``"randomized"`` for the training mix, on the
+    device preset named ``device`` (:data:`haptic_gym.params.DEVICES`).
+
+    Raises:
+        ValueError: on an unknown scenario or device name.
+    """
+    if device not in DEVICES:
+        raise ValueError(f"unknown device {device!r}; choose one of {', '.join(DEVICES)}")
+    if scenario == "randomized":
+        return RandomizedWallSampler(split, device=DEVICES[device])
+    if scenario not in SCENARIO_NAMES:
+        raise ValueError(f"unknown scenario {scenario!r}; choose one of "
+                         f"{', '.join(SCENARIO_CHOICES)}")
+    preset = dataclasses.replace(make_scenario(scenario), device=DEVICES[device])
+    return FixedSampler(preset, randomize_hand=randomize_hand)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything an env is built from, validated once (the arguments of
+    :class:`~haptic_gym.envs.haptic_env.HapticEnv`, whose docstring explains each).
+
+    Attributes:
+        scenario: a preset name or ``"randomized"`` (:data:`SCENARIO_CHOICES`).
+        split: ``"train"`` or ``"test"`` (the randomised mix's hand checkerboard).
+        randomize_hand: draw a hand and device each episode (presets).
+        pc: the baseline PC run inside the loop (:data:`haptic_gym.passivity.PC_NAMES`).
+        weights: reward weights (a dict is turned into :class:`RewardWeights`).
+        privileged: append the model-based reference to the observation.
+        history: observation frames stacked, most recent first.
+        alpha_max: upper end of the agent's damping [N s/m].
+        device: device preset (:data:`haptic_gym.params.DEVICES`).
+        observer: the port the PO watches (:data:`haptic_gym.servo.OBSERVER_PORTS`).
+
+    Raises:
+        ValueError: naming the first argument that is out of its range or unknown.
+    """
+
+    scenario: str = "wall-contact"
+    split: str = "train"
+    randomize_hand: bool = False
+    pc: str = "none"
+    weights: RewardWeights = field(default_factory=RewardWeights)
+    privileged: bool = False
+    history: int = 1
+    alpha_max: float = DEFAULT_ALPHA_MAX
+    device: str = "phantom"
+    observer: str = "commanded"
+
+    def __post_init__(self) -> None:
+        if self.observer not in OBSERVER_PORTS:
+            raise ValueError(f"unknown observer {self.observer!r}; choose one of "
+                             f"{', '.join(OBSERVER_PORTS)}")
+        if self.pc not in PC_NAMES:
+            raise ValueError(f"unknown pc {self.pc!r}; choose one of {', '.join(PC_NAMES)}")
+        if self.scenario not in SCENARIO_CHOICES:
+            raise ValueError(f"unknown scenario {self.scenario!r}; choose one of "
+                             f"{', '.join(SCENARIO_CHOICES)}")
+        if self.split not in ("train", "test"):
+            raise ValueError(f"split must be 'train' or 'test', got {self.split!r}")
+        if self.device not in DEVICES:
+            raise ValueError(f"unknown device {self.device!r}; choose one of "
+                             f"{', '.join(DEVICES)}")
+        if not (isinstance(self.history, int) and not isinstance(self.history, bool)
+                and self.history >= 1):
+            raise ValueError(f"history must be a whole number >= 1, got {self.history!r}")
+        if not (isinstance(self.alpha_max, (int, float)) and math.isfinite(self.alpha_max)
+                and self.alpha_max > 0):
+            raise ValueError(f"alpha_max must be a positive damping in N s/m, got "
+                             f"{self.alpha_max!r}")
+        weights: Any = self.weights
+        if isinstance(weights, dict):
+            weights = RewardWeights(**weights)
+        elif weights is None:
+            weights = RewardWeights()
+        if not isinstance(weights, RewardWeights):
+            raise ValueError(f"weights must be RewardWeights or a dict, got {weights!r}")
+        object.__setattr__(self, "weights", weights)
+        object.__setattr__(self, "alpha_max", float(self.alpha_max))
+
+    @property
+    def features(self) -> tuple[tuple[str, str, str], ...]:
+        """The features of one observation frame: (name, unit, transform)."""
+        return FEATURES + (PRIVILEGED_FEATURES if self.privileged else ())
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """The names of one frame's features."""
+        return tuple(name for name, _, _ in self.features)
+
+    @property
+    def frame_dim(self) -> int:
+        """Features per frame."""
+        return len(self.features)
+
+    @property
+    def observation_space(self) -> spaces.Box:
+        """``Box(-OBS_BOUND, OBS_BOUND, (history * frame_dim,), float32)``."""
+        return spaces.Box(-OBS_BOUND, OBS_BOUND, (self.history * self.frame_dim,), np.float32)
+
+    @property
+    def action_space(self) -> spaces.Box:
+        """``Box(-1, 1, (1,), float32)``."""
+        return spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def sampler(self) -> Sampler:
+        """The episode sampler of this configuration (:func:`make_sampler`)."""
+        return make_sampler(self.scenario, self.split, self.randomize_hand, self.device)
