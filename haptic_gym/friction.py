@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from haptic_gym.physics import continuous_matrices, transition_step, zoh_discretize
+from haptic_gym.physics import continuous_matrices, copy_into, transition_step, zoh_discretize
 
 __all__ = ["FRICTION_LEVELS", "FrictionTables", "friction_step", "friction_tables"]
 
@@ -165,19 +165,18 @@ def _event(regime: int, direction: float, row: np.ndarray, z: np.ndarray, force:
 
 
 @numba.njit(cache=True)
-def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarray,
-              force: float, intent_velocity: float, friction: float, vi: int, pi: int,
-              out: np.ndarray) -> float:
-    """One servo period of one env with exact stick-slip friction; writes ``z(k+1)`` to
-    ``out`` and returns the work friction absorbed over the period, ``f_c`` times the
-    actuator's path length [J]."""
+def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z: np.ndarray,
+             force: float, intent_velocity: float, friction: float, vi: int, pi: int,
+             trial: np.ndarray) -> float:
+    """One servo period of one env with exact stick-slip friction: advances ``z`` to ``z(k+1)``
+    in place (``trial``, of ``z``'s shape, is work space) and returns the work friction
+    absorbed over the period, ``f_c`` times the actuator's path length [J]."""
     if friction == 0.0:  # frictionless: exactly the plant's own step
-        transition_step(slip[0], z0, force, intent_velocity, out)
+        transition_step(slip[0], z, force, intent_velocity, trial)
+        copy_into(trial, z)
         return 0.0
     levels = slip.shape[0]
     total = 1 << (levels - 1)  # the period in units of the finest subdivision
-    z = z0.copy()
-    trial = np.empty_like(z)
     done = 0
     work = 0.0
     events = 0
@@ -201,12 +200,12 @@ def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarra
                                 friction, vi):
                 hit = True
                 continue
-            z[:] = trial
+            copy_into(trial, z)
             advanced += size
         if hit and advanced < remaining:
             # The event lies within the next finest unit: take it, then apply the event.
             transition_step(table[levels - 1], z, f_seg, intent_velocity, trial)
-            z[:] = trial
+            copy_into(trial, z)
             advanced += 1
             if regime == _SLIP:
                 z[vi] = 0.0  # the actuator stops; the next regime decides stick or reversal
@@ -214,7 +213,6 @@ def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarra
         if regime == _SLIP:
             work += friction * abs(z[pi] - x_start)
         done += advanced
-    out[:] = z
     return work
 
 
@@ -222,9 +220,11 @@ def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z0: np.ndarra
 def _step_batch(slip: np.ndarray, stick: np.ndarray, rows: np.ndarray, z: np.ndarray,
                 force: np.ndarray, intent_velocity: np.ndarray, friction: np.ndarray,
                 vi: int, pi: int, out: np.ndarray, work: np.ndarray) -> None:
+    trial = np.empty(z.shape[1])
     for e in range(z.shape[0]):
-        work[e] = step_env(slip[e], stick[e], rows[e], z[e], force[e], intent_velocity[e],
-                            friction[e], vi, pi, out[e])
+        copy_into(z[e], out[e])
+        work[e] = step_env(slip[e], stick[e], rows[e], out[e], force[e], intent_velocity[e],
+                           friction[e], vi, pi, trial)
 
 
 def friction_step(tables: FrictionTables, z: np.ndarray,

@@ -39,6 +39,8 @@ from haptic_gym.params import DeviceParams, HandParams
 __all__ = [
     "LinearPlant",
     "continuous_matrices",
+    "copy_into",
+    "fill",
     "flexible_plant",
     "internal_mode_frequency",
     "kinematic_probe",
@@ -177,6 +179,22 @@ def mode_kinetic_energy(reduced_mass: float, actuator_velocity: float,
     mass ``m_0 m_1 / (m_0 + m_1)`` of the link's two ends [kg] (0 for a rigid device)."""
     relative = actuator_velocity - gripper_velocity
     return 0.5 * reduced_mass * relative * relative
+
+
+@numba.njit(cache=True)
+def copy_into(source: np.ndarray, target: np.ndarray) -> None:
+    """``target[:] = source`` for 1-D arrays, as a plain loop (numba's slice assignment costs
+    some 30 ns, about as much as a plant step; ``python -m haptic_gym.bench`` measures the
+    tick)."""
+    for i in range(source.shape[0]):
+        target[i] = source[i]
+
+
+@numba.njit(cache=True)
+def fill(target: np.ndarray, value: float) -> None:
+    """``target[:] = value`` for a 1-D array, as a plain loop (see :func:`copy_into`)."""
+    for i in range(target.shape[0]):
+        target[i] = value
 
 
 @numba.njit(cache=True)

@@ -475,8 +475,7 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
     state = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
     packed = config.pack(len(batch))
     records = np.zeros((steps, len(batch)), dtype=record_dtype(config.plant.state_dim))
-    rollout_batch(packed.loop, packed.params, state.data, packed.slip, packed.stick,
-                  packed.holding, intent_velocity, records)
+    rollout_batch(packed.loop, packed.params, state.data, intent_velocity, records)
     out = {key: np.ascontiguousarray(records[key]) for key in RECORD_KEYS}
     out["time"] = np.arange(steps) * config.servo_dt
     out["intent"] = intent[:-1]

@@ -36,12 +36,12 @@ Observer port (``ServoConfig.observer``):
   one port, the device's. Mixing the two (a delivered PO against an unsaturated reference) makes
   ``W = E_obsv - S`` go negative for a reason the VE never caused.
 
-Data: a batch is three structured arrays, one record per env. The **loop** record holds what
-every env shares (:data:`LOOP_DTYPE`), the **parameter** records what is fixed during an episode
-(:func:`params_dtype`), the **state** records the loop after sensing sample ``k``
+Data: a batch is structured arrays, one record per env. The **loop** record holds what every env
+shares (:data:`LOOP_DTYPE`), the **parameter** records what is fixed during an episode
+(:func:`params_dtype`: the plant's transition, the limits, the VE's parameters and, when a device
+has friction, its stick-slip tables), the **state** records the loop after sensing sample ``k``
 (:func:`state_dtype`): the plant at ``t_k``, the encoder reading, the observer, the references
-and the VE's force and state. The stick-slip tables, when a device has friction, are arrays
-beside them (:class:`haptic_gym.friction.FrictionTables`).
+and the VE's force and state.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ from haptic_gym.passivity import (
     pc_reference_following,
     pc_zero_threshold,
 )
-from haptic_gym.physics import LinearPlant, quantize, transition_step
+from haptic_gym.physics import LinearPlant, copy_into, fill, quantize, transition_step
 from haptic_gym.virtual_env import (
     VE_PARAM_DIM,
     VE_STATE_FIELDS,
@@ -111,20 +111,26 @@ LOOP_DTYPE = np.dtype([
     ("pc_law", "i8"),              # position in PC_NAMES
     ("observer", "i8"),            # position in OBSERVER_PORTS
     ("velocity_index", "i8"),      # state column of the actuator velocity (stick-slip)
-])
+], align=True)
 
 
 @functools.cache
-def params_dtype(state_dim: int) -> np.dtype:
-    """One env's parameters, fixed during an episode, for a plant of ``state_dim`` states."""
+def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
+    """One env's parameters, fixed during an episode, for a plant of ``state_dim`` states, with
+    stick-slip tables of ``friction_levels`` levels (0 for a batch without friction;
+    :class:`haptic_gym.friction.FrictionTables` explains them)."""
+    transition = (state_dim, state_dim + 2)
     return np.dtype([
-        ("transition", "f8", (state_dim, state_dim + 2)),  # [A_d | B_d]
+        ("transition", "f8", transition),  # [A_d | B_d]
         ("max_force", "f8"),          # actuator saturation [N]
         ("coulomb_friction", "f8"),   # f_c [N]
         ("ve", "f8", (VE_PARAM_DIM,)),  # the VE's packed parameters
         ("coupling_damping", "f8"),   # pc="coupling"'s fixed damper [N s/m]
         ("pc_damping_limit", "f8"),   # pc="pc-limited"'s alpha_max [N s/m]
-    ])
+        ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
+        ("stick", "f8", (friction_levels, *transition)),  # the same, the actuator stuck
+        ("holding", "f8", (state_dim + 2,)),  # m_0 [A | B] of the actuator's acceleration row
+    ], align=True)
 
 
 @functools.cache
@@ -145,7 +151,11 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
         ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
         ("port_force", "f8"),            # f_1 applied over [t_k-1, t_k) [N]
         ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
-    ])
+        # Work space of the plant step; carries nothing from one tick to the next. A field of
+        # the record rather than an array argument: every array passed to a compiled function
+        # costs a reference count, some 15 ns a tick (``python -m haptic_gym.bench``).
+        ("work", "f8", (state_dim,)),
+    ], align=True)
 
 
 #: The record of one tick (:func:`step`, :func:`haptic_gym.scenarios.rollout`).
@@ -159,7 +169,7 @@ def record_dtype(state_dim: int) -> np.dtype:
     """One env's record of sample ``k`` (:data:`RECORD_KEYS`)."""
     return np.dtype([(key, "?") if key == "in_contact" else
                      (key, "f8", (state_dim,)) if key == "plant" else (key, "f8")
-                     for key in RECORD_KEYS])
+                     for key in RECORD_KEYS], align=True)
 
 
 @numba.vectorize(["float64(float64, float64)"], cache=True)
@@ -186,15 +196,10 @@ class PackedLoop(NamedTuple):
     Attributes:
         loop: ``(1,)`` :data:`LOOP_DTYPE`.
         params: ``(num_envs,)`` :func:`params_dtype`.
-        slip, stick, holding: the stick-slip tables (:class:`FrictionTables`), ``(num_envs,
-            ...)``; zero levels when no env has friction.
     """
 
     loop: np.ndarray
     params: np.ndarray
-    slip: np.ndarray
-    stick: np.ndarray
-    holding: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -286,24 +291,23 @@ class ServoConfig:
         loop["ve_kind"] = self.ve.KIND
         loop["pc_law"] = PC_NAMES.index(self.pc)
         loop["observer"] = OBSERVER_PORTS.index(self.observer)
-        params = np.zeros(num_envs, dtype=params_dtype(m))
+        tables = self.friction_plant if self.has_friction else None
+        levels = 0 if tables is None else tables.slip.shape[1]
+        params = np.zeros(num_envs, dtype=params_dtype(m, levels))
         params["transition"] = self.plant.transitions(num_envs)
         params["max_force"] = self.max_force
         params["coulomb_friction"] = self.coulomb_friction
         params["ve"] = self.ve.packed(num_envs)
         params["coupling_damping"] = self.coupling
         params["pc_damping_limit"] = self.pc_damping_limit
-        tables = self.friction_plant
-        if tables is None or not self.has_friction:
-            none = np.zeros((num_envs, 0, m, m + 2))
-            return PackedLoop(loop, params, none, none.copy(), np.zeros((num_envs, m + 2)))
-        if tables.slip.shape[0] != num_envs:
-            raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch has "
-                             f"{num_envs}")
-        loop["velocity_index"] = tables.velocity_index
-        return PackedLoop(loop, params, np.ascontiguousarray(tables.slip),
-                          np.ascontiguousarray(tables.stick),
-                          np.ascontiguousarray(tables.holding_row))
+        if tables is not None:
+            if tables.slip.shape[0] != num_envs:
+                raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
+                                 f"has {num_envs}")
+            loop["velocity_index"] = tables.velocity_index
+            params["slip"], params["stick"] = tables.slip, tables.stick
+            params["holding"] = tables.holding_row
+        return PackedLoop(loop, params)
 
 
 class ServoState:
@@ -383,18 +387,16 @@ def baseline_pc_force(loop, params, state) -> float:
 
 
 @numba.njit(cache=True)
-def act_env(loop, params, state, slip, stick, holding, intent_velocity: float,
-            agent_damping: float, scratch: np.ndarray) -> tuple[float, float, float]:
+def act_env(loop, params, state, intent_velocity: float,
+            agent_damping: float) -> tuple[float, float, float]:
     """Steps 4-6 of the tick for one env: dissipator, delay, saturation and the exact plant
     step over ``[t_k, t_k+1)``; the state record then holds the plant at ``t_k+1``.
 
     Args:
         loop, params, state: the env's records (the state sensed at sample ``k``).
-        slip, stick, holding: its stick-slip tables (read only if it has friction).
         intent_velocity: held intention velocity over the period [m/s].
         agent_damping: series-PC damping ``alpha(k) >= 0`` of a learned dissipator [N s/m],
             added to the baseline PC's force.
-        scratch: ``(m,)`` work space.
 
     Returns:
         ``f_PC(k)`` (commanded), the network output ``f_1`` applied over the period (before
@@ -414,11 +416,11 @@ def act_env(loop, params, state, slip, stick, holding, intent_velocity: float,
         queue[queue.shape[0] - 1] = port
     applied = saturate(applied_port, params.max_force)
     if params.coulomb_friction > 0.0:
-        step_env(slip, stick, holding, state.plant, -applied, intent_velocity,
-                 params.coulomb_friction, loop.velocity_index, 0, scratch)
+        step_env(params.slip, params.stick, params.holding, state.plant, -applied,
+                 intent_velocity, params.coulomb_friction, loop.velocity_index, 0, state.work)
     else:
-        transition_step(params.transition, state.plant, -applied, intent_velocity, scratch)
-    state.plant[:] = scratch
+        transition_step(params.transition, state.plant, -applied, intent_velocity, state.work)
+        copy_into(state.work, state.plant)
     state.port_force = applied_port
     return pc_force, applied_port, applied
 
@@ -444,40 +446,36 @@ def write_record(state, pc_force: float, port_force: float, applied_force: float
 
 
 @numba.njit(cache=True)
-def tick_batch(loop, params, state, slip, stick, holding, intent_velocity: np.ndarray,
-               agent_damping: np.ndarray, record) -> None:
+def tick_batch(loop, params, state, intent_velocity: np.ndarray, agent_damping: np.ndarray,
+               record) -> None:
     """One servo tick of every env: act on sample ``k``, record it, sense ``k + 1``."""
     settings = loop[0]
-    scratch = np.empty(state[0].plant.shape[0])
     for env in range(state.shape[0]):
         s, p, r = state[env], params[env], record[env]
-        r.plant[:] = s.plant
-        pc_force, port_force, applied = act_env(settings, p, s, slip[env], stick[env],
-                                                holding[env], intent_velocity[env],
-                                                agent_damping[env], scratch)
+        copy_into(s.plant, r.plant)
+        pc_force, port_force, applied = act_env(settings, p, s, intent_velocity[env],
+                                                agent_damping[env])
         write_record(s, pc_force, port_force, applied, r)
         sense_env(settings, p, s)
 
 
 @numba.njit(cache=True)
-def rollout_batch(loop, params, state, slip, stick, holding, intent_velocity: np.ndarray,
-                  records) -> None:
+def rollout_batch(loop, params, state, intent_velocity: np.ndarray, records) -> None:
     """:func:`tick_batch` for every sample of ``intent_velocity`` ``(T, num_envs)``, no agent;
     ``records`` ``(T, num_envs)`` receives every tick's record."""
     no_damping = np.zeros(state.shape[0])
     for k in range(intent_velocity.shape[0]):
-        tick_batch(loop, params, state, slip, stick, holding, intent_velocity[k], no_damping,
-                   records[k])
+        tick_batch(loop, params, state, intent_velocity[k], no_damping, records[k])
 
 
 @numba.njit(cache=True)
 def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: float) -> None:
     """Write the loop at rest before sample 0 into ``state``, then sense sample 0."""
-    state.plant[:] = plant_state
+    copy_into(plant_state, state.plant)
     x0 = quantize(plant_state[0], loop.encoder_resolution)
     state.position = x0
     state.port_force = 0.0
-    state.delay_queue[:] = 0.0
+    fill(state.delay_queue, 0.0)
     state.observed_energy = initial_energy
     state.model_free_reference = 0.0
     state.dissipated_energy = 0.0
@@ -562,6 +560,5 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
     packed = _packed(config, n)
     new = state.data.copy()
     record = np.zeros(n, dtype=record_dtype(config.plant.state_dim))
-    tick_batch(packed.loop, packed.params, new, packed.slip, packed.stick, packed.holding,
-               velocity, damping, record)
+    tick_batch(packed.loop, packed.params, new, velocity, damping, record)
     return ServoState(new), {key: record[key] for key in RECORD_KEYS}

@@ -224,7 +224,7 @@ EPISODE_DTYPE = np.dtype([
     ("sine_amplitude", "f8"),         # [m]
     ("sine_angular_frequency", "f8"),  # [rad/s]
     ("sine_offset", "f8"),            # [m]
-])
+], align=True)
 
 
 def start_episode(scenario: Scenario, episode: np.void) -> None:
@@ -276,7 +276,7 @@ def _clipped(value: float) -> float:
     return min(max(value, -OBS_BOUND), OBS_BOUND)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def write_frame(state, last_pc_force: float, force_unit: float, privileged: bool,
                 frame: np.ndarray) -> None:
     """One observation frame (:data:`FEATURES`, then :data:`PRIVILEGED_FEATURES` if
@@ -298,7 +298,7 @@ def write_frame(state, last_pc_force: float, force_unit: float, privileged: bool
         frame[10] = _clipped(signed_log(e_obsv - state.model_reference))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_force: float,
                  deficit_before: float, deficit_after: float, actuator_velocity: float,
                  gripper_velocity: float, terms: np.ndarray) -> None:

@@ -380,7 +380,8 @@ def _held_mass(mass: float, coupling_stiffness: float, coupling_damping: float,
 def ve_initial_state(kind: int, params: np.ndarray, position: float, state: np.ndarray) -> None:
     """Write the VE's state for an env starting at ``position`` [m] into ``state``
     (:data:`VE_STATE_FIELDS`; zeros for a VE without one)."""
-    state[:] = 0.0
+    for j in range(state.shape[0]):
+        state[j] = 0.0
     if kind == HELD_MASS:
         mass, stiffness = params[0], params[1]
         state[0] = position - mass * GRAVITY / stiffness

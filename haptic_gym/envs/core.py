@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 from haptic_gym.envs.config import EnvConfig, Sampler
+from haptic_gym.physics import copy_into, fill
 from haptic_gym.scenarios import Scenario, batch_config
 from haptic_gym.servo import (
     act_env,
@@ -37,7 +38,8 @@ from haptic_gym.task import (
     write_frame,
 )
 
-__all__ = ["TASK_DTYPE", "HapticCore", "step_envs"]
+__all__ = ["OUTPUT_KEYS", "PARALLEL_MIN_ENVS", "TASK_DTYPE", "HapticCore", "step_envs",
+           "step_envs_parallel"]
 
 #: What the task shares across a batch: the reward weights (:data:`REWARD_TERMS` order), the
 #: termination rate, the action's damping range and the observation's layout.
@@ -48,13 +50,24 @@ TASK_DTYPE = np.dtype([
     ("privileged", "?"),
     ("frame_dim", "i8"),
     ("num_masses", "i8"),        # device masses (the internal mode needs two)
-])
+], align=True)
 
-_COST = INFO_KEYS.index("cost")
-_UNSTABLE = INFO_KEYS.index("unstable")
+#: Columns of the step's output matrix: the reward, whether time ran out, then ``info``
+#: (``unstable`` is the termination flag).
+OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
+_REWARD, _TRUNCATED = OUTPUT_KEYS.index("reward"), OUTPUT_KEYS.index("truncated")
+_TERMS = OUTPUT_KEYS.index(REWARD_TERMS[0])
+(_COST, _UNSTABLE, _PC_FORCE, _APPLIED_FORCE, _OBSERVED_ENERGY, _MODEL_REFERENCE, _POSITION,
+ _DAMPING) = (OUTPUT_KEYS.index(key) for key in INFO_KEYS[len(REWARD_TERMS):])
+#: Batches of at least this many envs step on numba's threads (smaller ones would pay more for
+#: starting the threads than they gain).
+PARALLEL_MIN_ENVS = 256
 
 
-@numba.njit(cache=True)
+# The helpers that take array views are inlined into the loop over envs: a view passed to a
+# compiled function costs a reference count (tens of ns a tick), which inlining lets the
+# compiler drop.
+@numba.njit(cache=True, inline="always")
 def _push_frame(state, episode, task, observation: np.ndarray) -> None:
     """Shift the env's stacked frames one back and write the newest first."""
     d = task.frame_dim
@@ -64,7 +77,7 @@ def _push_frame(state, episode, task, observation: np.ndarray) -> None:
                 observation[:d])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _all_finite(values: np.ndarray) -> bool:
     for value in values:
         if not np.isfinite(value):
@@ -72,84 +85,90 @@ def _all_finite(values: np.ndarray) -> bool:
     return True
 
 
+@numba.njit(cache=True, inline="always")
+def _step_env(settings, shared, params, state, episode, action: float, observation: np.ndarray,
+              out: np.ndarray, record) -> None:
+    """One servo tick of one env and the task's outputs (:data:`OUTPUT_KEYS`, into ``out``)."""
+    dt = settings.servo_dt
+    n_mass = shared.num_masses
+    k = episode.step
+    intent_now = intent_position(episode, k, dt)
+    intent_next = intent_position(episode, k + 1, dt)
+    damping = action_to_damping(min(max(action, -1.0), 1.0), shared.alpha_max)
+    ve_force = state.ve_force
+    deficit_before = max(0.0, state.model_reference - state.observed_energy)
+    copy_into(state.plant, record.plant)
+    pc_force, port_force, applied = act_env(settings, params, state,
+                                            (intent_next - intent_now) / dt, damping)
+    write_record(state, pc_force, port_force, applied, record)
+    sense_env(settings, params, state)
+
+    delivered = delivered_pc_force(ve_force, pc_force, params.max_force)
+    z = state.plant
+    terms = out[_TERMS : _TERMS + len(REWARD_TERMS)]
+    reward_terms(episode, ve_force, delivered, applied, deficit_before,
+                 max(0.0, state.model_reference - state.observed_energy),
+                 z[n_mass] if n_mass >= 2 else 0.0, z[n_mass + 1] if n_mass >= 2 else 0.0,
+                 terms)
+    cost = 0.0
+    for j in range(terms.shape[0]):  # summed in REWARD_TERMS order, left to right
+        cost += shared.weights[j] * terms[j]
+    episode.step = k + 1
+    episode.last_pc_force = delivered
+    finite = _all_finite(z) and np.isfinite(state.observed_energy)
+    if not np.isfinite(cost):
+        cost = 0.0  # pay no non-finite cost; a non-finite env ends here
+    ended, time_up = episode_end(episode, z[0], state.velocity, intent_next, finite)
+    penalty = 0.0
+    if ended:
+        penalty = shared.termination_rate * (max(episode.episode_steps - episode.step, 0) + 1)
+    out[_REWARD] = -cost - penalty
+    out[_TRUNCATED] = 1.0 if time_up else 0.0
+    out[_COST] = terms[0]
+    out[_UNSTABLE] = 1.0 if ended else 0.0
+    out[_PC_FORCE] = delivered
+    out[_APPLIED_FORCE] = applied
+    out[_OBSERVED_ENERGY] = record.observed_energy
+    out[_MODEL_REFERENCE] = record.model_reference
+    out[_POSITION] = record.position
+    out[_DAMPING] = damping
+    if not finite:
+        # Keep the state finite so the observation stays in its box; the episode ends here.
+        fill(state.plant, 0.0)
+        state.position = state.velocity = state.displacement = 0.0
+        state.ve_force = state.reference_force = 0.0
+        state.observed_energy = state.model_free_reference = state.model_reference = 0.0
+        episode.last_pc_force = 0.0
+    _push_frame(state, episode, shared, observation)
+
+
 @numba.njit(cache=True)
-def step_envs(loop, task, params, state, episodes, slip, stick, holding, actions: np.ndarray,
-              observation: np.ndarray, rewards: np.ndarray, terminated: np.ndarray,
-              truncated: np.ndarray, info: np.ndarray, record) -> None:
+def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
+              observation: np.ndarray, outputs: np.ndarray, record) -> None:
     """One servo tick of every env with the agent's actions, and the task's outputs.
 
     Args:
         loop, task: the batch's shared records (:data:`haptic_gym.servo.LOOP_DTYPE`,
             :data:`TASK_DTYPE`), ``(1,)``.
         params, state, episodes: per-env records, ``(num_envs,)``; state and episodes advance.
-        slip, stick, holding: the stick-slip tables.
-        actions: ``a`` in [-1, 1] per env (validated by the env).
+        actions: ``a`` per env, finite (checked by the env), clipped to [-1, 1] here.
         observation: ``(num_envs, history * frame_dim)`` float32, advanced in place.
-        rewards, terminated, truncated: ``(num_envs,)`` outputs.
-        info: ``(num_envs, len(INFO_KEYS))`` output.
+        outputs: ``(num_envs, len(OUTPUT_KEYS))``: reward, truncation and ``info``.
         record: ``(num_envs,)`` servo records of the sample just acted on.
     """
-    settings, shared = loop[0], task[0]
-    dt = settings.servo_dt
-    weights = shared.weights
-    scratch = np.empty(state[0].plant.shape[0])
-    terms = np.empty(weights.shape[0])
-    n_mass = shared.num_masses
     for env in range(state.shape[0]):
-        s, p, episode, out = state[env], params[env], episodes[env], info[env]
-        k = episode.step
-        intent_now = intent_position(episode, k, dt)
-        intent_next = intent_position(episode, k + 1, dt)
-        damping = action_to_damping(actions[env], shared.alpha_max)
-        ve_force = s.ve_force
-        deficit_before = max(0.0, s.model_reference - s.observed_energy)
-        record[env].plant[:] = s.plant
-        pc_force, port_force, applied = act_env(settings, p, s, slip[env], stick[env],
-                                                holding[env], (intent_next - intent_now) / dt,
-                                                damping, scratch)
-        write_record(s, pc_force, port_force, applied, record[env])
-        sense_env(settings, p, s)
+        _step_env(loop[0], task[0], params[env], state[env], episodes[env], actions[env],
+                  observation[env], outputs[env], record[env])
 
-        delivered = delivered_pc_force(ve_force, pc_force, p.max_force)
-        z = s.plant
-        reward_terms(episode, ve_force, delivered, applied, deficit_before,
-                     max(0.0, s.model_reference - s.observed_energy),
-                     z[n_mass] if n_mass >= 2 else 0.0, z[n_mass + 1] if n_mass >= 2 else 0.0,
-                     terms)
-        cost = 0.0
-        for j in range(terms.shape[0]):  # summed in REWARD_TERMS order, left to right
-            cost += weights[j] * terms[j]
-            out[j] = terms[j]
-        episode.step = k + 1
-        episode.last_pc_force = delivered
-        finite = _all_finite(z) and np.isfinite(s.observed_energy)
-        if not np.isfinite(cost):
-            cost = 0.0  # pay no non-finite cost; a non-finite env ends here
-        ended, time_up = episode_end(episode, z[0], s.velocity, intent_next, finite)
-        penalty = 0.0
-        if ended:
-            penalty = shared.termination_rate * (max(episode.episode_steps - episode.step, 0)
-                                                 + 1)
-        rewards[env] = -cost - penalty
-        terminated[env] = ended
-        truncated[env] = time_up
-        out[_COST] = out[0]
-        out[_UNSTABLE] = 1.0 if ended else 0.0
-        out[_UNSTABLE + 1] = delivered
-        out[_UNSTABLE + 2] = applied
-        r = record[env]
-        out[_UNSTABLE + 3] = r.observed_energy
-        out[_UNSTABLE + 4] = r.model_reference
-        out[_UNSTABLE + 5] = r.position
-        out[_UNSTABLE + 6] = damping
-        if not finite:
-            # Keep the state finite so the observation stays in its box; the episode ends here.
-            s.plant[:] = 0.0
-            s.position = s.velocity = s.displacement = 0.0
-            s.ve_force = s.reference_force = 0.0
-            s.observed_energy = s.model_free_reference = s.model_reference = 0.0
-            episode.last_pc_force = 0.0
-        _push_frame(s, episode, shared, observation[env])
+
+@numba.njit(cache=True, parallel=True)
+def step_envs_parallel(loop, task, params, state, episodes, actions: np.ndarray,
+                       observation: np.ndarray, outputs: np.ndarray, record) -> None:
+    """:func:`step_envs` with the envs spread over numba's threads (large batches): each env's
+    arithmetic is the same, so are its bits."""
+    for env in numba.prange(state.shape[0]):
+        _step_env(loop[0], task[0], params[env], state[env], episodes[env], actions[env],
+                  observation[env], outputs[env], record[env])
 
 
 @numba.njit(cache=True)
@@ -158,8 +177,21 @@ def _start_rows(loop, task, params, state, episodes, rows: np.ndarray, plant_sta
     for i in range(rows.shape[0]):
         env = rows[i]
         start_env(loop[0], params[env], state[env], plant_states[i], 0.0)
-        observation[env, :] = 0.0
+        fill(observation[env], 0.0)
         _push_frame(state[env], episodes[env], task[0], observation[env])
+
+
+def _compiled(dispatcher, args: tuple):
+    """The machine code ``dispatcher`` compiled for ``args``' types, callable without numba's
+    per-call type dispatch (about 200 ns per structured-array argument, a tenth of the single
+    env's step; ``python -m haptic_gym.bench`` measures the step). The plain function when JIT
+    is disabled (``NUMBA_DISABLE_JIT=1``)."""
+    overloads = getattr(dispatcher, "overloads", None)
+    if not overloads:
+        return dispatcher
+    signature = tuple(numba.typeof(arg) for arg in args)
+    compiled = overloads.get(signature)
+    return dispatcher if compiled is None else compiled.entry_point
 
 
 class HapticCore:
@@ -178,8 +210,8 @@ class HapticCore:
         sampler: the episode sampler (may be replaced between episodes).
         scenarios: each env's current scenario.
         observation: ``(num_envs, history * frame_dim)`` float32, the latest frame first.
-        rewards, terminated, truncated, info: the last step's outputs (``info`` columns are
-            :data:`haptic_gym.task.INFO_KEYS`).
+        outputs: the last step's ``(num_envs, len(OUTPUT_KEYS))`` outputs; ``rewards``,
+            ``terminated``, ``truncated`` and ``info`` read them.
         record: the last step's servo records (:func:`haptic_gym.servo.record_dtype`).
         recorder: when a list, a copy of every step's ``record`` is appended to it.
     """
@@ -203,8 +235,6 @@ class HapticCore:
             return np.ascontiguousarray(np.repeat(array, num_envs, axis=0))
 
         self.params = rows(packed.params)
-        self.slip, self.stick, self.holding = (rows(packed.slip), rows(packed.stick),
-                                               rows(packed.holding))
         weights = config.weights
         self.task = np.zeros(1, dtype=TASK_DTYPE)
         self.task["weights"] = [getattr(weights, name) for name in REWARD_TERMS]
@@ -219,17 +249,20 @@ class HapticCore:
         self.observation = np.zeros((num_envs, config.history * config.frame_dim),
                                     dtype=np.float32)
         self.actions = np.zeros(num_envs)
-        self.rewards = np.zeros(num_envs)
-        self.terminated = np.zeros(num_envs, dtype=bool)
-        self.truncated = np.zeros(num_envs, dtype=bool)
-        self.info = np.zeros((num_envs, len(INFO_KEYS)))
+        self.outputs = np.zeros((num_envs, len(OUTPUT_KEYS)))
         self.record = np.zeros(num_envs, dtype=record_dtype(m))
+        self._kernel = step_envs_parallel if num_envs >= PARALLEL_MIN_ENVS else step_envs
         self.recorder: list[np.ndarray] | None = None
+        self._compiled_step = None
         for env in range(num_envs):
             start_episode(template, self.episodes[env])
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes,
                     np.arange(num_envs), np.repeat(template.initial_plant_state()[None],
                                                    num_envs, axis=0), self.observation)
+
+    def __getstate__(self) -> dict:
+        # The compiled entry point is not picklable; a copy finds it again on its first step.
+        return {**self.__dict__, "_compiled_step": None}
 
     def _servo_config(self, scenario: Scenario):
         return batch_config([scenario], pc=self.config.pc, observer=self.config.observer)
@@ -261,14 +294,18 @@ class HapticCore:
         for row, rng in zip(index, rngs, strict=True):
             scenario = self.sampler.sample(rng)
             self._check_compatible(scenario)
-            packed = self._servo_config(scenario).pack(1)
-            if packed.slip.shape[1]:
-                if self.slip.shape[1] == 0:
+            params = self._servo_config(scenario).pack(1).params[0]
+            if params["slip"].shape != self.params["slip"].shape[1:]:
+                if params["coulomb_friction"] > 0.0:
                     raise ValueError("a sampler drew a device with Coulomb friction into a "
                                      "batch built without it: give the template friction too")
-                self.slip[row], self.stick[row] = packed.slip[0], packed.stick[0]
-                self.holding[row] = packed.holding[0]
-            self.params[row] = packed.params[0]
+                # A frictionless device in a batch with friction: its tables are never read.
+                row_params = self.params[row]
+                for name in self.params.dtype.names:
+                    if name not in ("slip", "stick", "holding"):
+                        row_params[name] = params[name]
+            else:
+                self.params[row] = params
             self.scenarios[row] = scenario
             start_episode(scenario, self.episodes[row])
             plant_states.append(scenario.initial_plant_state())
@@ -276,16 +313,41 @@ class HapticCore:
                     np.stack(plant_states), self.observation)
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: np.ndarray) -> None:
-        """One servo tick of every env with the agent's actions ``a`` in [-1, 1] (validated by
-        the env; the damping is ``action_to_damping(a, alpha_max)``). The outputs are in
-        ``rewards``, ``terminated``, ``truncated``, ``info``, ``observation`` and ``record``."""
+    def step(self, actions: np.ndarray | float) -> None:
+        """One servo tick of every env with the agent's actions ``a`` (finite, checked by the
+        env; clipped to [-1, 1]; the damping is ``action_to_damping(a, alpha_max)``). The
+        outputs are in ``outputs`` (``rewards``, ``terminated``, ``truncated``, ``info``),
+        ``observation`` and ``record``."""
         self.actions[:] = actions
-        step_envs(self.loop, self.task, self.params, self.state, self.episodes, self.slip,
-                  self.stick, self.holding, self.actions, self.observation, self.rewards,
-                  self.terminated, self.truncated, self.info, self.record)
+        args = (self.loop, self.task, self.params, self.state, self.episodes, self.actions,
+                self.observation, self.outputs, self.record)
+        if self._compiled_step is None:
+            self._kernel(*args)
+            self._compiled_step = _compiled(self._kernel, args)
+        else:
+            self._compiled_step(*args)
         if self.recorder is not None:
             self.recorder.append(self.record.copy())
+
+    @property
+    def rewards(self) -> np.ndarray:
+        """The last step's rewards ``(num_envs,)`` (a view)."""
+        return self.outputs[:, _REWARD]
+
+    @property
+    def terminated(self) -> np.ndarray:
+        """Whether each env's episode ended unstable on the last step."""
+        return self.outputs[:, _UNSTABLE] != 0.0
+
+    @property
+    def truncated(self) -> np.ndarray:
+        """Whether each env's episode ran out of time on the last step."""
+        return self.outputs[:, _TRUNCATED] != 0.0
+
+    @property
+    def info(self) -> np.ndarray:
+        """The last step's ``info`` values ``(num_envs, len(INFO_KEYS))`` (a view)."""
+        return self.outputs[:, _TERMS:]
 
     def recording(self) -> dict[str, np.ndarray]:
         """The recorded steps as a rollout (``(T, num_envs)`` arrays of the servo record keys,

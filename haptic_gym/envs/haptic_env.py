@@ -15,22 +15,22 @@ from haptic_gym.task import DEFAULT_ALPHA_MAX, INFO_KEYS, RewardWeights
 
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
 
-_UNSTABLE = INFO_KEYS.index("unstable")
 
-
-def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """The action as a float array of ``shape`` clipped to [-1, 1].
+def validate_action(action: Any, shape: tuple[int, ...], clip: bool = True) -> np.ndarray:
+    """The action as a float array of ``shape``, clipped to [-1, 1] unless ``clip`` is false
+    (the compiled step clips it itself).
 
     Raises:
         ValueError: on the wrong number of elements, or NaN or infinite entries.
     """
     a = np.asarray(action, dtype=float)
-    if a.size != int(np.prod(shape)):
+    if a.size != math.prod(shape):
         raise ValueError(f"action must have shape {shape}, got {a.shape}")
     a = a.reshape(shape)
-    if not np.isfinite(a).all():
+    # One sum is finite only if every entry is (or, rarely, finite entries overflow it).
+    if not math.isfinite(a.sum()) and not np.isfinite(a).all():
         raise ValueError(f"action must be finite, got {action!r}")
-    return np.minimum(np.maximum(a, -1.0), 1.0)
+    return np.minimum(np.maximum(a, -1.0), 1.0) if clip else a
 
 
 def validate_single_action(action: Any) -> float:
@@ -190,13 +190,14 @@ class HapticEnv(gym.Env):
             raise RuntimeError("the episode has ended: call reset() before step()")
         core = self.core
         core.step(validate_single_action(action))
-        terminated, truncated = bool(core.terminated[0]), bool(core.truncated[0])
+        reward, time_up, *values = core.outputs[0].tolist()
+        info = dict(zip(INFO_KEYS, values, strict=True))
+        terminated = info["unstable"] = info["unstable"] != 0.0
+        truncated = time_up != 0.0
         self._episode_over = terminated or truncated
-        info = dict(zip(INFO_KEYS, core.info[0].tolist(), strict=True))
-        info["unstable"] = terminated
         if self._renderer is not None:
             self._renderer.push(info)
-        return core.observation[0].copy(), float(core.rewards[0]), terminated, truncated, info
+        return core.observation[0].copy(), reward, terminated, truncated, info
 
     def record(self, enabled: bool = True) -> None:
         """Start (or stop) keeping every servo record of the episode, for :meth:`recording`."""

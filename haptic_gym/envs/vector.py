@@ -99,21 +99,21 @@ class HapticVectorEnv(VectorEnv):
     def step(self, actions):
         if self._rngs is None:
             raise RuntimeError("call reset() before step()")
-        a = validate_action(actions, (self.num_envs, 1))
+        a = validate_action(actions, (self.num_envs,), clip=False)  # the step clips
         if self.autoreset_mode == AutoresetMode.DISABLED and self._needs_reset.any():
             raise RuntimeError("some envs ended and were not reset (autoreset DISABLED): call "
                                "reset(options={'reset_mask': mask}) first")
         core = self.core
-        core.step(a[:, 0])
-        rewards, terminated, truncated = (core.rewards.copy(), core.terminated.copy(),
-                                          core.truncated.copy())
-        columns = core.info.T.copy()
+        core.step(a)
+        outputs = core.outputs.T.copy()
+        rewards, time_up, *columns = outputs
         infos: dict[str, Any] = {}
         every = self._every  # every env reports every key
         for key, value in zip(INFO_KEYS, columns, strict=True):
             infos[key] = value
             infos["_" + key] = every
-        infos["unstable"] = terminated.copy()
+        terminated = infos["unstable"] = infos["unstable"] != 0.0
+        truncated = time_up != 0.0
         done = terminated | truncated
         obs = core.observation.copy()
         if done.any():
@@ -131,4 +131,4 @@ class HapticVectorEnv(VectorEnv):
                 obs = core.observation.copy()
             else:
                 self._needs_reset |= done
-        return obs, rewards, terminated, truncated, infos
+        return obs, rewards, terminated.copy(), truncated, infos
