@@ -85,18 +85,12 @@ class FrictionTables:
 
 def _tables_one(a: np.ndarray, b: np.ndarray, servo_dt: float, velocity_index: int,
                 actuator_mass: float, levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    m = a.shape[0]
     a_stick, b_stick = a.copy(), b.copy()
     a_stick[velocity_index] = 0.0
     b_stick[velocity_index] = 0.0
-    slip = np.empty((levels, m, m + 2))
-    stick = np.empty((levels, m, m + 2))
-    for j in range(levels):
-        h = servo_dt / 2.0**j
-        ad, bd = zoh_discretize(a, b, h)
-        slip[j, :, :m], slip[j, :, m:] = ad, bd
-        ad, bd = zoh_discretize(a_stick, b_stick, h)
-        stick[j, :, :m], stick[j, :, m:] = ad, bd
+    periods = servo_dt / 2.0 ** np.arange(levels)
+    slip = np.concatenate(zoh_discretize(a, b, periods), axis=-1)
+    stick = np.concatenate(zoh_discretize(a_stick, b_stick, periods), axis=-1)
     holding = actuator_mass * np.concatenate([a[velocity_index], b[velocity_index]])
     return slip, stick, holding
 

@@ -100,17 +100,25 @@ def continuous_matrices(
     return a, b
 
 
-def zoh_discretize(a: np.ndarray, b: np.ndarray, servo_dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zoh_discretize(a: np.ndarray, b: np.ndarray,
+                   servo_dt: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation via the augmented matrix exponential.
 
     ``[[A_d, B_d], [0, I]] = expm([[A, B], [0, 0]] * servo_dt)``.
+
+    Args:
+        a, b: the continuous ``A`` ``(m, m)`` and ``B`` ``(m, p)``.
+        servo_dt: the period [s], or an array of periods: then ``A_d`` ``(k, m, m)`` and
+            ``B_d`` ``(k, m, p)``, one per period, from one stacked ``expm`` (each slice has
+            the bits of its own call, many times faster than a loop of calls).
     """
     m, p = b.shape
     aug = np.zeros((m + p, m + p))
     aug[:m, :m] = a
     aug[:m, m:] = b
-    phi = scipy.linalg.expm(aug * servo_dt)
-    return phi[:m, :m].copy(), phi[:m, m:].copy()
+    periods = np.asarray(servo_dt, dtype=float)
+    phi = scipy.linalg.expm(aug * periods[..., None, None])
+    return phi[..., :m, :m].copy(), phi[..., :m, m:].copy()
 
 
 def mode_frequencies(device: DeviceParams, hand: HandParams | None = None) -> np.ndarray:

@@ -46,6 +46,7 @@ from haptic_gym.servo import (
     ServoConfig,
     initial_state,
     record_dtype,
+    records,
     rollout_batch,
 )
 from haptic_gym.virtual_env import (
@@ -474,9 +475,9 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
     intent_velocity = np.ascontiguousarray(np.diff(intent, axis=0) / config.servo_dt)
     state = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
     packed = config.pack(len(batch))
-    records = np.zeros((steps, len(batch)), dtype=record_dtype(config.plant.state_dim))
-    rollout_batch(packed.loop, packed.params, state.data, intent_velocity, records)
-    out = {key: np.ascontiguousarray(records[key]) for key in RECORD_KEYS}
+    tick_records = records((steps, len(batch)), record_dtype(config.plant.state_dim))
+    rollout_batch(packed.loop, packed.params, state.data, intent_velocity, tick_records)
+    out = {key: np.ascontiguousarray(tick_records[key]) for key in RECORD_KEYS}
     out["time"] = np.arange(steps) * config.servo_dt
     out["intent"] = intent[:-1]
     return out

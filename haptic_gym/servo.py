@@ -86,11 +86,18 @@ __all__ = [
     "initial_state",
     "params_dtype",
     "record_dtype",
+    "records",
     "saturate",
     "sense_env",
     "state_dtype",
     "step",
 ]
+
+def records(shape: int | tuple[int, ...], dtype: np.dtype) -> np.recarray:
+    """Zeroed records of ``dtype``: a structured array whose elements read their fields as
+    attributes, both in compiled code and, with ``NUMBA_DISABLE_JIT=1``, in plain Python."""
+    return np.zeros(shape, dtype=dtype).view(np.recarray)
+
 
 #: "No cap" for the damping-limited PC, finite so that ``cap * 0`` is 0.
 _NO_CAP = float(np.finfo(float).max)
@@ -285,7 +292,7 @@ class ServoConfig:
     def pack(self, num_envs: int) -> PackedLoop:
         """This configuration for ``num_envs`` envs as the compiled tick reads it."""
         m = self.plant.state_dim
-        loop = np.zeros(1, dtype=LOOP_DTYPE)
+        loop = records(1, LOOP_DTYPE)
         loop["servo_dt"] = self.servo_dt
         loop["encoder_resolution"] = self.encoder_resolution
         loop["ve_kind"] = self.ve.KIND
@@ -293,7 +300,7 @@ class ServoConfig:
         loop["observer"] = OBSERVER_PORTS.index(self.observer)
         tables = self.friction_plant if self.has_friction else None
         levels = 0 if tables is None else tables.slip.shape[1]
-        params = np.zeros(num_envs, dtype=params_dtype(m, levels))
+        params = records(num_envs, params_dtype(m, levels))
         params["transition"] = self.plant.transitions(num_envs)
         params["max_force"] = self.max_force
         params["coulomb_friction"] = self.coulomb_friction
@@ -512,7 +519,7 @@ def initial_state(config: ServoConfig, plant_state: np.ndarray,
         raise ValueError(f"initial_energy must be finite, got {initial_energy!r}")
     n = z.shape[0]
     packed = _packed(config, n)
-    data = np.zeros(n, dtype=state_dtype(z.shape[1], int(config.delay_steps)))
+    data = records(n, state_dtype(z.shape[1], int(config.delay_steps)))
     _start_batch(packed.loop, packed.params, data, z,
                  np.ascontiguousarray(np.broadcast_to(initial_energy, (n,)), dtype=float))
     return ServoState(data)
@@ -559,6 +566,6 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
                              "dissipates)")
     packed = _packed(config, n)
     new = state.data.copy()
-    record = np.zeros(n, dtype=record_dtype(config.plant.state_dim))
+    record = records(n, record_dtype(config.plant.state_dim))
     tick_batch(packed.loop, packed.params, new, velocity, damping, record)
     return ServoState(new), {key: record[key] for key in RECORD_KEYS}

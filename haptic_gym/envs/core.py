@@ -21,6 +21,7 @@ from haptic_gym.servo import (
     act_env,
     delivered_pc_force,
     record_dtype,
+    records,
     sense_env,
     start_env,
     state_dtype,
@@ -231,12 +232,9 @@ class HapticCore:
         packed = servo.pack(1)
         self.loop = packed.loop
 
-        def rows(array: np.ndarray) -> np.ndarray:
-            return np.ascontiguousarray(np.repeat(array, num_envs, axis=0))
-
-        self.params = rows(packed.params)
+        self.params = np.repeat(packed.params, num_envs, axis=0).view(np.recarray)
         weights = config.weights
-        self.task = np.zeros(1, dtype=TASK_DTYPE)
+        self.task = records(1, TASK_DTYPE)
         self.task["weights"] = [getattr(weights, name) for name in REWARD_TERMS]
         self.task["termination_rate"] = weights.termination * weights.per_step_bound
         self.task["alpha_max"] = config.alpha_max
@@ -244,13 +242,13 @@ class HapticCore:
         self.task["frame_dim"] = config.frame_dim
         self.task["num_masses"] = servo.plant.num_masses
         m = servo.plant.state_dim
-        self.state = np.zeros(num_envs, dtype=state_dtype(m, int(servo.delay_steps)))
-        self.episodes = np.zeros(num_envs, dtype=EPISODE_DTYPE)
+        self.state = records(num_envs, state_dtype(m, int(servo.delay_steps)))
+        self.episodes = records(num_envs, EPISODE_DTYPE)
         self.observation = np.zeros((num_envs, config.history * config.frame_dim),
                                     dtype=np.float32)
         self.actions = np.zeros(num_envs)
         self.outputs = np.zeros((num_envs, len(OUTPUT_KEYS)))
-        self.record = np.zeros(num_envs, dtype=record_dtype(m))
+        self.record = records(num_envs, record_dtype(m))
         self._kernel = step_envs_parallel if num_envs >= PARALLEL_MIN_ENVS else step_envs
         self.recorder: list[np.ndarray] | None = None
         self._compiled_step = None
@@ -358,9 +356,9 @@ class HapticCore:
         """
         if not self.recorder:
             raise RuntimeError("nothing recorded: call record() before reset() and step()")
-        records = np.stack(self.recorder)
-        out = {key: np.ascontiguousarray(records[key]) for key in records.dtype.names}
-        steps = records.shape[0]
+        recorded = np.stack(self.recorder)
+        out = {key: np.ascontiguousarray(recorded[key]) for key in recorded.dtype.names}
+        steps = recorded.shape[0]
         out["time"] = np.arange(steps) * self.servo_dt
         out["intent"] = np.stack([s.intent.position(out["time"]) for s in self.scenarios],
                                  axis=1)
