@@ -1,6 +1,6 @@
 """Throughput benchmark, side by side with Gymnasium's classic-control envs, in one run.
 
-    python -m haptic_gym.bench [--json PATH] [--seconds S]
+    python -m haptic_gym.bench [--json PATH] [--seconds S] [--scaling N ...] [--main-job]
 
 Measures single-env steps/s of ``HapticGym/WallContact-v0`` against ``Pendulum-v1`` and
 ``CartPole-v1``, and vector env-steps/s at 1, 64 and 1024 envs against Gymnasium's
@@ -9,13 +9,24 @@ The machines this runs on are noisy: compare the ratios of one run, not absolute
 runs. Within a run the contenders are measured in alternating rounds and the median round is
 reported for each, so that a drift in the machine's speed falls on all of them alike. The envs are
 unwrapped (no checker wrappers), actions fixed, resets on episode end.
+
+Also, each in a fresh process: the first step's wall time with numba's on-disk cache cold (an
+empty ``NUMBA_CACHE_DIR``: everything is compiled) and warm (the same directory again); resident
+memory, reset time and throughput of ``HapticGym/Randomized-v0`` at ``--scaling`` batch sizes
+(memory per env is the growth of the resident set over the batch, divided by its size); and with
+``--main-job`` the wall time of the main job's baseline half (``python -m baselines.benchmark``,
+into a temporary directory).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
 import sys
+import tempfile
+import textwrap
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -86,7 +97,10 @@ def vector_env_stepper(envs: gym.vector.VectorEnv, action: np.ndarray) -> Callab
 def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024), rounds: int = 5) -> dict:
     """All measurements and ratios (``seconds`` per env, split into ``rounds``)."""
     haptic_action = np.array([-1.0], dtype=np.float32)
-    result: dict = {"single": {}, "vector": {}, "rounds": rounds}
+    import numba
+
+    result: dict = {"single": {}, "vector": {}, "rounds": rounds,
+                    "threads": numba.get_num_threads()}
     single = _interleaved({
         "haptic": single_env_stepper(ENV_ID, haptic_action),
         "Pendulum-v1": single_env_stepper("Pendulum-v1", np.array([0.0], dtype=np.float32)),
@@ -116,8 +130,95 @@ def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024), rounds: int
     return result
 
 
+_FIRST_STEP = textwrap.dedent("""
+    import time
+    start = time.perf_counter()
+    import gymnasium as gym
+    import numpy as np
+    import haptic_gym
+    env = gym.make("HapticGym/WallContact-v0")
+    env.reset(seed=0)
+    env.step(np.array([0.0], dtype=np.float32))
+    venv = gym.make_vec("HapticGym/WallContact-v0", num_envs=512,
+                        vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((512, 1), dtype=np.float32))
+    print(time.perf_counter() - start)
+""")
+
+_SCALING = textwrap.dedent("""
+    import sys, time
+    import numpy as np
+    from haptic_gym.envs.vector import HapticVectorEnv
+
+    def resident() -> int:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * 4096
+
+    n, seconds = int(sys.argv[1]), float(sys.argv[2])
+    warm = HapticVectorEnv(num_envs=256, scenario="randomized")  # compiled before measuring
+    warm.reset(seed=0)
+    warm.step(np.zeros((256, 1), dtype=np.float32))
+    del warm
+    before = resident()
+    envs = HapticVectorEnv(num_envs=n, scenario="randomized")
+    start = time.perf_counter()
+    envs.reset(seed=0)
+    reset = time.perf_counter() - start
+    actions = np.full((n, 1), -0.5, dtype=np.float32)
+    envs.step(actions)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        envs.step(actions)
+        steps += 1
+    rate = steps * n / (time.perf_counter() - start)
+    after = resident()
+    print(after, (after - before) / n, reset, rate)
+""")
+
+
+def _python(source: str, *args: str, env: dict | None = None) -> str:
+    """Run ``source`` in a fresh interpreter; its last line of output."""
+    out = subprocess.run([sys.executable, "-c", source, *args], check=True, capture_output=True,
+                         text=True, env=env)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def first_step_times() -> dict[str, float]:
+    """Wall time [s] from a fresh interpreter to the first step of a single and a 512-env vector
+    env, with numba's on-disk cache cold (empty) and then warm."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env.pop("NUMBA_DISABLE_JIT", None)
+        cold = float(_python(_FIRST_STEP, env=env))
+        warm = float(_python(_FIRST_STEP, env=env))
+    return {"cold_cache": cold, "warm_cache": warm}
+
+
+def scaling(sizes: Sequence[int], seconds: float) -> dict[str, dict[str, float]]:
+    """Resident memory, memory per env, reset time and env-steps/s of ``Randomized-v0`` at each
+    batch size, each in a fresh process."""
+    out = {}
+    for n in sizes:
+        resident, per_env, reset, rate = map(float, _python(_SCALING, str(n), str(seconds))
+                                             .split())
+        out[str(n)] = {"resident_bytes": resident, "bytes_per_env": per_env,
+                       "reset_seconds": reset, "env_steps_per_second": rate}
+    return out
+
+
+def main_job_time() -> float:
+    """Wall time [s] of ``python -m baselines.benchmark`` (the main job's baseline half) in a
+    fresh process, writing into a temporary directory."""
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "baselines.benchmark", "--out", out,
+                        "--no-progress"], check=True, capture_output=True)
+        return time.perf_counter() - start
+
+
 def report(result: dict) -> str:
-    """Markdown tables of a :func:`run`."""
+    """Markdown tables of a :func:`run` (and of the optional measurements in ``result``)."""
     s = result["single"]
     lines = [
         "| single env | steps/s | ratio |", "|---|---|---|",
@@ -135,6 +236,22 @@ def report(result: dict) -> str:
         lines.append(f"| {n} | {row['haptic_native']:.0f} | {row['CartPoleVectorEnv']:.0f} | "
                      f"{row['haptic_SyncVectorEnv']:.0f} | {row['ratio_vs_CartPoleVectorEnv']:.2f}"
                      f" | {row['ratio_vs_SyncVectorEnv']:.1f} |")
+    if "first_step" in result:
+        t = result["first_step"]
+        lines += ["", "| first step of a fresh process | wall time [s] |", "|---|---|",
+                  f"| numba cache cold (everything compiled) | {t['cold_cache']:.1f} |",
+                  f"| numba cache warm | {t['warm_cache']:.1f} |"]
+    if "scaling" in result:
+        lines += ["", "| Randomized-v0 envs | resident memory [MB] | per env [KB] | reset [s] "
+                  "| env-steps/s |", "|---|---|---|---|---|"]
+        for n, row in result["scaling"].items():
+            lines.append(f"| {n} | {row['resident_bytes'] / 1e6:.0f} | "
+                         f"{row['bytes_per_env'] / 1e3:.1f} | {row['reset_seconds']:.1f} | "
+                         f"{row['env_steps_per_second']:.0f} |")
+    if "main_job_baselines_seconds" in result:
+        lines += ["", f"`python -m baselines.benchmark` (the main job's baseline half): "
+                      f"{result['main_job_baselines_seconds']:.0f} s"]
+    lines += ["", f"numba threads: {result.get('threads', 1)}"]
     return "\n".join(lines)
 
 
@@ -146,6 +263,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="time per measurement [s], split into --rounds")
     parser.add_argument("--rounds", type=int, default=5, help="alternating rounds per comparison")
     parser.add_argument("--readme", type=Path, help="also replace the README's bench block")
+    parser.add_argument("--scaling", type=int, nargs="*", default=[1024, 16384, 65536],
+                        help="Randomized-v0 batch sizes for memory and throughput (none: skip)")
+    parser.add_argument("--no-first-step", action="store_true",
+                        help="skip the fresh-process first-step (compile) times")
+    parser.add_argument("--main-job", action="store_true",
+                        help="also time python -m baselines.benchmark")
     args = parser.parse_args(argv)
     if not args.seconds > 0:
         print("error: --seconds must be > 0", file=sys.stderr)
@@ -153,7 +276,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.rounds < 1:
         print("error: --rounds must be >= 1", file=sys.stderr)
         return 2
+    if any(n < 1 for n in args.scaling):
+        print("error: --scaling sizes must be >= 1", file=sys.stderr)
+        return 2
     result = run(args.seconds, rounds=args.rounds)
+    if not args.no_first_step:
+        result["first_step"] = first_step_times()
+    if args.scaling:
+        result["scaling"] = scaling(args.scaling, args.seconds)
+    if args.main_job:
+        result["main_job_baselines_seconds"] = main_job_time()
     print(report(result))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

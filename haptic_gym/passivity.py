@@ -40,12 +40,8 @@ PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited")
 #: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
 MIN_DISPLACEMENT = 1e-12
 
-_TWO = ["float64(float64, float64)"]
-_THREE = ["float64(float64, float64, float64)"]
-_FOUR = ["float64(float64, float64, float64, float64)"]
 
-
-@numba.vectorize(_THREE, cache=True)
+@numba.vectorize(cache=True)
 def observed_energy_step(energy: np.ndarray, applied_force: np.ndarray,
                          displacement: np.ndarray) -> np.ndarray:
     """Passivity observer on position increments (Eqn. 3's ``W``; Sec. IV step 4).
@@ -57,7 +53,7 @@ def observed_energy_step(energy: np.ndarray, applied_force: np.ndarray,
     return energy + applied_force * displacement
 
 
-@numba.vectorize(_FOUR, cache=True)
+@numba.vectorize(cache=True)
 def observed_energy_eqn2_step(energy: np.ndarray, force: np.ndarray, velocity: np.ndarray,
                               servo_dt: float) -> np.ndarray:
     """The original passivity observer, Eqn. 2: ``E(k) = E(k-1) + dT f(t_k) v(t_k)``.
@@ -68,7 +64,7 @@ def observed_energy_eqn2_step(energy: np.ndarray, force: np.ndarray, velocity: n
     return energy + servo_dt * force * velocity
 
 
-@numba.vectorize(_THREE, cache=True)
+@numba.vectorize(cache=True)
 def model_free_reference_step(reference: np.ndarray, ve_force: np.ndarray,
                               displacement: np.ndarray) -> np.ndarray:
     """Model-free reference energy, Eqn. 6: ``E_ref(k) = E_ref(k-1) + f_2(k) dx(k)``.
@@ -92,7 +88,7 @@ def _force_for_deficit(deficit: float, displacement: float) -> float:
     return numerator / math.copysign(max(abs(displacement), MIN_DISPLACEMENT), displacement)
 
 
-@numba.vectorize(_THREE, cache=True)
+@numba.vectorize(cache=True)
 def pc_zero_threshold(observed_energy: np.ndarray, ve_force: np.ndarray,
                       displacement: np.ndarray) -> np.ndarray:
     """Zero-threshold series PC with one-step-ahead prediction (Hannaford & Ryu 2002; Eqn. 3).
@@ -104,7 +100,7 @@ def pc_zero_threshold(observed_energy: np.ndarray, ve_force: np.ndarray,
     return _force_for_deficit(observed_energy + ve_force * displacement, displacement)
 
 
-@numba.vectorize(_THREE, cache=True)
+@numba.vectorize(cache=True)
 def pc_reference_following(observed_energy: np.ndarray, reference: np.ndarray,
                            displacement: np.ndarray) -> np.ndarray:
     """Reference-energy-following series PC, Eqn. 5.
@@ -116,7 +112,7 @@ def pc_reference_following(observed_energy: np.ndarray, reference: np.ndarray,
     return _force_for_deficit(observed_energy - reference, displacement)
 
 
-@numba.vectorize(_FOUR, cache=True)
+@numba.vectorize(cache=True)
 def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt: float,
                        max_damping: np.ndarray | float) -> np.ndarray:
     """A series PC whose damping is capped, as the PO/PC is run on real devices (Ryu,
@@ -137,7 +133,7 @@ def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt:
     return min(max(pc_force, -limit), limit)
 
 
-@numba.vectorize(_THREE, cache=True)
+@numba.vectorize(cache=True)
 def damping_force(damping: np.ndarray | float, displacement: np.ndarray,
                   servo_dt: float) -> np.ndarray:
     """A series PC as a time-varying damper: ``f_PC = alpha * dx / dT`` (alpha >= 0 [N s/m]).

@@ -165,7 +165,7 @@ def mechanical_energy(
     return energy
 
 
-@numba.vectorize(["float64(float64, float64)"], cache=True)
+@numba.vectorize(cache=True)
 def quantize(position: float, resolution: float) -> float:
     """Encoder reading: ``x = q rint(x_true / q)``, the position rounded (half to even) to the
     nearest multiple of the resolution ``q`` [m]; ``q = 0`` is an ideal encoder.
@@ -180,7 +180,7 @@ def quantize(position: float, resolution: float) -> float:
     return position if ideal else resolution * counts
 
 
-@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+@numba.vectorize(cache=True)
 def mode_kinetic_energy(reduced_mass: float, actuator_velocity: float,
                         gripper_velocity: float) -> float:
     """Kinetic energy of the internal mode, ``mu (v_0 - v_1)^2 / 2`` [J], with ``mu`` the reduced

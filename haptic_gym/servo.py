@@ -179,7 +179,7 @@ def record_dtype(state_dim: int) -> np.dtype:
                      for key in RECORD_KEYS], align=True)
 
 
-@numba.vectorize(["float64(float64, float64)"], cache=True)
+@numba.vectorize(cache=True)
 def saturate(force: float, max_force: float) -> float:
     """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
     if force != force:
@@ -187,7 +187,7 @@ def saturate(force: float, max_force: float) -> float:
     return min(max(force, -max_force), max_force)
 
 
-@numba.vectorize(["float64(float64, float64, float64)"], cache=True)
+@numba.vectorize(cache=True)
 def delivered_pc_force(ve_force: float, pc_force: float, max_force: float) -> float:
     """The PC's share of the commanded force after saturation: ``sat(f_2 + f_PC) - sat(f_2)`` [N].
 

@@ -92,7 +92,7 @@ PRIVILEGED_FEATURES: tuple[tuple[str, str, str], ...] = (
 )
 
 
-@numba.vectorize(["float64(float64)"], cache=True)
+@numba.vectorize(cache=True)
 def signed_log(energy: float) -> float:
     """``sign(E) log(1 + |E| / 1e-4 J)``: order one from microjoules to joules (a NumPy ufunc,
     so ``out=`` works on arrays)."""
@@ -109,7 +109,7 @@ def signed_log_inverse(feature: np.ndarray) -> np.ndarray:
     return np.sign(feature) * np.expm1(np.abs(feature)) * OBS_ENERGY_UNIT
 
 
-@numba.vectorize(["float64(float64, float64)"], cache=True)
+@numba.vectorize(cache=True)
 def action_to_damping(action: float, alpha_max: float) -> float:
     """Map ``a`` in [-1, 1] to the series-PC damping ``alpha`` in [0, alpha_max] [N s/m].
 

@@ -252,6 +252,8 @@ class HapticCore:
         self._kernel = step_envs_parallel if num_envs >= PARALLEL_MIN_ENVS else step_envs
         self.recorder: list[np.ndarray] | None = None
         self._compiled_step = None
+        self._packed_scenario: Scenario | None = None
+        self._packed_params: np.record | None = None
         for env in range(num_envs):
             start_episode(template, self.episodes[env])
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes,
@@ -292,7 +294,10 @@ class HapticCore:
         for row, rng in zip(index, rngs, strict=True):
             scenario = self.sampler.sample(rng)
             self._check_compatible(scenario)
-            params = self._servo_config(scenario).pack(1).params[0]
+            if scenario is not self._packed_scenario:  # a preset draws one scenario each time
+                self._packed_params = self._servo_config(scenario).pack(1).params[0]
+                self._packed_scenario = scenario
+            params = self._packed_params
             if params["slip"].shape != self.params["slip"].shape[1:]:
                 if params["coulomb_friction"] > 0.0:
                     raise ValueError("a sampler drew a device with Coulomb friction into a "
