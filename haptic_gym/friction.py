@@ -237,6 +237,9 @@ def friction_step(tables: FrictionTables, z: np.ndarray,
     Returns:
         ``z(k+1)``, ``(num_envs, m)`` (and the absorbed work, ``(num_envs,)``, if asked). An
         env with ``f_c = 0`` gets exactly :meth:`LinearPlant.step`'s bits.
+
+    Raises:
+        ValueError: when the tables are for another number of envs.
     """
     states = np.ascontiguousarray(z, dtype=float)
     count = states.shape[0]

@@ -81,6 +81,10 @@ class DeviceParams:
         coulomb_friction: Coulomb backdrive friction on the actuator mass [N] (static and
             kinetic alike); 0 disables it. Stepped exactly, with stick and slip
             (:mod:`haptic_gym.friction`).
+
+    Raises:
+        ValueError: naming the field that is not positive, not finite, or of the wrong
+            length for the chain.
     """
 
     masses: tuple[float, ...] = CALIBRATED_MASSES
@@ -171,6 +175,9 @@ class TimingParams:
         delay_steps: computation delay in whole samples between reading the encoder and the
             force reaching the actuator, on top of the zero-order hold; 0 means the force computed
             at sample k is held over [t_k, t_k+1).
+
+    Raises:
+        ValueError: on a non-positive period or a negative or fractional delay.
     """
 
     servo_dt: float = 5.0e-4

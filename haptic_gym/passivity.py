@@ -22,7 +22,7 @@ import numpy as np
 __all__ = [
     "MIN_DISPLACEMENT",
     "PC_NAMES",
-    "coupling_damping",
+    "colgate_schenkel_damping",
     "damping_force",
     "equivalent_damping",
     "model_free_reference_step",
@@ -151,13 +151,16 @@ def equivalent_damping(pc_force: np.ndarray, displacement: np.ndarray,
     return np.where(moving, pc_force * servo_dt / np.where(moving, displacement, 1.0), 0.0)
 
 
-def coupling_damping(stiffness: np.ndarray | float, damping: np.ndarray | float,
+def colgate_schenkel_damping(stiffness: np.ndarray | float, damping: np.ndarray | float,
                      servo_dt: float, margin: float = 1.5) -> np.ndarray | float:
     """Fixed damping from Colgate & Schenkel's passivity condition ``b > K T / 2 + |B|``.
 
     The condition bounds the device's *physical* damping; used here as a fixed virtual damper in
     the same sampled loop (the classical fixed-parameter alternative of the paper's introduction),
     ``margin`` times the bound. It is conservative by design: it damps free motion too.
+
+    Raises:
+        ValueError: on a margin that is not positive.
     """
     if not margin > 0:
         raise ValueError(f"coupling margin must be > 0, got {margin!r}")

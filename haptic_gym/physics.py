@@ -298,6 +298,10 @@ def flexible_plant(
         devices: one device for every env, or one per env.
         hands: one hand for every env, or one per env (``None``: free gripper).
         servo_dt: servo period [s].
+
+    Raises:
+        ValueError: on a non-positive period, unequal numbers of devices and hands, or
+            chains of different lengths.
     """
     if servo_dt <= 0 or not np.isfinite(servo_dt):
         raise ValueError(f"servo_dt must be a positive finite period in seconds, got {servo_dt!r}")

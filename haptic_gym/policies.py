@@ -42,6 +42,9 @@ class BaselinePolicy:
         pc: one of :data:`haptic_gym.passivity.PC_NAMES`.
         env: the env it will act in (read once for the servo period, ``alpha_max``, whether the
             observation is privileged and, for ``coupling``, the nominal VE's design damping).
+
+    Raises:
+        ValueError: on an unknown law, or ``model`` without the privileged observation.
     """
 
     def __init__(self, pc: str, env: Any) -> None:
@@ -55,7 +58,7 @@ class BaselinePolicy:
         if pc == "model" and not base.env_config.privileged:
             raise ValueError("the model baseline needs the model reference: make the env with "
                              "privileged=True")
-        self.coupling = (float(np.max(base.core.params["coupling_damping"]))
+        self.coupling = (float(np.max(base.core.params["colgate_schenkel_damping"]))
                          if pc == "coupling" else 0.0)
         # The damping cap of pc-limited, from the nominal device the env exposes.
         self.damping_limit = (float(np.max(base.core.params["pc_damping_limit"]))

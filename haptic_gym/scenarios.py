@@ -131,6 +131,10 @@ class PiecewiseLinearIntent:
     Attributes:
         times: strictly increasing waypoint times [s], the first 0.
         positions: intention position at each waypoint [m].
+
+    Raises:
+        ValueError: on unmatched, too few or too many waypoints, non-finite ones, or times
+            that do not start at 0 and increase.
     """
 
     times: tuple[float, ...]
@@ -200,6 +204,9 @@ class Scenario:
         settle_end: end [s] of the window in which stability is judged (the last
             :data:`haptic_gym.metrics.STABILITY_WINDOW` s before it); ``None``: end of contact.
         description: one line for tables.
+
+    Raises:
+        ValueError: on a non-positive duration.
     """
 
     name: str
@@ -350,6 +357,10 @@ def make_scenario(name: str, **overrides: float) -> Scenario:
         overrides: preset-specific knobs (``wall_stiffness``, ``wall_damping``,
             ``approach_speed``, ``push_depth``, ``field_damping``, ``held_mass``,
             ``contact_stiffness``); any other keyword is an error.
+
+    Raises:
+        ValueError: on an unknown name or a non-finite override.
+        TypeError: on an override the preset does not take.
     """
     if name not in _BUILDERS:
         raise ValueError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIO_NAMES)}")
@@ -414,6 +425,10 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
 
     All must share timing, VE type and device chain length; hands, devices and VE parameters may
     differ per env. ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
+
+    Raises:
+        ValueError: when the scenarios do not share timing, kind (probe or device) or
+            encoder, or on an unknown ``pc`` or ``observer``.
     """
     first = scenarios[0]
     if any(s.timing != first.timing for s in scenarios):
@@ -463,6 +478,10 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
         Every record key of :func:`haptic_gym.servo.step` stacked over time ``(T, num_envs)``
         (``plant``: ``(T, num_envs, m)``), plus ``time`` ``(T,)`` [s] and ``intent``
         ``(T, num_envs)`` [m].
+
+    Raises:
+        ValueError: on an empty batch, episodes of different lengths, or as
+            :func:`batch_config`.
     """
     batch = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
     if not batch:

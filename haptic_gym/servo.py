@@ -56,7 +56,7 @@ import numpy as np
 from haptic_gym.friction import FrictionTables, step_env
 from haptic_gym.passivity import (
     PC_NAMES,
-    coupling_damping,
+    colgate_schenkel_damping,
     damping_force,
     model_free_reference_step,
     observed_energy_step,
@@ -132,7 +132,7 @@ def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
         ("max_force", "f8"),          # actuator saturation [N]
         ("coulomb_friction", "f8"),   # f_c [N]
         ("ve", "f8", (VE_PARAM_DIM,)),  # the VE's packed parameters
-        ("coupling_damping", "f8"),   # pc="coupling"'s fixed damper [N s/m]
+        ("colgate_schenkel_damping", "f8"),  # pc="coupling"'s fixed damper [N s/m]
         ("pc_damping_limit", "f8"),   # pc="pc-limited"'s alpha_max [N s/m]
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
         ("stick", "f8", (friction_levels, *transition)),  # the same, the actuator stuck
@@ -266,9 +266,9 @@ class ServoConfig:
                              "friction_plant=haptic_gym.friction.friction_tables(...)")
 
     @functools.cached_property
-    def coupling(self) -> np.ndarray | float:
+    def colgate_schenkel_damping(self) -> np.ndarray | float:
         """The fixed virtual damping of ``pc="coupling"`` [N s/m]."""
-        value = coupling_damping(self.ve.design_stiffness(), self.ve.design_damping(),
+        value = colgate_schenkel_damping(self.ve.design_stiffness(), self.ve.design_damping(),
                                  self.servo_dt, self.coupling_margin)
         return float(value) if np.ndim(value) == 0 else value
 
@@ -290,7 +290,11 @@ class ServoConfig:
         return bool(np.any(self.coulomb_friction))
 
     def pack(self, num_envs: int) -> PackedLoop:
-        """This configuration for ``num_envs`` envs as the compiled tick reads it."""
+        """This configuration for ``num_envs`` envs as the compiled tick reads it.
+
+        Raises:
+            ValueError: when the friction tables are for another number of envs.
+        """
         m = self.plant.state_dim
         loop = records(1, LOOP_DTYPE)
         loop["servo_dt"] = self.servo_dt
@@ -305,7 +309,7 @@ class ServoConfig:
         params["max_force"] = self.max_force
         params["coulomb_friction"] = self.coulomb_friction
         params["ve"] = self.ve.packed(num_envs)
-        params["coupling_damping"] = self.coupling
+        params["colgate_schenkel_damping"] = self.colgate_schenkel_damping
         params["pc_damping_limit"] = self.pc_damping_limit
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
@@ -386,7 +390,7 @@ def baseline_pc_force(loop, params, state) -> float:
     if law == PC_MODEL_FREE:
         return pc_reference_following(e_obsv, state.model_free_reference, dx)
     if law == PC_COUPLING:
-        return damping_force(params.coupling_damping, dx, loop.servo_dt)
+        return damping_force(params.colgate_schenkel_damping, dx, loop.servo_dt)
     if law == PC_LIMITED:
         return pc_damping_limited(pc_zero_threshold(e_obsv, state.reference_force, dx), dx,
                                   loop.servo_dt, params.pc_damping_limit)

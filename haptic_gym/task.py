@@ -149,7 +149,7 @@ def energy_scale(scenario: Scenario) -> float:
 class RewardWeights:
     """Weights of the per-step cost; the reward is minus the weighted sum.
 
-    Every term is dimensionless (computed in :meth:`haptic_gym.envs.core.HapticCore.step`):
+    Every term is dimensionless (computed by :func:`reward_terms` each step):
     forces in units of the task's force scale ``F`` (the actuator limit), energies in
     ``F^2 / (2 K)``.
 
@@ -168,6 +168,9 @@ class RewardWeights:
             It deters ending early as long as the per-step cost stays below full scale; an
             agent whose steps cost more than that could still gain by ending early, which the
             evaluation reports (``terminated_unstable``).
+
+    Raises:
+        ValueError: naming the weight that is negative or not a finite number.
     """
 
     active_energy: float = 1.0
@@ -203,7 +206,7 @@ REWARD_TERMS = ("active_energy", "pc_impulse", "pc_magnitude", "pc_rate", "mode_
 #: ``info`` of every step, in the order the compiled step writes them: the reward terms, then
 #: the diagnostics (``unstable`` is a flag, the rest floats).
 INFO_KEYS = (*REWARD_TERMS, "cost", "unstable", "pc_force", "applied_force", "observed_energy",
-             "model_reference", "position", "damping")
+             "model_reference", "position", "agent_damping")
 
 _WAYPOINTS, _SINUSOID = 0, 1
 
@@ -211,7 +214,7 @@ _WAYPOINTS, _SINUSOID = 0, 1
 #: sinusoid, from which the intention is computed each tick).
 EPISODE_DTYPE = np.dtype([
     ("step", "i8"),                   # samples taken this episode
-    ("episode_steps", "i8"),          # samples in the episode
+    ("num_steps", "i8"),          # samples in the episode
     ("rest_offset", "f8"),            # x_0 - x_h at rest [m] (a held mass's sag)
     ("force_unit", "f8"),             # F [N]
     ("energy_unit", "f8"),            # F^2 / 2K [J]
@@ -231,7 +234,7 @@ def start_episode(scenario: Scenario, episode: np.void) -> None:
     """Write a new episode of ``scenario`` into its record ``episode`` (one
     :data:`EPISODE_DTYPE` element, written in place)."""
     episode["step"] = 0
-    episode["episode_steps"] = scenario.num_steps
+    episode["num_steps"] = scenario.num_steps
     z0 = scenario.initial_plant_state()
     episode["rest_offset"] = z0[0] - z0[-1]
     episode["force_unit"] = force_scale(scenario)
@@ -350,7 +353,7 @@ def episode_end(episode, position: float, velocity: float, intent_next: float,
         return True, False
     runaway = (abs(position - intent_next - episode.rest_offset) > RUNAWAY_DISTANCE
                or abs(velocity) > RUNAWAY_VELOCITY)
-    return runaway, (not runaway) and episode.step >= episode.episode_steps
+    return runaway, (not runaway) and episode.step >= episode.num_steps
 
 
 class FixedSampler:
@@ -393,7 +396,11 @@ def split_of(hand: HandParams) -> str:
 class RandomizedWallSampler:
     """The training distribution: wall-contact episodes over hands, devices, walls and approach
     motions (:data:`RANDOMIZED_RANGES`), restricted to one split of the hand checkerboard.
-    ``device`` is the preset the device scale factors multiply (the PHANToM by default)."""
+    ``device`` is the preset the device scale factors multiply (the PHANToM by default).
+
+    Raises:
+        ValueError: on a split other than ``train`` or ``test``.
+    """
 
     def __init__(self, split: str = "train", device: DeviceParams = PHANTOM) -> None:
         if split not in ("train", "test"):

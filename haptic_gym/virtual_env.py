@@ -229,6 +229,10 @@ class DampedFieldWall(VirtualEnvironment):
         field_damping: B_f of the field [N s/m], > 0.
         field_start: lower edge of the field [m], > 0 (the field does not overlap the wall).
         field_end: upper edge of the field [m].
+
+    Raises:
+        ValueError: naming the parameter that is not finite or not positive, or when
+            the field ends below its start.
     """
 
     KIND: ClassVar[int] = DAMPED_FIELD_WALL

@@ -141,7 +141,7 @@ def test_runaway_reward_is_the_cost_plus_the_remaining_steps_penalty() -> None:
     batch = _core(sampler, 2, pc="none")
     batch.reset_envs(np.arange(2), [np.random.default_rng(i) for i in range(2)])
     rate = WEIGHTS.termination * WEIGHTS.per_step_bound
-    for _ in range(int(batch.episodes["episode_steps"][0])):
+    for _ in range(int(batch.episodes["num_steps"][0])):
         batch.step(-np.ones(2))
         if batch.terminated.any():
             break
@@ -150,7 +150,7 @@ def test_runaway_reward_is_the_cost_plus_the_remaining_steps_penalty() -> None:
     assert np.array_equal(info["unstable"], terminated)
     weights = [getattr(WEIGHTS, t) for t in REWARD_TERMS]
     cost = sum(w * info[t] for w, t in zip(weights, REWARD_TERMS, strict=True))
-    remaining = batch.episodes["episode_steps"] - batch.episodes["step"]
+    remaining = batch.episodes["num_steps"] - batch.episodes["step"]
     expected = -cost - np.where(terminated, rate * (remaining + 1), 0.0)
     np.testing.assert_allclose(batch.rewards, expected, rtol=1e-12)
     i = int(np.argmax(terminated))
@@ -307,7 +307,7 @@ def test_the_agent_damping_acts_as_a_series_pc(num_envs: int) -> None:
     dampings = []
     for _ in range(500):
         core.step(actions)
-        dampings.append(_info(core)["damping"].copy())
+        dampings.append(_info(core)["agent_damping"].copy())
     alpha = np.stack(dampings)
     np.testing.assert_allclose(alpha[0], [20.0, 60.0][:n], rtol=1e-12)
     recorded = core.recording()

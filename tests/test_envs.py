@@ -189,9 +189,9 @@ def test_nan_action_raises_and_out_of_range_is_clipped() -> None:
     with pytest.raises(ValueError, match="finite"):
         env.step(np.array([np.inf]))
     _, _, _, _, info = env.step(np.array([7.0]))
-    assert info["damping"] == pytest.approx(env.alpha_max)
+    assert info["agent_damping"] == pytest.approx(env.alpha_max)
     _, _, _, _, info = env.step(np.array([-3.0]))
-    assert info["damping"] == 0.0
+    assert info["agent_damping"] == 0.0
 
 
 def test_info_values_are_python_scalars_and_cost_is_the_active_energy_term() -> None:
@@ -372,7 +372,7 @@ def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options
         np.testing.assert_array_equal(obs_1[0], obs_2[0])
         assert (r_1[0], term_1[0], trunc_1[0]) == (r_2[0], term_2[0], trunc_2[0])
         for key in (*REWARD_TERMS, "cost", "unstable", "pc_force", "position",
-                    "observed_energy", "model_reference", "damping"):
+                    "observed_energy", "model_reference", "agent_damping"):
             assert info_1[key][0] == info_2[key][0] and info_1[key].dtype == info_2[key].dtype
         if term_1[0] or trunc_1[0]:
             ended += 1

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from haptic_gym.passivity import (
     MIN_DISPLACEMENT,
-    coupling_damping,
+    colgate_schenkel_damping,
     damping_force,
     equivalent_damping,
     model_free_reference_step,
@@ -89,12 +89,13 @@ def test_model_free_reference_exceeds_spring_energy_by_half_k_sum_dx_squared() -
 
 
 def test_coupling_follows_colgate_schenkel_bound() -> None:
-    assert coupling_damping(5000.0, 0.0, 5e-4, margin=1.0) == pytest.approx(1.25)
-    assert coupling_damping(710.0, -50.0, 1e-3, margin=2.0) == pytest.approx(2 * (0.355 + 50))
+    assert colgate_schenkel_damping(5000.0, 0.0, 5e-4, margin=1.0) == pytest.approx(1.25)
+    assert colgate_schenkel_damping(710.0, -50.0, 1e-3, margin=2.0) == pytest.approx(
+        2 * (0.355 + 50))
     with pytest.raises(ValueError, match="margin"):
-        coupling_damping(1.0, 0.0, 1e-3, margin=0.0)
+        colgate_schenkel_damping(1.0, 0.0, 1e-3, margin=0.0)
     # The documented default margin is 1.5 over the bound.
-    assert coupling_damping(5000.0, 0.0, 5e-4) == pytest.approx(1.5 * 1.25)
+    assert colgate_schenkel_damping(5000.0, 0.0, 5e-4) == pytest.approx(1.5 * 1.25)
 
 
 def test_equivalent_damping_is_zero_where_the_device_did_not_move() -> None:

@@ -59,7 +59,7 @@ OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
 _REWARD, _TRUNCATED = OUTPUT_KEYS.index("reward"), OUTPUT_KEYS.index("truncated")
 _TERMS = OUTPUT_KEYS.index(REWARD_TERMS[0])
 (_COST, _UNSTABLE, _PC_FORCE, _APPLIED_FORCE, _OBSERVED_ENERGY, _MODEL_REFERENCE, _POSITION,
- _DAMPING) = (OUTPUT_KEYS.index(key) for key in INFO_KEYS[len(REWARD_TERMS):])
+ _AGENT_DAMPING) = (OUTPUT_KEYS.index(key) for key in INFO_KEYS[len(REWARD_TERMS):])
 #: Batches of at least this many envs step on numba's threads (smaller ones would pay more for
 #: starting the threads than they gain).
 PARALLEL_MIN_ENVS = 256
@@ -95,12 +95,12 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     k = episode.step
     intent_now = intent_position(episode, k, dt)
     intent_next = intent_position(episode, k + 1, dt)
-    damping = action_to_damping(min(max(action, -1.0), 1.0), shared.alpha_max)
+    agent_damping = action_to_damping(min(max(action, -1.0), 1.0), shared.alpha_max)
     ve_force = state.ve_force
     deficit_before = max(0.0, state.model_reference - state.observed_energy)
     copy_into(state.plant, record.plant)
     pc_force, port_force, applied = act_env(settings, params, state,
-                                            (intent_next - intent_now) / dt, damping)
+                                            (intent_next - intent_now) / dt, agent_damping)
     write_record(state, pc_force, port_force, applied, record)
     sense_env(settings, params, state)
 
@@ -122,7 +122,7 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     ended, time_up = episode_end(episode, z[0], state.velocity, intent_next, finite)
     penalty = 0.0
     if ended:
-        penalty = shared.termination_rate * (max(episode.episode_steps - episode.step, 0) + 1)
+        penalty = shared.termination_rate * (max(episode.num_steps - episode.step, 0) + 1)
     out[_REWARD] = -cost - penalty
     out[_TRUNCATED] = 1.0 if time_up else 0.0
     out[_COST] = terms[0]
@@ -132,7 +132,7 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     out[_OBSERVED_ENERGY] = record.observed_energy
     out[_MODEL_REFERENCE] = record.model_reference
     out[_POSITION] = record.position
-    out[_DAMPING] = damping
+    out[_AGENT_DAMPING] = agent_damping
     if not finite:
         # Keep the state finite so the observation stays in its box; the episode ends here.
         fill(state.plant, 0.0)
@@ -215,6 +215,9 @@ class HapticCore:
             ``terminated``, ``truncated`` and ``info`` read them.
         record: the last step's servo records (:func:`haptic_gym.servo.record_dtype`).
         recorder: when a list, a copy of every step's ``record`` is appended to it.
+
+    Raises:
+        ValueError: on a batch size below 1; at reset, as :meth:`reset_envs`.
     """
 
     def __init__(self, num_envs: int, config: EnvConfig, probe_rng: np.random.Generator,

@@ -132,10 +132,15 @@ class HapticEnv(gym.Env):
     ## Info
     Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],
     ``applied_force`` [N], ``observed_energy`` [J], ``model_reference`` [J], ``position`` [m], and
-    ``damping`` [N s/m] (the agent's alpha).
+    ``agent_damping`` [N s/m] (the agent's alpha).
 
     ## Version History
     * v0: initial release.
+
+    Raises:
+        ValueError: on an unknown or out-of-range argument (:class:`EnvConfig`) or
+            ``render_mode``; a NaN or infinite action.
+        RuntimeError: on ``step`` before ``reset`` or after the episode ended.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}

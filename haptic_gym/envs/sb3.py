@@ -20,7 +20,12 @@ __all__ = ["SB3VecEnv", "make_sb3_vec_env"]
 
 
 class SB3VecEnv(VecEnv):
-    """A :class:`HapticVectorEnv` (``SAME_STEP`` autoreset) seen as an SB3 ``VecEnv``."""
+    """A :class:`HapticVectorEnv` (``SAME_STEP`` autoreset) seen as an SB3 ``VecEnv``.
+
+    Raises:
+        ValueError: when the vector env does not autoreset ``SAME_STEP``.
+        RuntimeError: on ``step_wait`` without ``step_async``.
+    """
 
     def __init__(self, venv: HapticVectorEnv) -> None:
         if venv.autoreset_mode != AutoresetMode.SAME_STEP:

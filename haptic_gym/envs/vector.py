@@ -26,6 +26,14 @@ class HapticVectorEnv(VectorEnv):
     ``infos["final_obs"]`` and ``infos["final_info"]``) or ``DISABLED`` (call
     ``reset(options={"reset_mask": mask})`` yourself). Env ``i`` seeded with ``seed + i`` follows
     exactly the trajectory of a single env seeded with ``seed + i``.
+
+    Raises:
+        ValueError: on an unknown or out-of-range argument (:class:`EnvConfig`), a
+            ``num_envs`` below 1, ``render_mode`` or an unsupported ``autoreset_mode``; at ``reset``
+            a ``reset_mask`` of the wrong shape or the wrong number of seeds; at ``step`` a NaN,
+            infinite or misshaped action.
+        RuntimeError: on ``step`` before ``reset``, or (autoreset ``DISABLED``) with ended envs
+            not reset.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [],
