@@ -25,6 +25,7 @@ from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_o
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
 from haptic_gym.passivity import PC_NAMES
+from haptic_gym.policies import env_pc_for
 from haptic_gym.reporting import replace_block
 
 #: (record key, column label, scale) of the agent table: the score, then the baseline table's
@@ -55,8 +56,8 @@ def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
     records: list[dict] = []
     base_kwargs = env_kwargs_for(env_id, split, privileged=True)
     for pc in baselines:
-        records += evaluate_policy(pc, lambda: HapticEnv(**base_kwargs), baseline_factory(pc),
-                                   seeds, label)
+        records += evaluate_policy(pc, lambda pc=pc: HapticEnv(**base_kwargs, pc=env_pc_for(pc)),
+                                   baseline_factory(pc), seeds, label)
     for path in agent_paths:
         agent = load_agent(path)
         if agent.env_id != env_id and haptic_gym.ENV_IDS[agent.env_id]["scenario"] != \

@@ -143,6 +143,7 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
     import haptic_gym
     from haptic_gym.envs.haptic_env import HapticEnv
     from haptic_gym.evaluation import baseline_factory, evaluate_policy
+    from haptic_gym.policies import env_pc_for
     from haptic_gym.task import REWARD_TERMS
 
     if env_id not in haptic_gym.ENV_IDS:
@@ -153,8 +154,8 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
     lines = [f"Returns on `{env_id}`{where} (default weights, {len(seeds)} seed(s)):", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for pc in PC_NAMES:
-        recs = evaluate_policy(pc, lambda: HapticEnv(**kwargs), baseline_factory(pc), seeds,
-                               env_id)
+        recs = evaluate_policy(pc, lambda pc=pc: HapticEnv(**kwargs, pc=env_pc_for(pc)),
+                               baseline_factory(pc), seeds, env_id)
         cells = [pc, f"{np.mean([r['return'] for r in recs]):.4g}"]
         cells += [f"{np.mean([r['reward_' + k] for r in recs]):.4g}" for k in REWARD_TERMS]
         cells.append(f"{np.mean([r['terminated_unstable'] for r in recs]):.2f}")

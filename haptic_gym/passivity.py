@@ -24,17 +24,20 @@ __all__ = [
     "PC_NAMES",
     "colgate_schenkel_damping",
     "damping_force",
+    "energy_bounding_force_limit",
+    "energy_bounding_reservoir_step",
     "equivalent_damping",
     "model_free_reference_step",
     "observed_energy_eqn2_step",
     "observed_energy_step",
     "pc_damping_limited",
+    "pc_energy_bounding",
     "pc_reference_following",
     "pc_zero_threshold",
 ]
 
 #: Names of the PC baselines.
-PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited")
+PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited", "energy-bounding")
 
 #: Displacements smaller than this count as no motion [m] (a picometre, far below any encoder
 #: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
@@ -131,6 +134,54 @@ def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt:
     if pc_force != pc_force:  # NaN passes through, as np.clip would let it
         return pc_force
     return min(max(pc_force, -limit), limit)
+
+
+@numba.vectorize(cache=True)
+def energy_bounding_reservoir_step(reservoir: float, applied_force: float, displacement: float,
+                                   physical_damping: float, encoder_resolution: float,
+                                   servo_dt: float) -> float:
+    """The Energy Bounding Algorithm's reservoir (Kim & Ryu, IEEE HAPTICS 2004; IJRR 29(6)
+    2010), one sample: ``E(k) = E(k-1) + b max(|dx(k)| - q, 0)^2 / dT + sat(f_1(k-1)) dx(k)``.
+
+    It is filled by what the device's physical damping ``b`` [N s/m] dissipated over the sample
+    (``b v^2 dT`` at the sample's mean velocity ``dx / dT``), credited conservatively: the true
+    motion may be up to one encoder count ``q`` [m] shorter than the encoder's ``dx``, so only
+    ``max(|dx| - q, 0)`` is credited; and it is drained (or filled) by the energy the force
+    actually applied, ``sat(f_1)``, exchanged with the hand, ``f dx`` (power into the VE port
+    positive: energy the hand put in refills it, energy the port gave back drains it).
+    """
+    moved = max(abs(displacement) - encoder_resolution, 0.0)
+    return (reservoir + physical_damping * moved * moved / servo_dt
+            + applied_force * displacement)
+
+
+@numba.vectorize(cache=True)
+def energy_bounding_force_limit(reservoir: float, physical_damping: float,
+                                servo_dt: float) -> float:
+    """The largest force the Energy Bounding Algorithm lets the device hold over the next
+    sample, ``sqrt(4 b E / dT)`` [N] (0 for an empty reservoir): the most energy a force ``f``
+    held over ``dT`` can deliver to a hand against the device's damping ``b`` is
+    ``max_v (-f v - b v^2) dT = f^2 dT / (4 b)``, which this bound keeps within ``E``."""
+    if not reservoir > 0.0:
+        return 0.0
+    return np.sqrt(4.0 * physical_damping * reservoir / servo_dt)
+
+
+@numba.vectorize(cache=True)
+def pc_energy_bounding(ve_force: float, reservoir: float, physical_damping: float,
+                       servo_dt: float) -> float:
+    """The Energy Bounding Algorithm as a force on the VE's port (Kim & Ryu 2004, 2010): the
+    VE's force is clipped to ``|f_1| <= sqrt(4 b E / dT)``
+    (:func:`energy_bounding_force_limit`), ``f_PC = clip(f_2) - f_2``.
+
+    Unlike the series PCs above, ``f_PC`` opposes the VE's force, not the motion: it can reduce
+    what the hand pushes into the VE as well as what the VE gives back, so it is not a damper
+    and an agent's damping action cannot express it (it runs as the env's ``pc=`` plug).
+    """
+    limit = energy_bounding_force_limit(reservoir, physical_damping, servo_dt)
+    if ve_force != ve_force:
+        return ve_force
+    return min(max(ve_force, -limit), limit) - ve_force
 
 
 @numba.vectorize(cache=True)

@@ -7,6 +7,10 @@ displacement, ``f_PC = alpha dx / dT``, using the same law functions as the env'
 same seeds, as a learned agent. Two differences with the plug are inherent and documented: the
 observation is float32 (the energy is known to about 1e-7 relative), and the damping is capped at
 the action space's ``alpha_max``.
+
+A law whose force need not oppose the motion (``energy-bounding``: it clips the VE's force, so
+it can also reduce what the hand pushes in) is not a damper, and no damping action expresses it:
+it runs as the env's ``pc=`` plug (:func:`env_pc_for`), exactly, and its policy adds no damping.
 """
 
 from __future__ import annotations
@@ -30,7 +34,16 @@ from haptic_gym.task import (
     signed_log_inverse,
 )
 
-__all__ = ["BaselinePolicy"]
+__all__ = ["PLUG_LAWS", "BaselinePolicy", "env_pc_for"]
+
+#: Laws an agent's damping cannot express: they run as the env's ``pc=`` plug.
+PLUG_LAWS = ("energy-bounding",)
+
+
+def env_pc_for(pc: str) -> str:
+    """The ``pc=`` an env must be made with for :class:`BaselinePolicy` ``pc`` to run it:
+    ``pc`` itself for a law of :data:`PLUG_LAWS`, ``"none"`` for the dampers."""
+    return pc if pc in PLUG_LAWS else "none"
 
 _INDEX = {name: i for i, (name, _, _) in enumerate(FEATURES + PRIVILEGED_FEATURES)}
 
@@ -55,6 +68,9 @@ class BaselinePolicy:
         self.servo_dt = float(base.servo_dt)
         self.alpha_max = float(base.alpha_max)
         self.frame_dim = int(base.env_config.frame_dim)
+        if pc in PLUG_LAWS and base.env_config.pc != pc:
+            raise ValueError(f"the {pc} baseline runs as the env's plug: make the env with "
+                             f"pc={pc!r} (haptic_gym.policies.env_pc_for)")
         if pc == "model" and not base.env_config.privileged:
             raise ValueError("the model baseline needs the model reference: make the env with "
                              "privileged=True")
@@ -68,7 +84,7 @@ class BaselinePolicy:
         """The law's damping ``alpha`` [N s/m] for a batch of observations ``(n, obs_dim)``."""
         frame = np.asarray(obs, dtype=float)[:, : self.frame_dim]
         dx = frame[:, _INDEX["velocity"]] * OBS_VELOCITY_SCALE * self.servo_dt
-        if self.pc == "none":
+        if self.pc == "none" or self.pc in PLUG_LAWS:  # a plug law acts inside the loop
             return np.zeros(len(frame))
         if self.pc == "coupling":
             return np.full(len(frame), self.coupling)

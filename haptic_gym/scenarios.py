@@ -459,6 +459,8 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
         coulomb_friction=0.0 if first.kinematic else friction,
         pc=pc, coupling_margin=coupling_margin, observer=observer,
         friction_plant=friction_plant,
+        physical_damping=0.0 if first.kinematic else np.array(
+            [s.device.ground_dampings[0] for s in scenarios]),
     )
 
 

@@ -10,7 +10,8 @@ Per servo tick ``k``, per env:
 3. VE: ``f_2(k)``, ``S(k)``, ``D(k)``; model-free reference ``E_mf(k) = E_mf(k-1) + f_2(k) dx(k)``;
 4. dissipator: the baseline PC law named by ``pc`` and a damping ``alpha(k) >= 0`` from an
    agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``; the network's output is
-   ``f_1(k) = f_2(k) + f_PC(k)`` (paper Fig. 8, step 7);
+   ``f_1(k) = f_2(k) + f_PC(k)`` (paper Fig. 8, step 7); a law with a reservoir
+   (``energy-bounding``) updates it at step 2 from the force applied over the last interval;
 5. a computation delay of ``delay_steps`` samples, then the actuator saturation
    ``|f_1| <= max_force`` (saturation and delay belong to the device, not to the network);
 6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-sat(f_1)``
@@ -58,9 +59,11 @@ from haptic_gym.passivity import (
     PC_NAMES,
     colgate_schenkel_damping,
     damping_force,
+    energy_bounding_reservoir_step,
     model_free_reference_step,
     observed_energy_step,
     pc_damping_limited,
+    pc_energy_bounding,
     pc_reference_following,
     pc_zero_threshold,
 )
@@ -107,8 +110,10 @@ OBSERVER_PORTS = ("commanded", "delivered")
 _DELIVERED = 1
 
 #: The compiled tick's codes of the PC laws: the position in :data:`PC_NAMES`.
-(PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED) = range(6)
-assert PC_NAMES == ("none", "zero", "model", "model-free", "coupling", "pc-limited")
+(PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED,
+ PC_ENERGY_BOUNDING) = range(7)
+assert PC_NAMES == ("none", "zero", "model", "model-free", "coupling", "pc-limited",
+                    "energy-bounding")
 
 #: What every env of a batch shares.
 LOOP_DTYPE = np.dtype([
@@ -134,6 +139,7 @@ def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
         ("ve", "f8", (VE_PARAM_DIM,)),  # the VE's packed parameters
         ("colgate_schenkel_damping", "f8"),  # pc="coupling"'s fixed damper [N s/m]
         ("pc_damping_limit", "f8"),   # pc="pc-limited"'s alpha_max [N s/m]
+        ("physical_damping", "f8"),   # the device's own damping b the EBA credits [N s/m]
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
         ("stick", "f8", (friction_levels, *transition)),  # the same, the actuator stuck
         ("holding", "f8", (state_dim + 2,)),  # m_0 [A | B] of the actuator's acceleration row
@@ -156,6 +162,7 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
         ("dissipated_energy", "f8"),     # D(k) [J]
         ("in_contact", "?"),
         ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
+        ("pc_energy", "f8"),             # a reservoir PC law's energy (energy-bounding) [J]
         ("port_force", "f8"),            # f_1 applied over [t_k-1, t_k) [N]
         ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
         # Work space of the plant step; carries nothing from one tick to the next. A field of
@@ -228,6 +235,8 @@ class ServoConfig:
         friction_plant: the stick-slip tables of the plant
             (:func:`haptic_gym.friction.friction_tables`), needed when any env has Coulomb
             friction; built from ``plant``'s continuous model by the caller.
+        physical_damping: the device's own damping the energy-bounding PC credits, ``b``
+            [N s/m], scalar or ``(num_envs,)``: the nominal device's actuator damping to ground.
 
     Raises:
         ValueError: on an unknown ``pc`` or ``observer``, a non-positive ``servo_dt``, a
@@ -246,6 +255,7 @@ class ServoConfig:
     coupling_margin: float = 1.5
     observer: str = "commanded"
     friction_plant: FrictionTables | None = None
+    physical_damping: np.ndarray | float = 0.0
 
     def __post_init__(self) -> None:
         if self.pc not in PC_NAMES:
@@ -261,6 +271,10 @@ class ServoConfig:
                 np.isfinite(self.coulomb_friction)):
             raise ValueError(f"coulomb_friction must be finite and >= 0 N, got "
                              f"{self.coulomb_friction!r}")
+        if np.any(np.asarray(self.physical_damping) < 0) or not np.all(
+                np.isfinite(self.physical_damping)):
+            raise ValueError(f"physical_damping must be finite and >= 0 N s/m, got "
+                             f"{self.physical_damping!r}")
         if self.has_friction and self.friction_plant is None:
             raise ValueError("Coulomb friction needs the plant's stick-slip tables: pass "
                              "friction_plant=haptic_gym.friction.friction_tables(...)")
@@ -311,6 +325,7 @@ class ServoConfig:
         params["ve"] = self.ve.packed(num_envs)
         params["colgate_schenkel_damping"] = self.colgate_schenkel_damping
         params["pc_damping_limit"] = self.pc_damping_limit
+        params["physical_damping"] = self.physical_damping
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
                 raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
@@ -359,6 +374,10 @@ def sense_env(loop, params, state) -> None:
     observed_force = (saturate(state.port_force, max_force) if delivered_port
                       else state.port_force)
     state.observed_energy = observed_energy_step(state.observed_energy, observed_force, dx)
+    if loop.pc_law == PC_ENERGY_BOUNDING:  # its reservoir watches the force the device applied
+        state.pc_energy = energy_bounding_reservoir_step(
+            state.pc_energy, saturate(state.port_force, max_force), dx, params.physical_damping,
+            loop.encoder_resolution, dt)
     force, stored, dissipation, in_contact = ve_evaluate(loop.ve_kind, params.ve, x, v, dx,
                                                          state.ve_state, dt)
     reference_force = force
@@ -394,6 +413,9 @@ def baseline_pc_force(loop, params, state) -> float:
     if law == PC_LIMITED:
         return pc_damping_limited(pc_zero_threshold(e_obsv, state.reference_force, dx), dx,
                                   loop.servo_dt, params.pc_damping_limit)
+    if law == PC_ENERGY_BOUNDING:
+        return pc_energy_bounding(state.ve_force, state.pc_energy, params.physical_damping,
+                                  loop.servo_dt)
     return 0.0
 
 
@@ -488,6 +510,7 @@ def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: floa
     state.port_force = 0.0
     fill(state.delay_queue, 0.0)
     state.observed_energy = initial_energy
+    state.pc_energy = 0.0  # the reservoir starts empty (the conservative choice)
     state.model_free_reference = 0.0
     state.dissipated_energy = 0.0
     ve_initial_state(loop.ve_kind, params.ve, x0, state.ve_state)

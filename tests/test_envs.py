@@ -323,12 +323,13 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
     excitation, transparency) and better on one, its return is higher."""
     from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
     from haptic_gym.passivity import PC_NAMES
+    from haptic_gym.policies import env_pc_for
 
     kwargs = dict(haptic_gym.ENV_IDS["HapticGym/Randomized-v0"], privileged=True, split="test")
     records = []
     for pc in PC_NAMES:
-        records += evaluate_policy(pc, lambda: HapticEnv(**kwargs), baseline_factory(pc),
-                                   range(20), "Randomized-v0[test]")
+        records += evaluate_policy(pc, lambda pc=pc: HapticEnv(**kwargs, pc=env_pc_for(pc)),
+                                   baseline_factory(pc), range(20), "Randomized-v0[test]")
     pairs = dominance_pairs(records)
     assert len(pairs) >= 20  # the property is exercised, not vacuous
     wrong = [p for p in pairs if not p["reward_agrees"]]

@@ -1,0 +1,119 @@
+"""The Energy Bounding Algorithm (Kim & Ryu 2004, 2010): its bound, its reservoir, its closed
+form, and its plug in the loop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import haptic_gym  # noqa: F401
+from haptic_gym.passivity import (
+    energy_bounding_force_limit,
+    energy_bounding_reservoir_step,
+    pc_energy_bounding,
+)
+from haptic_gym.policies import BaselinePolicy, env_pc_for
+from haptic_gym.scenarios import batch_config, make_scenario, rollout
+
+DT = 5e-4
+
+reservoirs = st.floats(0.0, 1.0)
+dampings = st.floats(1e-3, 10.0)
+forces = st.floats(-50.0, 50.0)
+displacements = st.floats(-1e-3, 1e-3)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(reservoir=reservoirs, damping=dampings, ve_force=forces, dx=displacements)
+def test_the_bounded_force_never_delivers_more_than_the_reservoir_holds(
+        reservoir: float, damping: float, ve_force: float, dx: float) -> None:
+    # Held over the next sample, the port force f = f_2 + f_PC gives the hand -f dx, of which
+    # the device's damping takes b dx^2 / dT back: whatever the hand does, the rest is at most
+    # the reservoir (the f^2 dT / 4b bound).
+    f_pc = float(pc_energy_bounding(ve_force, reservoir, damping, DT))
+    port = ve_force + f_pc
+    limit = float(energy_bounding_force_limit(reservoir, damping, DT))
+    # f_2 + (clip(f_2) - f_2) rounds to clip(f_2) within a few ulps of f_2.
+    rounding = 4 * np.finfo(float).eps * abs(ve_force)
+    assert abs(port) <= limit * (1 + 1e-12) + rounding
+    delivered = -port * dx - damping * dx * dx / DT
+    assert delivered <= reservoir * (1 + 1e-9) + rounding * abs(dx) + 1e-18
+    if abs(ve_force) <= limit:
+        assert f_pc == 0.0  # within the bound the VE's force passes untouched
+    else:
+        assert abs(port) == pytest.approx(limit, rel=1e-12, abs=rounding)  # clipped, sign kept
+        assert port == 0.0 or np.sign(port) == np.sign(ve_force)
+
+
+def test_an_empty_reservoir_lets_no_force_through() -> None:
+    f_ve = np.array([-3.0, 0.0, 2.0])
+    np.testing.assert_array_equal(f_ve + pc_energy_bounding(f_ve, 0.0, 0.07, DT), 0.0)
+    assert energy_bounding_force_limit(-1e-3, 0.07, DT) == 0.0  # nor an overdrawn one
+
+
+@given(dx=st.floats(-1e-3, 1e-3), q=st.floats(0.0, 1e-4), force=forces)
+def test_the_reservoir_credits_the_damping_on_the_shortest_true_motion(dx, q, force) -> None:
+    b = 0.07
+    got = float(energy_bounding_reservoir_step(1e-3, force, dx, b, q, DT))
+    moved = max(abs(dx) - q, 0.0)
+    assert got == pytest.approx(1e-3 + b * moved**2 / DT + force * dx, rel=1e-12, abs=1e-18)
+
+
+@settings(max_examples=100, deadline=None)
+@given(steps=st.lists(st.floats(-2e-5, 2e-5), min_size=20, max_size=200),
+       ratio=st.floats(0.05, 1.0))
+def test_a_spring_within_k_2b_over_t_passes_untouched_and_a_stiffer_one_is_bounded(
+        steps: list[float], ratio: float) -> None:
+    # Closed form (ideal encoder): a spring K x from rest at x = 0, held by the ZOH, leaves the
+    # reservoir at E(k) = K x(k)^2 / 2 + (b / dT - K / 2) sum dx^2 >= K x^2 / 2 when
+    # K <= 2 b / dT, so |K x| <= sqrt(4 b E / dT): the bound never acts. Past 2 b / dT it does.
+    b = 0.07
+    x = np.concatenate([[0.0], np.cumsum(steps)])
+    for stiffness, acts in ((ratio * 2 * b / DT, False), (50 * 2 * b / DT, True)):
+        reservoir, held, clipped = 0.0, 0.0, False
+        for k in range(1, len(x)):
+            dx = x[k] - x[k - 1]
+            reservoir = float(energy_bounding_reservoir_step(reservoir, held, dx, b, 0.0, DT))
+            f_ve = stiffness * x[k]
+            f_pc = float(pc_energy_bounding(f_ve, reservoir, b, DT))
+            if abs(f_pc) > 1e-9 * max(abs(f_ve), 1e-12):
+                clipped = True
+            held = f_ve + f_pc
+        if not acts:
+            assert not clipped
+        elif np.max(np.abs(np.diff(x))) > 1e-6:  # a stiff spring that moved is bounded
+            assert clipped
+
+
+def test_the_plug_credits_the_nominal_devices_own_damping() -> None:
+    scenario = make_scenario("wall-contact")
+    config = batch_config([scenario], pc="energy-bounding")
+    assert float(np.asarray(config.physical_damping)[0]) == scenario.device.ground_dampings[0]
+    probe = batch_config([make_scenario("active-wall")], pc="energy-bounding")
+    assert probe.physical_damping == 0.0  # the ideal probe has none: the law renders nothing
+
+
+def test_in_the_loop_the_wall_is_softer_but_the_bound_holds_on_the_applied_force() -> None:
+    scenario = dataclasses.replace(make_scenario("wall-contact"), duration=1.0)
+    bounded, plain = rollout([scenario], "energy-bounding"), rollout([scenario], "none")
+    assert np.any(bounded["pc_force"] != 0.0)  # it acted
+    # It clips the VE's force toward zero (it never adds to it): the wall renders less force.
+    f_ve, f_pc = bounded["ve_force"][:, 0], bounded["pc_force"][:, 0]
+    assert np.all(np.abs(f_ve + f_pc) <= np.abs(f_ve) + 1e-12)
+    assert np.max(np.abs(bounded["applied_force"])) <= np.max(np.abs(plain["applied_force"]))
+
+
+def test_the_baseline_policy_runs_it_as_the_plug() -> None:
+    with pytest.raises(ValueError, match="pc='energy-bounding'"):
+        BaselinePolicy("energy-bounding", gym.make("HapticGym/WallContact-v0"))
+    env = gym.make("HapticGym/WallContact-v0", pc=env_pc_for("energy-bounding"))
+    policy = BaselinePolicy("energy-bounding", env)
+    obs, _ = env.reset(seed=0)
+    action, _ = policy.predict(obs)
+    assert action[0] == -1.0  # no damping on top: the law acts inside the loop
+    assert env_pc_for("zero") == "none"
