@@ -26,18 +26,21 @@ __all__ = [
     "damping_force",
     "energy_bounding_force_limit",
     "energy_bounding_reservoir_step",
+    "energy_tank_step",
     "equivalent_damping",
     "model_free_reference_step",
     "observed_energy_eqn2_step",
     "observed_energy_step",
     "pc_damping_limited",
     "pc_energy_bounding",
+    "pc_energy_tank",
     "pc_reference_following",
     "pc_zero_threshold",
 ]
 
 #: Names of the PC baselines.
-PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited", "energy-bounding")
+PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited", "energy-bounding",
+            "energy-tank")
 
 #: Displacements smaller than this count as no motion [m] (a picometre, far below any encoder
 #: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
@@ -182,6 +185,41 @@ def pc_energy_bounding(ve_force: float, reservoir: float, physical_damping: floa
     if ve_force != ve_force:
         return ve_force
     return min(max(ve_force, -limit), limit) - ve_force
+
+
+@numba.vectorize(cache=True)
+def energy_tank_step(tank: float, applied_force: float, displacement: float,
+                     capacity: float) -> float:
+    """The energy tank of the two-layer approach (Franken, Stramigioli, Misra, Secchi &
+    Macchelli, IEEE T-RO 27(4) 2011), one sample: ``H(k) = min(H(k-1) + sat(f_1(k-1)) dx(k),
+    H_max)`` [J].
+
+    Energy the hand puts into the port fills it, energy the port gives back drains it; what
+    would fill it beyond its capacity ``H_max`` is dissipated, so that energy stored long ago
+    (strokes in a damped field) cannot be released later as one burst.
+    """
+    return min(tank + applied_force * displacement, capacity)
+
+
+@numba.vectorize(cache=True)
+def pc_energy_tank(ve_force: float, tank: float, displacement: float) -> float:
+    """The two-layer approach's passivity layer (Franken et al. 2011) as a series PC: the
+    transparency layer's force, the VE's ``f_2``, passes when the tank can pay for the energy it
+    would give the hand over the next sample, predicted at the current motion,
+    ``dH = -f_2(k) dx(k)``; when it cannot, the force is scaled down so that the predicted
+    release equals what the tank holds, ``f_1 = f_2 H / dH`` (0 for an empty tank), so
+    ``f_PC = f_1 - f_2``.
+
+    Where it acts ``f_2 dx < 0`` and ``f_PC = -(1 - H / dH) f_2``, so ``f_PC dx >= 0``: it only
+    absorbs. The guarantee holds for the predicted motion; a hand that speeds up within the
+    sample can draw the tank below zero by the difference, which the next sample then withholds.
+    """
+    release = -ve_force * displacement
+    acts = release > 0.0 and release > tank
+    # The share of the force the tank can pay for; the divisor is written so that the branch
+    # not taken divides by 1 (the compiler may evaluate both: no spurious NumPy warning).
+    share = max(tank, 0.0) / (release if acts else release * 0.0 + 1.0)
+    return ve_force * share - ve_force if acts else 0.0
 
 
 @numba.vectorize(cache=True)

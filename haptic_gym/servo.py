@@ -11,7 +11,8 @@ Per servo tick ``k``, per env:
 4. dissipator: the baseline PC law named by ``pc`` and a damping ``alpha(k) >= 0`` from an
    agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``; the network's output is
    ``f_1(k) = f_2(k) + f_PC(k)`` (paper Fig. 8, step 7); a law with a reservoir
-   (``energy-bounding``) updates it at step 2 from the force applied over the last interval;
+   (``energy-bounding``, ``energy-tank``) updates it at step 2 from the force applied over the
+   last interval;
 5. a computation delay of ``delay_steps`` samples, then the actuator saturation
    ``|f_1| <= max_force`` (saturation and delay belong to the device, not to the network);
 6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-sat(f_1)``
@@ -60,10 +61,12 @@ from haptic_gym.passivity import (
     colgate_schenkel_damping,
     damping_force,
     energy_bounding_reservoir_step,
+    energy_tank_step,
     model_free_reference_step,
     observed_energy_step,
     pc_damping_limited,
     pc_energy_bounding,
+    pc_energy_tank,
     pc_reference_following,
     pc_zero_threshold,
 )
@@ -110,10 +113,10 @@ OBSERVER_PORTS = ("commanded", "delivered")
 _DELIVERED = 1
 
 #: The compiled tick's codes of the PC laws: the position in :data:`PC_NAMES`.
-(PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED,
- PC_ENERGY_BOUNDING) = range(7)
+(PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED, PC_ENERGY_BOUNDING,
+ PC_ENERGY_TANK) = range(8)
 assert PC_NAMES == ("none", "zero", "model", "model-free", "coupling", "pc-limited",
-                    "energy-bounding")
+                    "energy-bounding", "energy-tank")
 
 #: What every env of a batch shares.
 LOOP_DTYPE = np.dtype([
@@ -140,6 +143,7 @@ def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
         ("colgate_schenkel_damping", "f8"),  # pc="coupling"'s fixed damper [N s/m]
         ("pc_damping_limit", "f8"),   # pc="pc-limited"'s alpha_max [N s/m]
         ("physical_damping", "f8"),   # the device's own damping b the EBA credits [N s/m]
+        ("tank_capacity", "f8"),      # pc="energy-tank"'s H_max [J]
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
         ("stick", "f8", (friction_levels, *transition)),  # the same, the actuator stuck
         ("holding", "f8", (state_dim + 2,)),  # m_0 [A | B] of the actuator's acceleration row
@@ -162,7 +166,7 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
         ("dissipated_energy", "f8"),     # D(k) [J]
         ("in_contact", "?"),
         ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
-        ("pc_energy", "f8"),             # a reservoir PC law's energy (energy-bounding) [J]
+        ("pc_energy", "f8"),             # a reservoir PC law's energy (EBA, tank) [J]
         ("port_force", "f8"),            # f_1 applied over [t_k-1, t_k) [N]
         ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
         # Work space of the plant step; carries nothing from one tick to the next. A field of
@@ -299,6 +303,17 @@ class ServoConfig:
         return float(value) if np.ndim(value) == 0 else value
 
     @functools.cached_property
+    def tank_capacity(self) -> np.ndarray | float:
+        """The capacity ``H_max`` of ``pc="energy-tank"``'s tank [J]: the energy the VE stores
+        at the actuator's full force, ``F_max^2 / (2 K)`` with ``K`` the VE's design stiffness
+        (7.2 mJ for the PHANToM at a 5000 N/m wall), enough to give back a fully loaded wall
+        and no more. Without an actuator limit (the kinematic probe) the largest float."""
+        value = (np.asarray(self.max_force, dtype=float) ** 2
+                 / (2.0 * np.asarray(self.ve.design_stiffness(), dtype=float)))
+        value = np.minimum(value, _NO_CAP)
+        return float(value) if np.ndim(value) == 0 else value
+
+    @functools.cached_property
     def has_friction(self) -> bool:
         """Whether any env has Coulomb friction."""
         return bool(np.any(self.coulomb_friction))
@@ -326,6 +341,7 @@ class ServoConfig:
         params["colgate_schenkel_damping"] = self.colgate_schenkel_damping
         params["pc_damping_limit"] = self.pc_damping_limit
         params["physical_damping"] = self.physical_damping
+        params["tank_capacity"] = self.tank_capacity
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
                 raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
@@ -374,10 +390,14 @@ def sense_env(loop, params, state) -> None:
     observed_force = (saturate(state.port_force, max_force) if delivered_port
                       else state.port_force)
     state.observed_energy = observed_energy_step(state.observed_energy, observed_force, dx)
-    if loop.pc_law == PC_ENERGY_BOUNDING:  # its reservoir watches the force the device applied
+    # The reservoir laws watch the force the device applied.
+    if loop.pc_law == PC_ENERGY_BOUNDING:
         state.pc_energy = energy_bounding_reservoir_step(
             state.pc_energy, saturate(state.port_force, max_force), dx, params.physical_damping,
             loop.encoder_resolution, dt)
+    elif loop.pc_law == PC_ENERGY_TANK:
+        state.pc_energy = energy_tank_step(state.pc_energy, saturate(state.port_force, max_force),
+                                           dx, params.tank_capacity)
     force, stored, dissipation, in_contact = ve_evaluate(loop.ve_kind, params.ve, x, v, dx,
                                                          state.ve_state, dt)
     reference_force = force
@@ -416,6 +436,8 @@ def baseline_pc_force(loop, params, state) -> float:
     if law == PC_ENERGY_BOUNDING:
         return pc_energy_bounding(state.ve_force, state.pc_energy, params.physical_damping,
                                   loop.servo_dt)
+    if law == PC_ENERGY_TANK:
+        return pc_energy_tank(state.ve_force, state.pc_energy, dx)
     return 0.0
 
 
@@ -510,7 +532,7 @@ def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: floa
     state.port_force = 0.0
     fill(state.delay_queue, 0.0)
     state.observed_energy = initial_energy
-    state.pc_energy = 0.0  # the reservoir starts empty (the conservative choice)
+    state.pc_energy = 0.0  # a reservoir or tank starts empty (the conservative choice)
     state.model_free_reference = 0.0
     state.dissipated_energy = 0.0
     ve_initial_state(loop.ve_kind, params.ve, x0, state.ve_state)

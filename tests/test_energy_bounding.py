@@ -117,3 +117,56 @@ def test_the_baseline_policy_runs_it_as_the_plug() -> None:
     action, _ = policy.predict(obs)
     assert action[0] == -1.0  # no damping on top: the law acts inside the loop
     assert env_pc_for("zero") == "none"
+
+
+# The energy tank of the two-layer approach (Franken, Stramigioli, Misra, Secchi & Macchelli,
+# IEEE T-RO 27(4) 2011).
+tanks = st.floats(-1e-3, 1e-2)
+
+
+@settings(max_examples=2000, deadline=None)
+@given(tank=tanks, ve_force=forces, dx=displacements)
+def test_the_tank_pays_for_no_more_than_it_holds_and_only_absorbs(tank, ve_force, dx) -> None:
+    from haptic_gym.passivity import pc_energy_tank
+
+    f_pc = float(pc_energy_tank(ve_force, tank, dx))
+    port = ve_force + f_pc
+    assert f_pc * dx >= 0.0  # a series PC: it only absorbs
+    # The release the force would give the hand at this motion is within what the tank holds.
+    rounding = 4 * np.finfo(float).eps * abs(ve_force * dx)
+    assert -port * dx <= max(tank, 0.0) + rounding
+    if -ve_force * dx <= max(tank, 0.0):
+        assert f_pc == 0.0  # a tank that can pay lets the VE's force through untouched
+
+
+@given(tank=tanks, force=forces, dx=displacements, capacity=st.floats(1e-4, 1e-2))
+def test_the_tank_never_holds_more_than_its_capacity(tank, force, dx, capacity) -> None:
+    from haptic_gym.passivity import energy_tank_step
+
+    got = float(energy_tank_step(min(tank, capacity), force, dx, capacity))
+    assert got <= capacity
+    assert got == pytest.approx(min(min(tank, capacity) + force * dx, capacity), abs=1e-18)
+
+
+def test_the_tanks_capacity_is_the_wall_loaded_to_the_actuators_force() -> None:
+    config = batch_config([make_scenario("wall-contact")], pc="energy-tank")
+    assert float(np.asarray(config.tank_capacity)[0]) == pytest.approx(8.5**2 / (2 * 5000.0))
+
+
+def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_wall() -> None:
+    from haptic_gym.metrics import episode_metrics
+    from haptic_gym.servo import initial_state, step
+
+    scenario = make_scenario("resetting")
+    config = batch_config([scenario], pc="energy-tank")
+    state = initial_state(config, scenario.initial_plant_state()[None])
+    velocity = np.diff(scenario.intent_positions()) / config.servo_dt
+    levels = []
+    for k in range(scenario.num_steps):
+        state, _ = step(config, state, velocity[k : k + 1])
+        levels.append(float(state.pc_energy[0]))
+    assert max(levels) <= float(np.asarray(config.tank_capacity)[0])
+    # The strokes in the damped field fill the tank only to its capacity, so the wall cannot
+    # draw a burst from them (the resetting problem, Figs. 11-12): it settles.
+    metrics = episode_metrics(rollout([scenario], "energy-tank"), [scenario])[0]
+    assert metrics["stability"] != "unstable"
