@@ -86,7 +86,9 @@ def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
             assert (batch.rewards[i], batch.terminated[i], batch.truncated[i]) == (
                 core.rewards[0], core.terminated[0], core.truncated[0]), (t, i)
             _same(batch.info[i], core.info[0])
-            assert batch.record[i : i + 1].tobytes() == core.record.tobytes(), (t, i)
+            for name in core.record.dtype.names:
+                np.testing.assert_array_equal(batch.record[name][i], core.record[name][0],
+                                              err_msg=f"{name} {t} {i}")
         _same(batch.observation, np.concatenate([c.observation for c in singles]))
         terminated, truncated = batch.terminated.copy(), batch.truncated.copy()
         done = np.nonzero(terminated | truncated)[0]

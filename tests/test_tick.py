@@ -115,7 +115,8 @@ def test_step_leaves_its_input_state_alone_and_names_a_missing_field() -> None:
     state = initial_state(config, scenario.initial_plant_state()[None])
     before = state.data.copy()
     new, record = step(config, state, np.array([-0.28]))
-    assert state.data.tobytes() == before.tobytes()
+    for name in before.dtype.names:  # field by field (a copy need not copy the padding)
+        np.testing.assert_array_equal(state.data[name], before[name], err_msg=name)
     assert isinstance(new, ServoState) and np.array_equal(record["plant"], before["plant"])
     assert not np.array_equal(new.plant, state.plant)
     with pytest.raises(AttributeError, match="no field 'plantt'"):
