@@ -19,6 +19,8 @@ import math
 import numba
 import numpy as np
 
+from haptic_gym.virtual_env import ve_evaluate
+
 __all__ = [
     "MIN_DISPLACEMENT",
     "PC_NAMES",
@@ -36,11 +38,13 @@ __all__ = [
     "pc_energy_tank",
     "pc_reference_following",
     "pc_zero_threshold",
+    "virtual_coupling_force",
+    "virtual_coupling_stiffness",
 ]
 
 #: Names of the PC baselines.
 PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited", "energy-bounding",
-            "energy-tank")
+            "energy-tank", "virtual-coupling")
 
 #: Displacements smaller than this count as no motion [m] (a picometre, far below any encoder
 #: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
@@ -254,3 +258,65 @@ def colgate_schenkel_damping(stiffness: np.ndarray | float, damping: np.ndarray 
     if not margin > 0:
         raise ValueError(f"coupling margin must be > 0, got {margin!r}")
     return margin * (stiffness * servo_dt / 2.0 + abs(damping))
+
+
+def virtual_coupling_stiffness(physical_damping: np.ndarray | float, servo_dt: float,
+                               margin: float = 1.5) -> np.ndarray | float:
+    """The virtual coupling's spring ``K_c`` [N/m] from Colgate, Stanley & Brown's design rule
+    ``b > K_c T / 2 + |B_c|`` (IROS 1995; Adams & Hannaford, IEEE T-RA 15(3) 1999), with the
+    coupling's damper ``B_c = 0`` and ``margin`` over the bound: ``K_c = 2 b / (margin T)``,
+    ``b`` the device's physical damping [N s/m].
+
+    Raises:
+        ValueError: on a margin below 1 (the rule would not hold).
+    """
+    if not margin >= 1.0:
+        raise ValueError(f"virtual coupling margin must be >= 1, got {margin!r}")
+    return 2.0 * np.asarray(physical_damping, dtype=float) / (margin * servo_dt)
+
+
+#: Bisection steps of the coupling's proxy: the bracket's 2 m shrinks below 1e-17 m.
+_PROXY_BISECTIONS = 64
+
+
+@numba.njit(cache=True)
+def _proxy_balance(kind: int, params: np.ndarray, ve_state: np.ndarray, position: float,
+                   proxy: float, previous_proxy: float, stiffness: float,
+                   servo_dt: float) -> float:
+    step = proxy - previous_proxy
+    force = ve_evaluate(kind, params, proxy, step / servo_dt, step, ve_state, servo_dt)[0]
+    return stiffness * (position - proxy) - force
+
+
+@numba.njit(cache=True)
+def virtual_coupling_force(kind: int, params: np.ndarray, ve_state: np.ndarray, position: float,
+                           previous_proxy: float, stiffness: float,
+                           servo_dt: float) -> tuple[float, float]:
+    """A virtual coupling between the device and the VE (Colgate, Stanley & Brown 1995; Adams &
+    Hannaford 1999): the port force is the coupling spring's, ``f_1 = K_c (x - y)``, with the
+    VE acting on a massless proxy ``y`` that sits where the spring balances the VE's force at
+    the proxy, ``K_c (x - y) = f_VE(y, (y - y_prev) / dT)`` (the proxy's velocity by backward
+    difference, as the encoder's). Solved by bisection on a bracket of 1 m either side; for a
+    VE whose force does not decrease as the proxy moves out (every wall here) the root is
+    unique.
+
+    For VEs without state of their own (the walls): the held mass, itself a mass behind a
+    virtual coupling, is rendered as it is by the servo loop.
+
+    Returns:
+        ``(f_1, y)``: the coupling's force [N] and the proxy's new position [m]; ``(0, x)`` when
+        ``K_c = 0`` (no physical damping to design the coupling with: the ideal probe).
+    """
+    if not stiffness > 0.0:
+        return 0.0, position
+    low = min(position, previous_proxy, 0.0) - 1.0
+    high = max(position, previous_proxy, 0.0) + 1.0
+    for _ in range(_PROXY_BISECTIONS):
+        middle = 0.5 * (low + high)
+        if _proxy_balance(kind, params, ve_state, position, middle, previous_proxy, stiffness,
+                          servo_dt) > 0.0:
+            low = middle
+        else:
+            high = middle
+    proxy = 0.5 * (low + high)
+    return stiffness * (position - proxy), proxy

@@ -10,9 +10,9 @@ the action space's ``alpha_max``.
 
 A law whose force need not oppose the motion (``energy-bounding``: it clips the VE's force, so
 it can also reduce what the hand pushes in) is not a damper, and no damping action expresses it;
-a law whose force depends on an energy store the observation does not carry (``energy-tank``)
-cannot be computed from it. Both run as the env's ``pc=`` plug (:func:`env_pc_for`), exactly,
-and their policy adds no damping.
+a law whose force depends on a store the observation does not carry (``energy-tank``'s energy,
+``virtual-coupling``'s proxy) cannot be computed from it. They run as the env's ``pc=`` plug
+(:func:`env_pc_for`), exactly, and their policy adds no damping.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ __all__ = ["PLUG_LAWS", "BaselinePolicy", "env_pc_for"]
 
 #: Laws an agent's damping cannot express, or that read an energy store the observation lacks:
 #: they run as the env's ``pc=`` plug.
-PLUG_LAWS = ("energy-bounding", "energy-tank")
+PLUG_LAWS = ("energy-bounding", "energy-tank", "virtual-coupling")
 
 
 def env_pc_for(pc: str) -> str:

@@ -12,7 +12,7 @@ Per servo tick ``k``, per env:
    agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``; the network's output is
    ``f_1(k) = f_2(k) + f_PC(k)`` (paper Fig. 8, step 7); a law with a reservoir
    (``energy-bounding``, ``energy-tank``) updates it at step 2 from the force applied over the
-   last interval;
+   last interval; ``virtual-coupling`` moves its proxy at step 4;
 5. a computation delay of ``delay_steps`` samples, then the actuator saturation
    ``|f_1| <= max_force`` (saturation and delay belong to the device, not to the network);
 6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-sat(f_1)``
@@ -69,9 +69,12 @@ from haptic_gym.passivity import (
     pc_energy_tank,
     pc_reference_following,
     pc_zero_threshold,
+    virtual_coupling_force,
+    virtual_coupling_stiffness,
 )
 from haptic_gym.physics import LinearPlant, copy_into, fill, quantize, transition_step
 from haptic_gym.virtual_env import (
+    HELD_MASS,
     VE_PARAM_DIM,
     VE_STATE_FIELDS,
     VirtualEnvironment,
@@ -114,9 +117,9 @@ _DELIVERED = 1
 
 #: The compiled tick's codes of the PC laws: the position in :data:`PC_NAMES`.
 (PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED, PC_ENERGY_BOUNDING,
- PC_ENERGY_TANK) = range(8)
+ PC_ENERGY_TANK, PC_VIRTUAL_COUPLING) = range(9)
 assert PC_NAMES == ("none", "zero", "model", "model-free", "coupling", "pc-limited",
-                    "energy-bounding", "energy-tank")
+                    "energy-bounding", "energy-tank", "virtual-coupling")
 
 #: What every env of a batch shares.
 LOOP_DTYPE = np.dtype([
@@ -144,6 +147,7 @@ def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
         ("pc_damping_limit", "f8"),   # pc="pc-limited"'s alpha_max [N s/m]
         ("physical_damping", "f8"),   # the device's own damping b the EBA credits [N s/m]
         ("tank_capacity", "f8"),      # pc="energy-tank"'s H_max [J]
+        ("virtual_coupling_stiffness", "f8"),  # pc="virtual-coupling"'s K_c [N/m]
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
         ("stick", "f8", (friction_levels, *transition)),  # the same, the actuator stuck
         ("holding", "f8", (state_dim + 2,)),  # m_0 [A | B] of the actuator's acceleration row
@@ -167,6 +171,7 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
         ("in_contact", "?"),
         ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
         ("pc_energy", "f8"),             # a reservoir PC law's energy (EBA, tank) [J]
+        ("pc_proxy", "f8"),              # the virtual coupling's proxy y [m]
         ("port_force", "f8"),            # f_1 applied over [t_k-1, t_k) [N]
         ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
         # Work space of the plant step; carries nothing from one tick to the next. A field of
@@ -314,6 +319,14 @@ class ServoConfig:
         return float(value) if np.ndim(value) == 0 else value
 
     @functools.cached_property
+    def virtual_coupling_stiffness(self) -> np.ndarray | float:
+        """The spring ``K_c`` of ``pc="virtual-coupling"`` [N/m]: Colgate, Stanley & Brown's
+        ``b > K_c T / 2`` with ``coupling_margin`` over it, ``b`` the physical damping."""
+        value = virtual_coupling_stiffness(self.physical_damping, self.servo_dt,
+                                           max(self.coupling_margin, 1.0))
+        return float(value) if np.ndim(value) == 0 else value
+
+    @functools.cached_property
     def has_friction(self) -> bool:
         """Whether any env has Coulomb friction."""
         return bool(np.any(self.coulomb_friction))
@@ -342,6 +355,7 @@ class ServoConfig:
         params["pc_damping_limit"] = self.pc_damping_limit
         params["physical_damping"] = self.physical_damping
         params["tank_capacity"] = self.tank_capacity
+        params["virtual_coupling_stiffness"] = self.virtual_coupling_stiffness
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
                 raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
@@ -419,7 +433,8 @@ def sense_env(loop, params, state) -> None:
 
 @numba.njit(cache=True)
 def baseline_pc_force(loop, params, state) -> float:
-    """The force ``f_PC(k)`` of the loop's baseline PC law at sample ``k`` [N]."""
+    """The force ``f_PC(k)`` of the loop's baseline PC law at sample ``k`` [N] (a law with a
+    proxy, ``virtual-coupling``, moves it in ``state``)."""
     law = loop.pc_law
     e_obsv, dx = state.observed_energy, state.displacement
     if law == PC_ZERO:
@@ -438,6 +453,12 @@ def baseline_pc_force(loop, params, state) -> float:
                                   loop.servo_dt)
     if law == PC_ENERGY_TANK:
         return pc_energy_tank(state.ve_force, state.pc_energy, dx)
+    if law == PC_VIRTUAL_COUPLING and loop.ve_kind != HELD_MASS:
+        # The held mass is itself a mass behind a virtual coupling: rendered as it is.
+        force, state.pc_proxy = virtual_coupling_force(
+            loop.ve_kind, params.ve, state.ve_state, state.position, state.pc_proxy,
+            params.virtual_coupling_stiffness, loop.servo_dt)
+        return force - state.ve_force
     return 0.0
 
 
@@ -533,6 +554,7 @@ def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: floa
     fill(state.delay_queue, 0.0)
     state.observed_energy = initial_energy
     state.pc_energy = 0.0  # a reservoir or tank starts empty (the conservative choice)
+    state.pc_proxy = x0  # the coupling's proxy starts at the device
     state.model_free_reference = 0.0
     state.dissipated_energy = 0.0
     ve_initial_state(loop.ve_kind, params.ve, x0, state.ve_state)

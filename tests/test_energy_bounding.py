@@ -170,3 +170,50 @@ def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_
     # draw a burst from them (the resetting problem, Figs. 11-12): it settles.
     metrics = episode_metrics(rollout([scenario], "energy-tank"), [scenario])[0]
     assert metrics["stability"] != "unstable"
+
+
+# The virtual coupling (Colgate, Stanley & Brown, IROS 1995; Adams & Hannaford, IEEE T-RA 1999).
+def test_the_coupling_follows_the_design_rule_with_its_margin() -> None:
+    from haptic_gym.passivity import virtual_coupling_stiffness
+
+    b = 0.067
+    k_c = float(virtual_coupling_stiffness(b, DT, 1.5))
+    assert k_c == pytest.approx(2 * b / (1.5 * DT))
+    assert k_c * DT / 2 < b  # b > K_c T / 2 + |B_c| with B_c = 0
+    with pytest.raises(ValueError, match="margin"):
+        virtual_coupling_stiffness(b, DT, 0.5)
+    config = batch_config([make_scenario("wall-contact")], pc="virtual-coupling")
+    assert float(np.asarray(config.virtual_coupling_stiffness)[0]) == pytest.approx(
+        2 * make_scenario("wall-contact").device.ground_dampings[0] / (1.5 * DT))
+
+
+@settings(max_examples=300, deadline=None)
+@given(position=st.floats(-0.02, 0.02), stiffness=st.floats(500.0, 2e4),
+       k_c=st.floats(10.0, 2000.0))
+def test_at_rest_the_coupling_renders_the_wall_and_spring_in_series(position, stiffness,
+                                                                   k_c) -> None:
+    # Closed form: a device held at x against a spring wall K through a coupling spring K_c,
+    # the proxy at rest (at its balance): f_1 = K K_c / (K + K_c) min(x, 0).
+    from haptic_gym.passivity import virtual_coupling_force
+    from haptic_gym.virtual_env import SpringDamperWall
+
+    wall = SpringDamperWall(stiffness=stiffness)
+    balance = k_c * min(position, 0.0) / (stiffness + k_c) if position < 0 else position
+    force, proxy = virtual_coupling_force(wall.KIND, wall.packed(1)[0], np.zeros(3), position,
+                                          balance, k_c, DT)
+    expected = stiffness * k_c / (stiffness + k_c) * min(position, 0.0)
+    assert force == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert proxy == pytest.approx(balance, abs=1e-12)
+    assert force == pytest.approx(k_c * (position - proxy), rel=1e-12, abs=1e-15)
+
+
+def test_in_the_loop_the_coupled_wall_is_soft_and_the_held_mass_is_rendered_as_it_is() -> None:
+    from haptic_gym.metrics import episode_metrics
+
+    wall = make_scenario("wall-contact")
+    coupled, plain = rollout([wall], "virtual-coupling"), rollout([wall], "none")
+    pen = episode_metrics(coupled, [wall])[0]["max_penetration"]
+    # K_c = 180 N/m in series with the 5000 N/m wall: the hand goes in far deeper.
+    assert pen > 1.5 * episode_metrics(plain, [wall])[0]["max_penetration"]
+    held = dataclasses.replace(make_scenario("active-display"), duration=0.5)
+    np.testing.assert_array_equal(rollout([held], "virtual-coupling")["pc_force"], 0.0)
