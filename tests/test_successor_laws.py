@@ -1,5 +1,7 @@
-"""The Energy Bounding Algorithm (Kim & Ryu 2004, 2010): its bound, its reservoir, its closed
-form, and its plug in the loop."""
+"""The stabilisers that came after the paper, each against the property it claims, its closed
+form and its plug in the loop: the Energy Bounding Algorithm (Kim & Ryu 2004, 2010), the
+two-layer energy tank (Franken et al. 2011) and the virtual coupling (Colgate, Stanley & Brown
+1995; Adams & Hannaford 1999)."""
 
 from __future__ import annotations
 
