@@ -36,6 +36,7 @@ __all__ = [
     "pc_damping_limited",
     "pc_energy_bounding",
     "pc_energy_tank",
+    "pc_pspm",
     "pc_reference_following",
     "pc_zero_threshold",
     "virtual_coupling_force",
@@ -44,7 +45,7 @@ __all__ = [
 
 #: Names of the PC baselines.
 PC_NAMES = ("none", "zero", "model", "model-free", "coupling", "pc-limited", "energy-bounding",
-            "energy-tank", "virtual-coupling")
+            "energy-tank", "virtual-coupling", "pspm")
 
 #: Displacements smaller than this count as no motion [m] (a picometre, far below any encoder
 #: count): the laws divide by dx, and a subnormal dx would overflow the force to infinity.
@@ -224,6 +225,32 @@ def pc_energy_tank(ve_force: float, tank: float, displacement: float) -> float:
     # not taken divides by 1 (the compiler may evaluate both: no spurious NumPy warning).
     share = max(tank, 0.0) / (release if acts else release * 0.0 + 1.0)
     return ve_force * share - ve_force if acts else 0.0
+
+
+@numba.vectorize(cache=True)
+def pc_pspm(ve_force: float, reservoir: float, stiffness: float) -> float:
+    """Passive Set-Position Modulation (Lee & Huang, IEEE T-RO 26(2) 2010) as a force on the VE's
+    port. The device is rendered through a spring ``K`` [N/m] (the VE's design stiffness) to a
+    set position ``y``; the VE requests ``y_d = x - f_2 / K`` (the set position at which the
+    spring gives the VE's own force), and ``y`` moves toward it only as far as passivity allows:
+    the spring may hold no more energy than the port has taken in, ``K (x - y)^2 / 2 <= E`` with
+    ``E`` the reservoir of :func:`energy_bounding_reservoir_step` (the work the applied force
+    did on the hand's motion plus what the device's damping dissipated). In one dimension the
+    feasible set positions are ``|x - y| <= sqrt(2 E / K)`` and the nearest to ``y_d`` gives
+    ``f_1 = clip(f_2, +-sqrt(2 K E))``, so ``f_PC = f_1 - f_2``.
+
+    Two choices, both conservative: Lee & Huang's reservoir counts the coupling spring as a
+    continuous, passive element (it is filled by the damping and drained by set-position
+    moves), while this one is kept at the port, where the sampled, delayed spring's own
+    generated energy also drains it; and they keep the set position where it was when the
+    hand's motion has carried it out of the feasible set, while here it is pulled back into it.
+    Like the EBA it clips the VE's force, so it is not a damper (it runs as the env's ``pc=``
+    plug).
+    """
+    limit = np.sqrt(2.0 * stiffness * max(reservoir, 0.0))
+    if ve_force != ve_force:
+        return ve_force
+    return min(max(ve_force, -limit), limit) - ve_force
 
 
 @numba.vectorize(cache=True)

@@ -8,8 +8,9 @@ same seeds, as a learned agent. Two differences with the plug are inherent and d
 observation is float32 (the energy is known to about 1e-7 relative), and the damping is capped at
 the action space's ``alpha_max``.
 
-A law whose force need not oppose the motion (``energy-bounding``: it clips the VE's force, so
-it can also reduce what the hand pushes in) is not a damper, and no damping action expresses it;
+A law whose force need not oppose the motion (``energy-bounding``, ``pspm``: they clip the VE's
+force, so they can also reduce what the hand pushes in) is not a damper, and no damping action
+expresses it;
 a law whose force depends on a store the observation does not carry (``energy-tank``'s energy,
 ``virtual-coupling``'s proxy) cannot be computed from it. They run as the env's ``pc=`` plug
 (:func:`env_pc_for`), exactly, and their policy adds no damping.
@@ -40,7 +41,7 @@ __all__ = ["PLUG_LAWS", "BaselinePolicy", "env_pc_for"]
 
 #: Laws an agent's damping cannot express, or that read an energy store the observation lacks:
 #: they run as the env's ``pc=`` plug.
-PLUG_LAWS = ("energy-bounding", "energy-tank", "virtual-coupling")
+PLUG_LAWS = ("energy-bounding", "energy-tank", "virtual-coupling", "pspm")
 
 
 def env_pc_for(pc: str) -> str:

@@ -11,8 +11,8 @@ Per servo tick ``k``, per env:
 4. dissipator: the baseline PC law named by ``pc`` and a damping ``alpha(k) >= 0`` from an
    agent, ``f_PC(k) = f_PC,baseline(k) + alpha(k) dx(k) / dT``; the network's output is
    ``f_1(k) = f_2(k) + f_PC(k)`` (paper Fig. 8, step 7); a law with a reservoir
-   (``energy-bounding``, ``energy-tank``) updates it at step 2 from the force applied over the
-   last interval; ``virtual-coupling`` moves its proxy at step 4;
+   (``energy-bounding``, ``energy-tank``, ``pspm``) updates it at step 2 from the force applied
+   over the last interval; ``virtual-coupling`` moves its proxy at step 4;
 5. a computation delay of ``delay_steps`` samples, then the actuator saturation
    ``|f_1| <= max_force`` (saturation and delay belong to the device, not to the network);
 6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-sat(f_1)``
@@ -67,6 +67,7 @@ from haptic_gym.passivity import (
     pc_damping_limited,
     pc_energy_bounding,
     pc_energy_tank,
+    pc_pspm,
     pc_reference_following,
     pc_zero_threshold,
     virtual_coupling_force,
@@ -117,9 +118,9 @@ _DELIVERED = 1
 
 #: The compiled tick's codes of the PC laws: the position in :data:`PC_NAMES`.
 (PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED, PC_ENERGY_BOUNDING,
- PC_ENERGY_TANK, PC_VIRTUAL_COUPLING) = range(9)
+ PC_ENERGY_TANK, PC_VIRTUAL_COUPLING, PC_PSPM) = range(10)
 assert PC_NAMES == ("none", "zero", "model", "model-free", "coupling", "pc-limited",
-                    "energy-bounding", "energy-tank", "virtual-coupling")
+                    "energy-bounding", "energy-tank", "virtual-coupling", "pspm")
 
 #: What every env of a batch shares.
 LOOP_DTYPE = np.dtype([
@@ -148,6 +149,7 @@ def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
         ("physical_damping", "f8"),   # the device's own damping b the EBA credits [N s/m]
         ("tank_capacity", "f8"),      # pc="energy-tank"'s H_max [J]
         ("virtual_coupling_stiffness", "f8"),  # pc="virtual-coupling"'s K_c [N/m]
+        ("pspm_stiffness", "f8"),     # pc="pspm"'s spring K, the VE's design stiffness [N/m]
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
         ("stick", "f8", (friction_levels, *transition)),  # the same, the actuator stuck
         ("holding", "f8", (state_dim + 2,)),  # m_0 [A | B] of the actuator's acceleration row
@@ -170,7 +172,7 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
         ("dissipated_energy", "f8"),     # D(k) [J]
         ("in_contact", "?"),
         ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
-        ("pc_energy", "f8"),             # a reservoir PC law's energy (EBA, tank) [J]
+        ("pc_energy", "f8"),             # a reservoir PC law's energy (EBA, tank, PSPM) [J]
         ("pc_proxy", "f8"),              # the virtual coupling's proxy y [m]
         ("port_force", "f8"),            # f_1 applied over [t_k-1, t_k) [N]
         ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
@@ -356,6 +358,7 @@ class ServoConfig:
         params["physical_damping"] = self.physical_damping
         params["tank_capacity"] = self.tank_capacity
         params["virtual_coupling_stiffness"] = self.virtual_coupling_stiffness
+        params["pspm_stiffness"] = self.ve.design_stiffness()
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
                 raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
@@ -405,7 +408,7 @@ def sense_env(loop, params, state) -> None:
                       else state.port_force)
     state.observed_energy = observed_energy_step(state.observed_energy, observed_force, dx)
     # The reservoir laws watch the force the device applied.
-    if loop.pc_law == PC_ENERGY_BOUNDING:
+    if loop.pc_law == PC_ENERGY_BOUNDING or loop.pc_law == PC_PSPM:
         state.pc_energy = energy_bounding_reservoir_step(
             state.pc_energy, saturate(state.port_force, max_force), dx, params.physical_damping,
             loop.encoder_resolution, dt)
@@ -453,6 +456,8 @@ def baseline_pc_force(loop, params, state) -> float:
                                   loop.servo_dt)
     if law == PC_ENERGY_TANK:
         return pc_energy_tank(state.ve_force, state.pc_energy, dx)
+    if law == PC_PSPM:
+        return pc_pspm(state.ve_force, state.pc_energy, params.pspm_stiffness)
     if law == PC_VIRTUAL_COUPLING and loop.ve_kind != HELD_MASS:
         # The held mass is itself a mass behind a virtual coupling: rendered as it is.
         force, state.pc_proxy = virtual_coupling_force(

@@ -219,3 +219,29 @@ def test_in_the_loop_the_coupled_wall_is_soft_and_the_held_mass_is_rendered_as_i
     assert pen > 1.5 * episode_metrics(plain, [wall])[0]["max_penetration"]
     held = dataclasses.replace(make_scenario("active-display"), duration=0.5)
     np.testing.assert_array_equal(rollout([held], "virtual-coupling")["pc_force"], 0.0)
+
+
+# Passive Set-Position Modulation (Lee & Huang, IEEE T-RO 26(2) 2010).
+@settings(max_examples=2000, deadline=None)
+@given(reservoir=st.floats(-1e-3, 1.0), stiffness=st.floats(100.0, 2e4), ve_force=forces)
+def test_the_set_position_spring_holds_no_more_energy_than_the_port_took_in(
+        reservoir, stiffness, ve_force) -> None:
+    from haptic_gym.passivity import pc_pspm
+
+    port = ve_force + float(pc_pspm(ve_force, reservoir, stiffness))
+    rounding = 4 * np.finfo(float).eps * abs(ve_force)
+    # The spring's energy at the set position, f_1^2 / 2K, is within the reservoir.
+    stored = (abs(port) - rounding) ** 2 / (2 * stiffness) if abs(port) > rounding else 0.0
+    assert stored <= max(reservoir, 0.0) * (1 + 1e-9) + 1e-18
+    if abs(ve_force) <= np.sqrt(2 * stiffness * max(reservoir, 0.0)):
+        assert port == ve_force  # the VE's request is feasible: its force passes untouched
+    else:
+        assert port == 0.0 or np.sign(port) == np.sign(ve_force)  # clipped, never reversed
+
+
+def test_pspm_shares_the_ebas_reservoir_and_uses_the_ves_design_stiffness() -> None:
+    config = batch_config([make_scenario("wall-contact")], pc="pspm")
+    params = config.pack(1).params
+    assert params["pspm_stiffness"][0] == 5000.0
+    state = rollout([dataclasses.replace(make_scenario("wall-contact"), duration=0.6)], "pspm")
+    assert np.any(state["pc_force"] != 0.0)
