@@ -245,3 +245,24 @@ def test_pspm_shares_the_ebas_reservoir_and_uses_the_ves_design_stiffness() -> N
     assert params["pspm_stiffness"][0] == 5000.0
     state = rollout([dataclasses.replace(make_scenario("wall-contact"), duration=0.6)], "pspm")
     assert np.any(state["pc_force"] != 0.0)
+
+
+def test_pspms_port_reservoir_runs_dry_in_contact_and_the_force_falls_away() -> None:
+    # The README's reading of the pspm rows: the sampled 5000 N/m spring generates energy the
+    # PHANToM's damping does not pay for, so the reservoir kept at the port empties in contact
+    # and the wall's force is gone at the deepest point.
+    from haptic_gym.servo import initial_state, step
+
+    scenario = make_scenario("wall-contact")
+    config = batch_config([scenario], pc="pspm")
+    state = initial_state(config, scenario.initial_plant_state()[None])
+    velocity = np.diff(scenario.intent_positions()) / config.servo_dt
+    reservoir, position, port = [], [], []
+    for k in range(scenario.num_steps):
+        state, record = step(config, state, velocity[k : k + 1])
+        reservoir.append(float(state.pc_energy[0]))
+        position.append(float(record["position"][0]))
+        port.append(float(record["ve_force"][0] + record["pc_force"][0]))
+    deepest = int(np.argmin(position))
+    assert min(reservoir) <= 0.0
+    assert abs(port[deepest]) < 0.1 < abs(float(5000.0 * position[deepest]))
