@@ -121,7 +121,8 @@ class HapticEnv(gym.Env):
     ``scenario`` (``wall-contact``, ``active-wall``, ``resetting``, ``active-display``,
     ``randomized``), ``split`` (``train`` / ``test``, randomized only), ``randomize_hand``,
     ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``, ``pc-limited``: the
-    zero PC with its damping capped at ``F_max dT / q``), ``weights``
+    zero PC with its damping capped at ``F_max dT / q``; the successors ``energy-bounding``,
+    ``energy-tank``, ``virtual-coupling``, ``pspm``: :mod:`haptic_gym.passivity`), ``weights``
     (:class:`RewardWeights` or a dict), ``privileged``, ``history`` (frames), ``alpha_max``
     [N s/m], ``device`` (``phantom``, the flexible preset; ``rigid``, the same 70 g, encoder and
     saturation without the internal mode: the control case), ``observer`` (``commanded``, the
