@@ -58,7 +58,7 @@ def _validate(obj: Any, positive: tuple[str, ...] = (), finite: tuple[str, ...] 
 
 
 class VEOutput(NamedTuple):
-    """What one VE evaluation returns (all ``(num_envs,)``, or floats on the float path).
+    """What one VE evaluation returns (all ``(num_envs,)``).
 
     Attributes:
         force: port force ``f_2(k)`` [N] (power into the VE is ``f * v``).

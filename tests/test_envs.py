@@ -357,7 +357,7 @@ def test_active_energy_term_sums_to_the_generated_energy_metric() -> None:
 
 @pytest.mark.parametrize("options", [{}, {"privileged": True, "history": 3, "pc": "zero"}])
 def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options: dict) -> None:
-    # num_envs=1 runs the float path; num_envs=2 the arrays. Across autoreset, every output of
+    # A batch of one and a batch of two: across autoreset, every output of
     # env 0 agrees, info included (an autoreset must not overwrite the step's info values).
     steps = 5400
     actions = np.random.default_rng(0).uniform(-1, 0.3, (steps, 2, 1)).astype(np.float32)
