@@ -19,6 +19,7 @@ import math
 import numba
 import numpy as np
 
+from haptic_gym.physics import clip_symmetric
 from haptic_gym.virtual_env import ve_evaluate
 
 __all__ = [
@@ -39,6 +40,7 @@ __all__ = [
     "pc_pspm",
     "pc_reference_following",
     "pc_zero_threshold",
+    "predicted_energy",
     "virtual_coupling_force",
     "virtual_coupling_stiffness",
 ]
@@ -87,6 +89,13 @@ def model_free_reference_step(reference: np.ndarray, ve_force: np.ndarray,
     return reference + ve_force * displacement
 
 
+@numba.vectorize(cache=True)
+def predicted_energy(observed_energy: float, ve_force: float, displacement: float) -> float:
+    """One-step-ahead observed energy, Eqn. 3: ``E_pred(k) = W(k) + f_2(k) dx(k)`` [J], with
+    ``W(k) = E_obsv(k)`` and ``f_2`` the VE's force at the observed port."""
+    return observed_energy + ve_force * displacement
+
+
 @numba.njit(cache=True)
 def _force_for_deficit(deficit: float, displacement: float) -> float:
     """``-deficit / dx`` where the deficit is negative and the device moved
@@ -108,7 +117,8 @@ def pc_zero_threshold(observed_energy: np.ndarray, ve_force: np.ndarray,
     ``f_PC(k) = -E_pred(k) / dx(k)`` if ``E_pred(k) < 0``, else 0. Its work over the current
     displacement, ``f_PC dx = -E_pred``, brings the predicted energy back to exactly zero.
     """
-    return _force_for_deficit(observed_energy + ve_force * displacement, displacement)
+    return _force_for_deficit(predicted_energy(observed_energy, ve_force, displacement),
+                              displacement)
 
 
 @numba.vectorize(cache=True)
@@ -138,10 +148,7 @@ def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt:
     ``max_damping`` must be finite (``inf * 0`` would make the limit NaN at rest); "no cap"
     is the largest float.
     """
-    limit = max_damping * abs(displacement) / servo_dt
-    if pc_force != pc_force:  # NaN passes through, as np.clip would let it
-        return pc_force
-    return min(max(pc_force, -limit), limit)
+    return clip_symmetric(pc_force, max_damping * abs(displacement) / servo_dt)
 
 
 @numba.vectorize(cache=True)
@@ -187,9 +194,7 @@ def pc_energy_bounding(ve_force: float, reservoir: float, physical_damping: floa
     and an agent's damping action cannot express it (it runs as the env's ``pc=`` plug).
     """
     limit = energy_bounding_force_limit(reservoir, physical_damping, servo_dt)
-    if ve_force != ve_force:
-        return ve_force
-    return min(max(ve_force, -limit), limit) - ve_force
+    return clip_symmetric(ve_force, limit) - ve_force
 
 
 @numba.vectorize(cache=True)
@@ -247,10 +252,7 @@ def pc_pspm(ve_force: float, reservoir: float, stiffness: float) -> float:
     Like the EBA it clips the VE's force, so it is not a damper (it runs as the env's ``pc=``
     plug).
     """
-    limit = np.sqrt(2.0 * stiffness * max(reservoir, 0.0))
-    if ve_force != ve_force:
-        return ve_force
-    return min(max(ve_force, -limit), limit) - ve_force
+    return clip_symmetric(ve_force, np.sqrt(2.0 * stiffness * max(reservoir, 0.0))) - ve_force
 
 
 @numba.vectorize(cache=True)

@@ -38,6 +38,7 @@ from haptic_gym.params import DeviceParams, HandParams
 
 __all__ = [
     "LinearPlant",
+    "clip_symmetric",
     "continuous_matrices",
     "copy_into",
     "fill",
@@ -187,6 +188,15 @@ def mode_kinetic_energy(reduced_mass: float, actuator_velocity: float,
     mass ``m_0 m_1 / (m_0 + m_1)`` of the link's two ends [kg] (0 for a rigid device)."""
     relative = actuator_velocity - gripper_velocity
     return 0.5 * reduced_mass * relative * relative
+
+
+@numba.njit(cache=True)
+def clip_symmetric(value: float, limit: float) -> float:
+    """``clip(value, -limit, limit)``; NaN passes through, as with ``np.clip``. The one clip of
+    the tick: actuator saturation, the PC bounds, the observation's range."""
+    if value != value:
+        return value
+    return min(max(value, -limit), limit)
 
 
 @numba.njit(cache=True)

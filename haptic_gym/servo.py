@@ -70,10 +70,18 @@ from haptic_gym.passivity import (
     pc_pspm,
     pc_reference_following,
     pc_zero_threshold,
+    predicted_energy,
     virtual_coupling_force,
     virtual_coupling_stiffness,
 )
-from haptic_gym.physics import LinearPlant, copy_into, fill, quantize, transition_step
+from haptic_gym.physics import (
+    LinearPlant,
+    clip_symmetric,
+    copy_into,
+    fill,
+    quantize,
+    transition_step,
+)
 from haptic_gym.virtual_env import (
     HELD_MASS,
     VE_PARAM_DIM,
@@ -101,6 +109,7 @@ __all__ = [
     "sense_env",
     "state_dtype",
     "step",
+    "tick_env",
 ]
 
 def records(shape: int | tuple[int, ...], dtype: np.dtype) -> np.recarray:
@@ -200,9 +209,7 @@ def record_dtype(state_dim: int) -> np.dtype:
 @numba.vectorize(cache=True)
 def saturate(force: float, max_force: float) -> float:
     """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
-    if force != force:
-        return force
-    return min(max(force, -max_force), max_force)
+    return clip_symmetric(force, max_force)
 
 
 @numba.vectorize(cache=True)
@@ -389,8 +396,8 @@ class ServoState:
     def predicted_energy(self) -> np.ndarray:
         """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J], ``f_2`` at the observed
         port."""
-        return self.data["observed_energy"] + self.data["reference_force"] * self.data[
-            "displacement"]
+        return predicted_energy(self.data["observed_energy"], self.data["reference_force"],
+                                self.data["displacement"])
 
 
 @numba.njit(cache=True)
@@ -522,22 +529,32 @@ def write_record(state, pc_force: float, port_force: float, applied_force: float
     record.observed_energy = state.observed_energy
     record.model_reference = state.model_reference
     record.model_free_reference = state.model_free_reference
-    record.predicted_energy = state.observed_energy + state.reference_force * state.displacement
+    record.predicted_energy = predicted_energy(state.observed_energy, state.reference_force,
+                                               state.displacement)
     record.in_contact = state.in_contact
+
+
+@numba.njit(cache=True)
+def tick_env(loop, params, state, intent_velocity: float, agent_damping: float,
+             record) -> tuple[float, float, float]:
+    """One servo tick of one env: act on sample ``k`` (:func:`act_env`), record it
+    (:func:`write_record`), sense ``k + 1`` (:func:`sense_env`); returns what
+    :func:`act_env` returns."""
+    copy_into(state.plant, record.plant)
+    pc_force, port_force, applied = act_env(loop, params, state, intent_velocity,
+                                            agent_damping)
+    write_record(state, pc_force, port_force, applied, record)
+    sense_env(loop, params, state)
+    return pc_force, port_force, applied
 
 
 @numba.njit(cache=True)
 def tick_batch(loop, params, state, intent_velocity: np.ndarray, agent_damping: np.ndarray,
                record) -> None:
-    """One servo tick of every env: act on sample ``k``, record it, sense ``k + 1``."""
-    settings = loop[0]
+    """:func:`tick_env` for every env."""
     for env in range(state.shape[0]):
-        s, p, r = state[env], params[env], record[env]
-        copy_into(s.plant, r.plant)
-        pc_force, port_force, applied = act_env(settings, p, s, intent_velocity[env],
-                                                agent_damping[env])
-        write_record(s, pc_force, port_force, applied, r)
-        sense_env(settings, p, s)
+        tick_env(loop[0], params[env], state[env], intent_velocity[env], agent_damping[env],
+                 record[env])
 
 
 @numba.njit(cache=True)

@@ -18,7 +18,8 @@ import numba
 import numpy as np
 
 from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
-from haptic_gym.physics import mode_kinetic_energy
+from haptic_gym.passivity import predicted_energy
+from haptic_gym.physics import clip_symmetric, mode_kinetic_energy
 from haptic_gym.scenarios import (
     DEVICE_RANGES,
     MAX_WAYPOINTS,
@@ -230,9 +231,10 @@ EPISODE_DTYPE = np.dtype([
 ], align=True)
 
 
-def start_episode(scenario: Scenario, episode: np.void) -> None:
+def start_episode(scenario: Scenario, episode: np.void) -> np.ndarray:
     """Write a new episode of ``scenario`` into its record ``episode`` (one
-    :data:`EPISODE_DTYPE` element, written in place)."""
+    :data:`EPISODE_DTYPE` element, written in place); returns the plant's initial state
+    (:meth:`Scenario.initial_plant_state`), which the servo loop starts from."""
     episode["step"] = 0
     episode["num_steps"] = scenario.num_steps
     z0 = scenario.initial_plant_state()
@@ -258,6 +260,7 @@ def start_episode(scenario: Scenario, episode: np.void) -> None:
         episode["sine_amplitude"] = intent.amplitude
         episode["sine_angular_frequency"] = intent.angular_frequency
         episode["sine_offset"] = intent.offset
+    return z0
 
 
 @numba.njit(cache=True)
@@ -274,9 +277,7 @@ def intent_position(episode, step: int, servo_dt: float) -> float:
 
 @numba.njit(cache=True)
 def _clipped(value: float) -> float:
-    if value != value:
-        return value
-    return min(max(value, -OBS_BOUND), OBS_BOUND)
+    return clip_symmetric(value, OBS_BOUND)
 
 
 @numba.njit(cache=True, inline="always")
@@ -286,7 +287,7 @@ def write_frame(state, last_pc_force: float, force_unit: float, privileged: bool
     ``privileged``) from the state the servo tick sensed, each feature clipped to
     ``[-OBS_BOUND, OBS_BOUND]`` and written into ``frame`` (float32)."""
     e_obsv, e_mf = state.observed_energy, state.model_free_reference
-    predicted = e_obsv + state.reference_force * state.displacement  # Eqn. 3
+    predicted = predicted_energy(e_obsv, state.reference_force, state.displacement)
     frame[0] = _clipped(state.position / OBS_POSITION_SCALE)
     frame[1] = _clipped(state.velocity / OBS_VELOCITY_SCALE)
     frame[2] = _clipped(state.ve_force / force_unit)

@@ -15,17 +15,15 @@ import numba
 import numpy as np
 
 from haptic_gym.envs.config import EnvConfig, Sampler
-from haptic_gym.physics import copy_into, fill
+from haptic_gym.physics import fill
 from haptic_gym.scenarios import Scenario, batch_config
 from haptic_gym.servo import (
-    act_env,
     delivered_pc_force,
     record_dtype,
     records,
-    sense_env,
     start_env,
     state_dtype,
-    write_record,
+    tick_env,
 )
 from haptic_gym.task import (
     EPISODE_DTYPE,
@@ -98,11 +96,8 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     agent_damping = action_to_damping(min(max(action, -1.0), 1.0), shared.alpha_max)
     ve_force = state.ve_force
     deficit_before = max(0.0, state.model_reference - state.observed_energy)
-    copy_into(state.plant, record.plant)
-    pc_force, port_force, applied = act_env(settings, params, state,
-                                            (intent_next - intent_now) / dt, agent_damping)
-    write_record(state, pc_force, port_force, applied, record)
-    sense_env(settings, params, state)
+    pc_force, _, applied = tick_env(settings, params, state,
+                                    (intent_next - intent_now) / dt, agent_damping, record)
 
     delivered = delivered_pc_force(ve_force, pc_force, params.max_force)
     z = state.plant
@@ -257,11 +252,10 @@ class HapticCore:
         self._compiled_step = None
         self._packed_scenario: Scenario | None = None
         self._packed_params: np.record | None = None
-        for env in range(num_envs):
-            start_episode(template, self.episodes[env])
+        plant_states = np.stack([start_episode(template, self.episodes[env])
+                                 for env in range(num_envs)])
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes,
-                    np.arange(num_envs), np.repeat(template.initial_plant_state()[None],
-                                                   num_envs, axis=0), self.observation)
+                    np.arange(num_envs), plant_states, self.observation)
 
     def __getstate__(self) -> dict:
         # The compiled entry point is not picklable; a copy finds it again on its first step.
@@ -313,8 +307,7 @@ class HapticCore:
             else:
                 self.params[row] = params
             self.scenarios[row] = scenario
-            start_episode(scenario, self.episodes[row])
-            plant_states.append(scenario.initial_plant_state())
+            plant_states.append(start_episode(scenario, self.episodes[row]))
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes, index,
                     np.stack(plant_states), self.observation)
 
