@@ -42,10 +42,12 @@ __all__ = [
     "REWARD_TERMS",
     "RUNAWAY_DISTANCE",
     "RUNAWAY_VELOCITY",
+    "SPLITS",
     "FixedSampler",
     "RandomizedWallSampler",
     "RewardWeights",
     "action_to_damping",
+    "check_split",
     "damping_to_action",
     "energy_scale",
     "episode_end",
@@ -358,15 +360,28 @@ def episode_end(episode, position: float, velocity: float, intent_next: float,
 
 
 class FixedSampler:
-    """Always the same preset; optionally a random hand and device each episode."""
+    """Always the same preset; optionally a random hand and device each episode, the hand drawn
+    within ``split`` (the same checkerboard as the randomised mix, :func:`split_of`).
 
-    def __init__(self, scenario: Scenario, randomize_hand: bool = False) -> None:
+    Raises:
+        ValueError: on a split not in :data:`SPLITS`.
+    """
+
+    def __init__(self, scenario: Scenario, randomize_hand: bool = False,
+                 split: str = "train") -> None:
+        check_split(split)
         self.scenario = scenario
         self.randomize_hand = randomize_hand
+        self.split = split
 
     def sample(self, rng: np.random.Generator) -> Scenario:
-        """The scenario of the next episode."""
-        return randomize(self.scenario, rng) if self.randomize_hand else self.scenario
+        """The scenario of the next episode (rejection-samples the hand into the split)."""
+        if not self.randomize_hand:
+            return self.scenario
+        while True:
+            scenario = randomize(self.scenario, rng)
+            if split_of(scenario.hand) == self.split:
+                return scenario
 
 
 #: Ranges of the randomised wall-contact distribution (log-uniform unless stated).
@@ -379,19 +394,47 @@ RANDOMIZED_RANGES: dict[str, tuple[float, float]] = {
     **DEVICE_RANGES,
 }
 
-#: Cells per axis of the (log hand mass, log hand damping) checkerboard that splits train/test.
+#: The hand splits: ``train`` to learn on, ``validation`` (carved from the training
+#: distribution) to select checkpoints and hyperparameters on, ``test`` (held out) touched only
+#: by the final report.
+SPLITS = ("train", "validation", "test")
+
+#: Cells per axis of the (log hand mass, log hand damping) checkerboard that holds out ``test``.
 SPLIT_CELLS = 4
+
+#: Bands of log hand stiffness over the training cells; every fourth band is ``validation``.
+VALIDATION_BANDS = 8
+
+
+def check_split(split: str) -> str:
+    """``split`` if it is one of :data:`SPLITS`.
+
+    Raises:
+        ValueError: naming the split and the choices.
+    """
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {', '.join(SPLITS)}; got {split!r}")
+    return split
+
+
+def _cell(key: str, value: float, cells: int) -> int:
+    """Index of ``value`` among ``cells`` equal bands of ``log HAND_RANGES[key]``; values
+    beyond the range belong to the nearest end band."""
+    lo, hi = HAND_RANGES[key]
+    u = (math.log(value) - math.log(lo)) / (math.log(hi) - math.log(lo))
+    return min(cells - 1, max(0, int(u * cells)))
 
 
 def split_of(hand: HandParams) -> str:
-    """Which split a hand belongs to: the (log mass, log damping) plane is cut into a 4 x 4
-    checkerboard; even cells are ``train``, odd cells ``test``. Disjoint by construction."""
-    cells = []
-    for key, value in (("mass", hand.mass), ("damping", hand.damping)):
-        lo, hi = HAND_RANGES[key]
-        u = (math.log(value) - math.log(lo)) / (math.log(hi) - math.log(lo))
-        cells.append(min(SPLIT_CELLS - 1, max(0, int(u * SPLIT_CELLS))))
-    return "train" if (cells[0] + cells[1]) % 2 == 0 else "test"
+    """Which split a hand belongs to. The (log mass, log damping) plane is cut into a 4 x 4
+    checkerboard: odd cells are ``test`` (held out, a region of hands never trained on). The
+    even cells are the training distribution; there the log stiffness range is cut into 8
+    bands, and every fourth band (3 and 7) is ``validation``, interleaved with ``train`` so that
+    it samples the same hands' masses and dampings. The three are disjoint by construction."""
+    if (_cell("mass", hand.mass, SPLIT_CELLS) + _cell("damping", hand.damping, SPLIT_CELLS)) % 2:
+        return "test"
+    return "validation" if _cell("stiffness", hand.stiffness, VALIDATION_BANDS) % 4 == 3 \
+        else "train"
 
 
 class RandomizedWallSampler:
@@ -400,13 +443,11 @@ class RandomizedWallSampler:
     ``device`` is the preset the device scale factors multiply (the PHANToM by default).
 
     Raises:
-        ValueError: on a split other than ``train`` or ``test``.
+        ValueError: on a split not in :data:`SPLITS`.
     """
 
     def __init__(self, split: str = "train", device: DeviceParams = PHANTOM) -> None:
-        if split not in ("train", "test"):
-            raise ValueError(f"split must be 'train' or 'test', got {split!r}")
-        self.split = split
+        self.split = check_split(split)
         self.device = device
 
     def sample(self, rng: np.random.Generator) -> Scenario:

@@ -272,7 +272,7 @@ def test_randomized_splits_are_disjoint_and_both_populated() -> None:
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"pc": "zer0"}, "unknown pc"),
     ({"scenario": "moon"}, "unknown scenario"),
-    ({"split": "validation"}, "split"),
+    ({"split": "val"}, "split must be one of train, validation, test"),
     ({"history": 0}, "history"),
     ({"alpha_max": -1.0}, "alpha_max"),
     ({"weights": {"pc_rate": -1.0}}, "pc_rate"),

@@ -136,9 +136,49 @@ def test_randomized_sampler_draws_only_its_split_on_the_given_device(split: str)
     assert len({s.hand.mass for s in draws}) == 20
 
 
-def test_randomized_sampler_rejects_an_unknown_split() -> None:
-    with pytest.raises(ValueError, match="split must be 'train' or 'test', got 'val'"):
+def test_samplers_reject_an_unknown_split() -> None:
+    with pytest.raises(ValueError, match="split must be one of train, validation, test; got 'val'"):
         RandomizedWallSampler("val")
+    with pytest.raises(ValueError, match="got 'held-out'"):
+        FixedSampler(make_scenario("resetting"), randomize_hand=True, split="held-out")
+
+
+def _band(key: str, value: float, bands: int) -> int:
+    """The band of ``value`` in ``bands`` equal log bands of its range, written here apart
+    from :func:`split_of` so that the test does not reuse what it checks."""
+    lo, hi = HAND_RANGES[key]
+    return int(np.clip(np.floor(bands * np.log(value / lo) / np.log(hi / lo)), 0, bands - 1))
+
+
+@pytest.mark.parametrize(("stiffness_band", "split"), [
+    (0.5, "train"), (2.5, "train"), (3.5, "validation"), (4.5, "train"), (7.5, "validation"),
+])
+def test_validation_is_every_fourth_stiffness_band_of_the_training_cells(stiffness_band: float,
+                                                                          split: str) -> None:
+    lo, hi = HAND_RANGES["stiffness"]
+    stiffness = math.exp(math.log(lo) + stiffness_band / 8 * (math.log(hi) - math.log(lo)))
+    assert split_of(dataclasses.replace(_hand(0.5, 0.5), stiffness=stiffness)) == split
+    # A test cell stays test whatever the stiffness.
+    assert split_of(dataclasses.replace(_hand(1.5, 0.5), stiffness=stiffness)) == "test"
+
+
+@pytest.mark.parametrize("scenario", ["randomized", "resetting", "active-display"])
+def test_the_three_splits_draw_disjoint_regions_of_hands(scenario: str) -> None:
+    """Each split's sampler (the randomised mix's, and a preset's random hands) draws only its
+    own region: test hands in odd (log mass, log damping) cells, validation hands in even cells
+    and stiffness bands 3 and 7 of 8, training hands in the rest; so no hand is in two."""
+    regions = {}
+    for split in ("train", "validation", "test"):
+        sampler = (RandomizedWallSampler(split) if scenario == "randomized"
+                   else FixedSampler(make_scenario(scenario), randomize_hand=True, split=split))
+        rng = np.random.default_rng(7)
+        hands = [sampler.sample(rng).hand for _ in range(40)]
+        parity = {(_band("mass", h.mass, 4) + _band("damping", h.damping, 4)) % 2 for h in hands}
+        bands = {_band("stiffness", h.stiffness, 8) % 4 == 3 for h in hands}
+        regions[split] = (parity, bands if split != "test" else None)
+        assert all(split_of(h) == split for h in hands)
+        assert len({(h.mass, h.stiffness, h.damping) for h in hands}) == 40
+    assert regions == {"train": ({0}, {False}), "validation": ({0}, {True}), "test": ({1}, None)}
 
 
 def test_fixed_sampler_randomises_the_hand_only_when_asked() -> None:

@@ -22,6 +22,7 @@ from haptic_gym.task import (
     FixedSampler,
     RandomizedWallSampler,
     RewardWeights,
+    check_split,
 )
 
 __all__ = ["SCENARIO_CHOICES", "EnvConfig", "Sampler", "make_sampler"]
@@ -52,7 +53,7 @@ def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = Fal
         raise ValueError(f"unknown scenario {scenario!r}; choose one of "
                          f"{', '.join(SCENARIO_CHOICES)}")
     preset = dataclasses.replace(make_scenario(scenario), device=DEVICES[device])
-    return FixedSampler(preset, randomize_hand=randomize_hand)
+    return FixedSampler(preset, randomize_hand=randomize_hand, split=split)
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,8 @@ class EnvConfig:
 
     Attributes:
         scenario: a preset name or ``"randomized"`` (:data:`SCENARIO_CHOICES`).
-        split: ``"train"`` or ``"test"`` (the randomised mix's hand checkerboard).
+        split: the hand split (:data:`haptic_gym.task.SPLITS`) of the randomised mix, and of
+            the presets' hands when ``randomize_hand``.
         randomize_hand: draw a hand and device each episode (presets).
         pc: the baseline PC run inside the loop (:data:`haptic_gym.passivity.PC_NAMES`).
         weights: reward weights (a dict is turned into :class:`RewardWeights`).
@@ -96,8 +98,7 @@ class EnvConfig:
         if self.scenario not in SCENARIO_CHOICES:
             raise ValueError(f"unknown scenario {self.scenario!r}; choose one of "
                              f"{', '.join(SCENARIO_CHOICES)}")
-        if self.split not in ("train", "test"):
-            raise ValueError(f"split must be 'train' or 'test', got {self.split!r}")
+        check_split(self.split)
         if self.device not in DEVICES:
             raise ValueError(f"unknown device {self.device!r}; choose one of "
                              f"{', '.join(DEVICES)}")

@@ -119,7 +119,8 @@ class HapticEnv(gym.Env):
 
     ## Arguments
     ``scenario`` (``wall-contact``, ``active-wall``, ``resetting``, ``active-display``,
-    ``randomized``), ``split`` (``train`` / ``test``, randomized only), ``randomize_hand``,
+    ``randomized``), ``split`` (the hand split, ``train`` / ``validation`` / ``test``: the
+    randomised mix's, and the presets' with ``randomize_hand``), ``randomize_hand``,
     ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``, ``pc-limited``: the
     zero PC with its damping capped at ``F_max dT / q``; the successors ``energy-bounding``,
     ``energy-tank``, ``virtual-coupling``, ``pspm``: :mod:`haptic_gym.passivity`), ``weights``
