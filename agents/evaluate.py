@@ -27,6 +27,7 @@ from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_po
 from haptic_gym.passivity import PC_NAMES
 from haptic_gym.policies import env_pc_for
 from haptic_gym.reporting import replace_block
+from haptic_gym.task import SPLITS
 
 #: (record key, column label, scale) of the agent table: the score, then the baseline table's
 #: metrics that apply to a wall contact, then the worst deficit below the model reference.
@@ -38,21 +39,28 @@ COLUMNS = (
 
 
 def env_kwargs_for(env_id: str, split: str, **extra) -> dict:
-    """Constructor kwargs of the evaluation env for a registered id."""
+    """Constructor kwargs of the evaluation env for a registered id: its hands drawn within
+    ``split`` (the presets' too).
+
+    Raises:
+        ValueError: on an unknown env id.
+    """
     if env_id not in haptic_gym.ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; choose one of "
                          f"{', '.join(haptic_gym.ENV_IDS)}")
     kwargs = dict(haptic_gym.ENV_IDS[env_id], **extra)
-    if kwargs["scenario"] == "randomized":
-        kwargs["split"] = split
+    kwargs["split"] = split
+    if kwargs["scenario"] != "randomized":
+        # A preset draws no hand of its own: without random hands every seed would replay one
+        # episode, and ten seeds would pose as ten independent episodes.
+        kwargs["randomize_hand"] = True
     return kwargs
 
 
 def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
                  agent_paths: Sequence[Path], split: str = "test") -> list[dict]:
     """Records of every baseline and agent on ``seeds``."""
-    label = f"{env_id}[{split}]" if haptic_gym.ENV_IDS[env_id]["scenario"] == "randomized" \
-        else env_id
+    label = f"{env_id}[{split}]"
     records: list[dict] = []
     base_kwargs = env_kwargs_for(env_id, split, privileged=True)
     for pc in baselines:
@@ -137,7 +145,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--agent", nargs="*", type=Path, default=[], help="run folders")
     parser.add_argument("--env", default="HapticGym/Randomized-v0")
-    parser.add_argument("--split", default="test", choices=("train", "test"))
+    parser.add_argument("--split", default="test", choices=SPLITS)
     parser.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1")
     parser.add_argument("--pc", nargs="*", default=list(PC_NAMES), help="baselines to include")
     parser.add_argument("--json", type=Path)

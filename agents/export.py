@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,6 +64,13 @@ class NumpyPolicy:
             elif act == "relu":
                 x = np.maximum(x, 0.0)
         return np.clip(x, -1.0, 1.0) if self.squash == "clip" else np.tanh(x)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """SB3's prediction protocol (:class:`haptic_gym.evaluation.Policy`): the
+        deterministic action, so the export plugs into the evaluation harness."""
+        return self(observation).astype(np.float32), state
 
     def save(self, path: Path) -> None:
         """Write an ``.npz`` that :meth:`load` reads with NumPy alone."""

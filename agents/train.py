@@ -1,13 +1,14 @@
 """Train an SB3 dissipation policy on the native vector env.
 
     python -m agents.train --algo {ppo,sac,td3} --env HapticGym/Randomized-v0
-                           [--timesteps N] [--seed S] [--n-envs K] [--out DIR]
+                           [--timesteps N] [--seed S | --seeds S ...] [--n-envs K] [--out DIR]
 
 Hyperparameters come from ``agents/hyperparams/{algo}.yml`` (rl-zoo3's format; ``--timesteps``
 and ``--n-envs`` override it). Observations are normalised (VecNormalize, statistics saved with
-the model); an ``EvalCallback`` evaluates on the held-out split (``split="test"`` for
-``HapticGym/Randomized-v0``; the same scenario otherwise). TensorBoard logs, the best and final
-models and ``agent.json`` go under ``runs/{env_id}__{algo}__{seed}__{timestamp}/``.
+the model). Checkpoints are selected on the validation split (:func:`validation_env_kwargs`):
+the held-out test split is left to ``python -m agents.report``. ``--seeds 0 1 2 3 4`` trains one
+run per seed. TensorBoard logs, the selected and the last model and ``agent.json`` go under
+``runs/{env_id}__{algo}__{seed}__{timestamp}/`` (``tensorboard --logdir runs``).
 """
 
 from __future__ import annotations
@@ -67,23 +68,114 @@ def build_model(algo: str, venv: Any, hyper: dict[str, Any], seed: int, log_dir:
                              tensorboard_log=str(log_dir) if log_dir else None, **kwargs)
 
 
-def eval_env_kwargs(env_id: str, env_kwargs: dict) -> dict:
-    """The held-out evaluation env's kwargs."""
-    if env_id == "HapticGym/Randomized-v0":
-        return {**env_kwargs, "split": "test"}
-    return dict(env_kwargs)
+def validation_env_kwargs(env_id: str, env_kwargs: dict) -> dict:
+    """The validation env's kwargs: the ``validation`` hand split, carved from the training
+    distribution (:data:`haptic_gym.task.SPLITS`); a preset draws its hands there. The
+    held-out ``test`` split is never seen in training or selection."""
+    scenario = haptic_gym.ENV_IDS[env_id]["scenario"]
+    extra = {"split": "validation"}
+    if scenario != "randomized":
+        extra["randomize_hand"] = True
+    return {**env_kwargs, **extra}
 
 
-def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
-          n_envs: int | None = None, out: Path = Path("runs"), env_kwargs: dict | None = None,
-          eval_freq: int = 250_000, eval_episodes: int = 5, progress_bar: bool = True,
-          conf: Path | None = None) -> Path:
-    """Train and save; returns the run folder."""
+def validation_callback(eval_venv: Any, run_dir: Path | None, eval_freq: int,
+                        eval_episodes: int, eval_seed: int, trial: Any = None,
+                        max_evaluations: int | None = None):
+    """An ``EvalCallback`` that evaluates the same ``eval_episodes`` validation episodes every
+    time (the eval env is reseeded with ``eval_seed`` first, so checkpoints are compared on one
+    set of episodes), saves the best checkpoint *with* the observation statistics it was
+    evaluated under, and, given an Optuna ``trial``, reports each evaluation's mean return and
+    stops training when the pruner says so. ``max_evaluations`` caps the count (an on-policy
+    rollout may run past a short trial's budget)."""
     from stable_baselines3.common.callbacks import EvalCallback
+
+    class _Validation(EvalCallback):
+        def __init__(self) -> None:
+            super().__init__(eval_venv, n_eval_episodes=eval_episodes, eval_freq=eval_freq,
+                             log_path=str(run_dir) if run_dir else None,
+                             best_model_save_path=None, deterministic=True, verbose=0)
+            self.evaluations = 0
+            self.pruned = False
+            self.best_step: int | None = None
+
+        def _on_step(self) -> bool:
+            if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
+                return True
+            if max_evaluations is not None and self.evaluations >= max_evaluations:
+                return True
+            self.eval_env.seed(eval_seed)
+            previous_best = self.best_mean_reward
+            keep_going = super()._on_step()
+            self.evaluations += 1
+            if self.last_mean_reward > previous_best:
+                self.best_step = self.num_timesteps
+                if run_dir is not None:
+                    save_run(run_dir / "best", self.model, self.model.get_vec_normalize_env())
+            if trial is not None:
+                trial.report(self.last_mean_reward, self.evaluations)
+                if trial.should_prune():
+                    self.pruned = True
+                    return False
+            return keep_going
+
+        def evaluate_final(self) -> None:
+            """Evaluate the final model too, unless the last step just did."""
+            if self.n_calls % self.eval_freq != 0:
+                self.n_calls = self.eval_freq * (self.n_calls // self.eval_freq + 1)
+                self._on_step()
+
+    return _Validation()
+
+
+def save_run(folder: Path, model: Any, vec_normalize: Any) -> None:
+    """``model.zip`` and, if observations are normalised, ``obs_normalization.npz``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    model.save(folder / "model.zip")
+    if vec_normalize is not None:
+        rms = vec_normalize.obs_rms
+        save_normalization(folder / "obs_normalization.npz", rms.mean, rms.var,
+                           vec_normalize.clip_obs, vec_normalize.epsilon)
+
+
+def make_training(algo: str, env_id: str, hyper: dict[str, Any], seed: int, n_envs: int,
+                  env_kwargs: dict, eval_episodes: int, log_dir: Path | None):
+    """``(model, venv, eval_venv)``: the model on ``n_envs`` training envs (train split) and
+    ``eval_episodes`` validation envs, both normalised as ``hyper["normalize"]`` says."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from haptic_gym.envs.sb3 import make_sb3_vec_env
 
+    venv = VecMonitor(make_sb3_vec_env(env_id, n_envs, seed=seed, **env_kwargs))
+    eval_venv = VecMonitor(make_sb3_vec_env(env_id, eval_episodes, seed=EVAL_SEED,
+                                            **validation_env_kwargs(env_id, env_kwargs)))
+    normalize = _evaluate_string(hyper.get("normalize", False))
+    norm_kwargs = normalize if isinstance(normalize, dict) else {}
+    if normalize:
+        venv = VecNormalize(venv, **norm_kwargs)
+        eval_venv = VecNormalize(eval_venv, training=False, norm_reward=False,
+                                 **{k: v for k, v in norm_kwargs.items() if k != "norm_reward"})
+    return build_model(algo, venv, hyper, seed, log_dir), venv, eval_venv
+
+
+#: The seed of the validation episodes every evaluation replays (disjoint from the report's
+#: held-out seeds by split, not by seed).
+EVAL_SEED = 20_000
+
+
+def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
+          n_envs: int | None = None, out: Path = Path("runs"), env_kwargs: dict | None = None,
+          eval_freq: int = 100_000, eval_episodes: int = 32, progress_bar: bool = True,
+          conf: Path | None = None) -> Path:
+    """Train, select the checkpoint on the validation split, and save; returns the run folder.
+
+    The run folder's ``model.zip`` and ``obs_normalization.npz`` are the checkpoint with the
+    best mean validation return (evaluated every ``eval_freq`` env-steps and at the end on the
+    same ``eval_episodes`` episodes); ``last/`` holds the final model. ``agent.json`` says which.
+
+    Raises:
+        ValueError: on an unknown algorithm or env id, or a non-positive budget.
+    """
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
     if env_id not in haptic_gym.ENV_IDS:
@@ -92,38 +184,33 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     hyper = load_hyperparams(algo, env_id, conf)
     n_envs = int(n_envs or hyper.get("n_envs", 1))
     timesteps = int(timesteps or float(hyper.get("n_timesteps", 1e5)))
-    if n_envs < 1 or timesteps < 1:
-        raise ValueError("--n-envs and --timesteps must be >= 1")
+    if n_envs < 1 or timesteps < 1 or eval_episodes < 1 or eval_freq < 1:
+        raise ValueError("--n-envs, --timesteps, --eval-episodes and --eval-freq must be >= 1")
     env_kwargs = dict(env_kwargs or {})
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = out / f"{env_id.replace('/', '_')}__{algo}__{seed}__{stamp}"
     run_dir.mkdir(parents=True, exist_ok=True)
 
-    venv = VecMonitor(make_sb3_vec_env(env_id, n_envs, seed=seed, **env_kwargs))
-    eval_venv = VecMonitor(make_sb3_vec_env(env_id, 1, seed=10_000 + seed,
-                                            **eval_env_kwargs(env_id, env_kwargs)))
-    normalize = _evaluate_string(hyper.get("normalize", False))
-    norm_kwargs = normalize if isinstance(normalize, dict) else {}
-    if normalize:
-        venv = VecNormalize(venv, **norm_kwargs)
-        eval_venv = VecNormalize(eval_venv, training=False, norm_reward=False,
-                                 **{k: v for k, v in norm_kwargs.items() if k != "norm_reward"})
-    model = build_model(algo, venv, hyper, seed, run_dir)
-    callback = EvalCallback(eval_venv, n_eval_episodes=eval_episodes,
-                            eval_freq=max(1, eval_freq // n_envs), log_path=str(run_dir),
-                            best_model_save_path=str(run_dir / "best"), deterministic=True,
-                            verbose=0)
+    model, venv, eval_venv = make_training(algo, env_id, hyper, seed, n_envs, env_kwargs,
+                                           eval_episodes, run_dir)
+    callback = validation_callback(eval_venv, run_dir, max(1, eval_freq // n_envs),
+                                   eval_episodes, EVAL_SEED)
     start = time.perf_counter()
     model.learn(total_timesteps=timesteps, callback=callback, progress_bar=progress_bar,
                 tb_log_name="tensorboard")
     wall = time.perf_counter() - start
-    model.save(run_dir / "model.zip")
-    if normalize:
-        rms = venv.obs_rms
-        save_normalization(run_dir / "obs_normalization.npz", rms.mean, rms.var,
-                           venv.clip_obs, venv.epsilon)
+    callback.evaluate_final()
+    save_run(run_dir / "last", model, model.get_vec_normalize_env())
+    for name in ("model.zip", "obs_normalization.npz"):
+        if (run_dir / "best" / name).is_file():
+            (run_dir / "best" / name).replace(run_dir / name)
+    (run_dir / "best").rmdir()
     meta = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "seed": seed,
             "timesteps": timesteps, "n_envs": n_envs, "wall_time_s": wall,
+            "selected": {"split": "validation", "episodes": eval_episodes,
+                         "eval_seed": EVAL_SEED, "step": callback.best_step,
+                         "mean_return": callback.best_mean_reward,
+                         "evaluations": callback.evaluations},
             "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
                             for k, v in hyper.items()},
             "command": " ".join(["python -m agents.train", *sys.argv[1:]])}
@@ -140,22 +227,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--env", default="HapticGym/Randomized-v0",
                         help=f"env id ({', '.join(haptic_gym.ENV_IDS)})")
     parser.add_argument("--timesteps", type=int, help="override n_timesteps")
-    parser.add_argument("--seed", type=int, default=0)
+    seeds = parser.add_mutually_exclusive_group()
+    seeds.add_argument("--seed", type=int, default=0)
+    seeds.add_argument("--seeds", type=int, nargs="+", help="train one run per seed, in turn")
     parser.add_argument("--n-envs", type=int, help="override n_envs")
     parser.add_argument("--out", type=Path, default=Path("runs"))
     parser.add_argument("--conf", type=Path, help="hyperparameter file (rl-zoo3 format)")
-    parser.add_argument("--eval-freq", type=int, default=250_000, help="env-steps between evals")
-    parser.add_argument("--eval-episodes", type=int, default=5)
+    parser.add_argument("--eval-freq", type=int, default=100_000,
+                        help="env-steps between validation evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=32,
+                        help="validation episodes per evaluation")
+    parser.add_argument("--threads", type=int, help="torch threads (1 when runs share cores)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    if args.threads is not None:
+        if args.threads < 1:
+            print("error: --threads must be >= 1", file=sys.stderr)
+            return 2
+        import torch
+
+        torch.set_num_threads(args.threads)
     try:
-        run_dir = train(args.algo, args.env, args.timesteps, args.seed, args.n_envs, args.out,
-                        eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-                        progress_bar=not args.no_progress, conf=args.conf)
+        for seed in args.seeds or [args.seed]:
+            run_dir = train(args.algo, args.env, args.timesteps, seed, args.n_envs, args.out,
+                            eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                            progress_bar=not args.no_progress, conf=args.conf)
+            print(run_dir, flush=True)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(run_dir)
     return 0
 
 

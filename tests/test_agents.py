@@ -41,7 +41,7 @@ def trained(request, tmp_path_factory) -> tuple[str, Path]:
     conf = tmp / f"{algo}.yml"
     conf.write_text(TINY_CONF.replace("{extra}", EXTRA[algo]))
     run = train(algo, ENV_ID, timesteps=300, seed=1, out=tmp / "runs", eval_freq=10**9,
-                progress_bar=False, conf=conf)
+                eval_episodes=1, progress_bar=False, conf=conf)
     return algo, run
 
 

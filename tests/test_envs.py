@@ -205,22 +205,55 @@ def test_info_values_are_python_scalars_and_cost_is_the_active_energy_term() -> 
     assert info["cost"] == info["active_energy"]
 
 
-def test_rgb_array_render_is_a_uint8_image() -> None:
-    env = gym.make("HapticGym/WallContact-v0", render_mode="rgb_array")
+def test_rgb_array_render_is_a_labelled_scope_of_the_last_window() -> None:
+    pytest.importorskip("matplotlib")
+    env = gym.make("HapticGym/WallContact-v0", render_mode="rgb_array", pc="zero")
+    assert env.unwrapped.render() is None  # nothing to show before a reset
     env.reset(seed=0)
-    for _ in range(400):
-        env.step(np.array([-1.0], dtype=np.float32))
+    blank = env.render()
+    infos = []
+    for _ in range(700):
+        infos.append(env.step(np.array([-1.0], dtype=np.float32))[4])
     frame = env.render()
-    assert frame.dtype == np.uint8 and frame.shape == (240, 320, 3)
-    # Each panel's traces in their own colours, across the width (the PC force is drawn over
-    # the applied force where they coincide, so panel 1 counts either).
-    panels = {0: [(40, 110, 220)], 1: [(220, 60, 40), (240, 170, 0)], 2: [(30, 160, 70)]}
-    for panel, colours in panels.items():
-        rows = frame[panel * 80 : panel * 80 + 79]
-        drawn = np.any([np.all(rows == c, axis=2) for c in colours], axis=0)
-        assert drawn.any(axis=0).sum() > 300, panel  # nearly every column carries a trace
-    assert np.all(np.all(frame[1 * 80 : 1 * 80 + 79] == (220, 60, 40), axis=2).any(axis=0)
-                  .sum() > 0)  # the applied force shows where it differs from the PC's
+    assert frame.dtype == np.uint8 and frame.shape == (480, 640, 3)
+    assert np.count_nonzero(np.any(frame != blank, axis=2)) > 5000  # the traces were drawn
+    scope = env.unwrapped._renderer
+    window = infos[-scope.samples:]
+    (position,), (applied, pc), (reference, observed) = scope.lines
+    wall = env.unwrapped.scenario.ve.wall_position
+    np.testing.assert_allclose(position.get_ydata(),
+                               [1e3 * (i["position"] - wall) for i in window])
+    np.testing.assert_allclose(pc.get_ydata(), [i["pc_force"] for i in window])
+    np.testing.assert_allclose(applied.get_ydata(), [i["applied_force"] for i in window])
+    np.testing.assert_allclose(observed.get_ydata(), [1e3 * i["observed_energy"] for i in window])
+    np.testing.assert_allclose(reference.get_ydata(), [1e3 * i["model_reference"] for i in window])
+    assert position.get_xdata()[-1] == 0.0 and position.get_xdata()[0] == pytest.approx(
+        -(scope.samples - 1) * env.unwrapped.servo_dt)
+    assert scope.clock.get_text() == "wall-contact, pc=zero   t = 0.350 s"
+    labels = [t.get_text() for ax in scope.axes for t in ax.get_legend().get_texts()]
+    assert labels == ["device", "wall surface x_w", "delivered force f", "PC force f_PC",
+                      "model reference E_ref", "observed E_obsv"]
+    assert [ax.get_ylabel() for ax in scope.axes] == ["x - x_w [mm]", "force [N]",
+                                                      "energy [mJ]"]
+    for ax, panel in zip(scope.axes, scope.lines, strict=True):  # every trace inside its axes
+        low, high = ax.get_ylim()
+        assert all(low <= y.min() and y.max() <= high for y in
+                   (np.asarray(line.get_ydata()) for line in panel))
+
+
+def test_record_video_writes_the_scope_to_a_video(tmp_path) -> None:
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("HapticGym/WallContact-v0", render_mode="rgb_array"),
+                      str(tmp_path), episode_trigger=lambda episode: True, video_length=40,
+                      name_prefix="scope")
+    env.reset(seed=0)
+    for _ in range(60):
+        env.step(np.array([-1.0], dtype=np.float32))
+    env.close()
+    videos = list(tmp_path.glob("scope*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 5_000
 
 
 def test_action_mapping_is_logarithmic_and_invertible() -> None:

@@ -129,7 +129,8 @@ class HapticEnv(gym.Env):
     saturation without the internal mode: the control case), ``observer`` (``commanded``, the
     paper's: the PO integrates the network's output ``f_1 = f_2 + f_PC`` before saturation;
     ``delivered``: the saturated force, against references of the VE as rendered),
-    ``render_mode`` (``rgb_array``).
+    ``render_mode`` (``rgb_array``: a labelled scope of position against the wall, forces and
+    observed energy against the reference, one frame per servo tick; needs matplotlib).
 
     ## Info
     Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],
@@ -145,7 +146,10 @@ class HapticEnv(gym.Env):
         RuntimeError: on ``step`` before ``reset`` or after the episode ended.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 30}
+    #: One ``rgb_array`` frame per servo tick: ``RecordVideo`` plays them at ``render_fps``,
+    #: 50 frames/s against the 2 kHz servo rate, i.e. 40x slow motion (pass ``fps=`` to it for
+    #: another rate).
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, scenario: str = "wall-contact", split: str = "train",
                  randomize_hand: bool = False, pc: str = "none",
@@ -169,7 +173,9 @@ class HapticEnv(gym.Env):
         self.observation_space = config.observation_space
         self.action_space = config.action_space
         self.feature_names = config.feature_names
-        self._renderer = ScopeRenderer() if render_mode == "rgb_array" else None
+        self._renderer: ScopeRenderer | None = None
+        #: The controller the scope's title names (set it to label a learned policy).
+        self.scope_label = f"pc={pc}"
         self._episode_over = True  # until the first reset
 
     @property
@@ -188,8 +194,12 @@ class HapticEnv(gym.Env):
         self._episode_over = False
         if self.core.recorder is not None:
             self.core.recorder.clear()
-        if self._renderer is not None:
-            self._renderer.clear()
+        if self.render_mode == "rgb_array":
+            # A new scope each episode: the wall (if any) and the scenario may change.
+            wall = getattr(self.scenario.ve, "wall_position", None)
+            self._renderer = ScopeRenderer(
+                self.servo_dt, title=f"{self.scenario.name}, {self.scope_label}",
+                wall_position=None if wall is None else float(np.ravel(wall)[0]))
         return self.core.observation[0].copy(), {}
 
     def step(self, action):
@@ -220,6 +230,9 @@ class HapticEnv(gym.Env):
         return self.core.recording()
 
     def render(self):
+        """The labelled scope (:class:`~haptic_gym.envs.render.ScopeRenderer`) of the last
+        0.25 s as an RGB ``uint8`` image, with ``render_mode="rgb_array"`` after a reset;
+        ``None`` otherwise."""
         if self._renderer is None:
             return None
         return self._renderer.image()

@@ -1,0 +1,387 @@
+"""The aggregate report: every training run and every baseline on the held-out split of every
+scenario, with rliable's interval estimates.
+
+    python -m agents.report RUN [RUN ...] [--env ID ...] [--episodes 20] [--pc P ...]
+                            [--json FILE] [--figures DIR] [--readme README.md] [--workers 2]
+
+Each RUN is a run folder of ``agents.train``; runs of one algorithm are the training seeds of
+one method. Every registered env id is a scenario, evaluated on ``--episodes`` held-out
+episodes (``split="test"``; the presets with random hands within that split, so that every seed
+is a different episode: the report refuses repeated identical episodes). Every controller
+drives the same episodes through :func:`haptic_gym.evaluation.evaluate_policy`; an agent runs
+its NumPy export (:class:`agents.export.NumpyPolicy`, SB3's deterministic action to 1e-5),
+which is what a 2 kHz servo loop would run.
+
+Statistics follow Agarwal et al. (NeurIPS 2021) through ``rliable``, per scenario: the tasks are
+the held-out episodes and the runs are the training seeds (a baseline, which has no training,
+is one run). Reported per controller: the interquartile mean (IQM) of the return (the score)
+and of the physical metrics, with 95% stratified-bootstrap intervals that resample episodes and
+runs (``task_bootstrap=True``); the fraction of (run, episode) pairs in each stability class
+with its interval; the probability that a learned method's return beats each baseline's on an
+episode (Mann-Whitney over runs, averaged over episodes), with its interval, again resampling
+episodes and runs; and performance profiles of the return (PNG). The last lines say,
+scenario by scenario, whether each learned method's IQM interval lies wholly above every
+baseline's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import os
+import sys
+import warnings
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import haptic_gym
+from agents.evaluate import env_kwargs_for
+from agents.policy import AgentLoadError, load_agent
+from baselines.evaluate import write_json
+from haptic_gym.envs.haptic_env import HapticEnv
+from haptic_gym.evaluation import baseline_factory, evaluate_policy
+from haptic_gym.metrics import STABILITY_CLASSES
+from haptic_gym.passivity import PC_NAMES
+from haptic_gym.policies import env_pc_for
+from haptic_gym.reporting import replace_block
+
+__all__ = ["METRICS", "aggregate", "clearance", "evaluate_controllers", "load_runs",
+           "markdown_report", "score_matrix"]
+
+#: (record key, label, scale) of the IQM columns: the score, then the physical metrics (lower
+#: is better for every one).
+METRICS = (
+    ("return", "return (score)", 1.0),
+    ("active_energy", "active E [mJ]", 1e3),
+    ("pc_impulse", "PC impulse [N s]", 1.0),
+    ("pc_peak_force", "PC peak [N]", 1.0),
+    ("mode_excitation", "mode exc. [uJ]", 1e6),
+    ("transparency_error", "transp. err. [N]", 1.0),
+    ("max_penetration", "max pen. [mm]", 1e3),
+)
+
+#: Bootstrap replications and seed: the intervals are reproducible run to run.
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0
+
+
+def load_runs(paths: Sequence[Path]) -> dict[str, list[Path]]:
+    """Run folders grouped by method (the algorithm), in the given order.
+
+    Raises:
+        AgentLoadError: on a folder that is not a run.
+    """
+    methods: dict[str, list[Path]] = {}
+    for path in paths:
+        meta_path = Path(path) / "agent.json"
+        if not meta_path.is_file():
+            raise AgentLoadError(f"{path} is not a run folder (no agent.json)")
+        algo = json.loads(meta_path.read_text()).get("algo")
+        methods.setdefault(f"{algo}", []).append(Path(path))
+    return methods
+
+
+def _episode_fingerprint(env: HapticEnv, seed: int) -> str:
+    env.reset(seed=seed)
+    return hashlib.sha1(repr(env.scenario).encode()).hexdigest()
+
+
+def check_distinct_episodes(env_id: str, seeds: Sequence[int]) -> None:
+    """Refuse an evaluation whose seeds replay identical episodes.
+
+    Raises:
+        ValueError: naming the scenario and how many distinct episodes its seeds draw.
+    """
+    env = HapticEnv(**env_kwargs_for(env_id, "test", privileged=True))
+    prints = {_episode_fingerprint(env, s) for s in seeds}
+    if len(prints) < len(seeds):
+        raise ValueError(f"{env_id}: {len(seeds)} seeds draw only {len(prints)} distinct "
+                         f"episodes; they are not independent")
+
+
+def _evaluate_job(job: tuple[str, str, str, list[int]]) -> list[dict[str, Any]]:
+    """One (controller, scenario) evaluation: ``(kind, name, env_id, seeds)``, ``kind`` being
+    ``baseline`` (``name`` a PC) or ``run`` (``name`` a run folder)."""
+    kind, name, env_id, seeds = job
+    label = f"{env_id}[test]"
+    if kind == "baseline":
+        kwargs = env_kwargs_for(env_id, "test", privileged=True)
+        return evaluate_policy(name, lambda: HapticEnv(**kwargs, pc=env_pc_for(name)),
+                               baseline_factory(name), seeds, label)
+    from agents.export import export_agent
+
+    agent = load_agent(name)
+    policy = export_agent(agent)
+    kwargs = env_kwargs_for(env_id, "test", **{k: v for k, v in agent.env_kwargs.items()
+                                               if k not in ("scenario", "split")})
+    records = evaluate_policy(agent.meta["algo"], lambda: HapticEnv(**kwargs),
+                              lambda env: policy, seeds, label)
+    for record in records:
+        record["run"] = str(name)
+        record["training_seed"] = int(agent.meta["seed"])
+    return records
+
+
+def evaluate_controllers(methods: dict[str, list[Path]], baselines: Sequence[str],
+                         env_ids: Sequence[str], seeds: Sequence[int],
+                         workers: int = 1) -> list[dict[str, Any]]:
+    """Records of every baseline and every run on every scenario's held-out ``seeds``, on
+    ``workers`` processes."""
+    for env_id in env_ids:
+        check_distinct_episodes(env_id, seeds)
+    jobs = [("baseline", pc, env_id, list(seeds)) for env_id in env_ids for pc in baselines]
+    jobs += [("run", str(path), env_id, list(seeds)) for env_id in env_ids
+             for paths in methods.values() for path in paths]
+    if workers <= 1:
+        results = [_evaluate_job(job) for job in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(_evaluate_job, jobs))
+    records = [r for result in results for r in result]
+    for record in records:
+        record.setdefault("run", record["controller"])
+    return records
+
+
+def score_matrix(records: Sequence[dict], scenario: str, controller: str,
+                 key: str) -> np.ndarray:
+    """``(runs, episodes)`` of ``key`` for one controller on one scenario (rliable's layout:
+    runs are training seeds, tasks the held-out episodes, both in a fixed order)."""
+    mine = [r for r in records if r["scenario"] == scenario and r["controller"] == controller]
+    runs = sorted({r["run"] for r in mine})
+    seeds = sorted({r["seed"] for r in mine})
+    table = {(r["run"], r["seed"]): float(r[key]) for r in mine}
+    return np.array([[table[(run, seed)] for seed in seeds] for run in runs])
+
+
+def _interval(scores: dict[str, np.ndarray], func) -> dict[str, tuple[float, float, float]]:
+    from rliable import library as rly
+
+    with warnings.catch_warnings():
+        # rliable 1.2 seeds arch's bootstrap with a RandomState, which arch 7 deprecates.
+        warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+        points, cis = rly.get_interval_estimates(
+            scores, func, task_bootstrap=True, reps=BOOTSTRAP_REPS,
+            random_state=np.random.RandomState(BOOTSTRAP_SEED))
+    return {k: (float(points[k][0]), float(cis[k][0][0]), float(cis[k][1][0])) for k in points}
+
+
+def _paired(learned: np.ndarray, baseline: np.ndarray) -> np.ndarray:
+    """``(runs, episodes, 2)``: a learned method's runs beside a one-run baseline repeated, so
+    that rliable's stratified bootstrap resamples episodes and runs of the pair together (a
+    baseline has no training seed: each copy of its run is the same run).
+
+    Raises:
+        ValueError: when the baseline has more than one run.
+    """
+    if baseline.shape[0] != 1:
+        raise ValueError("a baseline is one run per episode")
+    return np.stack([learned, np.repeat(baseline, learned.shape[0], axis=0)], axis=-1)
+
+
+def aggregate(records: Sequence[dict]) -> dict[str, Any]:
+    """Per scenario and controller: IQM and 95% interval of every :data:`METRICS` key, the
+    stability-class fractions with intervals, and each learned method's probability of
+    improvement over each baseline.
+
+    Returns:
+        ``{scenario: {"controllers": [...], "iqm": {key: {controller: (point, lo, hi)}},
+        "classes": {class: {controller: (point, lo, hi)}}, "improvement": {method:
+        {baseline: (point, lo, hi)}}, "runs": {controller: n}, "episodes": n}}``.
+    """
+    from rliable import metrics
+
+    iqm = lambda x: np.array([metrics.aggregate_iqm(x)])  # noqa: E731
+    mean = lambda x: np.array([np.mean(x)])  # noqa: E731
+    out: dict[str, Any] = {}
+    for scenario in dict.fromkeys(r["scenario"] for r in records):
+        # The stability class as one indicator per class, so its fractions bootstrap alike.
+        here = [{**r, **{f"is_{cls}": float(r["stability"] == cls) for cls in STABILITY_CLASSES}}
+                for r in records if r["scenario"] == scenario]
+        controllers = list(dict.fromkeys(r["controller"] for r in here))
+        learned = [c for c in controllers if any(r["controller"] == c and r["run"] != c
+                                                 for r in here)]
+        baselines = [c for c in controllers if c not in learned]
+        entry: dict[str, Any] = {
+            "controllers": controllers, "learned": learned, "baselines": baselines,
+            "runs": {c: score_matrix(here, scenario, c, "return").shape[0]
+                     for c in controllers},
+            "episodes": len({r["seed"] for r in here}),
+            "iqm": {key: _interval({c: score_matrix(here, scenario, c, key)
+                                    for c in controllers}, iqm) for key, _, _ in METRICS},
+            "classes": {cls: _interval({c: score_matrix(here, scenario, c, f"is_{cls}")
+                                        for c in controllers}, mean)
+                        for cls in STABILITY_CLASSES},
+        }
+        improvement: dict[str, dict[str, tuple[float, float, float]]] = {m: {} for m in learned}
+        for m in learned:
+            for b in baselines:
+                improvement[m][b] = _interval(
+                    {"pair": _paired(score_matrix(here, scenario, m, "return"),
+                                     score_matrix(here, scenario, b, "return"))},
+                    lambda x: np.array([metrics.probability_of_improvement(x[..., 0],
+                                                                           x[..., 1])]))["pair"]
+        entry["improvement"] = improvement
+        out[scenario] = entry
+    return out
+
+
+def clearance(summary: dict[str, Any]) -> list[str]:
+    """Per scenario and learned method: whether its IQM return interval lies wholly above every
+    baseline's, and which baselines it does not clear."""
+    lines = []
+    for scenario, entry in summary.items():
+        returns = entry["iqm"]["return"]
+        for method in entry["learned"]:
+            low = returns[method][1]
+            not_cleared = [b for b in entry["baselines"] if returns[b][2] >= low]
+            verdict = ("clears every baseline's" if not not_cleared else
+                       "does not clear " + ", ".join(f"`{b}`" for b in not_cleared))
+            lines.append(f"- {scenario}, `{method}` ({entry['runs'][method]} runs): its IQM "
+                         f"return interval {verdict}.")
+    return lines
+
+
+def _fmt(value: tuple[float, float, float], scale: float = 1.0) -> str:
+    point, lo, hi = (v * scale for v in value)
+    return f"{point:.3g} [{lo:.3g}, {hi:.3g}]"
+
+
+def markdown_report(summary: dict[str, Any], notes: Sequence[str] = ()) -> str:
+    """Per scenario: the IQM table with intervals, then the probabilities of improvement; last,
+    :func:`clearance`."""
+    parts = list(notes)
+    for scenario, entry in summary.items():
+        header = ["controller", "runs", *[f"{c} (fraction)" for c in STABILITY_CLASSES],
+                  *[label for _, label, _ in METRICS]]
+        lines = [f"**{scenario}**, {entry['episodes']} held-out episodes; IQM [95% CI]:", "",
+                 "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        for c in entry["controllers"]:
+            cells = [f"`{c}`", str(entry["runs"][c])]
+            cells += [_fmt(entry["classes"][cls][c]) for cls in STABILITY_CLASSES]
+            cells += [_fmt(entry["iqm"][key][c], scale) for key, _, scale in METRICS]
+            lines.append("| " + " | ".join(cells) + " |")
+        for method, probs in entry["improvement"].items():
+            lines.append("")
+            lines.append(f"P(`{method}` return > baseline's on an episode) [95% CI]: " + "; ".join(
+                f"`{b}` {_fmt(v)}" for b, v in probs.items()) + ".")
+        parts.append("\n".join(lines))
+    parts.append("\n".join(clearance(summary)))
+    return "\n\n".join(parts)
+
+
+def plot_profiles(records: Sequence[dict], summary: dict[str, Any], folder: Path) -> list[Path]:
+    """Performance profiles of the return, one panel per scenario (``profiles.png``), and the
+    IQM intervals of the return (``iqm.png``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from rliable import library as rly
+    from rliable import plot_utils
+
+    folder.mkdir(parents=True, exist_ok=True)
+    scenarios = list(summary)
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(4.2 * len(scenarios), 3.6),
+                             squeeze=False)
+    for ax, scenario in zip(axes[0], scenarios, strict=True):
+        entry = summary[scenario]
+        scores = {c: score_matrix(records, scenario, c, "return") for c in entry["controllers"]}
+        stacked = np.concatenate([s.ravel() for s in scores.values()])
+        lo, hi = np.percentile(stacked, [1, 99])
+        taus = -np.geomspace(max(-lo, 1e-3), max(-hi, 1e-3), 60) if hi < 0 else \
+            np.linspace(lo, hi, 60)
+        profiles, cis = rly.create_performance_profile(scores, taus, reps=BOOTSTRAP_REPS)
+        plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis, ax=ax,
+                                             xlabel="return τ", ylabel="fraction > τ",
+                                             labelsize="small", ticklabelsize="small")
+        ax.set_xscale("symlog")
+        ax.set_title(scenario.replace("HapticGym/", ""), fontsize="small")
+    axes[0][-1].legend(fontsize="x-small", loc="upper right")
+    fig.tight_layout()
+    profile_path = folder / "profiles.png"
+    fig.savefig(profile_path, dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(3.6 * len(scenarios), 4.2),
+                             squeeze=False)
+    for ax, scenario in zip(axes[0], scenarios, strict=True):
+        returns = summary[scenario]["iqm"]["return"]
+        names = list(returns)
+        points = np.array([returns[n][0] for n in names])
+        errors = np.array([[returns[n][0] - returns[n][1], returns[n][2] - returns[n][0]]
+                           for n in names]).T
+        colours = ["tab:red" if n in summary[scenario]["learned"] else "tab:gray" for n in names]
+        ax.barh(range(len(names)), points, xerr=errors, color=colours, alpha=0.8)
+        ax.set_yticks(range(len(names)), names, fontsize="x-small")
+        ax.set_xscale("symlog")
+        ax.set_xlabel("IQM return [95% CI]", fontsize="small")
+        ax.set_title(scenario.replace("HapticGym/", ""), fontsize="small")
+    fig.tight_layout()
+    iqm_path = folder / "iqm.png"
+    fig.savefig(iqm_path, dpi=110)
+    plt.close(fig)
+    return [profile_path, iqm_path]
+
+
+def run_note(paths: Sequence[Path]) -> str:
+    """One line per run: algorithm, seed, steps, wall time, the validation-selected step."""
+    lines = []
+    for path in paths:
+        meta = json.loads((Path(path) / "agent.json").read_text())
+        chosen = meta.get("selected", {})
+        lines.append(f"- `{path}`: {meta['algo']} seed {meta['seed']}, {meta['timesteps']} "
+                     f"steps on {meta['n_envs']} envs, {meta['wall_time_s'] / 60:.1f} min; "
+                     f"checkpoint of step {chosen.get('step')} selected on the validation "
+                     f"split (mean return {chosen.get('mean_return', float('nan')):.4g})")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.report", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="*", type=Path, help="run folders of agents.train")
+    parser.add_argument("--env", nargs="*", default=list(haptic_gym.ENV_IDS),
+                        help="scenarios (env ids); default every registered id")
+    parser.add_argument("--episodes", type=int, default=20, help="held-out seeds 0..N-1")
+    parser.add_argument("--pc", nargs="*", default=list(PC_NAMES), help="baselines")
+    parser.add_argument("--json", type=Path, help="records and summary")
+    parser.add_argument("--figures", type=Path, help="folder for profiles.png and iqm.png")
+    parser.add_argument("--readme", type=Path, help="replace the README's report block")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    args = parser.parse_args(argv)
+    try:
+        if args.episodes < 2:
+            raise ValueError("--episodes must be >= 2 (an interval needs two episodes)")
+        for pc in args.pc:
+            if pc not in PC_NAMES:
+                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
+        for env_id in args.env:
+            if env_id not in haptic_gym.ENV_IDS:
+                raise ValueError(f"unknown env id {env_id!r}; choose one of "
+                                 f"{', '.join(haptic_gym.ENV_IDS)}")
+        methods = load_runs(args.runs)
+        records = evaluate_controllers(methods, args.pc, args.env, range(args.episodes),
+                                       args.workers)
+    except (ValueError, AgentLoadError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    summary = aggregate(records)
+    text = markdown_report(summary, [run_note(args.runs)] if args.runs else [])
+    print(text)
+    if args.json:
+        write_json(args.json, {"records": records, "summary": summary})
+    if args.figures:
+        plot_profiles(records, summary, args.figures)
+    if args.readme:
+        replace_block(args.readme, "report", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

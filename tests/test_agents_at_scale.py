@@ -1,0 +1,198 @@
+"""Multi-seed training with validation selection, the rliable report and the Optuna sweep with
+two workers on one journal (agents-at-scale issue)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("rliable")
+pytest.importorskip("optuna")
+
+import optuna
+
+import agents.report as report
+from agents.sweep import SEARCH_SPACES, best_hyperparams, make_storage
+from agents.train import main as train_main
+from agents.train import validation_env_kwargs
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV_ID = "HapticGym/ActiveDisplay-v0"
+
+TINY_PPO = """
+HapticGym/ActiveDisplay-v0:
+  n_envs: 2
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': True}"
+  n_steps: 64
+  batch_size: 64
+  n_epochs: 1
+  policy_kwargs: "dict(net_arch=[16])"
+"""
+
+
+@pytest.fixture(scope="module")
+def two_seed_runs(tmp_path_factory) -> list[Path]:
+    """Two training seeds of a few hundred steps each, three validation evaluations each."""
+    tmp = tmp_path_factory.mktemp("scale")
+    conf = tmp / "ppo.yml"
+    conf.write_text(TINY_PPO)
+    out = tmp / "runs"
+    assert train_main(["--algo", "ppo", "--env", ENV_ID, "--conf", str(conf), "--seeds", "0",
+                       "1", "--timesteps", "384", "--eval-freq", "128", "--eval-episodes", "2",
+                       "--out", str(out), "--no-progress"]) == 0
+    runs = sorted(out.iterdir())
+    assert len(runs) == 2
+    return runs
+
+
+def test_each_seed_is_a_run_and_its_checkpoint_is_the_best_on_validation(two_seed_runs) -> None:
+    seeds = []
+    for run in two_seed_runs:
+        meta = json.loads((run / "agent.json").read_text())
+        seeds.append(meta["seed"])
+        with np.load(run / "evaluations.npz") as log:
+            means = log["results"].mean(axis=1)
+            steps = log["timesteps"]
+        chosen = meta["selected"]
+        assert chosen["split"] == "validation" and chosen["evaluations"] == len(means) == 3
+        assert chosen["mean_return"] == pytest.approx(means.max())
+        assert chosen["step"] == steps[int(np.argmax(means))]
+        for folder in (run, run / "last"):
+            assert (folder / "model.zip").is_file()
+            assert (folder / "obs_normalization.npz").is_file()
+    assert seeds == [0, 1]
+
+
+def test_validation_envs_draw_validation_hands() -> None:
+    assert validation_env_kwargs("HapticGym/Randomized-v0", {}) == {"split": "validation"}
+    assert validation_env_kwargs(ENV_ID, {"history": 2}) == {
+        "history": 2, "split": "validation", "randomize_hand": True}
+
+
+def test_report_runs_end_to_end_with_intervals_and_profiles(two_seed_runs, tmp_path) -> None:
+    out, figures = tmp_path / "report.json", tmp_path / "figures"
+    readme = tmp_path / "README.md"
+    readme.write_text("x\n<!-- report:start -->\nold\n<!-- report:end -->\n")
+    assert report.main([*map(str, two_seed_runs), "--env", ENV_ID, "HapticGym/Resetting-v0",
+                        "--episodes", "3", "--pc", "none", "zero", "--workers", "1",
+                        "--json", str(out), "--figures", str(figures),
+                        "--readme", str(readme)]) == 0
+    data = json.loads(out.read_text())
+    summary = data["summary"]
+    assert set(summary) == {f"{ENV_ID}[test]", "HapticGym/Resetting-v0[test]"}
+    for entry in summary.values():
+        assert entry["runs"] == {"none": 1, "zero": 1, "ppo": 2}
+        assert entry["episodes"] == 3
+        for key, _, _ in report.METRICS:
+            for point, lo, hi in entry["iqm"][key].values():
+                assert lo <= point + 1e-9 and point <= hi + 1e-9
+        for cls in ("stable", "limit-cycle", "unstable"):
+            for point, lo, hi in entry["classes"][cls].values():
+                assert 0.0 <= lo <= point <= hi <= 1.0
+        total = sum(entry["classes"][c]["ppo"][0] for c in ("stable", "limit-cycle", "unstable"))
+        assert total == pytest.approx(1.0)
+        for point, lo, hi in entry["improvement"]["ppo"].values():
+            assert 0.0 <= lo <= point <= hi <= 1.0
+    # 2 runs x 3 episodes x 2 scenarios of the agent, 3 x 2 of each baseline.
+    assert len(data["records"]) == 2 * 3 * 2 + 2 * 3 * 2
+    assert (figures / "profiles.png").stat().st_size > 10_000
+    assert (figures / "iqm.png").stat().st_size > 10_000
+    text = readme.read_text()
+    assert "old" not in text and "IQM [95% CI]" in text and "P(`ppo` return" in text
+
+
+def test_scores_are_laid_out_runs_by_episodes() -> None:
+    records = [{"scenario": "s", "controller": "ppo", "run": run, "seed": seed,
+                "return": 10 * i + seed}
+               for i, run in enumerate(["b", "a"]) for seed in (2, 0, 1)]
+    np.testing.assert_array_equal(report.score_matrix(records, "s", "ppo", "return"),
+                                  [[10, 11, 12], [0, 1, 2]])
+
+
+def test_probability_of_improvement_counts_episodes_won_by_each_run() -> None:
+    """Two runs against a one-run baseline (1.0 everywhere) on four episodes: both runs win
+    episode 0 (P = 1), one wins episode 1 (1/2), none wins episode 2 (0), and on episode 3 one
+    loses and one ties, a tie counting a half (1/4): P = (1 + 1/2 + 0 + 1/4) / 4."""
+    learned = np.array([[5.0, 5.0, 0.0, 0.0], [5.0, 0.0, 0.0, 1.0]])
+    baseline = np.array([[1.0, 1.0, 1.0, 1.0]])
+
+    def records(learned: np.ndarray) -> list[dict]:
+        out = []
+        for name, m in (("ppo", learned), ("none", baseline)):
+            for r in range(m.shape[0]):
+                for e in range(4):
+                    out.append({"scenario": "s", "controller": name,
+                                "run": f"ppo{r}" if name == "ppo" else "none", "seed": e,
+                                "return": float(m[r, e]), "stability": "stable",
+                                **{k: 0.0 for k, _, _ in report.METRICS[1:]}})
+        return out
+
+    point, lo, hi = report.aggregate(records(learned))["s"]["improvement"]["ppo"]["none"]
+    assert point == pytest.approx(1.75 / 4)
+    assert lo < point < hi   # the episodes and runs are resampled
+    learned[1, 3] = 2.0      # the tie becomes a win
+    assert report.aggregate(records(learned))["s"]["improvement"]["ppo"]["none"][0] == \
+        pytest.approx(2.0 / 4)
+
+
+def test_report_refuses_repeated_identical_episodes(monkeypatch) -> None:
+    # Without random hands a preset's seeds would all be one episode.
+    monkeypatch.setattr(report, "env_kwargs_for",
+                        lambda env_id, split, **kw: {"scenario": "resetting", **kw})
+    with pytest.raises(ValueError, match="3 seeds draw only 1 distinct episodes"):
+        report.check_distinct_episodes("HapticGym/Resetting-v0", [0, 1, 2])
+
+
+def test_report_bad_input_is_a_clear_error(tmp_path, capsys) -> None:
+    assert report.main(["--episodes", "1", "--pc"]) == 2
+    assert "--episodes" in capsys.readouterr().err
+    assert report.main([str(tmp_path), "--pc"]) == 2
+    assert "not a run folder" in capsys.readouterr().err
+    assert report.main(["--env", "HapticGym/Moon-v0", "--pc"]) == 2
+    assert "unknown env id" in capsys.readouterr().err
+
+
+def test_storage_is_a_journal_for_a_path_and_an_rdb_for_a_url(tmp_path) -> None:
+    assert isinstance(make_storage(str(tmp_path / "j.log")), optuna.storages.JournalStorage)
+    assert isinstance(make_storage(f"sqlite:///{tmp_path / 's.db'}"),
+                      optuna.storages.RDBStorage)
+    with pytest.raises(ValueError, match="--storage"):
+        make_storage("")
+
+
+def test_best_trial_replays_into_the_entry_it_was_drawn_as(tmp_path) -> None:
+    study = optuna.create_study(direction="maximize")
+    drawn = {}
+
+    def objective(trial):
+        drawn[trial.number] = SEARCH_SPACES["sac"](trial)
+        return trial.params["learning_rate"]
+
+    study.optimize(objective, n_trials=5)
+    assert best_hyperparams(study, "sac") == drawn[study.best_trial.number]
+
+
+def test_two_workers_contribute_finished_trials_to_one_journal_study(tmp_path) -> None:
+    storage, conf = tmp_path / "sweep.journal", tmp_path / "ppo.yml"
+    conf.write_text(TINY_PPO)
+    command = [sys.executable, "-m", "agents.sweep", "--algo", "ppo", "--env", ENV_ID,
+               "--trials", "6", "--n-timesteps", "256", "--evaluations", "2",
+               "--eval-episodes", "1", "--storage", str(storage), "--study-name", "two",
+               "--conf", str(conf), "--no-progress"]
+    workers = [subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [w.communicate(timeout=600) for w in workers]
+    for worker, (_, err) in zip(workers, outputs, strict=True):
+        assert worker.returncode == 0, err
+    study = optuna.load_study(study_name="two", storage=make_storage(str(storage)))
+    finished = [t for t in study.trials
+                if t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)]
+    assert len(finished) >= 6
+    assert {t.user_attrs["worker_pid"] for t in finished} == {w.pid for w in workers}
