@@ -196,3 +196,25 @@ def test_two_workers_contribute_finished_trials_to_one_journal_study(tmp_path) -
                 if t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)]
     assert len(finished) >= 6
     assert {t.user_attrs["worker_pid"] for t in finished} == {w.pid for w in workers}
+
+
+def test_reference_is_the_run_best_on_validation_and_runs_ship_by_seed(two_seed_runs,
+                                                                       tmp_path) -> None:
+    from agents.select import main as select_main
+
+    scores = [json.loads((r / "agent.json").read_text())["selected"]["mean_return"]
+              for r in two_seed_runs]
+    out, ship = tmp_path / "reference", tmp_path / "runs"
+    assert select_main([*map(str, two_seed_runs), "--out", str(out), "--ship", str(ship)]) == 0
+    selection = json.loads((out / "selection.json").read_text())
+    assert selection["chosen"] == str(two_seed_runs[int(np.argmax(scores))])
+    assert (out / "model.zip").read_bytes() == (Path(selection["chosen"]) / "model.zip"
+                                                ).read_bytes()
+    assert sorted(p.name for p in ship.iterdir()) == ["ppo-seed0", "ppo-seed1"]
+    assert not (ship / "ppo-seed0" / "last").exists()
+    meta = json.loads((two_seed_runs[0] / "agent.json").read_text())
+    del meta["selected"]
+    unselected = tmp_path / "unselected"
+    unselected.mkdir()
+    (unselected / "agent.json").write_text(json.dumps(meta))
+    assert select_main([str(unselected), "--out", str(tmp_path / "x")]) == 2

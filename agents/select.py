@@ -1,0 +1,100 @@
+"""Choose the shipped reference agent among training runs on the validation split alone.
+
+    python -m agents.select RUN [RUN ...] --out agents/reference [--ship agents/runs]
+
+Every run's ``agent.json`` records the mean validation return of its selected checkpoint
+(``agents.train`` evaluates all its checkpoints on the same validation episodes); the run
+with the highest is copied to ``--out`` with ``selection.json`` listing every candidate. The
+held-out test split plays no part. ``--ship DIR`` also copies every run's files (model,
+observation statistics, ``agent.json``, the validation log; not the TensorBoard logs) to
+``DIR/{algo}-seed{seed}/`` for ``agents.report``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["RUN_FILES", "select_reference", "ship_runs"]
+
+#: The files of a run that are shipped.
+RUN_FILES = ("model.zip", "obs_normalization.npz", "agent.json", "evaluations.npz")
+
+
+def _validation_return(run: Path) -> float:
+    meta = json.loads((run / "agent.json").read_text())
+    chosen = meta.get("selected")
+    if not chosen or chosen.get("split") != "validation":
+        raise ValueError(f"{run} has no checkpoint selected on the validation split")
+    return float(chosen["mean_return"])
+
+
+def ship_runs(runs: Sequence[Path], folder: Path) -> list[Path]:
+    """Copy each run's :data:`RUN_FILES` to ``folder/{algo}-seed{seed}/``; returns the copies.
+
+    Raises:
+        ValueError: when two runs share an algorithm and seed.
+    """
+    shipped = []
+    for run in runs:
+        meta = json.loads((run / "agent.json").read_text())
+        target = folder / f"{meta['algo']}-seed{meta['seed']}"
+        if target in shipped:
+            raise ValueError(f"two runs are {target.name}")
+        target.mkdir(parents=True, exist_ok=True)
+        for name in RUN_FILES:
+            if (run / name).is_file():
+                shutil.copy2(run / name, target / name)
+        shipped.append(target)
+    return shipped
+
+
+def select_reference(runs: Sequence[Path], out: Path) -> dict[str, Any]:
+    """Copy the run with the best validation return to ``out``; returns ``selection.json``.
+
+    Raises:
+        ValueError: on no runs, or a run without a validation selection.
+    """
+    if not runs:
+        raise ValueError("no runs to choose from")
+    scores = {str(run): _validation_return(run) for run in runs}
+    best = max(scores, key=scores.get)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:
+        if (Path(best) / name).is_file():
+            shutil.copy2(Path(best) / name, out / name)
+    selection = {"chosen": best, "by": "mean return on the validation split",
+                 "candidates": scores}
+    (out / "selection.json").write_text(json.dumps(selection, indent=1) + "\n")
+    return selection
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.select", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--ship", type=Path, help="also copy every run here")
+    args = parser.parse_args(argv)
+    try:
+        for run in args.runs:
+            if not (run / "agent.json").is_file():
+                raise ValueError(f"{run} is not a run folder (no agent.json)")
+        if args.ship:
+            for path in ship_runs(args.runs, args.ship):
+                print(path)
+        selection = select_reference(args.runs, args.out)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(selection, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
