@@ -50,8 +50,8 @@ from haptic_gym.passivity import PC_NAMES
 from haptic_gym.policies import env_pc_for
 from haptic_gym.reporting import replace_block
 
-__all__ = ["METRICS", "aggregate", "clearance", "evaluate_controllers", "load_runs",
-           "markdown_report", "score_matrix"]
+__all__ = ["METRICS", "aggregate", "clearance", "evaluate_controllers", "iqm", "load_runs",
+           "markdown_report", "probability_of_improvement", "score_matrix"]
 
 #: (record key, label, scale) of the IQM columns: the score, then the physical metrics (lower
 #: is better for every one).
@@ -159,6 +159,28 @@ def score_matrix(records: Sequence[dict], scenario: str, controller: str,
     return np.array([[table[(run, seed)] for seed in seeds] for run in runs])
 
 
+def iqm(scores: np.ndarray) -> np.ndarray:
+    """The interquartile mean of all the scores, ``[IQM]``: the mean of the middle half,
+    ``int(n / 4)`` cut from each end of the sorted scores. It is the arithmetic of rliable's
+    ``metrics.aggregate_iqm`` (``scipy.stats.trim_mean(scores, 0.25, axis=None)``) without its
+    per-call overhead, which the bootstrap pays thousands of times (equality tested)."""
+    ordered = np.sort(scores, axis=None)
+    cut = int(0.25 * ordered.size)
+    return np.array([ordered[cut:ordered.size - cut].mean()])
+
+
+def probability_of_improvement(pair: np.ndarray) -> np.ndarray:
+    """``[P(X > Y)]`` of a ``(runs, episodes, 2)`` pair (:func:`_paired`): per episode, the
+    fraction of (run of X, run of Y) pairs in which X scores higher, a tie counting a half (the
+    Mann-Whitney U over ``n_x n_y``), averaged over episodes. rliable's
+    ``metrics.probability_of_improvement`` computes the same with one ``scipy`` call per episode;
+    this is that arithmetic vectorised (equality tested)."""
+    x, y = pair[..., 0], pair[..., 1]
+    greater = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
+    ties = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
+    return np.array([np.mean(greater + 0.5 * ties)])
+
+
 def _interval(scores: dict[str, np.ndarray], func) -> dict[str, tuple[float, float, float]]:
     from rliable import library as rly
 
@@ -194,9 +216,6 @@ def aggregate(records: Sequence[dict]) -> dict[str, Any]:
         "classes": {class: {controller: (point, lo, hi)}}, "improvement": {method:
         {baseline: (point, lo, hi)}}, "runs": {controller: n}, "episodes": n}}``.
     """
-    from rliable import metrics
-
-    iqm = lambda x: np.array([metrics.aggregate_iqm(x)])  # noqa: E731
     mean = lambda x: np.array([np.mean(x)])  # noqa: E731
     out: dict[str, Any] = {}
     for scenario in dict.fromkeys(r["scenario"] for r in records):
@@ -224,8 +243,7 @@ def aggregate(records: Sequence[dict]) -> dict[str, Any]:
                 improvement[m][b] = _interval(
                     {"pair": _paired(score_matrix(here, scenario, m, "return"),
                                      score_matrix(here, scenario, b, "return"))},
-                    lambda x: np.array([metrics.probability_of_improvement(x[..., 0],
-                                                                           x[..., 1])]))["pair"]
+                    probability_of_improvement)["pair"]
         entry["improvement"] = improvement
         out[scenario] = entry
     return out

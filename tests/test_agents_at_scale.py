@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("rliable")
@@ -140,6 +142,24 @@ def test_probability_of_improvement_counts_episodes_won_by_each_run() -> None:
     learned[1, 3] = 2.0      # the tie becomes a win
     assert report.aggregate(records(learned))["s"]["improvement"]["ppo"]["none"][0] == \
         pytest.approx(2.0 / 4)
+
+
+@settings(max_examples=60, deadline=None)
+@given(runs=st.integers(1, 6), episodes=st.integers(1, 12), seed=st.integers(0, 10**6),
+       levels=st.integers(2, 50))
+def test_fast_statistics_equal_rliables(runs: int, episodes: int, seed: int,
+                                        levels: int) -> None:
+    """The vectorised IQM and probability of improvement equal rliable's own functions, ties
+    included (scores drawn from few levels)."""
+    from rliable import metrics
+
+    rng = np.random.default_rng(seed)
+    x = rng.integers(0, levels, size=(runs, episodes)).astype(float)
+    y = rng.integers(0, levels, size=(1, episodes)).astype(float)
+    assert report.iqm(x)[0] == pytest.approx(metrics.aggregate_iqm(x), rel=1e-12, abs=1e-12)
+    pair = np.stack([x, np.repeat(y, runs, axis=0)], axis=-1)
+    assert report.probability_of_improvement(pair)[0] == pytest.approx(
+        metrics.probability_of_improvement(x, y), rel=1e-12, abs=1e-12)
 
 
 def test_report_refuses_repeated_identical_episodes(monkeypatch) -> None:
