@@ -83,9 +83,13 @@ def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
 def agent_note(path: Path) -> str:
     """One line on how an agent was trained, from its ``agent.json``."""
     meta = load_agent(path).meta
-    return (f"- `{path}`: {meta['algo']} on {meta['env_id']}, {meta['timesteps']} steps on "
-            f"{meta['n_envs']} envs, trained in {meta['wall_time_s'] / 60:.1f} min on this "
-            f"machine (`agent.json`: `{meta.get('command', '')}`)")
+    chosen = meta.get("selected")
+    selection = (f"; checkpoint of step {chosen['step']} chosen on {chosen['episodes']} "
+                 f"validation episodes" if chosen else "")
+    return (f"- `{path}`: {meta['algo']} seed {meta['seed']} on {meta['env_id']}, "
+            f"{meta['timesteps']} steps on {meta['n_envs']} envs, trained in "
+            f"{meta['wall_time_s'] / 60:.1f} min on this machine{selection} (`agent.json`: "
+            f"`{meta.get('command', '')}`)")
 
 
 def validity_note(records: Sequence[dict]) -> str:

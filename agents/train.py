@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -201,10 +202,12 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     wall = time.perf_counter() - start
     callback.evaluate_final()
     save_run(run_dir / "last", model, model.get_vec_normalize_env())
+    # The selected checkpoint; the last model if no evaluation gave a finite return.
+    chosen = run_dir / "best" if (run_dir / "best").is_dir() else run_dir / "last"
     for name in ("model.zip", "obs_normalization.npz"):
-        if (run_dir / "best" / name).is_file():
-            (run_dir / "best" / name).replace(run_dir / name)
-    (run_dir / "best").rmdir()
+        if (chosen / name).is_file():
+            shutil.copy2(chosen / name, run_dir / name)
+    shutil.rmtree(run_dir / "best", ignore_errors=True)
     meta = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "seed": seed,
             "timesteps": timesteps, "n_envs": n_envs, "wall_time_s": wall,
             "selected": {"split": "validation", "episodes": eval_episodes,

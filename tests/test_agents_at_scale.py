@@ -14,9 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 pytest.importorskip("stable_baselines3")
-pytest.importorskip("rliable")
-pytest.importorskip("optuna")
 
+# The report and sweep extras are part of the test install: their imports must not be skipped.
 import optuna
 
 import agents.report as report
@@ -70,6 +69,17 @@ def test_each_seed_is_a_run_and_its_checkpoint_is_the_best_on_validation(two_see
             assert (folder / "model.zip").is_file()
             assert (folder / "obs_normalization.npz").is_file()
     assert seeds == [0, 1]
+
+
+def test_the_report_extra_imports_under_its_pinned_pandas() -> None:
+    """rliable 1.2 pulls arch, which fails to import under pandas 3 (hence the pin)."""
+    import arch.bootstrap
+    import pandas
+    from rliable import library, metrics, plot_utils
+
+    assert int(pandas.__version__.split(".")[0]) < 3
+    assert callable(library.get_interval_estimates) and callable(metrics.aggregate_iqm)
+    assert callable(plot_utils.plot_performance_profiles) and arch.bootstrap.IIDBootstrap
 
 
 def test_validation_envs_draw_validation_hands() -> None:
