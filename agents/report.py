@@ -4,13 +4,14 @@ scenario, with rliable's interval estimates.
     python -m agents.report RUN [RUN ...] [--env ID ...] [--episodes 20] [--pc P ...]
                             [--json FILE] [--figures DIR] [--readme README.md] [--workers 2]
 
-Each RUN is a run folder of ``agents.train``; runs of one algorithm are the training seeds of
-one method. Every registered env id is a scenario, evaluated on ``--episodes`` held-out
-episodes (``split="test"``; the presets with random hands within that split, so that every seed
-is a different episode: the report refuses repeated identical episodes). Every controller
-drives the same episodes through :func:`haptic_gym.evaluation.evaluate_policy`; an agent runs
-its NumPy export (:class:`agents.export.NumpyPolicy`, SB3's deterministic action to 1e-5),
-which is what a 2 kHz servo loop would run.
+Each RUN is a run folder of ``agents.train`` (or one shipped by ``agents.select --ship``);
+runs of one algorithm are the training seeds of one method. Every registered env id is a
+scenario, evaluated on ``--episodes`` held-out episodes (``split="test"``; the presets with
+random hands within that split, so that every seed is a different episode: the report refuses
+repeated identical episodes). Every controller drives the same episodes through
+:func:`haptic_gym.evaluation.evaluate_policy`; an agent runs its NumPy export
+(:class:`agents.export.NumpyPolicy`, SB3's deterministic action to 1e-5), which is what a
+2 kHz servo loop would run.
 
 Statistics follow Agarwal et al. (NeurIPS 2021) through ``rliable``, per scenario: the tasks are
 the held-out episodes and the runs are the training seeds (a baseline, which has no training,
@@ -113,18 +114,30 @@ def _evaluate_job(job: tuple[str, str, str, list[int]]) -> list[dict[str, Any]]:
         kwargs = env_kwargs_for(env_id, "test", privileged=True)
         return evaluate_policy(name, lambda: HapticEnv(**kwargs, pc=env_pc_for(name)),
                                baseline_factory(name), seeds, label)
-    from agents.export import export_agent
-
-    agent = load_agent(name)
-    policy = export_agent(agent)
-    kwargs = env_kwargs_for(env_id, "test", **{k: v for k, v in agent.env_kwargs.items()
+    meta, policy = load_run_policy(Path(name))
+    kwargs = env_kwargs_for(env_id, "test", **{k: v for k, v in meta.get("env_kwargs", {}).items()
                                                if k not in ("scenario", "split")})
-    records = evaluate_policy(agent.meta["algo"], lambda: HapticEnv(**kwargs),
-                              lambda env: policy, seeds, label)
+    records = evaluate_policy(meta["algo"], lambda: HapticEnv(**kwargs), lambda env: policy,
+                              seeds, label)
     for record in records:
         record["run"] = str(name)
-        record["training_seed"] = int(agent.meta["seed"])
+        record["training_seed"] = int(meta["seed"])
     return records
+
+
+def load_run_policy(run: Path) -> tuple[dict[str, Any], Any]:
+    """``(agent.json, NumPy policy)`` of a run: its ``policy_numpy.npz`` if shipped
+    (``agents.select --ship``), else the export of its ``model.zip``.
+
+    Raises:
+        AgentLoadError: when the run has neither.
+    """
+    from agents.export import NumpyPolicy, export_agent
+
+    meta = json.loads((run / "agent.json").read_text())
+    if (run / "policy_numpy.npz").is_file() and not (run / "model.zip").is_file():
+        return meta, NumpyPolicy.load(run / "policy_numpy.npz")
+    return meta, export_agent(load_agent(run))
 
 
 def evaluate_controllers(methods: dict[str, list[Path]], baselines: Sequence[str],

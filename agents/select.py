@@ -5,9 +5,11 @@
 Every run's ``agent.json`` records the mean validation return of its selected checkpoint
 (``agents.train`` evaluates all its checkpoints on the same validation episodes); the run
 with the highest is copied to ``--out`` with ``selection.json`` listing every candidate. The
-held-out test split plays no part. ``--ship DIR`` also copies every run's files (model,
-observation statistics, ``agent.json``, the validation log; not the TensorBoard logs) to
-``DIR/{algo}-seed{seed}/`` for ``agents.report``.
+held-out test split plays no part. ``--ship DIR`` also writes every run to
+``DIR/{algo}-seed{seed}/`` for ``agents.report``: its ``agent.json``, its validation log and the
+NumPy export of its selected checkpoint (``policy_numpy.npz``, the observation statistics
+built in; the report runs that export), not the SB3 archive (a SAC archive with its critics
+and optimiser states is 3 MB) nor the TensorBoard logs.
 """
 
 from __future__ import annotations
@@ -20,10 +22,16 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RUN_FILES", "select_reference", "ship_runs"]
+from agents.export import export_agent
+from agents.policy import load_agent
 
-#: The files of a run that are shipped.
+__all__ = ["RUN_FILES", "SHIPPED_FILES", "select_reference", "ship_runs"]
+
+#: The files of the reference, copied whole.
 RUN_FILES = ("model.zip", "obs_normalization.npz", "agent.json", "evaluations.npz")
+
+#: The files of a shipped run besides its NumPy export.
+SHIPPED_FILES = ("agent.json", "evaluations.npz")
 
 
 def _validation_return(run: Path) -> float:
@@ -35,7 +43,8 @@ def _validation_return(run: Path) -> float:
 
 
 def ship_runs(runs: Sequence[Path], folder: Path) -> list[Path]:
-    """Copy each run's :data:`RUN_FILES` to ``folder/{algo}-seed{seed}/``; returns the copies.
+    """Write each run's :data:`SHIPPED_FILES` and the NumPy export of its selected checkpoint
+    to ``folder/{algo}-seed{seed}/``; returns the copies.
 
     Raises:
         ValueError: when two runs share an algorithm and seed.
@@ -47,9 +56,10 @@ def ship_runs(runs: Sequence[Path], folder: Path) -> list[Path]:
         if target in shipped:
             raise ValueError(f"two runs are {target.name}")
         target.mkdir(parents=True, exist_ok=True)
-        for name in RUN_FILES:
+        for name in SHIPPED_FILES:
             if (run / name).is_file():
                 shutil.copy2(run / name, target / name)
+        export_agent(load_agent(run)).save(target / "policy_numpy.npz")
         shipped.append(target)
     return shipped
 

@@ -208,8 +208,8 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
         release = float("nan")
         if isinstance(scenario.ve, HeldMass):
             intent = out["intent"][:, env]
-            i0, i1 = np.searchsorted(time, [start, end])
-            i1 = min(i1, time.size - 1)
+            # An episode cut short (unstable) may end before the window: clamp both ends.
+            i0, i1 = np.minimum(np.searchsorted(time, [start, end]), time.size - 1)
             drop = intent[i0] - intent[i1]
             intended = float(np.asarray(scenario.ve.mass) * GRAVITY * drop)
             release = float((energy[i0] - energy[i1]) / intended) if intended > 0 else float("nan")

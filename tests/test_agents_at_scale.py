@@ -241,7 +241,14 @@ def test_reference_is_the_run_best_on_validation_and_runs_ship_by_seed(two_seed_
     assert (out / "model.zip").read_bytes() == (Path(selection["chosen"]) / "model.zip"
                                                 ).read_bytes()
     assert sorted(p.name for p in ship.iterdir()) == ["ppo-seed0", "ppo-seed1"]
-    assert not (ship / "ppo-seed0" / "last").exists()
+    assert sorted(p.name for p in (ship / "ppo-seed0").iterdir()) == [
+        "agent.json", "evaluations.npz", "policy_numpy.npz"]
+    # The report runs a shipped run's export: the same actions as the run's own checkpoint.
+    meta, shipped = report.load_run_policy(ship / "ppo-seed0")
+    _, original = report.load_run_policy(two_seed_runs[0])
+    assert meta["seed"] == 0
+    obs = np.random.default_rng(0).normal(size=(50, original.layers[0][0].shape[1]))
+    np.testing.assert_array_equal(shipped(obs), original(obs))
     meta = json.loads((two_seed_runs[0] / "agent.json").read_text())
     del meta["selected"]
     unselected = tmp_path / "unselected"

@@ -367,3 +367,16 @@ def test_a_window_no_longer_than_the_average_is_returned_less_its_mean(extra: in
     x = 1e-3 + np.linspace(0.0, 1e-4, width + extra)
     np.testing.assert_allclose(fast_motion(x, DT), x - x.mean(), rtol=0, atol=1e-18)
     assert fast_motion(np.array([]), DT).size == 0
+
+
+def test_held_mass_episode_cut_before_its_window_has_no_release_reading() -> None:
+    """An episode that ends (unstable) before the held mass is lowered gives NaN for the
+    displayed release rather than indexing past its record."""
+    env = HapticEnv(scenario="active-display")
+    env.record(True)
+    env.reset(seed=0)
+    for _ in range(50):   # 25 ms, the lowering starts at 0.3 s
+        env.step(np.array([-1.0], dtype=np.float32))
+    metrics = episode_metrics(env.recording(), [env.scenario])[0]
+    assert env.scenario.contact_window[0] > 50 * env.servo_dt
+    assert np.isnan(metrics["displayed_release_fraction"])
