@@ -7,8 +7,9 @@ scenario, with rliable's interval estimates.
 Each RUN is a run folder of ``agents.train`` (or one shipped by ``agents.select --ship``);
 runs of one algorithm are the training seeds of one method. Every registered env id is a
 scenario, evaluated on ``--episodes`` held-out episodes (``split="test"``; the presets with
-random hands within that split, so that every seed is a different episode: the report refuses
-repeated identical episodes). Every controller drives the same episodes through
+random hands within that split, so that every seed is a different episode; the kinematic probe
+of Fig. 7 has one episode only, and is reported on that one: the report never counts repeated
+identical episodes as independent). Every controller drives the same episodes through
 :func:`haptic_gym.evaluation.evaluate_policy`; an agent runs its NumPy export
 (:class:`agents.export.NumpyPolicy`, SB3's deterministic action to 1e-5), which is what a
 2 kHz servo loop would run.
@@ -88,21 +89,32 @@ def load_runs(paths: Sequence[Path]) -> dict[str, list[Path]]:
 
 
 def _episode_fingerprint(env: HapticEnv, seed: int) -> str:
+    """What makes an episode: the whole scenario, but for the kinematic probe (Fig. 7), whose
+    motion is imposed, only its VE, intention and timing (a drawn hand and device play no
+    part in it)."""
     env.reset(seed=seed)
-    return hashlib.sha1(repr(env.scenario).encode()).hexdigest()
+    scenario = env.scenario
+    what = ((scenario.ve, scenario.intent, scenario.timing) if scenario.kinematic
+            else scenario)
+    return hashlib.sha1(repr(what).encode()).hexdigest()
 
 
-def check_distinct_episodes(env_id: str, seeds: Sequence[int]) -> None:
-    """Refuse an evaluation whose seeds replay identical episodes.
+def episode_seeds(env_id: str, seeds: Sequence[int]) -> list[int]:
+    """The seeds to evaluate ``env_id`` on: all of them when they draw distinct episodes, the
+    first alone when the scenario has one episode only (the kinematic probe): repeated
+    identical episodes are never counted as independent.
 
     Raises:
-        ValueError: naming the scenario and how many distinct episodes its seeds draw.
+        ValueError: when some but not all seeds repeat an episode.
     """
     env = HapticEnv(**env_kwargs_for(env_id, "test", privileged=True))
-    prints = {_episode_fingerprint(env, s) for s in seeds}
-    if len(prints) < len(seeds):
-        raise ValueError(f"{env_id}: {len(seeds)} seeds draw only {len(prints)} distinct "
-                         f"episodes; they are not independent")
+    prints = [_episode_fingerprint(env, s) for s in seeds]
+    if len(set(prints)) == len(prints):
+        return list(seeds)
+    if len(set(prints)) == 1:
+        return [next(iter(seeds))]
+    raise ValueError(f"{env_id}: {len(prints)} seeds draw only {len(set(prints))} distinct "
+                     f"episodes; they are not independent")
 
 
 def _evaluate_job(job: tuple[str, str, str, list[int]]) -> list[dict[str, Any]]:
@@ -143,12 +155,11 @@ def load_run_policy(run: Path) -> tuple[dict[str, Any], Any]:
 def evaluate_controllers(methods: dict[str, list[Path]], baselines: Sequence[str],
                          env_ids: Sequence[str], seeds: Sequence[int],
                          workers: int = 1) -> list[dict[str, Any]]:
-    """Records of every baseline and every run on every scenario's held-out ``seeds``, on
-    ``workers`` processes."""
-    for env_id in env_ids:
-        check_distinct_episodes(env_id, seeds)
-    jobs = [("baseline", pc, env_id, list(seeds)) for env_id in env_ids for pc in baselines]
-    jobs += [("run", str(path), env_id, list(seeds)) for env_id in env_ids
+    """Records of every baseline and every run on every scenario's held-out ``seeds``
+    (:func:`episode_seeds`), on ``workers`` processes."""
+    chosen = {env_id: episode_seeds(env_id, seeds) for env_id in env_ids}
+    jobs = [("baseline", pc, env_id, chosen[env_id]) for env_id in env_ids for pc in baselines]
+    jobs += [("run", str(path), env_id, chosen[env_id]) for env_id in env_ids
              for paths in methods.values() for path in paths]
     if workers <= 1:
         results = [_evaluate_job(job) for job in jobs]
@@ -197,12 +208,19 @@ def probability_of_improvement(pair: np.ndarray) -> np.ndarray:
 def _interval(scores: dict[str, np.ndarray], func) -> dict[str, tuple[float, float, float]]:
     from rliable import library as rly
 
-    with warnings.catch_warnings():
-        # rliable 1.2 seeds arch's bootstrap with a RandomState, which arch 7 deprecates.
-        warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-        points, cis = rly.get_interval_estimates(
-            scores, func, task_bootstrap=True, reps=BOOTSTRAP_REPS,
-            random_state=np.random.RandomState(BOOTSTRAP_SEED))
+    # rliable 1.2's stratified bootstrap draws its indices from NumPy's global generator
+    # (its random_state reaches only arch's), so that generator is seeded here, and restored.
+    saved = np.random.get_state()  # noqa: NPY002  (the legacy generator rliable draws from)
+    np.random.seed(BOOTSTRAP_SEED)  # noqa: NPY002
+    try:
+        with warnings.catch_warnings():
+            # rliable 1.2 seeds arch's bootstrap with a RandomState, which arch 7 deprecates.
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            points, cis = rly.get_interval_estimates(
+                scores, func, task_bootstrap=True, reps=BOOTSTRAP_REPS,
+                random_state=np.random.RandomState(BOOTSTRAP_SEED))
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
     return {k: (float(points[k][0]), float(cis[k][0][0]), float(cis[k][1][0])) for k in points}
 
 
@@ -262,19 +280,37 @@ def aggregate(records: Sequence[dict]) -> dict[str, Any]:
     return out
 
 
+def _separation(mine: tuple[float, float, float], theirs: tuple[float, float, float],
+                higher_is_better: bool) -> str:
+    """``clears`` when one interval lies wholly on the better side of the other, ``trails``
+    when wholly on the worse side, ``overlaps`` otherwise."""
+    (_, lo, hi), (_, their_lo, their_hi) = mine, theirs
+    if not higher_is_better:
+        lo, hi, their_lo, their_hi = -hi, -lo, -their_hi, -their_lo
+    return "clears" if lo > their_hi else "trails" if hi < their_lo else "overlaps"
+
+
 def clearance(summary: dict[str, Any]) -> list[str]:
-    """Per scenario and learned method: whether its IQM return interval lies wholly above every
-    baseline's, and which baselines it does not clear."""
+    """Per scenario and learned method, for the IQM return and for the stable fraction: the
+    baselines whose 95% interval it clears (lies wholly above), overlaps, or trails (lies
+    wholly below); ``clears every baseline's`` when it clears them all."""
     lines = []
     for scenario, entry in summary.items():
-        returns = entry["iqm"]["return"]
         for method in entry["learned"]:
-            low = returns[method][1]
-            not_cleared = [b for b in entry["baselines"] if returns[b][2] >= low]
-            verdict = ("clears every baseline's" if not not_cleared else
-                       "does not clear " + ", ".join(f"`{b}`" for b in not_cleared))
-            lines.append(f"- {scenario}, `{method}` ({entry['runs'][method]} runs): its IQM "
-                         f"return interval {verdict}.")
+            parts = []
+            for label, values in (("IQM return", entry["iqm"]["return"]),
+                                  ("Stable fraction", entry["classes"]["stable"])):
+                groups: dict[str, list[str]] = {"clears": [], "overlaps": [], "trails": []}
+                for b in entry["baselines"]:
+                    groups[_separation(values[method], values[b], True)].append(f"`{b}`")
+                if not groups["overlaps"] and not groups["trails"]:
+                    parts.append(f"{label}: clears every baseline's interval")
+                else:
+                    parts.append(f"{label}: " + "; ".join(
+                        f"{verb} {', '.join(names)}" for verb, names in groups.items()
+                        if names))
+            lines.append(f"- {scenario}, `{method}` ({entry['runs'][method]} runs). "
+                         + ". ".join(parts) + ".")
     return lines
 
 
@@ -290,7 +326,10 @@ def markdown_report(summary: dict[str, Any], notes: Sequence[str] = ()) -> str:
     for scenario, entry in summary.items():
         header = ["controller", "runs", *[f"{c} (fraction)" for c in STABILITY_CLASSES],
                   *[label for _, label, _ in METRICS]]
-        lines = [f"**{scenario}**, {entry['episodes']} held-out episodes; IQM [95% CI]:", "",
+        episodes = entry["episodes"]
+        count = (f"{episodes} held-out episodes" if episodes != 1 else
+                 "its one episode (nothing in it is drawn)")
+        lines = [f"**{scenario}**, {count}; IQM [95% CI]:", "",
                  "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         for c in entry["controllers"]:
             cells = [f"`{c}`", str(entry["runs"][c])]
@@ -385,6 +424,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--figures", type=Path, help="folder for profiles.png and iqm.png")
     parser.add_argument("--readme", type=Path, help="replace the README's report block")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--records", type=Path, help="re-aggregate the records of an earlier "
+                        "--json instead of evaluating (the same numbers: evaluation is "
+                        "deterministic)")
     args = parser.parse_args(argv)
     try:
         if args.episodes < 2:
@@ -397,8 +439,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ValueError(f"unknown env id {env_id!r}; choose one of "
                                  f"{', '.join(haptic_gym.ENV_IDS)}")
         methods = load_runs(args.runs)
-        records = evaluate_controllers(methods, args.pc, args.env, range(args.episodes),
-                                       args.workers)
+        if args.records:
+            records = json.loads(args.records.read_text())["records"]
+        else:
+            records = evaluate_controllers(methods, args.pc, args.env, range(args.episodes),
+                                           args.workers)
     except (ValueError, AgentLoadError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -146,8 +146,11 @@ def test_probability_of_improvement_counts_episodes_won_by_each_run() -> None:
                                 **{k: 0.0 for k, _, _ in report.METRICS[1:]}})
         return out
 
-    point, lo, hi = report.aggregate(records(learned))["s"]["improvement"]["ppo"]["none"]
+    summary = report.aggregate(records(learned))
+    point, lo, hi = summary["s"]["improvement"]["ppo"]["none"]
     assert point == pytest.approx(1.75 / 4)
+    np.random.seed(123)  # noqa: NPY002  (the intervals do not depend on its state)
+    assert report.aggregate(records(learned)) == summary
     assert lo < point < hi   # the episodes and runs are resampled
     learned[1, 3] = 2.0      # the tie becomes a win
     assert report.aggregate(records(learned))["s"]["improvement"]["ppo"]["none"][0] == \
@@ -172,12 +175,32 @@ def test_fast_statistics_equal_rliables(runs: int, episodes: int, seed: int,
         metrics.probability_of_improvement(x, y), rel=1e-12, abs=1e-12)
 
 
-def test_report_refuses_repeated_identical_episodes(monkeypatch) -> None:
+def test_clearance_sorts_baselines_by_where_their_intervals_lie() -> None:
+    entry = {"learned": ["ppo"], "baselines": ["a", "b", "c"], "runs": {"ppo": 5},
+             "iqm": {"return": {"ppo": (0.0, -1.0, 1.0), "a": (-5.0, -6.0, -2.0),
+                                "b": (0.5, -0.5, 3.0), "c": (4.0, 2.0, 5.0)}},
+             "classes": {"stable": {"ppo": (1.0, 0.9, 1.0), "a": (0.5, 0.3, 0.7),
+                                    "b": (0.6, 0.4, 0.8), "c": (0.1, 0.0, 0.2)}}}
+    (line,) = report.clearance({"s": entry})
+    assert line == ("- s, `ppo` (5 runs). IQM return: clears `a`; overlaps `b`; trails `c`. "
+                    "Stable fraction: clears every baseline's interval.")
+
+
+def test_report_never_counts_repeated_identical_episodes(monkeypatch) -> None:
+    # The kinematic probe's motion is imposed: a drawn hand changes nothing, one episode.
+    assert report.episode_seeds("HapticGym/ActiveWall-v0", [0, 1, 2]) == [0]
+    assert report.episode_seeds("HapticGym/Resetting-v0", [0, 1, 2]) == [0, 1, 2]
     # Without random hands a preset's seeds would all be one episode.
     monkeypatch.setattr(report, "env_kwargs_for",
                         lambda env_id, split, **kw: {"scenario": "resetting", **kw})
-    with pytest.raises(ValueError, match="3 seeds draw only 1 distinct episodes"):
-        report.check_distinct_episodes("HapticGym/Resetting-v0", [0, 1, 2])
+    assert report.episode_seeds("HapticGym/Resetting-v0", [0, 1, 2]) == [0]
+
+
+def test_some_repeated_episodes_are_an_error(monkeypatch) -> None:
+    prints = iter(["a", "b", "a"])
+    monkeypatch.setattr(report, "_episode_fingerprint", lambda env, seed: next(prints))
+    with pytest.raises(ValueError, match="3 seeds draw only 2 distinct episodes"):
+        report.episode_seeds("HapticGym/Resetting-v0", [0, 1, 2])
 
 
 def test_report_bad_input_is_a_clear_error(tmp_path, capsys) -> None:
