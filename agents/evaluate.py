@@ -1,9 +1,13 @@
 """Evaluate saved agents and the PC baselines on the same seeds of the held-out split.
 
     python -m agents.evaluate [--agent PATH ...] [--env HapticGym/Randomized-v0]
-                              [--seeds N] [--pc P ...] [--json PATH] [--markdown PATH]
+                              [--split test] [--seeds N] [--pc P ...] [--json PATH]
+                              [--markdown PATH]
 
-Every controller drives the same env (``split="test"`` for ``HapticGym/Randomized-v0``) through
+For many training runs with interval estimates, use ``python -m agents.report``.
+
+Every controller drives the same env (``split="test"``; a preset with random hands drawn within
+that split, so that its seeds are distinct episodes) through
 :func:`haptic_gym.evaluation.evaluate_policy`, one episode per seed; the table gives, per
 controller, the fraction of seeds stable and the mean ± std of the return (the benchmark score)
 and of every metric of :mod:`haptic_gym.metrics`. Reloading a model and re-running gives the same
