@@ -34,8 +34,9 @@ import json
 import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -205,22 +206,29 @@ def probability_of_improvement(pair: np.ndarray) -> np.ndarray:
     return np.array([np.mean(greater + 0.5 * ties)])
 
 
-def _interval(scores: dict[str, np.ndarray], func) -> dict[str, tuple[float, float, float]]:
-    from rliable import library as rly
-
-    # rliable 1.2's stratified bootstrap draws its indices from NumPy's global generator
-    # (its random_state reaches only arch's), so that generator is seeded here, and restored.
+@contextmanager
+def _seeded_bootstrap() -> Iterator[None]:
+    """rliable 1.2's stratified bootstrap draws its indices from NumPy's global generator (its
+    ``random_state`` reaches only arch's): seed that generator for the block, then restore it,
+    so that every interval and profile is reproducible."""
     saved = np.random.get_state()  # noqa: NPY002  (the legacy generator rliable draws from)
     np.random.seed(BOOTSTRAP_SEED)  # noqa: NPY002
     try:
         with warnings.catch_warnings():
             # rliable 1.2 seeds arch's bootstrap with a RandomState, which arch 7 deprecates.
             warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-            points, cis = rly.get_interval_estimates(
-                scores, func, task_bootstrap=True, reps=BOOTSTRAP_REPS,
-                random_state=np.random.RandomState(BOOTSTRAP_SEED))
+            yield
     finally:
         np.random.set_state(saved)  # noqa: NPY002
+
+
+def _interval(scores: dict[str, np.ndarray], func) -> dict[str, tuple[float, float, float]]:
+    from rliable import library as rly
+
+    with _seeded_bootstrap():
+        points, cis = rly.get_interval_estimates(
+            scores, func, task_bootstrap=True, reps=BOOTSTRAP_REPS,
+            random_state=np.random.RandomState(BOOTSTRAP_SEED))
     return {k: (float(points[k][0]), float(cis[k][0][0]), float(cis[k][1][0])) for k in points}
 
 
@@ -366,11 +374,20 @@ def plot_profiles(records: Sequence[dict], summary: dict[str, Any], folder: Path
         lo, hi = np.percentile(stacked, [1, 99])
         taus = -np.geomspace(max(-lo, 1e-3), max(-hi, 1e-3), 60) if hi < 0 else \
             np.linspace(lo, hi, 60)
-        profiles, cis = rly.create_performance_profile(scores, taus, reps=BOOTSTRAP_REPS)
+        with _seeded_bootstrap():
+            profiles, cis = rly.create_performance_profile(scores, taus, reps=BOOTSTRAP_REPS)
+        # Learned methods solid and dark, baselines dashed in ten distinct colours.
+        palette = plt.get_cmap("tab10")
+        colours = {c: ("black", "magenta", "saddlebrown")[entry["learned"].index(c) % 3]
+                   if c in entry["learned"] else palette(entry["baselines"].index(c) % 10)
+                   for c in entry["controllers"]}
+        styles = {c: "-" if c in entry["learned"] else "--" for c in entry["controllers"]}
         plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis, ax=ax,
+                                             colors=colours, linestyles=styles,
                                              xlabel="return τ", ylabel="fraction > τ",
                                              labelsize="small", ticklabelsize="small")
         ax.set_xscale("symlog")
+        ax.set_xlim(taus.min(), taus.max())
         ax.set_title(scenario.replace("HapticGym/", ""), fontsize="small")
     axes[0][-1].legend(fontsize="x-small", loc="upper right")
     fig.tight_layout()
