@@ -45,7 +45,7 @@ import numpy as np
 import haptic_gym
 from agents.evaluate import env_kwargs_for
 from agents.policy import AgentLoadError, load_agent
-from baselines.evaluate import write_json
+from baselines.evaluate import TABLE_METRICS, write_json
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import baseline_factory, evaluate_policy
 from haptic_gym.metrics import STABILITY_CLASSES
@@ -56,16 +56,13 @@ from haptic_gym.reporting import replace_block
 __all__ = ["METRICS", "aggregate", "clearance", "evaluate_controllers", "iqm", "load_runs",
            "markdown_report", "probability_of_improvement", "score_matrix"]
 
-#: (record key, label, scale) of the IQM columns: the score, then the physical metrics (lower
-#: is better for every one).
+#: (record key, label, scale) of the IQM columns: the score, the active energy generated, then
+#: the baseline table's physical metrics that apply to every scenario (lower is better for each).
 METRICS = (
     ("return", "return (score)", 1.0),
     ("active_energy", "active E [mJ]", 1e3),
-    ("pc_impulse", "PC impulse [N s]", 1.0),
-    ("pc_peak_force", "PC peak [N]", 1.0),
-    ("mode_excitation", "mode exc. [uJ]", 1e6),
-    ("transparency_error", "transp. err. [N]", 1.0),
-    ("max_penetration", "max pen. [mm]", 1e3),
+    *(c for c in TABLE_METRICS if c[0] in ("pc_impulse", "pc_peak_force", "mode_excitation",
+                                           "transparency_error", "max_penetration")),
 )
 
 #: Bootstrap replications and seed: the intervals are reproducible run to run.

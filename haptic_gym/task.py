@@ -369,10 +369,9 @@ class FixedSampler:
 
     def __init__(self, scenario: Scenario, randomize_hand: bool = False,
                  split: str = "train") -> None:
-        check_split(split)
         self.scenario = scenario
         self.randomize_hand = randomize_hand
-        self.split = split
+        self.split = check_split(split)
 
     def sample(self, rng: np.random.Generator) -> Scenario:
         """The scenario of the next episode (rejection-samples the hand into the split)."""
