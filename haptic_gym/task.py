@@ -1,7 +1,7 @@
 """The task role: which episode to run, what the agent sees, what it is paid, when it ends.
 
 Nothing here integrates the plant (that is :mod:`haptic_gym.physics` and
-:mod:`haptic_gym.servo`). The observation (:func:`write_frame`), the reward terms
+:mod:`haptic_gym.servo`). The observation (:func:`observation_frame`), the reward terms
 (:func:`reward_terms`) and the termination (:func:`episode_end`) are compiled functions over
 what the servo tick sensed and a per-episode record (:data:`EPISODE_DTYPE`); the env core
 (:mod:`haptic_gym.envs.core`) calls them once per env per tick, and the Gymnasium envs only wire a
@@ -53,12 +53,12 @@ __all__ = [
     "episode_end",
     "force_scale",
     "intent_position",
+    "observation_frame",
     "reward_terms",
     "signed_log",
     "signed_log_inverse",
     "start_episode",
-    "write_frame",
-]
+    ]
 
 #: Upper end of the learned series-PC damping [N s/m]: a one-count (0.03 mm) move per 0.5 ms
 #: sample at this damping asks for 60 N, far beyond the PHANToM's 8.5 N, so every force the
@@ -283,33 +283,36 @@ def _clipped(value: float) -> float:
 
 
 @numba.njit(cache=True, inline="always")
-def write_frame(state, last_pc_force: float, force_unit: float, privileged: bool,
-                frame: np.ndarray) -> None:
-    """One observation frame (:data:`FEATURES`, then :data:`PRIVILEGED_FEATURES` if
-    ``privileged``) from the state the servo tick sensed, each feature clipped to
-    ``[-OBS_BOUND, OBS_BOUND]`` and written into ``frame`` (float32)."""
+def observation_frame(state, last_pc_force: float, force_unit: float,
+                      privileged: bool) -> tuple[float, ...]:
+    """One observation frame from the state the servo tick sensed: :data:`FEATURES`, then
+    :data:`PRIVILEGED_FEATURES` (0 unless ``privileged``), each clipped to
+    ``[-OBS_BOUND, OBS_BOUND]``; the env keeps the first ``frame_dim`` as float32."""
     e_obsv, e_mf = state.observed_energy, state.model_free_reference
     predicted = predicted_energy(e_obsv, state.reference_force, state.displacement)
-    frame[0] = _clipped(state.position / OBS_POSITION_SCALE)
-    frame[1] = _clipped(state.velocity / OBS_VELOCITY_SCALE)
-    frame[2] = _clipped(state.ve_force / force_unit)
-    frame[3] = _clipped(signed_log(e_obsv))
-    frame[4] = _clipped(signed_log(e_mf))
-    frame[5] = _clipped(signed_log(e_obsv - e_mf))
-    frame[6] = _clipped(signed_log(predicted))
-    frame[7] = _clipped(last_pc_force / force_unit)
-    frame[8] = 1.0 if state.in_contact else 0.0
+    model_reference = model_deficit = 0.0
     if privileged:
-        frame[9] = _clipped(signed_log(state.model_reference))
-        frame[10] = _clipped(signed_log(e_obsv - state.model_reference))
+        model_reference = _clipped(signed_log(state.model_reference))
+        model_deficit = _clipped(signed_log(e_obsv - state.model_reference))
+    return (_clipped(state.position / OBS_POSITION_SCALE),
+            _clipped(state.velocity / OBS_VELOCITY_SCALE),
+            _clipped(state.ve_force / force_unit),
+            _clipped(signed_log(e_obsv)),
+            _clipped(signed_log(e_mf)),
+            _clipped(signed_log(e_obsv - e_mf)),
+            _clipped(signed_log(predicted)),
+            _clipped(last_pc_force / force_unit),
+            1.0 if state.in_contact else 0.0,
+            model_reference,
+            model_deficit)
 
 
 @numba.njit(cache=True, inline="always")
 def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_force: float,
                  deficit_before: float, deficit_after: float, actuator_velocity: float,
-                 gripper_velocity: float, terms: np.ndarray) -> None:
-    """The reward terms of one step (:data:`REWARD_TERMS`, :class:`RewardWeights` defines
-    each), dimensionless, written into ``terms``.
+                 gripper_velocity: float) -> tuple[float, ...]:
+    """The reward terms of one step (:data:`REWARD_TERMS` order, :class:`RewardWeights`
+    defines each), dimensionless.
 
     Args:
         episode: the env's episode record (units, the last delivered PC force).
@@ -319,7 +322,6 @@ def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_fo
         deficit_before, deficit_after: ``max(0, S + D - E_obsv)`` at ``k`` and ``k + 1`` [J].
         actuator_velocity, gripper_velocity: ``v_0, v_1`` at ``t_k+1`` [m/s] (the internal
             mode's ends).
-        terms: ``(len(REWARD_TERMS),)``.
     """
     f_unit, e_unit = episode.force_unit, episode.energy_unit
     pc_share = delivered_pc_force / f_unit
@@ -328,13 +330,13 @@ def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_fo
     # Active energy generated over this step: the rise of the deficit below the model
     # reference. Its episode sum is the energy the port generated beyond its reference
     # (metrics' active_energy); a deficit that merely persists costs nothing more.
-    terms[0] = max(0.0, deficit_after - deficit_before) / e_unit
-    terms[1] = abs(delivered_pc_force) / f_unit
-    terms[2] = pc_share * pc_share
-    terms[3] = pc_change * pc_change
-    terms[4] = (mode_kinetic_energy(episode.reduced_mass, actuator_velocity, gripper_velocity)
-                / e_unit)
-    terms[5] = transparency * transparency
+    return (max(0.0, deficit_after - deficit_before) / e_unit,
+            abs(delivered_pc_force) / f_unit,
+            pc_share * pc_share,
+            pc_change * pc_change,
+            mode_kinetic_energy(episode.reduced_mass, actuator_velocity, gripper_velocity)
+            / e_unit,
+            transparency * transparency)
 
 
 @numba.njit(cache=True)

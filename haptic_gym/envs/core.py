@@ -32,13 +32,13 @@ from haptic_gym.task import (
     action_to_damping,
     episode_end,
     intent_position,
+    observation_frame,
     reward_terms,
     start_episode,
-    write_frame,
 )
 
-__all__ = ["OUTPUT_KEYS", "PARALLEL_MIN_ENVS", "TASK_DTYPE", "HapticCore", "step_envs",
-           "step_envs_parallel"]
+__all__ = ["OUTPUT_KEYS", "PARALLEL_MIN_ENVS", "TASK_DTYPE", "HapticCore", "row_records",
+           "step_envs", "step_envs_parallel"]
 
 #: What the task shares across a batch: the reward weights (:data:`REWARD_TERMS` order), the
 #: termination rate, the action's damping range and the observation's layout.
@@ -51,8 +51,8 @@ TASK_DTYPE = np.dtype([
     ("num_masses", "i8"),        # device masses (the internal mode needs two)
 ], align=True)
 
-#: Columns of the step's output matrix: the reward, whether time ran out, then ``info``
-#: (``unstable`` is the termination flag).
+#: Rows of the step's output matrix (a column per env): the reward, whether time ran out, then
+#: ``info`` (``unstable`` is the termination flag).
 OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
 _REWARD, _TRUNCATED = OUTPUT_KEYS.index("reward"), OUTPUT_KEYS.index("truncated")
 _TERMS = OUTPUT_KEYS.index(REWARD_TERMS[0])
@@ -63,17 +63,20 @@ _TERMS = OUTPUT_KEYS.index(REWARD_TERMS[0])
 PARALLEL_MIN_ENVS = 256
 
 
-# The helpers that take array views are inlined into the loop over envs: a view passed to a
-# compiled function costs a reference count (tens of ns a tick), which inlining lets the
-# compiler drop.
+# Each env's rows of the observation and the outputs are records (one nested array each), like
+# its parameters and state: an env's part of a record array is reached without a view of the
+# batch's array. A view takes a reference on the batch's array, an atomic increment and
+# decrement per env that the threads of a parallel batch contend for (a third of the tick before
+# this layout; ``python -m haptic_gym.bench`` measures the step).
 @numba.njit(cache=True, inline="always")
 def _push_frame(state, episode, task, observation: np.ndarray) -> None:
     """Shift the env's stacked frames one back and write the newest first."""
     d = task.frame_dim
     for j in range(observation.shape[0] - 1, d - 1, -1):
         observation[j] = observation[j - d]
-    write_frame(state, episode.last_pc_force, episode.force_unit, task.privileged,
-                observation[:d])
+    frame = observation_frame(state, episode.last_pc_force, episode.force_unit, task.privileged)
+    for j in range(d):
+        observation[j] = frame[j]
 
 
 @numba.njit(cache=True, inline="always")
@@ -101,14 +104,14 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
 
     delivered = delivered_pc_force(ve_force, pc_force, params.max_force)
     z = state.plant
-    terms = out[_TERMS : _TERMS + len(REWARD_TERMS)]
-    reward_terms(episode, ve_force, delivered, applied, deficit_before,
-                 max(0.0, state.model_reference - state.observed_energy),
-                 z[n_mass] if n_mass >= 2 else 0.0, z[n_mass + 1] if n_mass >= 2 else 0.0,
-                 terms)
+    terms = reward_terms(episode, ve_force, delivered, applied, deficit_before,
+                         max(0.0, state.model_reference - state.observed_energy),
+                         z[n_mass] if n_mass >= 2 else 0.0,
+                         z[n_mass + 1] if n_mass >= 2 else 0.0)
     cost = 0.0
-    for j in range(terms.shape[0]):  # summed in REWARD_TERMS order, left to right
+    for j in range(len(terms)):  # summed in REWARD_TERMS order, left to right
         cost += shared.weights[j] * terms[j]
+        out[_TERMS + j] = terms[j]
     episode.step = k + 1
     episode.last_pc_force = delivered
     finite = _all_finite(z) and np.isfinite(state.observed_energy)
@@ -148,13 +151,15 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
             :data:`TASK_DTYPE`), ``(1,)``.
         params, state, episodes: per-env records, ``(num_envs,)``; state and episodes advance.
         actions: ``a`` per env, finite (checked by the env), clipped to [-1, 1] here.
-        observation: ``(num_envs, history * frame_dim)`` float32, advanced in place.
-        outputs: ``(num_envs, len(OUTPUT_KEYS))``: reward, truncation and ``info``.
+        observation: ``(num_envs,)`` records of ``values``, ``history * frame_dim`` float32
+            (:func:`row_records`), advanced in place.
+        outputs: ``(num_envs,)`` records of ``values``, ``len(OUTPUT_KEYS)`` floats: reward,
+            truncation and ``info``.
         record: ``(num_envs,)`` servo records of the sample just acted on.
     """
     for env in range(state.shape[0]):
         _step_env(loop[0], task[0], params[env], state[env], episodes[env], actions[env],
-                  observation[env], outputs[env], record[env])
+                  observation[env].values, outputs[env].values, record[env])
 
 
 @numba.njit(cache=True, parallel=True)
@@ -164,7 +169,7 @@ def step_envs_parallel(loop, task, params, state, episodes, actions: np.ndarray,
     arithmetic is the same, so are its bits."""
     for env in numba.prange(state.shape[0]):
         _step_env(loop[0], task[0], params[env], state[env], episodes[env], actions[env],
-                  observation[env], outputs[env], record[env])
+                  observation[env].values, outputs[env].values, record[env])
 
 
 @numba.njit(cache=True)
@@ -173,8 +178,14 @@ def _start_rows(loop, task, params, state, episodes, rows: np.ndarray, plant_sta
     for i in range(rows.shape[0]):
         env = rows[i]
         start_env(loop[0], params[env], state[env], plant_states[i], 0.0)
-        fill(observation[env], 0.0)
-        _push_frame(state[env], episodes[env], task[0], observation[env])
+        fill(observation[env].values, 0.0)
+        _push_frame(state[env], episodes[env], task[0], observation[env].values)
+
+
+def row_records(num_envs: int, width: int, dtype: type) -> np.ndarray:
+    """``num_envs`` records of one field, ``values``: ``width`` numbers of ``dtype`` per env.
+    ``rows["values"]`` is the same memory as a C-contiguous ``(num_envs, width)`` array."""
+    return records(num_envs, np.dtype([("values", dtype, (width,))]))
 
 
 def _compiled(dispatcher, args: tuple):
@@ -242,10 +253,13 @@ class HapticCore:
         m = servo.plant.state_dim
         self.state = records(num_envs, state_dtype(m, int(servo.delay_steps)))
         self.episodes = records(num_envs, EPISODE_DTYPE)
-        self.observation = np.zeros((num_envs, config.history * config.frame_dim),
-                                    dtype=np.float32)
+        # The kernel takes the record arrays, Python their plain (num_envs, width) views.
+        self._observation_rows = row_records(num_envs, config.history * config.frame_dim,
+                                             np.float32)
+        self.observation = self._observation_rows["values"]
         self.actions = np.zeros(num_envs)
-        self.outputs = np.zeros((num_envs, len(OUTPUT_KEYS)))
+        self._output_rows = row_records(num_envs, len(OUTPUT_KEYS), np.float64)
+        self.outputs = self._output_rows["values"]
         self.record = records(num_envs, record_dtype(m))
         self._kernel = step_envs_parallel if num_envs >= PARALLEL_MIN_ENVS else step_envs
         self.recorder: list[np.ndarray] | None = None
@@ -255,7 +269,7 @@ class HapticCore:
         plant_states = np.stack([start_episode(template, self.episodes[env])
                                  for env in range(num_envs)])
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes,
-                    np.arange(num_envs), plant_states, self.observation)
+                    np.arange(num_envs), plant_states, self._observation_rows)
 
     def __getstate__(self) -> dict:
         # The compiled entry point is not picklable; a copy finds it again on its first step.
@@ -309,7 +323,7 @@ class HapticCore:
             self.scenarios[row] = scenario
             plant_states.append(start_episode(scenario, self.episodes[row]))
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes, index,
-                    np.stack(plant_states), self.observation)
+                    np.stack(plant_states), self._observation_rows)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | float) -> None:
@@ -319,7 +333,7 @@ class HapticCore:
         ``observation`` and ``record``."""
         self.actions[:] = actions
         args = (self.loop, self.task, self.params, self.state, self.episodes, self.actions,
-                self.observation, self.outputs, self.record)
+                self._observation_rows, self._output_rows, self.record)
         if self._compiled_step is None:
             self._kernel(*args)
             self._compiled_step = _compiled(self._kernel, args)
