@@ -7,7 +7,8 @@ velocity ``v_h`` are held, so between two *friction events* the plant is linear:
 - **slip** in direction ``s = sign(v_0)``: ``z' = A z + B [f_a - s f_c, v_h]`` (kinetic friction
   ``f_c`` opposing the motion);
 - **stick** (``v_0 = 0``): the actuator mass is clamped, ``x_0' = v_0' = 0``, and the rest of the
-  chain moves against it; static friction supplies the holding force
+  chain moves against it (``x_0`` enters its rows as a fixed wall, ``f_a`` not at all: it acts on
+  the stuck mass only); static friction supplies the holding force
   ``F_hold = m_0 a_0,free = f_a - k_0 (x_0 - x_1) + b_0 v_1 + ...`` (the acceleration row of
   ``A, B`` times ``m_0``) as long as ``|F_hold| <= f_c`` (static and kinetic levels equal).
 
@@ -39,9 +40,16 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from haptic_gym.physics import continuous_matrices, copy_into, transition_step, zoh_discretize
+from haptic_gym.physics import (
+    INPUT_INTENT_VELOCITY,
+    continuous_matrices,
+    copy_into,
+    transition_step,
+    zoh_discretize,
+)
 
-__all__ = ["FRICTION_LEVELS", "FrictionTables", "friction_step", "friction_tables"]
+__all__ = ["FRICTION_LEVELS", "FrictionTables", "clamped_tables", "friction_step",
+           "friction_tables", "stuck_part"]
 
 #: Binary subdivision levels of the servo period: an event is located to ``dT / 2^(levels-1)``.
 FRICTION_LEVELS = 24
@@ -59,7 +67,13 @@ class FrictionTables:
     Attributes:
         slip: ``(num_envs, levels, m, m + 2)``: ``[A_d | B_d]`` of the free plant for
             ``h_j = dT / 2^j``; level 0 is the plant's own one-period step.
-        stick: the same with the actuator mass clamped (its acceleration row zeroed).
+        stick: ``(num_envs, levels, m - 2, m)``: the same with the actuator mass clamped (its
+            acceleration row zeroed), kept where it is not known beforehand: the rows of the
+            states other than ``x_0`` and ``v_0`` (which hold, ``v_0 = 0``), without the ``v_0``
+            column (it multiplies 0) and the ``f_a`` column (zero), so ``m - 1`` state columns
+            in order, then ``v_h``: 15 numbers a level instead of 35 for the PHANToM's five
+            states, and the same bits, since every product left out is an exact zero
+            (``tests/test_friction.py`` checks it against the full table).
         holding_row: ``(num_envs, m + 2)``: ``m_0 [A | B]`` of the actuator's acceleration row:
             ``holding_row . [z, f_a, v_h]`` is the force static friction must supply to keep the
             actuator at rest [N].
@@ -83,14 +97,29 @@ class FrictionTables:
         return self.select(slice(env, env + 1))
 
 
-def _tables_one(a: np.ndarray, b: np.ndarray, servo_dt: float, velocity_index: int,
-                actuator_mass: float, levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def clamped_tables(a: np.ndarray, b: np.ndarray, velocity_index: int,
+                   periods: np.ndarray) -> np.ndarray:
+    """``[A_d | B_d]`` ``(len(periods), m, m + 2)`` of the plant ``A, B`` with the actuator mass
+    clamped (its acceleration row zeroed), in full: :class:`FrictionTables` keeps a part."""
     a_stick, b_stick = a.copy(), b.copy()
     a_stick[velocity_index] = 0.0
     b_stick[velocity_index] = 0.0
+    return np.concatenate(zoh_discretize(a_stick, b_stick, periods), axis=-1)
+
+
+def stuck_part(clamped: np.ndarray, velocity_index: int, position_index: int) -> np.ndarray:
+    """The part of :func:`clamped_tables` that :attr:`FrictionTables.stick` keeps."""
+    m = clamped.shape[-2]
+    rows = [i for i in range(m) if i not in (position_index, velocity_index)]
+    columns = [j for j in range(m) if j != velocity_index] + [m + INPUT_INTENT_VELOCITY]
+    return clamped[..., rows, :][..., columns]
+
+
+def _tables_one(a: np.ndarray, b: np.ndarray, servo_dt: float, velocity_index: int,
+                actuator_mass: float, levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     periods = servo_dt / 2.0 ** np.arange(levels)
     slip = np.concatenate(zoh_discretize(a, b, periods), axis=-1)
-    stick = np.concatenate(zoh_discretize(a_stick, b_stick, periods), axis=-1)
+    stick = stuck_part(clamped_tables(a, b, velocity_index, periods), velocity_index, 0)
     holding = actuator_mass * np.concatenate([a[velocity_index], b[velocity_index]])
     return slip, stick, holding
 
@@ -159,6 +188,40 @@ def _event(regime: int, direction: float, row: np.ndarray, z: np.ndarray, force:
 
 
 @numba.njit(cache=True)
+def _stuck_step(stick: np.ndarray, z: np.ndarray, intent_velocity: float, vi: int, pi: int,
+                out: np.ndarray) -> None:
+    """One exact segment with the actuator stuck: ``x_0`` and ``v_0 = 0`` hold, every other
+    state is its row of the stuck table (:attr:`FrictionTables.stick`), summed left to right
+    in the full table's order (:func:`~haptic_gym.physics.transition_step`)."""
+    m = z.shape[0]
+    row = 0
+    for i in range(m):
+        if i == pi or i == vi:
+            out[i] = z[i]
+            continue
+        acc = 0.0
+        column = 0
+        for j in range(m):
+            if j == vi:
+                continue
+            term = stick[row, column] * z[j]
+            acc = term if column == 0 else acc + term
+            column += 1
+        out[i] = acc + stick[row, column] * intent_velocity
+        row += 1
+
+
+@numba.njit(cache=True)
+def _segment(regime: int, slip: np.ndarray, stick: np.ndarray, level: int, z: np.ndarray,
+             force: float, intent_velocity: float, vi: int, pi: int, out: np.ndarray) -> None:
+    """One exact segment of ``dT / 2^level`` in ``regime`` (``force`` net of friction)."""
+    if regime == _SLIP:
+        transition_step(slip[level], z, force, intent_velocity, out)
+    else:
+        _stuck_step(stick[level], z, intent_velocity, vi, pi, out)
+
+
+@numba.njit(cache=True)
 def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z: np.ndarray,
              force: float, intent_velocity: float, friction: float, vi: int, pi: int,
              trial: np.ndarray) -> float:
@@ -176,7 +239,6 @@ def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z: np.ndarray
     events = 0
     while done < total:
         regime, direction = _regime(row, z, force, intent_velocity, friction, vi)
-        table = slip if regime == _SLIP else stick
         f_seg = force - direction * friction
         check = events < MAX_EVENTS_PER_PERIOD
         remaining = total - done
@@ -189,7 +251,7 @@ def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z: np.ndarray
             size = 1 << (levels - 1 - j)
             if advanced + size > remaining:
                 continue
-            transition_step(table[j], z, f_seg, intent_velocity, trial)
+            _segment(regime, slip, stick, j, z, f_seg, intent_velocity, vi, pi, trial)
             if check and _event(regime, direction, row, trial, force, intent_velocity,
                                 friction, vi):
                 hit = True
@@ -198,7 +260,7 @@ def step_env(slip: np.ndarray, stick: np.ndarray, row: np.ndarray, z: np.ndarray
             advanced += size
         if hit and advanced < remaining:
             # The event lies within the next finest unit: take it, then apply the event.
-            transition_step(table[levels - 1], z, f_seg, intent_velocity, trial)
+            _segment(regime, slip, stick, levels - 1, z, f_seg, intent_velocity, vi, pi, trial)
             copy_into(trial, z)
             advanced += 1
             if regime == _SLIP:

@@ -160,7 +160,8 @@ def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
         ("virtual_coupling_stiffness", "f8"),  # pc="virtual-coupling"'s K_c [N/m]
         ("pspm_stiffness", "f8"),     # pc="pspm"'s spring K, the VE's design stiffness [N/m]
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
-        ("stick", "f8", (friction_levels, *transition)),  # the same, the actuator stuck
+        # The stuck actuator's part of the same (FrictionTables.stick).
+        ("stick", "f8", (friction_levels, max(state_dim - 2, 0), state_dim)),
         ("holding", "f8", (state_dim + 2,)),  # m_0 [A | B] of the actuator's acceleration row
     ], align=True)
 

@@ -15,9 +15,21 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from haptic_gym.friction import friction_step, friction_tables
-from haptic_gym.params import PHANTOM, DeviceParams, HandParams
-from haptic_gym.physics import flexible_plant, mechanical_energy
+from haptic_gym.friction import (
+    FRICTION_LEVELS,
+    _stuck_step,
+    clamped_tables,
+    friction_step,
+    friction_tables,
+    stuck_part,
+)
+from haptic_gym.params import FIRM_HAND, LIGHT_HAND, PHANTOM, DeviceParams, HandParams
+from haptic_gym.physics import (
+    continuous_matrices,
+    flexible_plant,
+    mechanical_energy,
+    transition_step,
+)
 
 DT = 5e-4
 BLOCK = DeviceParams(masses=(0.07,), link_stiffnesses=(), link_dampings=(),
@@ -166,6 +178,38 @@ def test_zero_friction_gives_the_plants_own_step_bit_for_bit(state, force, inten
     expected = plant.step(z, np.array([force]), np.array([intent]))
     got = friction_step(tables, z, np.array([force]), np.array([intent]), 0.0)
     assert np.array_equal(got, expected)
+
+
+@pytest.mark.parametrize(("device", "hand"), [(PHANTOM, HandParams()), (PHANTOM, LIGHT_HAND),
+                                            (PHANTOM, FIRM_HAND), (BLOCK, None)])
+def test_the_stuck_table_steps_as_the_full_clamped_table(device, hand) -> None:
+    # The full clamped [A_d | B_d]: a stuck actuator stays exactly (x_0 row e_x0 but for its v_0
+    # column, which multiplies v_0 = 0; v_0 row e_v0), and f_a, acting on the stuck mass only,
+    # enters no row.
+    n = device.num_masses
+    a, b = continuous_matrices(device, hand)
+    periods = DT / 2.0 ** np.arange(FRICTION_LEVELS)
+    full = clamped_tables(a, b, n, periods)
+    m = a.shape[0]
+    assert np.all(full[:, :, m] == 0.0)
+    unit = np.eye(m + 2)
+    assert np.array_equal(full[:, n], np.broadcast_to(unit[n], full[:, n].shape))
+    position_row = full[:, 0, :].copy()
+    position_row[:, n] = 0.0
+    assert np.array_equal(position_row, np.broadcast_to(unit[0], position_row.shape))
+    stick = stuck_part(full, n, 0)
+    assert stick.shape == (FRICTION_LEVELS, m - 2, m)
+    assert np.array_equal(friction_tables([device], [hand], DT).stick[0], stick)
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        z = rng.normal(0.0, 1.0, m) * 10.0 ** rng.uniform(-6, 0, m)
+        z[n] = 0.0  # stuck
+        force, intent = rng.normal(0.0, 2.0), rng.normal(0.0, 0.1)
+        level = int(rng.integers(FRICTION_LEVELS))
+        expected, got = np.empty(m), np.empty(m)
+        transition_step(full[level], z, force, intent, expected)
+        _stuck_step(stick[level], z, intent, n, 0, got)
+        assert got.tolist() == expected.tolist()  # the same numbers (0.0 == -0.0)
 
 
 def test_one_env_alone_gives_the_batch_row_bit_for_bit() -> None:
