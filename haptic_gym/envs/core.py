@@ -273,7 +273,15 @@ class HapticCore:
 
     def __getstate__(self) -> dict:
         # The compiled entry point is not picklable; a copy finds it again on its first step.
-        return {**self.__dict__, "_compiled_step": None}
+        # The plain views are remade from the copied records (a copied view has its own memory).
+        state = {**self.__dict__, "_compiled_step": None}
+        del state["observation"], state["outputs"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.observation = self._observation_rows["values"]
+        self.outputs = self._output_rows["values"]
 
     def _servo_config(self, scenario: Scenario):
         return batch_config([scenario], pc=self.config.pc, observer=self.config.observer)
