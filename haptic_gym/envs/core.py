@@ -55,19 +55,17 @@ TASK_DTYPE = np.dtype([
 #: ``info`` (``unstable`` is the termination flag).
 OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
 _REWARD, _TRUNCATED = OUTPUT_KEYS.index("reward"), OUTPUT_KEYS.index("truncated")
-_TERMS = OUTPUT_KEYS.index(REWARD_TERMS[0])
-(_COST, _UNSTABLE, _PC_FORCE, _APPLIED_FORCE, _OBSERVED_ENERGY, _MODEL_REFERENCE, _POSITION,
- _AGENT_DAMPING) = (OUTPUT_KEYS.index(key) for key in INFO_KEYS[len(REWARD_TERMS):])
+_TERMS, _UNSTABLE = OUTPUT_KEYS.index(REWARD_TERMS[0]), OUTPUT_KEYS.index("unstable")
 #: Batches of at least this many envs step on numba's threads (smaller ones would pay more for
 #: starting the threads than they gain).
 PARALLEL_MIN_ENVS = 256
 
 
-# Each env's rows of the observation and the outputs are records (one nested array each), like
-# its parameters and state: an env's part of a record array is reached without a view of the
-# batch's array. A view takes a reference on the batch's array, an atomic increment and
-# decrement per env that the threads of a parallel batch contend for (a third of the tick before
-# this layout; ``python -m haptic_gym.bench`` measures the step).
+# Each env's row of the observation is a record (one nested array), like its parameters and
+# state, and its outputs come back as a tuple that the loop over envs writes into its column of
+# the outputs: no view of a batch's array is made per env. A view takes a reference on the
+# batch's array, an atomic increment and decrement per env that the threads of a parallel batch
+# contend for (a third of the serial kernel's time in ``perf`` before this layout).
 @numba.njit(cache=True, inline="always")
 def _push_frame(state, episode, task, observation: np.ndarray) -> None:
     """Shift the env's stacked frames one back and write the newest first."""
@@ -89,8 +87,8 @@ def _all_finite(values: np.ndarray) -> bool:
 
 @numba.njit(cache=True, inline="always")
 def _step_env(settings, shared, params, state, episode, action: float, observation: np.ndarray,
-              out: np.ndarray, record) -> None:
-    """One servo tick of one env and the task's outputs (:data:`OUTPUT_KEYS`, into ``out``)."""
+              record) -> tuple[float, ...]:
+    """One servo tick of one env; returns the task's outputs (:data:`OUTPUT_KEYS`)."""
     dt = settings.servo_dt
     n_mass = shared.num_masses
     k = episode.step
@@ -111,7 +109,6 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     cost = 0.0
     for j in range(len(terms)):  # summed in REWARD_TERMS order, left to right
         cost += shared.weights[j] * terms[j]
-        out[_TERMS + j] = terms[j]
     episode.step = k + 1
     episode.last_pc_force = delivered
     finite = _all_finite(z) and np.isfinite(state.observed_energy)
@@ -121,16 +118,10 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     penalty = 0.0
     if ended:
         penalty = shared.termination_rate * (max(episode.num_steps - episode.step, 0) + 1)
-    out[_REWARD] = -cost - penalty
-    out[_TRUNCATED] = 1.0 if time_up else 0.0
-    out[_COST] = terms[0]
-    out[_UNSTABLE] = 1.0 if ended else 0.0
-    out[_PC_FORCE] = delivered
-    out[_APPLIED_FORCE] = applied
-    out[_OBSERVED_ENERGY] = record.observed_energy
-    out[_MODEL_REFERENCE] = record.model_reference
-    out[_POSITION] = record.position
-    out[_AGENT_DAMPING] = agent_damping
+    # OUTPUT_KEYS: the reward, truncation, then INFO_KEYS (the terms, cost, unstable, ...).
+    outputs = ((-cost - penalty, 1.0 if time_up else 0.0) + terms  # noqa: RUF005 (numba)
+               + (terms[0], 1.0 if ended else 0.0, delivered, applied, record.observed_energy,
+                  record.model_reference, record.position, agent_damping))
     if not finite:
         # Keep the state finite so the observation stays in its box; the episode ends here.
         fill(state.plant, 0.0)
@@ -139,6 +130,7 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
         state.observed_energy = state.model_free_reference = state.model_reference = 0.0
         episode.last_pc_force = 0.0
     _push_frame(state, episode, shared, observation)
+    return outputs
 
 
 @numba.njit(cache=True)
@@ -153,13 +145,15 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
         actions: ``a`` per env, finite (checked by the env), clipped to [-1, 1] here.
         observation: ``(num_envs,)`` records of ``values``, ``history * frame_dim`` float32
             (:func:`row_records`), advanced in place.
-        outputs: ``(num_envs,)`` records of ``values``, ``len(OUTPUT_KEYS)`` floats: reward,
-            truncation and ``info``.
+        outputs: ``(len(OUTPUT_KEYS), num_envs)``: reward, truncation and ``info``, a row per
+            key.
         record: ``(num_envs,)`` servo records of the sample just acted on.
     """
     for env in range(state.shape[0]):
-        _step_env(loop[0], task[0], params[env], state[env], episodes[env], actions[env],
-                  observation[env].values, outputs[env].values, record[env])
+        values = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
+                           actions[env], observation[env].values, record[env])
+        for key in range(len(values)):
+            outputs[key, env] = values[key]
 
 
 @numba.njit(cache=True, parallel=True)
@@ -168,8 +162,10 @@ def step_envs_parallel(loop, task, params, state, episodes, actions: np.ndarray,
     """:func:`step_envs` with the envs spread over numba's threads (large batches): each env's
     arithmetic is the same, so are its bits."""
     for env in numba.prange(state.shape[0]):
-        _step_env(loop[0], task[0], params[env], state[env], episodes[env], actions[env],
-                  observation[env].values, outputs[env].values, record[env])
+        values = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
+                           actions[env], observation[env].values, record[env])
+        for key in range(len(values)):
+            outputs[key, env] = values[key]
 
 
 @numba.njit(cache=True)
@@ -217,8 +213,8 @@ class HapticCore:
         sampler: the episode sampler (may be replaced between episodes).
         scenarios: each env's current scenario.
         observation: ``(num_envs, history * frame_dim)`` float32, the latest frame first.
-        outputs: the last step's ``(num_envs, len(OUTPUT_KEYS))`` outputs; ``rewards``,
-            ``terminated``, ``truncated`` and ``info`` read them.
+        outputs: the last step's ``(len(OUTPUT_KEYS), num_envs)`` outputs, a row per key;
+            ``rewards``, ``terminated``, ``truncated`` and ``info`` read them.
         record: the last step's servo records (:func:`haptic_gym.servo.record_dtype`).
         recorder: when a list, a copy of every step's ``record`` is appended to it.
 
@@ -258,8 +254,7 @@ class HapticCore:
                                              np.float32)
         self.observation = self._observation_rows["values"]
         self.actions = np.zeros(num_envs)
-        self._output_rows = row_records(num_envs, len(OUTPUT_KEYS), np.float64)
-        self.outputs = self._output_rows["values"]
+        self.outputs = np.zeros((len(OUTPUT_KEYS), num_envs))
         self.record = records(num_envs, record_dtype(m))
         self._kernel = step_envs_parallel if num_envs >= PARALLEL_MIN_ENVS else step_envs
         self.recorder: list[np.ndarray] | None = None
@@ -273,15 +268,14 @@ class HapticCore:
 
     def __getstate__(self) -> dict:
         # The compiled entry point is not picklable; a copy finds it again on its first step.
-        # The plain views are remade from the copied records (a copied view has its own memory).
+        # The plain view is remade from the copied records (a copied view has its own memory).
         state = {**self.__dict__, "_compiled_step": None}
-        del state["observation"], state["outputs"]
+        del state["observation"]
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self.observation = self._observation_rows["values"]
-        self.outputs = self._output_rows["values"]
 
     def _servo_config(self, scenario: Scenario):
         return batch_config([scenario], pc=self.config.pc, observer=self.config.observer)
@@ -341,7 +335,7 @@ class HapticCore:
         ``observation`` and ``record``."""
         self.actions[:] = actions
         args = (self.loop, self.task, self.params, self.state, self.episodes, self.actions,
-                self._observation_rows, self._output_rows, self.record)
+                self._observation_rows, self.outputs, self.record)
         if self._compiled_step is None:
             self._kernel(*args)
             self._compiled_step = _compiled(self._kernel, args)
@@ -353,22 +347,22 @@ class HapticCore:
     @property
     def rewards(self) -> np.ndarray:
         """The last step's rewards ``(num_envs,)`` (a view)."""
-        return self.outputs[:, _REWARD]
+        return self.outputs[_REWARD]
 
     @property
     def terminated(self) -> np.ndarray:
         """Whether each env's episode ended unstable on the last step."""
-        return self.outputs[:, _UNSTABLE] != 0.0
+        return self.outputs[_UNSTABLE] != 0.0
 
     @property
     def truncated(self) -> np.ndarray:
         """Whether each env's episode ran out of time on the last step."""
-        return self.outputs[:, _TRUNCATED] != 0.0
+        return self.outputs[_TRUNCATED] != 0.0
 
     @property
     def info(self) -> np.ndarray:
         """The last step's ``info`` values ``(num_envs, len(INFO_KEYS))`` (a view)."""
-        return self.outputs[:, _TERMS:]
+        return self.outputs[_TERMS:].T
 
     def recording(self) -> dict[str, np.ndarray]:
         """The recorded steps as a rollout (``(T, num_envs)`` arrays of the servo record keys,

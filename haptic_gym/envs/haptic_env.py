@@ -207,7 +207,7 @@ class HapticEnv(gym.Env):
             raise RuntimeError("the episode has ended: call reset() before step()")
         core = self.core
         core.step(validate_single_action(action))
-        reward, time_up, *values = core.outputs[0].tolist()
+        reward, time_up, *values = core.outputs[:, 0].tolist()
         info = dict(zip(INFO_KEYS, values, strict=True))
         terminated = info["unstable"] = info["unstable"] != 0.0
         truncated = time_up != 0.0

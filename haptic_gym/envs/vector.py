@@ -113,8 +113,7 @@ class HapticVectorEnv(VectorEnv):
                                "reset(options={'reset_mask': mask}) first")
         core = self.core
         core.step(a)
-        outputs = core.outputs.T.copy()
-        rewards, time_up, *columns = outputs
+        rewards, time_up, *columns = core.outputs.copy()  # one copy; its rows are the outputs
         infos: dict[str, Any] = {}
         every = self._every  # every env reports every key
         for key, value in zip(INFO_KEYS, columns, strict=True):
