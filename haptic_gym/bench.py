@@ -8,12 +8,15 @@ Measures single-env steps/s of ``HapticGym/WallContact-v0`` against ``Pendulum-v
 The machines this runs on are noisy: compare the ratios of one run, not absolute numbers across
 runs. Within a run the contenders are measured in alternating rounds and the median round is
 reported for each, so that a drift in the machine's speed falls on all of them alike. The envs are
-unwrapped (no checker wrappers), actions fixed, resets on episode end.
+unwrapped (no checker wrappers), actions fixed, resets on episode end. Our envs act with
+``a = -1`` (no learned damping) and, in the vector table's last columns, with ``a = 0`` (9.9 N s/m,
+where stick-slip events are frequent and each costs a bisection, the cost a training run pays).
 
 Also, each in a fresh process: the first step's wall time with numba's on-disk cache cold (an
 empty ``NUMBA_CACHE_DIR``: everything is compiled) and warm (the same directory again); resident
 memory, reset time and throughput of ``HapticGym/Randomized-v0`` at ``--scaling`` batch sizes
-(memory per env is the growth of the resident set over the batch, divided by its size); and with
+(memory per env is the growth of the resident set over the batch, divided by its size; the
+throughput is stepped within the first episodes, resets apart); and with
 ``--main-job`` the wall time of the main job's baseline half (``python -m baselines.benchmark``,
 into a temporary directory).
 """
@@ -96,7 +99,10 @@ def vector_env_stepper(envs: gym.vector.VectorEnv, action: np.ndarray) -> Callab
 
 def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024), rounds: int = 5) -> dict:
     """All measurements and ratios (``seconds`` per env, split into ``rounds``)."""
-    haptic_action = np.array([-1.0], dtype=np.float32)
+    haptic_action = np.array([-1.0], dtype=np.float32)  # no learned damping
+    # Mid-range learned damping (9.9 N s/m): the actuator creeps and sticks, so friction events
+    # (each bisected over the sub-period transitions) are frequent, as in training.
+    damped_action = np.array([0.0], dtype=np.float32)
     import numba
 
     result: dict = {"single": {}, "vector": {}, "rounds": rounds,
@@ -113,18 +119,22 @@ def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024), rounds: int
         envs = {
             "haptic_native": gym.make_vec(ENV_ID, num_envs=n,
                                           vectorization_mode="vector_entry_point"),
+            "haptic_native_damped": gym.make_vec(ENV_ID, num_envs=n,
+                                                 vectorization_mode="vector_entry_point"),
             "CartPoleVectorEnv": gym.make_vec("CartPole-v1", num_envs=n,
                                               vectorization_mode="vector_entry_point"),
             "haptic_SyncVectorEnv": gym.vector.SyncVectorEnv(
                 [lambda: gym.make(ENV_ID).unwrapped for _ in range(n)]),
         }
-        actions = {"haptic_native": haptic_action, "CartPoleVectorEnv": np.int64(0),
-                   "haptic_SyncVectorEnv": haptic_action}
+        actions = {"haptic_native": haptic_action, "haptic_native_damped": damped_action,
+                   "CartPoleVectorEnv": np.int64(0), "haptic_SyncVectorEnv": haptic_action}
         row = _interleaved({name: vector_env_stepper(e, actions[name]) for name, e in envs.items()},
                            seconds, rounds)
         for e in envs.values():
             e.close()
         row["ratio_vs_CartPoleVectorEnv"] = row["haptic_native"] / row["CartPoleVectorEnv"]
+        row["damped_ratio_vs_CartPoleVectorEnv"] = (row["haptic_native_damped"]
+                                                    / row["CartPoleVectorEnv"])
         row["ratio_vs_SyncVectorEnv"] = row["haptic_native"] / row["haptic_SyncVectorEnv"]
         result["vector"][str(n)] = row
     return result
@@ -167,8 +177,11 @@ _SCALING = textwrap.dedent("""
     reset = time.perf_counter() - start
     actions = np.full((n, 1), -0.5, dtype=np.float32)
     envs.step(actions)
+    # Within the first episodes: the batch starts together, so its autoresets would come as
+    # one wave of n resets (the reset column's cost) at a batch-size-dependent point of the run.
+    last = int(envs.core.episodes["num_steps"].min()) - 2
     steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
+    while time.perf_counter() - start < seconds and steps < last:
         envs.step(actions)
         steps += 1
     rate = steps * n / (time.perf_counter() - start)
@@ -229,13 +242,15 @@ def report(result: dict) -> str:
         f"{s['ratio_vs_CartPole-v1']:.2f} |",
         "",
         "| num_envs | native haptic [env-steps/s] | CartPoleVectorEnv | SyncVectorEnv(haptic) "
-        "| native / CartPoleVectorEnv | native / SyncVectorEnv |",
-        "|---|---|---|---|---|---|",
+        "| native / CartPoleVectorEnv | native / SyncVectorEnv | native, a = 0 "
+        "| native, a = 0 / CartPoleVectorEnv |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for n, row in result["vector"].items():
         lines.append(f"| {n} | {row['haptic_native']:.0f} | {row['CartPoleVectorEnv']:.0f} | "
                      f"{row['haptic_SyncVectorEnv']:.0f} | {row['ratio_vs_CartPoleVectorEnv']:.2f}"
-                     f" | {row['ratio_vs_SyncVectorEnv']:.1f} |")
+                     f" | {row['ratio_vs_SyncVectorEnv']:.1f} | {row['haptic_native_damped']:.0f}"
+                     f" | {row['damped_ratio_vs_CartPoleVectorEnv']:.2f} |")
     if "first_step" in result:
         t = result["first_step"]
         lines += ["", "| first step of a fresh process | wall time [s] |", "|---|---|",
@@ -259,9 +274,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m haptic_gym.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", type=Path, help="write the measurements here")
-    parser.add_argument("--seconds", type=float, default=2.0,
+    # Rounds of a second each, alternating: this machine's speed drifts over seconds.
+    parser.add_argument("--seconds", type=float, default=6.0,
                         help="time per measurement [s], split into --rounds")
-    parser.add_argument("--rounds", type=int, default=5, help="alternating rounds per comparison")
+    parser.add_argument("--rounds", type=int, default=6, help="alternating rounds per comparison")
     parser.add_argument("--readme", type=Path, help="also replace the README's bench block")
     parser.add_argument("--scaling", type=int, nargs="*", default=[1024, 16384, 65536],
                         help="Randomized-v0 batch sizes for memory and throughput (none: skip)")

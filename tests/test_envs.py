@@ -423,4 +423,5 @@ def test_bench_runs_and_reports_every_ratio() -> None:
     assert result["single"]["haptic"] > 0 and result["single"]["ratio_vs_Pendulum-v1"] > 0
     row = result["vector"]["2"]
     assert row["haptic_native"] > 0 and row["ratio_vs_SyncVectorEnv"] > 0
+    assert row["haptic_native_damped"] > 0 and row["damped_ratio_vs_CartPoleVectorEnv"] > 0
     assert "| 2 |" in report(result)
