@@ -64,8 +64,8 @@ PARALLEL_MIN_ENVS = 256
 # Each env's row of the observation is a record (one nested array), like its parameters and
 # state, and its outputs come back as a tuple that the loop over envs writes into its column of
 # the outputs: no view of a batch's array is made per env. A view takes a reference on the
-# batch's array, an atomic increment and decrement per env that the threads of a parallel batch
-# contend for (a third of the serial kernel's time in ``perf`` before this layout).
+# batch's array, an atomic increment and decrement of a counter all threads share, per env (over
+# a third of the serial kernel's samples in ``perf`` before this layout; inlining kept them).
 @numba.njit(cache=True, inline="always")
 def _push_frame(state, episode, task, observation: np.ndarray) -> None:
     """Shift the env's stacked frames one back and write the newest first."""
