@@ -61,23 +61,35 @@ def env_kwargs_for(env_id: str, split: str, **extra) -> dict:
     return kwargs
 
 
+def agent_env_kwargs(env_id: str, split: str, trained_kwargs: dict) -> dict:
+    """Constructor kwargs of an agent's evaluation env: the agent's own observation layout and
+    weights (``trained_kwargs``, its ``agent.json``'s), the evaluation's scenario and split."""
+    return env_kwargs_for(env_id, split, **{k: v for k, v in trained_kwargs.items()
+                                            if k not in ("scenario", "split")})
+
+
+def evaluate_baseline(pc: str, env_id: str, split: str, seeds: Sequence[int],
+                      label: str) -> list[dict]:
+    """Records of the baseline PC ``pc`` on ``seeds`` (its env privileged, so that the
+    model-based reference is the VE's own)."""
+    kwargs = env_kwargs_for(env_id, split, privileged=True)
+    return evaluate_policy(pc, lambda: HapticEnv(**kwargs, pc=env_pc_for(pc)),
+                           baseline_factory(pc), seeds, label)
+
+
 def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
                  agent_paths: Sequence[Path], split: str = "test") -> list[dict]:
     """Records of every baseline and agent on ``seeds``."""
     label = f"{env_id}[{split}]"
     records: list[dict] = []
-    base_kwargs = env_kwargs_for(env_id, split, privileged=True)
     for pc in baselines:
-        records += evaluate_policy(pc, lambda pc=pc: HapticEnv(**base_kwargs, pc=env_pc_for(pc)),
-                                   baseline_factory(pc), seeds, label)
+        records += evaluate_baseline(pc, env_id, split, seeds, label)
     for path in agent_paths:
         agent = load_agent(path)
         if agent.env_id != env_id and haptic_gym.ENV_IDS[agent.env_id]["scenario"] != \
                 "randomized":
             print(f"note: {path} was trained on {agent.env_id}", file=sys.stderr)
-        # The agent's own observation layout and weights; the evaluation's scenario and split.
-        kwargs = env_kwargs_for(env_id, split, **{k: v for k, v in agent.env_kwargs.items()
-                                                  if k not in ("scenario", "split")})
+        kwargs = agent_env_kwargs(env_id, split, agent.env_kwargs)
         name = f"agent:{agent.meta['algo']}:{Path(path).name}"
         records += evaluate_policy(name, lambda kw=kwargs: HapticEnv(**kw),
                                    lambda env, a=agent: a, seeds, label)

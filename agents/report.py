@@ -43,14 +43,13 @@ from typing import Any
 import numpy as np
 
 import haptic_gym
-from agents.evaluate import env_kwargs_for
+from agents.evaluate import agent_env_kwargs, env_kwargs_for, evaluate_baseline
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, write_json
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import baseline_factory, evaluate_policy
+from haptic_gym.evaluation import evaluate_policy
 from haptic_gym.metrics import STABILITY_CLASSES
 from haptic_gym.passivity import PC_NAMES
-from haptic_gym.policies import env_pc_for
 from haptic_gym.reporting import replace_block
 
 __all__ = ["METRICS", "aggregate", "clearance", "evaluate_controllers", "iqm", "load_runs",
@@ -121,12 +120,9 @@ def _evaluate_job(job: tuple[str, str, str, list[int]]) -> list[dict[str, Any]]:
     kind, name, env_id, seeds = job
     label = f"{env_id}[test]"
     if kind == "baseline":
-        kwargs = env_kwargs_for(env_id, "test", privileged=True)
-        return evaluate_policy(name, lambda: HapticEnv(**kwargs, pc=env_pc_for(name)),
-                               baseline_factory(name), seeds, label)
+        return evaluate_baseline(name, env_id, "test", seeds, label)
     meta, policy = load_run_policy(Path(name))
-    kwargs = env_kwargs_for(env_id, "test", **{k: v for k, v in meta.get("env_kwargs", {}).items()
-                                               if k not in ("scenario", "split")})
+    kwargs = agent_env_kwargs(env_id, "test", meta.get("env_kwargs", {}))
     records = evaluate_policy(meta["algo"], lambda: HapticEnv(**kwargs), lambda env: policy,
                               seeds, label)
     for record in records:
