@@ -223,6 +223,7 @@ EPISODE_DTYPE = np.dtype([
     ("energy_unit", "f8"),            # F^2 / 2K [J]
     ("reduced_mass", "f8"),           # mu of the internal mode [kg] (0: none)
     ("last_pc_force", "f8"),          # delivered f_PC(k-1) [N]
+    ("intent", "f8"),                 # the intention at sample ``step`` [m], from the tick before
     ("intent_kind", "i8"),            # waypoints or sinusoid
     ("waypoint_count", "i8"),
     ("waypoint_times", "f8", (MAX_WAYPOINTS,)),      # [s]

@@ -92,7 +92,7 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     dt = settings.servo_dt
     n_mass = shared.num_masses
     k = episode.step
-    intent_now = intent_position(episode, k, dt)
+    intent_now = episode.intent
     intent_next = intent_position(episode, k + 1, dt)
     agent_damping = action_to_damping(min(max(action, -1.0), 1.0), shared.alpha_max)
     ve_force = state.ve_force
@@ -110,6 +110,7 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     for j in range(len(terms)):  # summed in REWARD_TERMS order, left to right
         cost += shared.weights[j] * terms[j]
     episode.step = k + 1
+    episode.intent = intent_next
     episode.last_pc_force = delivered
     finite = _all_finite(z) and np.isfinite(state.observed_energy)
     if not np.isfinite(cost):
@@ -174,6 +175,7 @@ def _start_rows(loop, task, params, state, episodes, rows: np.ndarray, plant_sta
     for i in range(rows.shape[0]):
         env = rows[i]
         start_env(loop[0], params[env], state[env], plant_states[i], 0.0)
+        episodes[env].intent = intent_position(episodes[env], 0, loop[0].servo_dt)
         fill(observation[env].values, 0.0)
         _push_frame(state[env], episodes[env], task[0], observation[env].values)
 
