@@ -73,6 +73,8 @@ class EnvConfig:
         alpha_max: upper end of the agent's damping [N s/m].
         device: device preset (:data:`haptic_gym.params.DEVICES`).
         observer: the port the PO watches (:data:`haptic_gym.servo.OBSERVER_PORTS`).
+        action_repeat: servo ticks each action is held for (the decision period is
+            ``action_repeat`` servo periods); the reward is summed over them.
 
     Raises:
         ValueError: naming the first argument that is out of its range or unknown.
@@ -88,6 +90,7 @@ class EnvConfig:
     alpha_max: float = DEFAULT_ALPHA_MAX
     device: str = "phantom"
     observer: str = "commanded"
+    action_repeat: int = 1
 
     def __post_init__(self) -> None:
         if self.observer not in OBSERVER_PORTS:
@@ -105,6 +108,10 @@ class EnvConfig:
         if not (isinstance(self.history, int) and not isinstance(self.history, bool)
                 and self.history >= 1):
             raise ValueError(f"history must be a whole number >= 1, got {self.history!r}")
+        if not (isinstance(self.action_repeat, (int, np.integer))
+                and not isinstance(self.action_repeat, bool) and self.action_repeat >= 1):
+            raise ValueError(f"action_repeat must be a whole number of servo ticks >= 1, got "
+                             f"{self.action_repeat!r}")
         if not (isinstance(self.alpha_max, (int, float)) and math.isfinite(self.alpha_max)
                 and self.alpha_max > 0):
             raise ValueError(f"alpha_max must be a positive damping in N s/m, got "
@@ -118,6 +125,7 @@ class EnvConfig:
             raise ValueError(f"weights must be RewardWeights or a dict, got {weights!r}")
         object.__setattr__(self, "weights", weights)
         object.__setattr__(self, "alpha_max", float(self.alpha_max))
+        object.__setattr__(self, "action_repeat", int(self.action_repeat))
 
     @property
     def features(self) -> tuple[tuple[str, str, str], ...]:

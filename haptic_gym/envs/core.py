@@ -49,6 +49,7 @@ TASK_DTYPE = np.dtype([
     ("privileged", "?"),
     ("frame_dim", "i8"),
     ("num_masses", "i8"),        # device masses (the internal mode needs two)
+    ("action_repeat", "i8"),     # servo ticks an action is held for
 ], align=True)
 
 #: Rows of the step's output matrix (a column per env): the reward, whether time ran out, then
@@ -56,6 +57,9 @@ TASK_DTYPE = np.dtype([
 OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
 _REWARD, _TRUNCATED = OUTPUT_KEYS.index("reward"), OUTPUT_KEYS.index("truncated")
 _TERMS, _UNSTABLE = OUTPUT_KEYS.index(REWARD_TERMS[0]), OUTPUT_KEYS.index("unstable")
+#: Which outputs an action held over several ticks sums (the reward, its terms and the cost);
+#: the others are the last tick's.
+_SUMMED = tuple(key in ("reward", *REWARD_TERMS, "cost") for key in OUTPUT_KEYS)
 #: Batches of at least this many envs step on numba's threads (smaller ones would pay more for
 #: starting the threads than they gain).
 PARALLEL_MIN_ENVS = 256
@@ -86,8 +90,8 @@ def _all_finite(values: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True, inline="always")
-def _step_env(settings, shared, params, state, episode, action: float, observation: np.ndarray,
-              record) -> tuple[float, ...]:
+def _tick_task(settings, shared, params, state, episode, action: float,
+               record) -> tuple[float, ...]:
     """One servo tick of one env; returns the task's outputs (:data:`OUTPUT_KEYS`)."""
     dt = settings.servo_dt
     n_mass = shared.num_masses
@@ -130,14 +134,38 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
         state.ve_force = state.reference_force = 0.0
         state.observed_energy = state.model_free_reference = state.model_reference = 0.0
         episode.last_pc_force = 0.0
-    _push_frame(state, episode, shared, observation)
     return outputs
+
+
+@numba.njit(cache=True, inline="always")
+def _step_env(settings, shared, params, state, episode, action: float, observation: np.ndarray,
+              records, outputs: np.ndarray, env: int) -> int:
+    """One agent step of one env: the action held over ``action_repeat`` servo ticks (fewer
+    when the episode ends within them), each tick's record in ``records[tick, env]``; the
+    outputs (:data:`OUTPUT_KEYS`) written into ``outputs[:, env]``, the reward, its terms and
+    the cost summed over the ticks in tick order, the rest the last tick's; then the frame.
+    Returns the ticks taken."""
+    ticks = 0
+    for tick in range(shared.action_repeat):
+        values = _tick_task(settings, shared, params, state, episode, action,
+                            records[tick, env])
+        ticks += 1
+        for key in range(len(values)):
+            if tick > 0 and _SUMMED[key]:
+                outputs[key, env] += values[key]
+            else:
+                outputs[key, env] = values[key]
+        if values[_UNSTABLE] != 0.0 or values[_TRUNCATED] != 0.0:
+            break
+    _push_frame(state, episode, shared, observation)
+    return ticks
 
 
 @numba.njit(cache=True)
 def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
-              observation: np.ndarray, outputs: np.ndarray, record) -> None:
-    """One servo tick of every env with the agent's actions, and the task's outputs.
+              observation: np.ndarray, outputs: np.ndarray, records, ticks: np.ndarray) -> None:
+    """One agent step of every env (``action_repeat`` servo ticks, fewer where an episode
+    ends within them) with the agent's actions, and the task's outputs.
 
     Args:
         loop, task: the batch's shared records (:data:`haptic_gym.servo.LOOP_DTYPE`,
@@ -148,25 +176,23 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
             (:func:`row_records`), advanced in place.
         outputs: ``(len(OUTPUT_KEYS), num_envs)``: reward, truncation and ``info``, a row per
             key.
-        record: ``(num_envs,)`` servo records of the sample just acted on.
+        records: ``(action_repeat, num_envs)`` servo records of the samples just acted on.
+        ticks: ``(num_envs,)`` receives the servo ticks each env took.
     """
     for env in range(state.shape[0]):
-        values = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
-                           actions[env], observation[env].values, record[env])
-        for key in range(len(values)):
-            outputs[key, env] = values[key]
+        ticks[env] = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
+                               actions[env], observation[env].values, records, outputs, env)
 
 
 @numba.njit(cache=True, parallel=True)
 def step_envs_parallel(loop, task, params, state, episodes, actions: np.ndarray,
-                       observation: np.ndarray, outputs: np.ndarray, record) -> None:
+                       observation: np.ndarray, outputs: np.ndarray, records,
+                       ticks: np.ndarray) -> None:
     """:func:`step_envs` with the envs spread over numba's threads (large batches): each env's
     arithmetic is the same, so are its bits."""
     for env in numba.prange(state.shape[0]):
-        values = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
-                           actions[env], observation[env].values, record[env])
-        for key in range(len(values)):
-            outputs[key, env] = values[key]
+        ticks[env] = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
+                               actions[env], observation[env].values, records, outputs, env)
 
 
 @numba.njit(cache=True)
@@ -217,8 +243,13 @@ class HapticCore:
         observation: ``(num_envs, history * frame_dim)`` float32, the latest frame first.
         outputs: the last step's ``(len(OUTPUT_KEYS), num_envs)`` outputs, a row per key;
             ``rewards``, ``terminated``, ``truncated`` and ``info`` read them.
-        record: the last step's servo records (:func:`haptic_gym.servo.record_dtype`).
-        recorder: when a list, a copy of every step's ``record`` is appended to it.
+        records: the last step's servo records (:func:`haptic_gym.servo.record_dtype`),
+            ``(action_repeat, num_envs)``: tick ``r`` of env ``i`` in ``records[r, i]``, for
+            ``r < ticks[i]``.
+        ticks: the servo ticks each env took on the last step (``action_repeat``, or fewer
+            when its episode ended within them).
+        recorder: when a list, a copy of every tick's records is appended to it, a
+            ``(ticks, num_envs)`` block per step (``ticks`` the most any env took).
 
     Raises:
         ValueError: on a batch size below 1; at reset, as :meth:`reset_envs`.
@@ -248,6 +279,7 @@ class HapticCore:
         self.task["privileged"] = config.privileged
         self.task["frame_dim"] = config.frame_dim
         self.task["num_masses"] = servo.plant.num_masses
+        self.task["action_repeat"] = config.action_repeat
         m = servo.plant.state_dim
         self.state = records(num_envs, state_dtype(m, int(servo.delay_steps)))
         self.episodes = records(num_envs, EPISODE_DTYPE)
@@ -257,7 +289,8 @@ class HapticCore:
         self.observation = self._observation_rows["values"]
         self.actions = np.zeros(num_envs)
         self.outputs = np.zeros((len(OUTPUT_KEYS), num_envs))
-        self.record = records(num_envs, record_dtype(m))
+        self.records = records((config.action_repeat, num_envs), record_dtype(m))
+        self.ticks = np.zeros(num_envs, dtype=np.int64)
         self._kernel = step_envs_parallel if num_envs >= PARALLEL_MIN_ENVS else step_envs
         self.recorder: list[np.ndarray] | None = None
         self._compiled_step = None
@@ -331,20 +364,27 @@ class HapticCore:
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | float) -> None:
-        """One servo tick of every env with the agent's actions ``a`` (finite, checked by the
-        env; clipped to [-1, 1]; the damping is ``action_to_damping(a, alpha_max)``). The
-        outputs are in ``outputs`` (``rewards``, ``terminated``, ``truncated``, ``info``),
-        ``observation`` and ``record``."""
+        """One agent step of every env with the agent's actions ``a`` (finite, checked by the
+        env; clipped to [-1, 1]; the damping is ``action_to_damping(a, alpha_max)``), held for
+        ``action_repeat`` servo ticks. The outputs are in ``outputs`` (``rewards``,
+        ``terminated``, ``truncated``, ``info``), ``observation``, ``records`` and ``ticks``."""
         self.actions[:] = actions
         args = (self.loop, self.task, self.params, self.state, self.episodes, self.actions,
-                self._observation_rows, self.outputs, self.record)
+                self._observation_rows, self.outputs, self.records, self.ticks)
         if self._compiled_step is None:
             self._kernel(*args)
             self._compiled_step = _compiled(self._kernel, args)
         else:
             self._compiled_step(*args)
         if self.recorder is not None:
-            self.recorder.append(self.record.copy())
+            self.recorder.append(self.records[: self.ticks.max()].copy())
+
+    @property
+    def record(self) -> np.ndarray:
+        """Each env's record of the last tick it took on the last step ``(num_envs,)``."""
+        if self.records.shape[0] == 1:
+            return self.records[0]
+        return self.records[self.ticks - 1, np.arange(self.num_envs)].view(np.recarray)
 
     @property
     def rewards(self) -> np.ndarray:
@@ -375,7 +415,7 @@ class HapticCore:
         """
         if not self.recorder:
             raise RuntimeError("nothing recorded: call record() before reset() and step()")
-        recorded = np.stack(self.recorder)
+        recorded = np.concatenate(self.recorder)
         out = {key: np.ascontiguousarray(recorded[key]) for key in recorded.dtype.names}
         steps = recorded.shape[0]
         out["time"] = np.arange(steps) * self.servo_dt

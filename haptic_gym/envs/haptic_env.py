@@ -11,6 +11,7 @@ import numpy as np
 from haptic_gym.envs.config import EnvConfig, make_sampler
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.envs.render import ScopeRenderer
+from haptic_gym.servo import delivered_pc_force
 from haptic_gym.task import DEFAULT_ALPHA_MAX, INFO_KEYS, RewardWeights
 
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
@@ -75,7 +76,9 @@ class HapticEnv(gym.Env):
     logarithmic over four decades, 0 at ``a = -1`` (no damping), ``alpha_max`` (default 1000) at
     ``a = 1``. Finite actions outside [-1, 1] are clipped; NaN or infinite actions raise
     ``ValueError``. With ``pc=`` a baseline PC runs inside the loop and the agent's damping adds to
-    it (a shield under the agent); ``a = -1`` then runs the baseline alone.
+    it (a shield under the agent); ``a = -1`` then runs the baseline alone. With
+    ``action_repeat=k`` one step holds the damping for ``k`` servo ticks (a decision period of
+    ``k dT``; the PC force ``alpha dx / dT`` still follows every tick's displacement).
 
     ## Observation Space
     ``Box(-50, 50, (history * d,), float32)``, the latest frame first, each frame:
@@ -105,7 +108,9 @@ class HapticEnv(gym.Env):
     transparency error ``((f_applied - f_2) / F)^2`` (``E_unit = F^2 / 2K``). Each term is in
     ``info`` every step; ``info["cost"]`` is the active-energy term (Safety-Gymnasium's
     convention). An unstable end pays once the full-scale cost (the sum of the weights) of
-    every step it cut short.
+    every step it cut short. With ``action_repeat=k`` the reward and each term in ``info`` are
+    summed over the step's ticks (in tick order), so an episode's return does not depend on
+    ``k`` but for the rounding of that sum.
 
     ## Starting State
     Device and hand at rest in static equilibrium at the first intention point (e.g. 2 cm above
@@ -115,7 +120,9 @@ class HapticEnv(gym.Env):
     ## Episode End
     ``terminated`` when the state becomes non-finite, the device strays more than 5 cm from where
     the hand's intention would hold it, or moves faster than 5 m/s (``info["unstable"] = True``);
-    ``truncated`` at the end of the scenario (2.5 s for the wall contact).
+    ``truncated`` at the end of the scenario (2.5 s for the wall contact). With
+    ``action_repeat`` a step stops at the tick the episode ends on (the last step of an episode
+    may be shorter: ``env.unwrapped.core.ticks`` says how many ticks a step took).
 
     ## Arguments
     ``scenario`` (``wall-contact``, ``active-wall``, ``resetting``, ``active-display``,
@@ -125,20 +132,24 @@ class HapticEnv(gym.Env):
     zero PC with its damping capped at ``F_max dT / q``; the successors ``energy-bounding``,
     ``energy-tank``, ``virtual-coupling``, ``pspm``: :mod:`haptic_gym.passivity`), ``weights``
     (:class:`RewardWeights` or a dict), ``privileged``, ``history`` (frames), ``alpha_max``
-    [N s/m], ``device`` (``phantom``, the flexible preset; ``rigid``, the same 70 g, encoder and
-    saturation without the internal mode: the control case), ``observer`` (``commanded``, the
+    [N s/m], ``action_repeat`` (servo ticks per step, default 1), ``device`` (``phantom``, the
+    flexible preset; ``rigid``, the same 70 g, encoder and saturation without the internal
+    mode: the control case), ``observer`` (``commanded``, the
     paper's: the PO integrates the network's output ``f_1 = f_2 + f_PC`` before saturation;
     ``delivered``: the saturated force, against references of the VE as rendered),
     ``render_mode`` (``rgb_array``: a labelled scope of position against the wall, forces and
-    observed energy against the reference, one frame per servo tick; needs matplotlib).
+    observed energy against the reference, one frame per step, every servo tick drawn in it;
+    needs matplotlib).
 
     ## Info
     Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],
     ``applied_force`` [N], ``observed_energy`` [J], ``model_reference`` [J], ``position`` [m], and
-    ``agent_damping`` [N s/m] (the agent's alpha).
+    ``agent_damping`` [N s/m] (the agent's alpha). With ``action_repeat`` the reward terms and
+    ``cost`` are the step's sums, the rest the values at its last tick.
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release; ``action_repeat`` added later with a default (1) that leaves every
+      trajectory as it was.
 
     Raises:
         ValueError: on an unknown or out-of-range argument (:class:`EnvConfig`) or
@@ -146,9 +157,9 @@ class HapticEnv(gym.Env):
         RuntimeError: on ``step`` before ``reset`` or after the episode ended.
     """
 
-    #: One ``rgb_array`` frame per servo tick: ``RecordVideo`` plays them at ``render_fps``,
-    #: 50 frames/s against the 2 kHz servo rate, i.e. 40x slow motion (pass ``fps=`` to it for
-    #: another rate).
+    #: One ``rgb_array`` frame per step (a servo tick unless ``action_repeat``): ``RecordVideo``
+    #: plays them at ``render_fps``, 50 frames/s against the 2 kHz servo rate, i.e. 40x slow
+    #: motion at one tick a step (pass ``fps=`` to it for another rate).
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
     def __init__(self, scenario: str = "wall-contact", split: str = "train",
@@ -156,7 +167,7 @@ class HapticEnv(gym.Env):
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
                  device: str = "phantom", observer: str = "commanded",
-                 render_mode: str | None = None) -> None:
+                 action_repeat: int = 1, render_mode: str | None = None) -> None:
         super().__init__()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
@@ -164,7 +175,7 @@ class HapticEnv(gym.Env):
         self.env_config = config = EnvConfig(
             scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
             weights=weights, privileged=privileged, history=history, alpha_max=alpha_max,
-            device=device, observer=observer)
+            device=device, observer=observer, action_repeat=action_repeat)
         self.weights, self.alpha_max = config.weights, config.alpha_max
         self.scenario_name, self.split, self.pc = scenario, split, pc
         self.observer = observer
@@ -213,8 +224,20 @@ class HapticEnv(gym.Env):
         truncated = time_up != 0.0
         self._episode_over = terminated or truncated
         if self._renderer is not None:
-            self._renderer.push(info)
+            self._push_scope()
         return core.observation[0].copy(), reward, terminated, truncated, info
+
+    def _push_scope(self) -> None:
+        """Every servo tick of the last step into the scope, as ``info`` reports a tick."""
+        core = self.core
+        ticks = core.records[: core.ticks[0], 0]
+        delivered = delivered_pc_force(ticks["ve_force"], ticks["pc_force"],
+                                       core.params["max_force"][0])
+        for tick, pc_force in zip(ticks, delivered, strict=True):
+            self._renderer.push({"position": tick["position"], "pc_force": pc_force,
+                                 "applied_force": tick["applied_force"],
+                                 "observed_energy": tick["observed_energy"],
+                                 "model_reference": tick["model_reference"]})
 
     def record(self, enabled: bool = True) -> None:
         """Start (or stop) keeping every servo record of the episode, for :meth:`recording`."""

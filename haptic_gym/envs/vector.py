@@ -43,7 +43,7 @@ class HapticVectorEnv(VectorEnv):
                  randomize_hand: bool = False, pc: str = "none",
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX, device: str = "phantom",
-                 observer: str = "commanded",
+                 observer: str = "commanded", action_repeat: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
                  render_mode: str | None = None) -> None:
         if not (isinstance(num_envs, int) and num_envs >= 1):
@@ -58,7 +58,7 @@ class HapticVectorEnv(VectorEnv):
         self.env_config = config = EnvConfig(
             scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
             weights=weights, privileged=privileged, history=history, alpha_max=alpha_max,
-            device=device, observer=observer)
+            device=device, observer=observer, action_repeat=action_repeat)
         self.weights, self.alpha_max = config.weights, config.alpha_max
         self.feature_names = config.feature_names
         self.num_envs = num_envs
