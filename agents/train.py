@@ -2,6 +2,7 @@
 
     python -m agents.train --algo {ppo,sac,td3} --env HapticGym/Randomized-v0
                            [--timesteps N] [--seed S | --seeds S ...] [--n-envs K] [--out DIR]
+                           [--env-kwargs action_repeat:10 ...]
 
 Hyperparameters come from ``agents/hyperparams/{algo}.yml`` (rl-zoo3's format; ``--timesteps``
 and ``--n-envs`` override it). Observations are normalised (VecNormalize, statistics saved with
@@ -40,6 +41,22 @@ def load_hyperparams(algo: str, env_id: str, conf: Path | None = None) -> dict[s
     if env_id not in table:
         raise ValueError(f"{path} has no entry for {env_id}")
     return dict(table[env_id])
+
+
+def parse_env_kwargs(items: Sequence[str] | None) -> dict[str, Any]:
+    """``--env-kwargs`` in rl-zoo3's syntax, ``key:value`` items (``action_repeat:10
+    history:4``), each value read as YAML (numbers, booleans, strings).
+
+    Raises:
+        ValueError: on an item without a ``:`` or with an empty key.
+    """
+    kwargs: dict[str, Any] = {}
+    for item in items or ():
+        key, sep, value = item.partition(":")
+        if not sep or not key:
+            raise ValueError(f"--env-kwargs takes key:value items, got {item!r}")
+        kwargs[key] = yaml.safe_load(value)
+    return kwargs
 
 
 def _evaluate_string(value: Any) -> Any:
@@ -236,6 +253,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--n-envs", type=int, help="override n_envs")
     parser.add_argument("--out", type=Path, default=Path("runs"))
     parser.add_argument("--conf", type=Path, help="hyperparameter file (rl-zoo3 format)")
+    parser.add_argument("--env-kwargs", nargs="*", metavar="KEY:VALUE",
+                        help="env options, rl-zoo3's syntax (e.g. action_repeat:10)")
     parser.add_argument("--eval-freq", type=int, default=100_000,
                         help="env-steps between validation evaluations")
     parser.add_argument("--eval-episodes", type=int, default=32,
@@ -251,9 +270,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         torch.set_num_threads(args.threads)
     try:
+        env_kwargs = parse_env_kwargs(args.env_kwargs)
         for seed in args.seeds or [args.seed]:
             run_dir = train(args.algo, args.env, args.timesteps, seed, args.n_envs, args.out,
-                            eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                            env_kwargs=env_kwargs, eval_freq=args.eval_freq,
+                            eval_episodes=args.eval_episodes,
                             progress_bar=not args.no_progress, conf=args.conf)
             print(run_dir, flush=True)
     except ValueError as exc:

@@ -16,11 +16,12 @@ import numpy as np
 
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
-from haptic_gym.policies import BaselinePolicy
+from haptic_gym.policies import CONSTANT_GRID, BaselinePolicy
 from haptic_gym.task import REWARD_TERMS
 
-__all__ = ["PHYSICAL_METRICS", "Policy", "baseline_factory", "dominance_pairs",
-           "evaluate_policy", "run_episode"]
+__all__ = ["PHYSICAL_METRICS", "Policy", "baseline_factory", "constant_returns",
+           "dominance_pairs", "evaluate_policy", "hindsight_constants", "run_episode",
+           "tune_constant"]
 
 #: The physical metrics a reward must respect, each lower-is-better, from an evaluation record:
 #: the stability class (its rank in STABILITY_CLASSES), the active energy generated beyond the
@@ -118,3 +119,76 @@ def dominance_pairs(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                                   "worse_return": rb["return"],
                                   "reward_agrees": bool(ra["return"] > rb["return"])})
     return pairs
+
+
+def constant_returns(env_kwargs: dict[str, Any], actions: Sequence[float],
+                     seeds: Sequence[int]) -> np.ndarray:
+    """The return of every constant action on every seed's episode, ``(len(actions),
+    len(seeds))``: the episodes :func:`run_episode` plays (``reset(seed=seed)`` of an env made
+    with ``env_kwargs``) and the same sums, to the bit, stepped as one native vector env per
+    action (a constant needs no observation, so the batch plays every seed at once).
+
+    Raises:
+        ValueError: on an empty ``actions`` or ``seeds``, or an action outside [-1, 1].
+    """
+    from gymnasium.vector import AutoresetMode
+
+    from haptic_gym.envs.vector import HapticVectorEnv
+
+    seeds = [int(s) for s in seeds]
+    if not seeds or not len(actions):
+        raise ValueError("constant_returns needs at least one action and one seed")
+    if not all(-1.0 <= a <= 1.0 for a in actions):
+        raise ValueError(f"constant actions must be in [-1, 1], got {list(actions)}")
+    n = len(seeds)
+    out = np.zeros((len(actions), n))
+    for row, action in enumerate(actions):
+        venv = HapticVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.DISABLED,
+                               **env_kwargs)
+        venv.reset(seed=seeds)
+        done = np.zeros(n, dtype=bool)
+        held = np.full((n, 1), action, dtype=np.float32)
+        while not done.all():
+            _, rewards, terminated, truncated, _ = venv.step(held)
+            out[row] += np.where(done, 0.0, rewards)  # + 0.0 leaves a finished sum as it is
+            ended = terminated | truncated
+            done |= ended
+            if ended.any() and not done.all():
+                venv.reset(options={"reset_mask": ended})  # a new episode, never summed
+    return out
+
+
+def tune_constant(env_kwargs: dict[str, Any], seeds: Sequence[int],
+                  grid: Sequence[float] = CONSTANT_GRID) -> dict[str, Any]:
+    """The constant damper tuned on the validation split: the action of ``grid`` with the
+    best mean return over the ``seeds``' validation episodes (the lowest damping among equals).
+
+    Returns:
+        ``{action, damping, grid, mean_returns, split, seeds}``: the choice and its record.
+
+    Raises:
+        ValueError: when ``env_kwargs`` do not select the validation split (the held-out test
+            split never chooses anything).
+    """
+    from haptic_gym.task import DEFAULT_ALPHA_MAX, action_to_damping
+
+    if env_kwargs.get("split") != "validation":
+        raise ValueError(f"the constant is tuned on the validation split, got split="
+                         f"{env_kwargs.get('split')!r}")
+    mean = constant_returns(env_kwargs, grid, seeds).mean(axis=1)
+    best = int(np.argmax(mean))  # the first maximum: the grid ascends in damping
+    alpha_max = float(env_kwargs.get("alpha_max", DEFAULT_ALPHA_MAX))
+    return {"action": float(grid[best]),
+            "damping": float(action_to_damping(float(grid[best]), alpha_max)),
+            "grid": [float(a) for a in grid], "mean_returns": mean.tolist(),
+            "split": "validation", "seeds": [int(s) for s in seeds]}
+
+
+def hindsight_constants(env_kwargs: dict[str, Any], seeds: Sequence[int],
+                        grid: Sequence[float] = CONSTANT_GRID) -> dict[int, float]:
+    """The oracle's choice: for each seed's episode, the action of ``grid`` that scored best
+    on that very episode, chosen after seeing it. Not a controller (it needs the return it is
+    about to earn); the headroom a policy that only recognised the episode and held one
+    damping could reach. Never used to choose anything."""
+    returns = constant_returns(env_kwargs, grid, seeds)
+    return {int(s): float(grid[int(np.argmax(returns[:, j]))]) for j, s in enumerate(seeds)}

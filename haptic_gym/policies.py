@@ -30,14 +30,17 @@ from haptic_gym.passivity import (
     pc_zero_threshold,
 )
 from haptic_gym.task import (
+    DEFAULT_ALPHA_MAX,
     FEATURES,
     OBS_VELOCITY_SCALE,
     PRIVILEGED_FEATURES,
+    action_to_damping,
     damping_to_action,
     signed_log_inverse,
 )
 
-__all__ = ["PLUG_LAWS", "BaselinePolicy", "env_pc_for"]
+__all__ = ["CONSTANT_GRID", "PLUG_LAWS", "BaselinePolicy", "ConstantPolicy", "RandomPolicy",
+           "env_pc_for"]
 
 #: Laws an agent's damping cannot express, or that read an energy store the observation lacks:
 #: they run as the env's ``pc=`` plug.
@@ -116,3 +119,82 @@ class BaselinePolicy:
         action = damping_to_action(self.damping(batch), self.alpha_max)
         action = action.astype(np.float32)[:, None]
         return (action[0] if single else action), None
+
+
+#: The actions over which a constant damper is tuned (on the validation split) and over which
+#: the hindsight oracle picks each episode's best: no damping (-1), then 0.5 to 40 N s/m on
+#: the logarithmic action map (``action_to_damping``: -0.4 is 1.6 N s/m, 0 is 9.9 N s/m, 0.3 is
+#: 39 N s/m), finer around the best constants of the held-out episodes' mix.
+CONSTANT_GRID = (-1.0, -0.6, -0.4, -0.3, -0.2, -0.15, -0.1, -0.05, 0.0, 0.05, 0.1, 0.15, 0.2,
+                 0.3)
+
+
+def _actions(observation: np.ndarray, values: np.ndarray | float) -> np.ndarray:
+    """``values`` shaped as SB3 answers ``observation``: ``(1,)`` for one, ``(n, 1)`` for a
+    batch, float32."""
+    obs = np.asarray(observation)
+    if obs.ndim == 1:
+        return np.full(1, values, dtype=np.float32)
+    return np.broadcast_to(np.asarray(values, dtype=np.float32), (obs.shape[0],))[:, None].copy()
+
+
+class ConstantPolicy:
+    """The simplest dissipator: one series damping for every sample of every episode, a fixed
+    ``alpha = action_to_damping(action)`` [N s/m] (the action held whatever it observes).
+
+    Args:
+        action: the action in [-1, 1] (-1: no damping).
+        alpha_max: the env's upper damping [N s/m], to report :attr:`damping`.
+
+    Raises:
+        ValueError: on an action that is not a finite number in [-1, 1].
+    """
+
+    def __init__(self, action: float, alpha_max: float = DEFAULT_ALPHA_MAX) -> None:
+        if not (isinstance(action, (int, float, np.floating)) and np.isfinite(action)
+                and -1.0 <= action <= 1.0):
+            raise ValueError(f"a constant action must be a finite number in [-1, 1], got "
+                             f"{action!r}")
+        self.action = float(action)
+        self.damping = float(action_to_damping(self.action, alpha_max))
+
+    @classmethod
+    def from_damping(cls, damping: float, alpha_max: float = DEFAULT_ALPHA_MAX
+                     ) -> ConstantPolicy:
+        """The constant policy of a damping ``alpha`` in [0, alpha_max] [N s/m].
+
+        Raises:
+            ValueError: on a damping outside that range or not finite.
+        """
+        if not (np.isfinite(damping) and 0.0 <= damping <= alpha_max):
+            raise ValueError(f"damping must be in [0, {alpha_max}] N s/m, got {damping!r}")
+        return cls(float(damping_to_action(damping, alpha_max)), alpha_max)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3's protocol: the constant action for one observation or a batch."""
+        return _actions(observation, self.action), None
+
+
+class RandomPolicy:
+    """Actions drawn uniformly from [-1, 1] at every step, from a generator seeded once, so an
+    evaluation over the same seeds in the same order repeats itself. The lower reference of a
+    learning curve: what acting without looking earns.
+
+    Args:
+        seed: the generator's seed.
+    """
+
+    def __init__(self, seed: int = 0) -> None:
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3's protocol: uniform actions (``deterministic`` changes nothing: it is the
+        policy)."""
+        obs = np.asarray(observation)
+        count = 1 if obs.ndim == 1 else obs.shape[0]
+        return _actions(observation, self.rng.uniform(-1.0, 1.0, count)), None
