@@ -404,8 +404,13 @@ SPLITS = ("train", "validation", "test")
 #: Cells per axis of the (log hand mass, log hand damping) checkerboard that holds out ``test``.
 SPLIT_CELLS = 4
 
-#: Bands of log hand stiffness over the training cells; every fourth band is ``validation``.
-VALIDATION_BANDS = 8
+#: Bands of log hand stiffness over the training cells.
+STIFFNESS_BANDS = 8
+#: The bands of :data:`STIFFNESS_BANDS` that are ``validation``: interior ones, each with
+#: training bands on both sides, so that validation interpolates between training hands and
+#: never asks for a grip stiffer or softer than any trained on (a policy's return on such hands
+#: falls as training specialises it to the ones it meets; the README's learning section).
+VALIDATION_BANDS = (2, 5)
 
 
 def check_split(split: str) -> str:
@@ -431,12 +436,13 @@ def split_of(hand: HandParams) -> str:
     """Which split a hand belongs to. The (log mass, log damping) plane is cut into a 4 x 4
     checkerboard: odd cells are ``test`` (held out, a region of hands never trained on). The
     even cells are the training distribution; there the log stiffness range is cut into 8
-    bands, and every fourth band (3 and 7) is ``validation``, interleaved with ``train`` so that
-    it samples the same hands' masses and dampings. The three are disjoint by construction."""
+    bands, and two interior ones (:data:`VALIDATION_BANDS`, 2 and 5) are ``validation``,
+    interleaved with ``train`` so that it samples the same hands' masses and dampings and lies
+    between training stiffnesses. The three are disjoint by construction."""
     if (_cell("mass", hand.mass, SPLIT_CELLS) + _cell("damping", hand.damping, SPLIT_CELLS)) % 2:
         return "test"
-    return "validation" if _cell("stiffness", hand.stiffness, VALIDATION_BANDS) % 4 == 3 \
-        else "train"
+    band = _cell("stiffness", hand.stiffness, STIFFNESS_BANDS)
+    return "validation" if band in VALIDATION_BANDS else "train"
 
 
 class RandomizedWallSampler:

@@ -151,10 +151,13 @@ def _band(key: str, value: float, bands: int) -> int:
 
 
 @pytest.mark.parametrize(("stiffness_band", "split"), [
-    (0.5, "train"), (2.5, "train"), (3.5, "validation"), (4.5, "train"), (7.5, "validation"),
+    (0.5, "train"), (1.5, "train"), (2.5, "validation"), (3.5, "train"), (4.5, "train"),
+    (5.5, "validation"), (6.5, "train"), (7.5, "train"),
 ])
-def test_validation_is_every_fourth_stiffness_band_of_the_training_cells(stiffness_band: float,
+def test_validation_is_two_interior_stiffness_bands_of_the_training_cells(stiffness_band: float,
                                                                           split: str) -> None:
+    # Bands 2 and 5 of 8: each has training bands on both sides (the stiffest and the softest
+    # hands are trained on, so validation never asks for a hand outside the training range).
     lo, hi = HAND_RANGES["stiffness"]
     stiffness = math.exp(math.log(lo) + stiffness_band / 8 * (math.log(hi) - math.log(lo)))
     assert split_of(dataclasses.replace(_hand(0.5, 0.5), stiffness=stiffness)) == split
@@ -166,7 +169,7 @@ def test_validation_is_every_fourth_stiffness_band_of_the_training_cells(stiffne
 def test_the_three_splits_draw_disjoint_regions_of_hands(scenario: str) -> None:
     """Each split's sampler (the randomised mix's, and a preset's random hands) draws only its
     own region: test hands in odd (log mass, log damping) cells, validation hands in even cells
-    and stiffness bands 3 and 7 of 8, training hands in the rest; so no hand is in two."""
+    and stiffness bands 2 and 5 of 8, training hands in the rest; so no hand is in two."""
     regions = {}
     for split in ("train", "validation", "test"):
         sampler = (RandomizedWallSampler(split) if scenario == "randomized"
@@ -174,7 +177,7 @@ def test_the_three_splits_draw_disjoint_regions_of_hands(scenario: str) -> None:
         rng = np.random.default_rng(7)
         hands = [sampler.sample(rng).hand for _ in range(40)]
         parity = {(_band("mass", h.mass, 4) + _band("damping", h.damping, 4)) % 2 for h in hands}
-        bands = {_band("stiffness", h.stiffness, 8) % 4 == 3 for h in hands}
+        bands = {_band("stiffness", h.stiffness, 8) in (2, 5) for h in hands}
         regions[split] = (parity, bands if split != "test" else None)
         assert all(split_of(h) == split for h in hands)
         assert len({(h.mass, h.stiffness, h.damping) for h in hands}) == 40
