@@ -2,7 +2,7 @@
 
     python -m agents.evaluate [--agent PATH ...] [--env HapticGym/Randomized-v0]
                               [--split test] [--seeds N] [--pc P ...] [--json PATH]
-                              [--markdown PATH]
+                              [--markdown PATH] [--no-trivial]
 
 For many training runs with interval estimates, use ``python -m agents.report``.
 
@@ -10,13 +10,16 @@ Every controller drives the same env (``split="test"``; a preset with random han
 that split, so that its seeds are distinct episodes) through
 :func:`haptic_gym.evaluation.evaluate_policy`, one episode per seed; the table gives, per
 controller, the fraction of seeds stable and the mean ± std of the return (the benchmark score)
-and of every metric of :mod:`haptic_gym.metrics`. Reloading a model and re-running gives the same
-numbers (the env and the deterministic policy are both seeded).
+and of every metric of :mod:`haptic_gym.metrics`. Beside the baselines run the trivial
+controllers (:data:`TRIVIAL`): the constant damper tuned on the validation split, a random
+policy, and the hindsight best constant per episode, marked as an oracle. Reloading a model
+and re-running gives the same numbers (the env and the deterministic policy are both seeded).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -27,9 +30,15 @@ import haptic_gym
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_outputs
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
+from haptic_gym.evaluation import (
+    baseline_factory,
+    dominance_pairs,
+    evaluate_policy,
+    hindsight_constants,
+    tune_constant,
+)
 from haptic_gym.passivity import PC_NAMES
-from haptic_gym.policies import env_pc_for
+from haptic_gym.policies import ConstantPolicy, RandomPolicy, env_pc_for
 from haptic_gym.reporting import replace_block
 from haptic_gym.task import SPLITS
 
@@ -77,13 +86,70 @@ def evaluate_baseline(pc: str, env_id: str, split: str, seeds: Sequence[int],
                            baseline_factory(pc), seeds, label)
 
 
+#: The trivial controllers every learned result is compared with (their records' names): the
+#: constant damper tuned on the validation split, a uniformly random policy, and the hindsight
+#: best constant of each episode, an oracle (it picks after seeing the episode's returns).
+TRIVIAL = ("tuned-constant", "random", "oracle-constant")
+
+#: Validation episodes the constant is tuned on: the ones ``agents.train`` selects checkpoints
+#: on (its ``EVAL_SEED``, 32 episodes), so the constant and the agents choose alike.
+TUNING_EPISODES = 32
+
+
+@functools.cache
+def tuned_constant(env_id: str) -> dict:
+    """The constant damper of ``env_id`` tuned on its validation split
+    (:func:`haptic_gym.evaluation.tune_constant` over the checkpoint-selection episodes)."""
+    from agents.train import EVAL_SEED, validation_env_kwargs
+
+    kwargs = validation_env_kwargs(env_id, env_kwargs_for(env_id, "validation"))
+    return tune_constant(kwargs, range(EVAL_SEED, EVAL_SEED + TUNING_EPISODES))
+
+
+def evaluate_trivial(env_id: str, split: str, seeds: Sequence[int],
+                     label: str) -> tuple[list[dict], dict]:
+    """Records of the :data:`TRIVIAL` controllers on ``seeds`` of ``split`` and the tuned
+    constant's record (its action, damping, grid and validation returns)."""
+    kwargs = env_kwargs_for(env_id, split)
+    choice = tuned_constant(env_id)
+    records = evaluate_policy("tuned-constant", lambda: HapticEnv(**kwargs),
+                              lambda env: ConstantPolicy(choice["action"]), seeds, label)
+    records += evaluate_policy("random", lambda: HapticEnv(**kwargs),
+                               lambda env: RandomPolicy(0), seeds, label)
+    best = hindsight_constants(kwargs, seeds)
+    for seed in seeds:
+        records += evaluate_policy("oracle-constant", lambda: HapticEnv(**kwargs),
+                                   lambda env, a=best[int(seed)]: ConstantPolicy(a), [seed],
+                                   label)
+    for record in records:
+        if record["controller"] == "oracle-constant":
+            record["oracle_action"] = best[int(record["seed"])]
+    return records, choice
+
+
+def trivial_note(env_id: str, choice: dict) -> str:
+    """One line on the trivial controllers: the tuned constant's choice and what each is."""
+    return (f"- Trivial controllers on {env_id}: `tuned-constant` holds action "
+            f"{choice['action']:g} ({choice['damping']:.3g} N s/m), the best mean return of "
+            f"{len(choice['grid'])} constants on {len(choice['seeds'])} validation episodes "
+            f"(the checkpoint-selection set; grid `haptic_gym.policies.CONSTANT_GRID`); "
+            f"`random` draws each action uniformly from [-1, 1]; `oracle-constant` holds, on "
+            f"each held-out episode, the constant of the same grid that scored best on that very "
+            f"episode: an oracle, not a controller (the headroom of recognising the episode and "
+            f"holding one damping), never used to choose anything.")
+
+
 def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
-                 agent_paths: Sequence[Path], split: str = "test") -> list[dict]:
-    """Records of every baseline and agent on ``seeds``."""
+                 agent_paths: Sequence[Path], split: str = "test",
+                 trivial: bool = True) -> list[dict]:
+    """Records of every baseline, the trivial controllers (:data:`TRIVIAL`) and every agent
+    on ``seeds``."""
     label = f"{env_id}[{split}]"
     records: list[dict] = []
     for pc in baselines:
         records += evaluate_baseline(pc, env_id, split, seeds, label)
+    if trivial:
+        records += evaluate_trivial(env_id, split, seeds, label)[0]
     for path in agent_paths:
         agent = load_agent(path)
         if agent.env_id != env_id and haptic_gym.ENV_IDS[agent.env_id]["scenario"] != \
@@ -171,6 +237,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--readme", type=Path, help="also replace the README's agents block")
+    parser.add_argument("--no-trivial", action="store_true", help="leave out the tuned "
+                        "constant, the random policy and the hindsight oracle")
     args = parser.parse_args(argv)
     if args.seeds < 1:
         print("error: --seeds must be >= 1", file=sys.stderr)
@@ -180,12 +248,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             if pc not in PC_NAMES:
                 raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
         records = evaluate_all(args.env, list(range(args.seeds)), args.pc, args.agent,
-                               args.split)
+                               args.split, trivial=not args.no_trivial)
     except (ValueError, AgentLoadError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     text = markdown_table(summarize(records, ("controller",)), COLUMNS, ("controller",))
     notes = [agent_note(path) for path in args.agent]
+    if not args.no_trivial:
+        notes.append(trivial_note(args.env, tuned_constant(args.env)))
     if notes:
         text = "\n".join(notes) + "\n\n" + text
     text += "\n\n" + per_seed_note(records) + "\n\n" + validity_note(records)

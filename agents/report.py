@@ -14,6 +14,11 @@ identical episodes as independent). Every controller drives the same episodes th
 (:class:`agents.export.NumpyPolicy`, SB3's deterministic action to 1e-5), which is what a
 2 kHz servo loop would run.
 
+Beside the baselines run the trivial controllers (``agents.evaluate.TRIVIAL``): the constant
+damper tuned on each scenario's validation split, a uniformly random policy, and the best
+constant of each held-out episode chosen in hindsight, an oracle (reported against, never
+counted among the baselines a method must clear).
+
 Statistics follow Agarwal et al. (NeurIPS 2021) through ``rliable``, per scenario: the tasks are
 the held-out episodes and the runs are the training seeds (a baseline, which has no training,
 is one run). Reported per controller: the interquartile mean (IQM) of the return (the score)
@@ -31,6 +36,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import multiprocessing
 import os
 import sys
 import warnings
@@ -43,7 +49,15 @@ from typing import Any
 import numpy as np
 
 import haptic_gym
-from agents.evaluate import agent_env_kwargs, env_kwargs_for, evaluate_baseline
+from agents.evaluate import (
+    TRIVIAL,
+    agent_env_kwargs,
+    env_kwargs_for,
+    evaluate_baseline,
+    evaluate_trivial,
+    trivial_note,
+    tuned_constant,
+)
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, write_json
 from haptic_gym.envs.haptic_env import HapticEnv
@@ -63,6 +77,10 @@ METRICS = (
     *(c for c in TABLE_METRICS if c[0] in ("pc_impulse", "pc_peak_force", "mode_excitation",
                                            "transparency_error", "max_penetration")),
 )
+
+#: Records that are oracles, not controllers: reported, never counted among the baselines a
+#: method must clear (:func:`clearance`).
+ORACLES = ("oracle-constant",)
 
 #: Bootstrap replications and seed: the intervals are reproducible run to run.
 BOOTSTRAP_REPS = 2000
@@ -116,11 +134,14 @@ def episode_seeds(env_id: str, seeds: Sequence[int]) -> list[int]:
 
 def _evaluate_job(job: tuple[str, str, str, list[int]]) -> list[dict[str, Any]]:
     """One (controller, scenario) evaluation: ``(kind, name, env_id, seeds)``, ``kind`` being
-    ``baseline`` (``name`` a PC) or ``run`` (``name`` a run folder)."""
+    ``baseline`` (``name`` a PC), ``trivial`` (the :data:`agents.evaluate.TRIVIAL` controllers)
+    or ``run`` (``name`` a run folder)."""
     kind, name, env_id, seeds = job
     label = f"{env_id}[test]"
     if kind == "baseline":
         return evaluate_baseline(name, env_id, "test", seeds, label)
+    if kind == "trivial":
+        return evaluate_trivial(env_id, "test", seeds, label)[0]
     meta, policy = load_run_policy(Path(name))
     kwargs = agent_env_kwargs(env_id, "test", meta.get("env_kwargs", {}))
     records = evaluate_policy(meta["algo"], lambda: HapticEnv(**kwargs), lambda env: policy,
@@ -148,17 +169,22 @@ def load_run_policy(run: Path) -> tuple[dict[str, Any], Any]:
 
 def evaluate_controllers(methods: dict[str, list[Path]], baselines: Sequence[str],
                          env_ids: Sequence[str], seeds: Sequence[int],
-                         workers: int = 1) -> list[dict[str, Any]]:
-    """Records of every baseline and every run on every scenario's held-out ``seeds``
-    (:func:`episode_seeds`), on ``workers`` processes."""
+                         workers: int = 1, trivial: bool = True) -> list[dict[str, Any]]:
+    """Records of every baseline, the trivial controllers and every run on every scenario's
+    held-out ``seeds`` (:func:`episode_seeds`), on ``workers`` processes."""
     chosen = {env_id: episode_seeds(env_id, seeds) for env_id in env_ids}
     jobs = [("baseline", pc, env_id, chosen[env_id]) for env_id in env_ids for pc in baselines]
+    if trivial:
+        jobs += [("trivial", "", env_id, chosen[env_id]) for env_id in env_ids]
     jobs += [("run", str(path), env_id, chosen[env_id]) for env_id in env_ids
              for paths in methods.values() for path in paths]
     if workers <= 1:
         results = [_evaluate_job(job) for job in jobs]
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # A fresh interpreter per worker: a forked child of a process whose numba threads ran
+        # (GNU OpenMP) would be killed, and torch's threads are not fork-safe either.
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             results = list(pool.map(_evaluate_job, jobs))
     records = [r for result in results for r in result]
     for record in records:
@@ -294,22 +320,29 @@ def _separation(mine: tuple[float, float, float], theirs: tuple[float, float, fl
 def clearance(summary: dict[str, Any]) -> list[str]:
     """Per scenario and learned method, for the IQM return and for the stable fraction: the
     baselines whose 95% interval it clears (lies wholly above), overlaps, or trails (lies
-    wholly below); ``clears every baseline's`` when it clears them all."""
+    wholly below); ``clears every baseline's`` when it clears them all. An oracle
+    (:data:`ORACLES`) is no baseline: where the method stands against it is said apart."""
     lines = []
     for scenario, entry in summary.items():
         for method in entry["learned"]:
             parts = []
+            controllers = [b for b in entry["baselines"] if b not in ORACLES]
+            oracles = [b for b in entry["baselines"] if b in ORACLES]
             for label, values in (("IQM return", entry["iqm"]["return"]),
                                   ("Stable fraction", entry["classes"]["stable"])):
                 groups: dict[str, list[str]] = {"clears": [], "overlaps": [], "trails": []}
-                for b in entry["baselines"]:
+                for b in controllers:
                     groups[_separation(values[method], values[b], True)].append(f"`{b}`")
                 if not groups["overlaps"] and not groups["trails"]:
-                    parts.append(f"{label}: clears every baseline's interval")
+                    part = f"{label}: clears every baseline's interval"
                 else:
-                    parts.append(f"{label}: " + "; ".join(
+                    part = f"{label}: " + "; ".join(
                         f"{verb} {', '.join(names)}" for verb, names in groups.items()
-                        if names))
+                        if names)
+                part += "".join(f" (the oracle `{o}`: it "
+                                f"{_separation(values[method], values[o], True)})"
+                                for o in oracles)
+                parts.append(part)
             lines.append(f"- {scenario}, `{method}` ({entry['runs'][method]} runs). "
                          + ". ".join(parts) + ".")
     return lines
@@ -434,6 +467,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--figures", type=Path, help="folder for profiles.png and iqm.png")
     parser.add_argument("--readme", type=Path, help="replace the README's report block")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--no-trivial", action="store_true", help="leave out the tuned "
+                        "constant, the random policy and the hindsight oracle")
     parser.add_argument("--records", type=Path, help="re-aggregate the records of an earlier "
                         "--json instead of evaluating (the same numbers: evaluation is "
                         "deterministic)")
@@ -453,12 +488,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             records = json.loads(args.records.read_text())["records"]
         else:
             records = evaluate_controllers(methods, args.pc, args.env, range(args.episodes),
-                                           args.workers)
+                                           args.workers, trivial=not args.no_trivial)
     except (ValueError, AgentLoadError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     summary = aggregate(records)
-    text = markdown_report(summary, [run_note(args.runs)] if args.runs else [])
+    notes = [run_note(args.runs)] if args.runs else []
+    if any(r["controller"] in TRIVIAL for r in records):
+        notes += [trivial_note(env_id, tuned_constant(env_id)) for env_id in args.env]
+    text = markdown_report(summary, notes)
     print(text)
     if args.json:
         write_json(args.json, {"records": records, "summary": summary})

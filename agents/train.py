@@ -68,6 +68,23 @@ def _evaluate_string(value: Any) -> Any:
     return eval(value, {"__builtins__": {}}, {"dict": dict, "nn": torch.nn})
 
 
+def _schedule(value: str):
+    """rl-zoo3's ``lin_X``: a schedule falling linearly from ``X`` to 0 over training (SB3
+    passes the remaining progress, 1 at the start, 0 at the end).
+
+    Raises:
+        ValueError: on a string that is not ``lin_`` and a positive number.
+    """
+    prefix, _, number = value.partition("_")
+    try:
+        initial = float(number)
+    except ValueError:
+        initial = float("nan")
+    if prefix != "lin" or not initial > 0:
+        raise ValueError(f"a schedule is 'lin_X' with X > 0, got {value!r}")
+    return lambda progress_remaining: progress_remaining * initial
+
+
 def build_model(algo: str, venv: Any, hyper: dict[str, Any], seed: int, log_dir: Path | None):
     """The SB3 model for ``algo`` on ``venv`` from an rl-zoo3 hyperparameter entry."""
     from stable_baselines3.common.noise import NormalActionNoise
@@ -76,6 +93,9 @@ def build_model(algo: str, venv: Any, hyper: dict[str, Any], seed: int, log_dir:
     for key in ("n_envs", "n_timesteps", "normalize", "env_wrapper", "frame_stack"):
         kwargs.pop(key, None)
     policy = kwargs.pop("policy", "MlpPolicy")
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(kwargs.get(key), str):
+            kwargs[key] = _schedule(kwargs[key])
     if "policy_kwargs" in kwargs:
         kwargs["policy_kwargs"] = _evaluate_string(kwargs["policy_kwargs"])
     noise_type, noise_std = kwargs.pop("noise_type", None), kwargs.pop("noise_std", 0.1)
@@ -184,12 +204,15 @@ EVAL_SEED = 20_000
 def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
           n_envs: int | None = None, out: Path = Path("runs"), env_kwargs: dict | None = None,
           eval_freq: int = 100_000, eval_episodes: int = 32, progress_bar: bool = True,
-          conf: Path | None = None) -> Path:
+          conf: Path | None = None, overrides: dict[str, Any] | None = None) -> Path:
     """Train, select the checkpoint on the validation split, and save; returns the run folder.
 
     The run folder's ``model.zip`` and ``obs_normalization.npz`` are the checkpoint with the
     best mean validation return (evaluated every ``eval_freq`` env-steps and at the end on the
     same ``eval_episodes`` episodes); ``last/`` holds the final model. ``agent.json`` says which.
+    ``overrides`` replace entries of the hyperparameter file (the diagnosis's one change). The
+    budget and ``eval_freq`` count agent steps; with ``action_repeat`` each is that many servo
+    ticks (``servo_ticks`` in ``agent.json``).
 
     Raises:
         ValueError: on an unknown algorithm or env id, or a non-positive budget.
@@ -199,7 +222,7 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     if env_id not in haptic_gym.ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}; choose one of "
                          f"{', '.join(haptic_gym.ENV_IDS)}")
-    hyper = load_hyperparams(algo, env_id, conf)
+    hyper = {**load_hyperparams(algo, env_id, conf), **(overrides or {})}
     n_envs = int(n_envs or hyper.get("n_envs", 1))
     timesteps = int(timesteps or float(hyper.get("n_timesteps", 1e5)))
     if n_envs < 1 or timesteps < 1 or eval_episodes < 1 or eval_freq < 1:
@@ -227,6 +250,7 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     shutil.rmtree(run_dir / "best", ignore_errors=True)
     meta = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "seed": seed,
             "timesteps": timesteps, "n_envs": n_envs, "wall_time_s": wall,
+            "servo_ticks_per_step": int(env_kwargs.get("action_repeat", 1)),
             "selected": {"split": "validation", "episodes": eval_episodes,
                          "eval_seed": EVAL_SEED, "step": callback.best_step,
                          "mean_return": callback.best_mean_reward,

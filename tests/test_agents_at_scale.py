@@ -100,7 +100,10 @@ def test_report_runs_end_to_end_with_intervals_and_profiles(two_seed_runs, tmp_p
     summary = data["summary"]
     assert set(summary) == {f"{ENV_ID}[test]", "HapticGym/Resetting-v0[test]"}
     for entry in summary.values():
-        assert entry["runs"] == {"none": 1, "zero": 1, "ppo": 2}
+        assert entry["runs"] == {"none": 1, "zero": 1, "tuned-constant": 1, "random": 1,
+                                 "oracle-constant": 1, "ppo": 2}
+        assert set(entry["improvement"]["ppo"]) == {"none", "zero", "tuned-constant", "random",
+                                                    "oracle-constant"}
         assert entry["episodes"] == 3
         for key, _, _ in report.METRICS:
             for point, lo, hi in entry["iqm"][key].values():
@@ -112,12 +115,18 @@ def test_report_runs_end_to_end_with_intervals_and_profiles(two_seed_runs, tmp_p
         assert total == pytest.approx(1.0)
         for point, lo, hi in entry["improvement"]["ppo"].values():
             assert 0.0 <= lo <= point <= hi <= 1.0
-    # 2 runs x 3 episodes x 2 scenarios of the agent, 3 x 2 of each baseline.
-    assert len(data["records"]) == 2 * 3 * 2 + 2 * 3 * 2
+    # 2 runs x 3 episodes x 2 scenarios of the agent, 3 x 2 of each baseline and trivial
+    # controller.
+    assert len(data["records"]) == 2 * 3 * 2 + 5 * 3 * 2
     assert (figures / "profiles.png").stat().st_size > 10_000
     assert (figures / "iqm.png").stat().st_size > 10_000
     text = readme.read_text()
-    assert "old" not in text and "IQM [95% CI]" in text and "P(`ppo` return" in text
+    assert "\nold\n" not in text and "IQM [95% CI]" in text and "P(`ppo` return" in text
+    # The oracle is said apart, never among the baselines a method clears, overlaps or trails.
+    for line in text.splitlines():
+        if line.startswith(f"- {ENV_ID}[test], `ppo`"):
+            head, _, oracle = line.partition("(the oracle `oracle-constant`: it ")
+            assert oracle and "oracle-constant" not in head
 
 
 def test_scores_are_laid_out_runs_by_episodes() -> None:
