@@ -12,13 +12,14 @@ unwrapped (no checker wrappers), actions fixed, resets on episode end. Our envs 
 ``a = -1`` (no learned damping) and, in the vector table's last columns, with ``a = 0`` (9.9 N s/m,
 where stick-slip events are frequent and each costs a bisection, the cost a training run pays).
 
-Also, each in a fresh process: the first step's wall time with numba's on-disk cache cold (an
-empty ``NUMBA_CACHE_DIR``: everything is compiled) and warm (the same directory again); resident
-memory, reset time and throughput of ``HapticGym/Randomized-v0`` at ``--scaling`` batch sizes
-(memory per env is the growth of the resident set over the batch, divided by its size; the
-throughput is stepped within the first episodes, resets apart); and with
-``--main-job`` the wall time of the main job's baseline half (``python -m baselines.benchmark``,
-into a temporary directory).
+Also, each in a fresh process: the envs' fork-safe threads against numba's ``prange`` at
+1024 envs (:mod:`haptic_gym.envs.threads`); the first step's wall time with numba's on-disk
+cache cold (an empty ``NUMBA_CACHE_DIR``: everything is compiled) and warm (the same directory
+again); resident memory, reset time and throughput of ``HapticGym/Randomized-v0`` at
+``--scaling`` batch sizes (memory per env is the growth of the resident set over the batch,
+divided by its size; the throughput is stepped within the first episodes, resets apart); and
+with ``--main-job`` the wall time of the main job's baseline half (``python -m
+baselines.benchmark``, into a temporary directory).
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024), rounds: int
     import numba
 
     result: dict = {"single": {}, "vector": {}, "rounds": rounds,
-                    "threads": numba.get_num_threads()}
+                    "threads": numba.config.NUMBA_NUM_THREADS}
     single = _interleaved({
         "haptic": single_env_stepper(ENV_ID, haptic_action),
         "Pendulum-v1": single_env_stepper("Pendulum-v1", np.array([0.0], dtype=np.float32)),
@@ -156,6 +157,40 @@ _FIRST_STEP = textwrap.dedent("""
     print(time.perf_counter() - start)
 """)
 
+_THREADS = textwrap.dedent("""
+    # Our fork-safe threads against numba's prange (the OpenMP layer GNU OpenMP gives here),
+    # alternating rounds in one process; a process of its own, since a process whose OpenMP
+    # threads ran cannot fork a child that lives (this benchmark forks the others).
+    import sys, json
+    import numba
+    import numpy as np
+    from haptic_gym.bench import _interleaved, vector_env_stepper
+    from haptic_gym.envs.core import _step_env
+    from haptic_gym.envs.vector import HapticVectorEnv
+
+    @numba.njit(parallel=True)
+    def step_envs_prange(loop, task, params, state, episodes, actions, observation, outputs,
+                         records, ticks):
+        for env in numba.prange(state.shape[0]):
+            ticks[env] = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
+                                   actions[env], observation[env].values, records, outputs,
+                                   env)
+
+    n, seconds, rounds = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+    threads = HapticVectorEnv(num_envs=n)
+    prange = HapticVectorEnv(num_envs=n)
+    core = prange.core
+    core._chunk_args = [(core.loop, core.task, core.params, core.state, core.episodes,
+                         core.actions, core._observation_rows, core.outputs, core.records,
+                         core.ticks)]
+    core._compiled_step = step_envs_prange
+    action = np.array([0.0], dtype=np.float32)
+    rates = _interleaved({"threads": vector_env_stepper(threads, action),
+                          "prange": vector_env_stepper(prange, action)}, seconds, rounds)
+    rates["layer"] = numba.threading_layer()
+    print(json.dumps(rates))
+""")
+
 _SCALING = textwrap.dedent("""
     import sys, time
     import numpy as np
@@ -195,6 +230,15 @@ def _python(source: str, *args: str, env: dict | None = None) -> str:
     out = subprocess.run([sys.executable, "-c", source, *args], check=True, capture_output=True,
                          text=True, env=env)
     return out.stdout.strip().splitlines()[-1]
+
+
+def threads_against_prange(num_envs: int, seconds: float, rounds: int) -> dict:
+    """Env-steps/s of the native vector env at ``num_envs`` (``a = 0``) on this package's
+    fork-safe threads and on numba's ``prange`` over the same per-env step, in one fresh
+    process, alternating rounds; and their ratio."""
+    rates = json.loads(_python(_THREADS, str(num_envs), str(seconds), str(rounds)))
+    rates["ratio"] = rates["threads"] / rates["prange"]
+    return rates
 
 
 def first_step_times() -> dict[str, float]:
@@ -251,6 +295,12 @@ def report(result: dict) -> str:
                      f"{row['haptic_SyncVectorEnv']:.0f} | {row['ratio_vs_CartPoleVectorEnv']:.2f}"
                      f" | {row['ratio_vs_SyncVectorEnv']:.1f} | {row['haptic_native_damped']:.0f}"
                      f" | {row['damped_ratio_vs_CartPoleVectorEnv']:.2f} |")
+    if "threads" in result.get("stepping", {}):
+        t = result["stepping"]
+        lines += ["", f"| {t['num_envs']} envs, a = 0 | env-steps/s |", "|---|---|",
+                  f"| fork-safe threads (the envs' own) | {t['threads']:.0f} |",
+                  f"| numba prange ({t['layer']} layer) | {t['prange']:.0f} |",
+                  f"| threads / prange | {t['ratio']:.2f} |"]
     if "first_step" in result:
         t = result["first_step"]
         lines += ["", "| first step of a fresh process | wall time [s] |", "|---|---|",
@@ -266,7 +316,7 @@ def report(result: dict) -> str:
     if "main_job_baselines_seconds" in result:
         lines += ["", f"`python -m baselines.benchmark` (the main job's baseline half): "
                       f"{result['main_job_baselines_seconds']:.0f} s"]
-    lines += ["", f"numba threads: {result.get('threads', 1)}"]
+    lines += ["", f"threads: {result.get('threads', 1)}"]
     return "\n".join(lines)
 
 
@@ -296,6 +346,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: --scaling sizes must be >= 1", file=sys.stderr)
         return 2
     result = run(args.seconds, rounds=args.rounds)
+    result["stepping"] = {"num_envs": 1024,
+                          **threads_against_prange(1024, args.seconds, args.rounds)}
     if not args.no_first_step:
         result["first_step"] = first_step_times()
     if args.scaling:

@@ -15,6 +15,7 @@ import numba
 import numpy as np
 
 from haptic_gym.envs.config import EnvConfig, Sampler
+from haptic_gym.envs.threads import chunk_bounds, run_chunks, thread_count
 from haptic_gym.physics import fill
 from haptic_gym.scenarios import Scenario, batch_config
 from haptic_gym.servo import (
@@ -38,7 +39,7 @@ from haptic_gym.task import (
 )
 
 __all__ = ["OUTPUT_KEYS", "PARALLEL_MIN_ENVS", "TASK_DTYPE", "HapticCore", "row_records",
-           "step_envs", "step_envs_parallel"]
+           "step_envs"]
 
 #: What the task shares across a batch: the reward weights (:data:`REWARD_TERMS` order), the
 #: termination rate, the action's damping range and the observation's layout.
@@ -60,8 +61,9 @@ _TERMS, _UNSTABLE = OUTPUT_KEYS.index(REWARD_TERMS[0]), OUTPUT_KEYS.index("unsta
 #: Which outputs an action held over several ticks sums (the reward, its terms and the cost);
 #: the others are the last tick's.
 _SUMMED = tuple(key in ("reward", *REWARD_TERMS, "cost") for key in OUTPUT_KEYS)
-#: Batches of at least this many envs step on numba's threads (smaller ones would pay more for
-#: starting the threads than they gain).
+#: Batches of at least this many envs are cut into chunks stepped on threads
+#: (:mod:`haptic_gym.envs.threads`; smaller ones would pay more for the hand-over than they
+#: gain).
 PARALLEL_MIN_ENVS = 256
 
 
@@ -161,7 +163,7 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
     return ticks
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
               observation: np.ndarray, outputs: np.ndarray, records, ticks: np.ndarray) -> None:
     """One agent step of every env (``action_repeat`` servo ticks, fewer where an episode
@@ -184,17 +186,6 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
                                actions[env], observation[env].values, records, outputs, env)
 
 
-@numba.njit(cache=True, parallel=True)
-def step_envs_parallel(loop, task, params, state, episodes, actions: np.ndarray,
-                       observation: np.ndarray, outputs: np.ndarray, records,
-                       ticks: np.ndarray) -> None:
-    """:func:`step_envs` with the envs spread over numba's threads (large batches): each env's
-    arithmetic is the same, so are its bits."""
-    for env in numba.prange(state.shape[0]):
-        ticks[env] = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
-                               actions[env], observation[env].values, records, outputs, env)
-
-
 @numba.njit(cache=True)
 def _start_rows(loop, task, params, state, episodes, rows: np.ndarray, plant_states: np.ndarray,
                 observation: np.ndarray) -> None:
@@ -212,16 +203,17 @@ def row_records(num_envs: int, width: int, dtype: type) -> np.ndarray:
     return records(num_envs, np.dtype([("values", dtype, (width,))]))
 
 
-def _compiled(dispatcher, args: tuple):
-    """The machine code ``dispatcher`` compiled for ``args``' types, callable without numba's
-    per-call type dispatch (about 200 ns per structured-array argument, a tenth of the single
-    env's step; ``python -m haptic_gym.bench`` measures the step). The plain function when JIT
-    is disabled (``NUMBA_DISABLE_JIT=1``)."""
+def _compiled(dispatcher, *arg_sets: tuple):
+    """The machine code ``dispatcher`` compiled for the types of the argument tuples (all of
+    one signature), callable without numba's per-call type dispatch (about 200 ns per
+    structured-array argument, a tenth of the single env's step; ``python -m haptic_gym.bench``
+    measures the step). The dispatcher itself when JIT is disabled (``NUMBA_DISABLE_JIT=1``)
+    or the tuples' types differ."""
     overloads = getattr(dispatcher, "overloads", None)
     if not overloads:
         return dispatcher
-    signature = tuple(numba.typeof(arg) for arg in args)
-    compiled = overloads.get(signature)
+    signatures = {tuple(numba.typeof(arg) for arg in args) for args in arg_sets}
+    compiled = overloads.get(signatures.pop()) if len(signatures) == 1 else None
     return dispatcher if compiled is None else compiled.entry_point
 
 
@@ -291,7 +283,8 @@ class HapticCore:
         self.outputs = np.zeros((len(OUTPUT_KEYS), num_envs))
         self.records = records((config.action_repeat, num_envs), record_dtype(m))
         self.ticks = np.zeros(num_envs, dtype=np.int64)
-        self._kernel = step_envs_parallel if num_envs >= PARALLEL_MIN_ENVS else step_envs
+        threads = thread_count() if num_envs >= PARALLEL_MIN_ENVS else 1
+        self._chunks = chunk_bounds(num_envs, min(threads, num_envs))
         self.recorder: list[np.ndarray] | None = None
         self._compiled_step = None
         self._packed_scenario: Scenario | None = None
@@ -303,14 +296,28 @@ class HapticCore:
 
     def __getstate__(self) -> dict:
         # The compiled entry point is not picklable; a copy finds it again on its first step.
-        # The plain view is remade from the copied records (a copied view has its own memory).
+        # The plain view and the chunks' views are remade from the copied records (a copied
+        # view has its own memory).
         state = {**self.__dict__, "_compiled_step": None}
         del state["observation"]
+        state.pop("_chunk_args", None)
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
         self.observation = self._observation_rows["values"]
+
+    def _step_args(self) -> list[tuple]:
+        """The kernel's arguments, one tuple per chunk of rows (views of the batch's arrays;
+        the whole arrays for a batch of one chunk)."""
+        whole = (self.loop, self.task, self.params, self.state, self.episodes, self.actions,
+                 self._observation_rows, self.outputs, self.records, self.ticks)
+        if len(self._chunks) == 1:
+            return [whole]
+        return [(self.loop, self.task, self.params[a:b], self.state[a:b],
+                 self.episodes[a:b], self.actions[a:b], self._observation_rows[a:b],
+                 self.outputs[:, a:b], self.records[:, a:b], self.ticks[a:b])
+                for a, b in self._chunks]
 
     def _servo_config(self, scenario: Scenario):
         return batch_config([scenario], pc=self.config.pc, observer=self.config.observer)
@@ -369,13 +376,15 @@ class HapticCore:
         ``action_repeat`` servo ticks. The outputs are in ``outputs`` (``rewards``,
         ``terminated``, ``truncated``, ``info``), ``observation``, ``records`` and ``ticks``."""
         self.actions[:] = actions
-        args = (self.loop, self.task, self.params, self.state, self.episodes, self.actions,
-                self._observation_rows, self.outputs, self.records, self.ticks)
         if self._compiled_step is None:
-            self._kernel(*args)
-            self._compiled_step = _compiled(self._kernel, args)
+            # The first step compiles (or loads) the kernel for these argument types, then
+            # every chunk calls its machine code directly; views are made once per batch.
+            self._chunk_args = self._step_args()
+            step_envs(*self._chunk_args[0])
+            self._compiled_step = _compiled(step_envs, *self._chunk_args)
+            run_chunks(self._compiled_step, self._chunk_args[1:])
         else:
-            self._compiled_step(*args)
+            run_chunks(self._compiled_step, self._chunk_args)
         if self.recorder is not None:
             self.recorder.append(self.records[: self.ticks.max()].copy())
 
