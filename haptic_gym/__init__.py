@@ -11,44 +11,13 @@ Importing the package registers the Gymnasium ids (:data:`ENV_IDS`)::
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
-from pathlib import Path
-
 from gymnasium.envs.registration import register, registry
 
+from haptic_gym import _compile_cache
 
-def _use_a_numba_cache_of_this_source() -> None:
-    """Point numba's on-disk cache at a directory named by a hash of the package's source.
-
-    numba checks a cached function against its own file only: a law edited in
-    ``passivity.py`` would leave the tick cached from ``servo.py`` running the old law. One
-    directory per version of the whole source cannot go stale; older ones are removed. An
-    explicit ``NUMBA_CACHE_DIR`` is left alone.
-    """
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return
-    package = Path(__file__).resolve().parent
-    digest = hashlib.sha1()
-    for path in sorted(package.rglob("*.py")):
-        digest.update(path.relative_to(package).as_posix().encode())
-        digest.update(path.read_bytes())
-    root = package / "__pycache__"
-    target = root / f"numba-{digest.hexdigest()[:16]}"
-    try:
-        target.mkdir(parents=True, exist_ok=True)
-        for old in root.glob("numba-*"):
-            if old != target:
-                shutil.rmtree(old, ignore_errors=True)
-    except OSError:  # a read-only install: numba's own fallback locations apply
-        return
-    import numba
-
-    numba.config.CACHE_DIR = str(target)
-
-
-_use_a_numba_cache_of_this_source()
+# Before any compiled function of the package is defined: its cache is this package's own
+# (haptic_gym._compile_cache), and nobody else's is touched.
+_compile_cache.install()
 
 __version__ = "0.1.0"
 
