@@ -11,8 +11,9 @@ study through a shared storage.
 appends to the same file under a lock), and an RDB URL when it has a scheme
 (``postgresql://user:pass@host/db``, ``mysql+pymysql://...``, ``sqlite:///sweep.db``), which
 workers on several machines share. Start the same command once per worker. ``--trials`` is the
-size of the whole study: a worker stops when the study holds that many finished (complete or
-pruned) trials, whoever ran them; two workers may overshoot by a trial each.
+size of the whole study: the study ends with exactly that many finished (complete or pruned)
+trials, whoever ran them (a worker handed a trial beyond them records it as a surplus, never
+run, and stops). ``--env-kwargs`` sets env options for every trial (``action_repeat:10``).
 
 Each trial trains for ``--n-timesteps`` env-steps on the training split with hyperparameters
 drawn from :data:`SEARCH_SPACES` (narrowed from rl-zoo3's for the budget of a 2-core machine),
@@ -44,6 +45,7 @@ from agents.train import (
     _evaluate_string,
     load_hyperparams,
     make_training,
+    parse_env_kwargs,
     validation_callback,
 )
 
@@ -112,7 +114,18 @@ def make_storage(storage: str) -> Any:
     if not storage:
         raise ValueError("--storage must be a file path or a database URL")
     if "://" in storage:
-        return optuna.storages.RDBStorage(storage)
+        from sqlalchemy.exc import IntegrityError, ProgrammingError
+
+        # Workers that start together on an empty database race to create Optuna's tables
+        # and types: the losers find them made (a unique-key or duplicate-object error) and
+        # connect again, when creating them is a no-op.
+        for attempt in range(6):
+            try:
+                return optuna.storages.RDBStorage(storage)
+            except (IntegrityError, ProgrammingError):
+                if attempt == 5:
+                    raise
+                time.sleep(0.1 * 2**attempt)
     from optuna.storages.journal import JournalFileBackend
 
     Path(storage).parent.mkdir(parents=True, exist_ok=True)
@@ -120,7 +133,8 @@ def make_storage(storage: str) -> Any:
 
 
 def objective(trial: Any, algo: str, env_id: str, n_timesteps: int, evaluations: int,
-              eval_episodes: int, seed: int, conf: Path | None = None) -> float:
+              eval_episodes: int, seed: int, conf: Path | None = None,
+              env_kwargs: dict | None = None) -> float:
     """Train one trial and return its last mean validation return.
 
     Raises:
@@ -130,8 +144,8 @@ def objective(trial: Any, algo: str, env_id: str, n_timesteps: int, evaluations:
 
     hyper = {**load_hyperparams(algo, env_id, conf), **SEARCH_SPACES[algo](trial)}
     n_envs = int(hyper.get("n_envs", 1))
-    model, venv, eval_venv = make_training(algo, env_id, hyper, seed, n_envs, {}, eval_episodes,
-                                           None)
+    model, venv, eval_venv = make_training(algo, env_id, hyper, seed, n_envs,
+                                           dict(env_kwargs or {}), eval_episodes, None)
     callback = validation_callback(eval_venv, None, max(1, n_timesteps // evaluations // n_envs),
                                    eval_episodes, EVAL_SEED, trial=trial,
                                    max_evaluations=evaluations)
@@ -150,14 +164,18 @@ def objective(trial: Any, algo: str, env_id: str, n_timesteps: int, evaluations:
 
 def run_worker(algo: str, env_id: str, trials: int, n_timesteps: int, storage: str,
                study_name: str, evaluations: int = 4, eval_episodes: int = 32, seed: int = 0,
-               progress_bar: bool = True, conf: Path | None = None) -> Any:
+               progress_bar: bool = True, conf: Path | None = None,
+               env_kwargs: dict | None = None) -> Any:
     """Join (or create) the study and run trials until it holds ``trials`` finished ones.
+
+    Exactly ``trials``, however many workers join: the storage numbers trials as they are
+    asked for, atomically, and a worker that is handed number ``trials`` or beyond (the
+    others hold the rest) records it as a ``surplus`` failed trial, never run, and stops.
 
     Raises:
         ValueError: on an unknown algorithm or env id, or non-positive counts.
     """
     import optuna
-    from optuna.study import MaxTrialsCallback
     from optuna.trial import TrialState
 
     if algo not in SEARCH_SPACES:
@@ -179,14 +197,34 @@ def run_worker(algo: str, env_id: str, trials: int, n_timesteps: int, storage: s
     study.set_user_attr("algo", algo)
     study.set_user_attr("env_id", env_id)
     study.set_user_attr("n_timesteps", n_timesteps)
+    if env_kwargs:
+        study.set_user_attr("env_kwargs", dict(env_kwargs))
     finished = (TrialState.COMPLETE, TrialState.PRUNED)
-    remaining = trials - len(study.get_trials(deepcopy=False, states=finished))
-    if remaining > 0:
-        study.optimize(
-            lambda t: objective(t, algo, env_id, n_timesteps, evaluations, eval_episodes, seed,
-                                conf),
-            n_trials=remaining, callbacks=[MaxTrialsCallback(trials, states=finished)],
-            show_progress_bar=progress_bar, gc_after_trial=True)
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=trials, disable=not progress_bar, desc=f"{study_name} trials")
+    while True:
+        done = len(study.get_trials(deepcopy=False, states=finished))
+        bar.n = done
+        bar.refresh()
+        if done >= trials:
+            break
+        trial = study.ask()
+        if trial.number >= trials:  # the other workers hold every remaining trial
+            trial.set_user_attr("surplus", True)
+            study.tell(trial, state=TrialState.FAIL)
+            break
+        try:
+            value = objective(trial, algo, env_id, n_timesteps, evaluations, eval_episodes,
+                              seed, conf, env_kwargs)
+        except optuna.TrialPruned:
+            study.tell(trial, state=TrialState.PRUNED)
+        except BaseException:
+            study.tell(trial, state=TrialState.FAIL)
+            raise
+        else:
+            study.tell(trial, value)
+    bar.close()
     return study
 
 
@@ -196,13 +234,15 @@ def study_summary(study: Any) -> dict[str, Any]:
 
     trials = [{"number": t.number, "state": t.state.name, "value": t.value, "params": t.params,
                "wall_time_s": t.user_attrs.get("wall_time_s"),
-               "worker_pid": t.user_attrs.get("worker_pid")} for t in study.trials]
+               "worker_pid": t.user_attrs.get("worker_pid")} for t in study.trials
+              if not t.user_attrs.get("surplus")]
     complete = [t for t in study.trials if t.state == TrialState.COMPLETE]
     out: dict[str, Any] = {"study_name": study.study_name, **study.user_attrs,
                            "trials": trials,
                            "counts": {s.name: sum(t.state == s for t in study.trials)
                                       for s in (TrialState.COMPLETE, TrialState.PRUNED,
                                                 TrialState.FAIL, TrialState.RUNNING)}}
+    out["counts"]["FAIL"] -= sum(bool(t.user_attrs.get("surplus")) for t in study.trials)
     if complete:
         best = study.best_trial
         out["best"] = {"number": best.number, "value": best.value, "params": best.params}
@@ -257,6 +297,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--summary", type=Path, help="write the study as JSON")
     parser.add_argument("--write-conf", type=Path, help="write the best trial as an rl-zoo3 "
                         "hyperparameter file")
+    parser.add_argument("--env-kwargs", nargs="*", metavar="KEY:VALUE",
+                        help="env options of every trial, rl-zoo3's syntax (action_repeat:10)")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     import optuna
@@ -270,7 +312,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         study = run_worker(args.algo, args.env, args.trials, args.n_timesteps, args.storage,
                            args.study_name, args.evaluations, args.eval_episodes, args.seed,
-                           progress_bar=not args.no_progress, conf=args.conf)
+                           progress_bar=not args.no_progress, conf=args.conf,
+                           env_kwargs=parse_env_kwargs(args.env_kwargs))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -241,23 +242,45 @@ def test_best_trial_replays_into_the_entry_it_was_drawn_as(tmp_path) -> None:
     assert best_hyperparams(study, "sac") == drawn[study.best_trial.number]
 
 
-def test_two_workers_contribute_finished_trials_to_one_journal_study(tmp_path) -> None:
-    storage, conf = tmp_path / "sweep.journal", tmp_path / "ppo.yml"
+def _postgres_url() -> str:
+    """The test database's URL (``.ci/postgres.sh start`` exports it); skips with the reason
+    where there is none, but fails in CI (``CI=true``), where ``.ci/run`` starts one."""
+    import os
+
+    url = os.environ.get("HAPTIC_GYM_TEST_POSTGRES")
+    if not url:
+        reason = ("no PostgreSQL to test against: run `source .ci/postgres.sh start` first "
+                  "(HAPTIC_GYM_TEST_POSTGRES unset)")
+        if os.environ.get("CI") == "true":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    return url
+
+
+@pytest.mark.parametrize("kind", ["journal", "postgresql"])
+def test_two_workers_contribute_finished_trials_to_one_study(kind: str, tmp_path) -> None:
+    # The multi-machine command of the README, two workers on one machine: on the journal
+    # file, and on a real PostgreSQL server.
+    conf = tmp_path / "ppo.yml"
     conf.write_text(TINY_PPO)
+    storage = str(tmp_path / "sweep.journal") if kind == "journal" else _postgres_url()
+    name = f"two-{uuid.uuid4().hex}"  # a database outlives the test: a study of its own
     command = [sys.executable, "-m", "agents.sweep", "--algo", "ppo", "--env", ENV_ID,
                "--trials", "6", "--n-timesteps", "256", "--evaluations", "2",
-               "--eval-episodes", "1", "--storage", str(storage), "--study-name", "two",
+               "--eval-episodes", "1", "--storage", storage, "--study-name", name,
                "--conf", str(conf), "--no-progress"]
     workers = [subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True) for _ in range(2)]
     outputs = [w.communicate(timeout=600) for w in workers]
     for worker, (_, err) in zip(workers, outputs, strict=True):
         assert worker.returncode == 0, err
-    study = optuna.load_study(study_name="two", storage=make_storage(str(storage)))
+    study = optuna.load_study(study_name=name, storage=make_storage(storage))
     finished = [t for t in study.trials
                 if t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)]
-    assert len(finished) >= 6
+    assert len(finished) == 6
     assert {t.user_attrs["worker_pid"] for t in finished} == {w.pid for w in workers}
+    # Whatever is not finished is a surplus trial a worker was handed and never ran.
+    assert all(t.user_attrs.get("surplus") for t in study.trials if t not in finished)
 
 
 def test_reference_is_the_run_best_on_validation_and_runs_ship_by_seed(two_seed_runs,
