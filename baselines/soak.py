@@ -1,0 +1,165 @@
+"""Soak: randomised vector envs stepped with random actions for a while, watching for what a
+long training run would trip on.
+
+    python -m baselines.soak [--minutes 10] [--seed 0] [--json PATH]
+
+Round after round it builds a native vector env of a random registered id with random options
+(batch size, ``pc``, ``observer``, ``history``, ``action_repeat``, ``device``, ``privileged``),
+steps it with uniform random actions (same-step autoreset) for a few seconds, and closes it.
+It counts env-steps, servo ticks, episodes and runaway terminations, and every non-finite
+observation, reward or info value (there must be none), and samples the resident memory every
+``--sample`` seconds: after the first rounds have compiled what they need, it must not grow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import haptic_gym
+from haptic_gym.passivity import PC_NAMES
+
+
+def resident_bytes() -> int:
+    """This process's resident set [bytes] (Linux ``/proc/self/statm``)."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096
+
+
+class _Bar:
+    """A tqdm bar of elapsed seconds when tqdm is installed and wanted; nothing otherwise."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.bar = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+            except ImportError:  # tqdm comes with the train extra
+                return
+            self.bar = tqdm(total=total, desc="soak [s]", leave=False)
+
+    def update(self, elapsed: float) -> None:
+        if self.bar is not None:
+            self.bar.n = min(int(elapsed), self.bar.total)
+            self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def random_options(rng: np.random.Generator) -> tuple[str, dict]:
+    """A registered id and random constructor options for it."""
+    env_id = str(rng.choice(list(haptic_gym.ENV_IDS)))
+    options = {"num_envs": int(rng.choice([1, 4, 32, 300])),
+               "pc": str(rng.choice(PC_NAMES)),
+               "observer": str(rng.choice(["commanded", "delivered"])),
+               "history": int(rng.integers(1, 4)),
+               "action_repeat": int(rng.choice([1, 4, 10])),
+               "device": str(rng.choice(["phantom", "rigid"])),
+               "privileged": bool(rng.integers(2))}
+    if haptic_gym.ENV_IDS[env_id]["scenario"] != "randomized":
+        options["randomize_hand"] = bool(rng.integers(2))
+    return env_id, options
+
+
+def soak(minutes: float, seed: int = 0, round_seconds: float = 4.0,
+         sample_seconds: float = 10.0, show_progress: bool = True) -> dict:
+    """Soak for ``minutes``; returns the counts and the memory samples ``[(t [s], bytes)]``."""
+    rng = np.random.default_rng(seed)
+    counts = {"rounds": 0, "env_steps": 0, "servo_ticks": 0, "episodes": 0,
+              "terminated_unstable": 0, "non_finite": 0}
+    samples: list[tuple[float, int]] = []
+    start = next_sample = time.perf_counter()
+    end = start + 60.0 * minutes
+    bar = _Bar(int(60 * minutes), show_progress)
+    while time.perf_counter() < end:
+        env_id, options = random_options(rng)
+        envs = gym.make_vec(env_id, **options)
+        n = options["num_envs"]
+        obs, _ = envs.reset(seed=int(rng.integers(2**31)))
+        counts["non_finite"] += int(np.count_nonzero(~np.isfinite(obs)))
+        stop = min(end, time.perf_counter() + round_seconds)
+        while time.perf_counter() < stop:
+            obs, rewards, terminated, truncated, infos = envs.step(
+                rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32))
+            counts["env_steps"] += n
+            counts["servo_ticks"] += int(envs.unwrapped.core.ticks.sum())
+            done = terminated | truncated
+            counts["episodes"] += int(done.sum())
+            counts["terminated_unstable"] += int(terminated.sum())
+            counts["non_finite"] += int(np.count_nonzero(~np.isfinite(obs))
+                                        + np.count_nonzero(~np.isfinite(rewards)))
+            for key, value in infos.items():
+                if not key.startswith(("_", "final")) and value.dtype.kind == "f":
+                    counts["non_finite"] += int(np.count_nonzero(~np.isfinite(value)))
+            now = time.perf_counter()
+            if now >= next_sample:
+                samples.append((now - start, resident_bytes()))
+                next_sample = now + sample_seconds
+        envs.close()
+        del envs
+        counts["rounds"] += 1
+        bar.update(time.perf_counter() - start)
+    bar.close()
+    samples.append((time.perf_counter() - start, resident_bytes()))
+    return {**counts, "minutes": minutes, "seed": seed, "memory_samples": samples,
+            **memory_growth(samples)}
+
+
+def memory_growth(samples: Sequence[tuple[float, int]]) -> dict:
+    """Resident memory after the first fifth of the soak (the compiling rounds) and at the
+    end, and the growth between them as a slope [MB/min] of a least-squares line through the
+    later samples."""
+    times = np.array([t for t, _ in samples])
+    sizes = np.array([b for _, b in samples], dtype=float)
+    later = times >= times[-1] / 5.0
+    if later.sum() < 2:
+        return {"resident_after_warmup_mb": float(sizes[-1] / 1e6),
+                "resident_end_mb": float(sizes[-1] / 1e6), "growth_mb_per_min": 0.0}
+    slope = np.polyfit(times[later] / 60.0, sizes[later] / 1e6, 1)[0]
+    return {"resident_after_warmup_mb": float(sizes[later][0] / 1e6),
+            "resident_end_mb": float(sizes[-1] / 1e6), "growth_mb_per_min": float(slope)}
+
+
+def report(result: dict) -> str:
+    """The soak's figures as text."""
+    return (f"Soak of {result['minutes']:g} min (seed {result['seed']}): {result['rounds']} "
+            f"random vector envs, {result['env_steps']:,} env-steps ({result['servo_ticks']:,} "
+            f"servo ticks), {result['episodes']:,} episodes, {result['terminated_unstable']:,} "
+            f"ended unstable, {result['non_finite']} non-finite values; resident memory "
+            f"{result['resident_after_warmup_mb']:.0f} MB after the first fifth, "
+            f"{result['resident_end_mb']:.0f} MB at the end "
+            f"({result['growth_mb_per_min']:+.2f} MB/min over the rest).")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.soak", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--round-seconds", type=float, default=4.0)
+    parser.add_argument("--sample", type=float, default=10.0, help="memory sample period [s]")
+    parser.add_argument("--json", type=Path)
+    parser.add_argument("--no-progress", action="store_true")
+    args = parser.parse_args(argv)
+    if not (args.minutes > 0 and args.round_seconds > 0 and args.sample > 0):
+        print("error: --minutes, --round-seconds and --sample must be > 0", file=sys.stderr)
+        return 2
+    result = soak(args.minutes, args.seed, args.round_seconds, args.sample,
+                  show_progress=not args.no_progress)
+    print(report(result))
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+    return 0 if result["non_finite"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
