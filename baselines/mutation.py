@@ -1,0 +1,190 @@
+"""Mutation testing of the compiled laws with cosmic-ray, on a seeded sample of its mutants.
+
+    python -m baselines.mutation init [--per-module 12] [--seed 0] [--session DIR]
+    python -m baselines.mutation exec [--session DIR]
+    python -m baselines.mutation report [--session DIR] [--json PATH]
+
+cosmic-ray mutates inside decorated functions (mutmut 3 skips them, and every law here is a
+``@numba.njit`` or ``@numba.vectorize``). ``init`` writes the configuration (:data:`MODULES`,
+the fast tests of :data:`TESTS`) and cosmic-ray's session, then marks all but a seeded sample
+of ``--per-module`` mutants of each module as skipped: the whole (several thousand mutants,
+each recompiling the tick) is too slow on 2 cores, so the sample's kill rate is the estimate.
+``exec`` runs them: for each, cosmic-ray edits the module on disk, runs ``python -m
+baselines.mutation test`` (the mutated module's tests, stopping at the first failure, with
+the compiled code: a mutant recompiles, since the package's numba cache is keyed by its
+source) and restores it. Run it in a clean checkout or a worktree of its own: the sources are
+edited in place while it runs. ``report`` gives the kill rate per module and every survivor's
+diff.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The law modules mutated.
+MODULES = ("physics", "friction", "passivity", "virtual_env", "servo", "task")
+
+#: The fast tests of each module, the most pointed first (a mutant is killed at the first
+#: failure). None start a subprocess: the mutated sources are this checkout's.
+TESTS: dict[str, tuple[str, ...]] = {
+    "physics": ("test_physics.py", "test_physics_reference.py", "test_closed_forms.py",
+                "test_friction.py", "test_env_core.py"),
+    "friction": ("test_friction.py", "test_closed_forms.py", "test_env_core.py"),
+    "passivity": ("test_law_properties.py", "test_passivity.py", "test_successor_laws.py",
+                  "test_servo.py", "test_env_core.py"),
+    "virtual_env": ("test_law_properties.py", "test_virtual_envs_and_task.py",
+                    "test_rendered_energy.py", "test_servo.py", "test_successor_laws.py"),
+    "servo": ("test_servo.py", "test_successor_laws.py", "test_rendered_energy.py",
+              "test_passivity.py", "test_env_core.py", "test_tick.py"),
+    "task": ("test_law_properties.py", "test_virtual_envs_and_task.py", "test_env_core.py",
+             "test_action_repeat.py", "test_metrics.py"),
+}
+
+#: Seconds a mutant's tests may take before cosmic-ray counts it killed by timeout (a mutant
+#: that hangs the loop); the slowest module's tests, recompiling, take about two minutes.
+TIMEOUT = 600.0
+
+
+def config_text() -> str:
+    """cosmic-ray's configuration (TOML)."""
+    paths = ", ".join(f'"haptic_gym/{m}.py"' for m in MODULES)
+    return (f'[cosmic-ray]\nmodule-path = [{paths}]\ntimeout = {TIMEOUT}\n'
+            f'excluded-modules = []\ntest-command = "{sys.executable} -m baselines.mutation '
+            f'test"\n\n[cosmic-ray.distributor]\nname = "local"\n')
+
+
+def _module_of(path: str) -> str:
+    return Path(path).stem
+
+
+def init(session: Path, per_module: int, seed: int) -> dict[str, int]:
+    """Write the configuration and the session, then keep a seeded sample of each module's
+    mutants (the others are marked skipped); returns the sampled count per module."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import WorkerOutcome, WorkResult
+
+    session.mkdir(parents=True, exist_ok=True)
+    config, db = session / "cosmic-ray.toml", session / "session.sqlite"
+    config.write_text(config_text())
+    db.unlink(missing_ok=True)
+    subprocess.run(["cosmic-ray", "init", str(config), str(db)], check=True, cwd=ROOT)
+    rng = random.Random(seed)
+    kept: dict[str, int] = {}
+    with use_db(str(db), WorkDB.Mode.open) as work_db:
+        by_module: dict[str, list[str]] = {}
+        for item in work_db.work_items:
+            by_module.setdefault(_module_of(str(item.mutations[0].module_path)), []).append(
+                item.job_id)
+        skipped = []
+        for module, jobs in sorted(by_module.items()):
+            jobs = sorted(jobs)
+            sample = set(rng.sample(jobs, min(per_module, len(jobs))))
+            kept[module] = len(sample)
+            skipped += [(job, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
+                        for job in jobs if job not in sample]
+        work_db.set_multiple_results(skipped)
+    (session / "sample.json").write_text(json.dumps(
+        {"seed": seed, "per_module": per_module, "sampled": kept,
+         "mutants": {m: len(j) for m, j in sorted(by_module.items())}}, indent=1) + "\n")
+    return kept
+
+
+def run_tests() -> int:
+    """cosmic-ray's test command: the tests of the module it mutated (the one ``git diff``
+    names), stopping at the first failure."""
+    changed = subprocess.run(["git", "diff", "--name-only", "--", "haptic_gym"], cwd=ROOT,
+                             capture_output=True, text=True, check=True).stdout.split()
+    modules = [m for m in (_module_of(p) for p in changed) if m in TESTS] or list(MODULES)
+    tests = list(dict.fromkeys(f"tests/{t}" for m in modules for t in TESTS[m]))
+    return subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p",
+                           "no:cacheprovider", *tests], cwd=ROOT).returncode
+
+
+def report(session: Path) -> dict:
+    """Kill rate per module of the sampled mutants, and each survivor."""
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+
+    sample = json.loads((session / "sample.json").read_text())
+    modules: dict[str, dict[str, int]] = {}
+    survivors = []
+    with use_db(str(session / "session.sqlite"), WorkDB.Mode.open) as work_db:
+        for item, result in work_db.completed_work_items:
+            if result.worker_outcome == WorkerOutcome.SKIPPED:
+                continue
+            mutation = item.mutations[0]
+            module = _module_of(str(mutation.module_path))
+            row = modules.setdefault(module, {"run": 0, "killed": 0, "survived": 0,
+                                              "incompetent": 0})
+            row["run"] += 1
+            if result.test_outcome == TestOutcome.SURVIVED:
+                row["survived"] += 1
+                survivors.append({"module": module, "job": item.job_id,
+                                  "operator": mutation.operator_name,
+                                  "line": mutation.start_pos[0],
+                                  "function": mutation.definition_name, "diff": result.diff})
+            elif result.test_outcome == TestOutcome.INCOMPETENT:
+                row["incompetent"] += 1
+            else:
+                row["killed"] += 1
+        pending = work_db.num_work_items - work_db.num_results
+    for row in modules.values():
+        competent = row["run"] - row["incompetent"]
+        row["kill_rate"] = row["killed"] / competent if competent else float("nan")
+    return {**sample, "modules": modules, "survivors": survivors, "pending": pending}
+
+
+def markdown(result: dict) -> str:
+    """The per-module table and the survivors' lines."""
+    lines = [f"Mutants of the compiled laws (cosmic-ray; a seeded sample of "
+             f"{result['per_module']} per module, seed {result['seed']}):", "",
+             "| module | mutants | sampled and run | killed | survived | kill rate |",
+             "|---|---|---|---|---|---|"]
+    for module in MODULES:
+        row = result["modules"].get(module)
+        if row:
+            lines.append(f"| `{module}` | {result['mutants'][module]} | {row['run']} | "
+                         f"{row['killed']} | {row['survived']} | {row['kill_rate']:.2f} |")
+    for s in result["survivors"]:
+        lines.append(f"- survived: `{s['module']}.{s['function']}` line {s['line']}, "
+                     f"{s['operator']}")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m baselines.mutation", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("command", choices=("init", "exec", "report", "test"))
+    parser.add_argument("--session", type=Path, default=Path("runs/mutation"))
+    parser.add_argument("--per-module", type=int, default=12)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args(argv)
+    if args.command == "test":
+        return run_tests()
+    if args.command == "init":
+        if args.per_module < 1:
+            print("error: --per-module must be >= 1", file=sys.stderr)
+            return 2
+        print(json.dumps(init(args.session, args.per_module, args.seed)))
+        return 0
+    if args.command == "exec":
+        return subprocess.run(["cosmic-ray", "exec", str(args.session / "cosmic-ray.toml"),
+                               str(args.session / "session.sqlite")], cwd=ROOT).returncode
+    result = report(args.session)
+    print(markdown(result))
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
