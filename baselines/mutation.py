@@ -88,9 +88,8 @@ def init(session: Path, per_module: int, seed: int) -> dict[str, int]:
             jobs = sorted(jobs)
             sample = set(rng.sample(jobs, min(per_module, len(jobs))))
             kept[module] = len(sample)
-            skipped += [(job, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
-                        for job in jobs if job not in sample]
-        work_db.set_multiple_results(skipped)
+            skipped += [job for job in jobs if job not in sample]
+        work_db.set_multiple_results(skipped, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
     (session / "sample.json").write_text(json.dumps(
         {"seed": seed, "per_module": per_module, "sampled": kept,
          "mutants": {m: len(j) for m, j in sorted(by_module.items())}}, indent=1) + "\n")
