@@ -1,11 +1,23 @@
-"""One seed's trajectories side by side (agent vs the paper's PCs) and a bar chart of metrics.
+"""Figures of the learned dissipators.
 
     python -m agents.figures --agent RUN_DIR [--seed S] [--records JSON] [--out DIR]
+    python -m agents.figures --curves RUN_DIR ... [--out agents/figures]
+    python -m agents.figures --policy RUN_DIR [--out agents/figures]
 
-The trajectory figure runs the agent and the ``zero``, ``model`` and ``model-free`` baselines on
-the same held-out episode (``HapticGym/Randomized-v0``, ``split="test"``, seed ``S``) through
-:func:`haptic_gym.evaluation.run_episode`. The bar chart reads the JSON records written by
-``python -m agents.evaluate --json``.
+``--agent``: one held-out episode's trajectories side by side (the agent and the ``zero``,
+``model`` and ``model-free`` baselines on ``HapticGym/Randomized-v0``, ``split="test"``, seed
+``S``, through :func:`haptic_gym.evaluation.run_episode`), and with ``--records`` a bar chart
+of the JSON records ``python -m agents.evaluate --json`` writes.
+
+``--curves``: learning curves (``learning_curves.png``): the validation return each run's
+``evaluations.npz`` logged against servo ticks, the mean over training seeds and its range,
+per algorithm, with the constant damper tuned on those validation episodes and the hindsight
+best constant per episode (an oracle) drawn as lines.
+
+``--policy``: what a policy learned (``policy_damping.png``): the damping it commands over a
+held-out episode beside the position and the PO energy against the model reference, on an easy
+hand (the hindsight oracle's best constant for it is no damping) and on the hardest (its best
+constant is the largest of the held-out episodes').
 """
 
 from __future__ import annotations
@@ -105,15 +117,141 @@ def plot_bars(records: list[dict], path: Path) -> None:
     plt.close(fig)
 
 
+def curve_data(runs: Sequence[Path]) -> dict[str, dict[str, np.ndarray]]:
+    """Per algorithm: ``ticks`` (servo ticks of each evaluation) and ``returns`` ``(seeds,
+    evaluations)``, the mean validation return of each evaluation (runs cut to the shortest)."""
+    grouped: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for run in runs:
+        meta = json.loads((Path(run) / "agent.json").read_text())
+        repeat = int(meta.get("servo_ticks_per_step", 1))
+        with np.load(Path(run) / "evaluations.npz") as log:
+            grouped.setdefault(meta["algo"], []).append(
+                (log["timesteps"] * repeat, log["results"].mean(axis=1)))
+    out = {}
+    for algo, curves in grouped.items():
+        length = min(len(t) for t, _ in curves)
+        out[algo] = {"ticks": curves[0][0][:length],
+                     "returns": np.array([r[:length] for _, r in curves])}
+    return out
+
+
+def plot_learning_curves(runs: Sequence[Path], path: Path) -> None:
+    """Validation return against servo ticks per algorithm (mean over seeds, their range),
+    with the tuned constant's and the hindsight oracle's lines on the same episodes."""
+    from agents.diagnose import reference_lines
+
+    plt = _pyplot()
+    lines = reference_lines()
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for (algo, data), colour in zip(curve_data(runs).items(), ("tab:blue", "tab:red",
+                                                               "tab:purple"), strict=False):
+        x = data["ticks"] / 1e6
+        returns = data["returns"]
+        ax.plot(x, returns.mean(axis=0), color=colour, lw=1.8,
+                label=f"{algo} (mean of {returns.shape[0]} seeds)")
+        ax.fill_between(x, returns.min(axis=0), returns.max(axis=0), color=colour, alpha=0.2,
+                        label=f"{algo}: seeds' range")
+    ax.axhline(lines["tuned_constant"]["mean_return"], color="tab:gray", ls="--",
+               label=f"constant tuned on validation (a = {lines['tuned_constant']['action']})")
+    ax.axhline(lines["hindsight_constant"], color="tab:green", ls=":",
+               label="best constant per episode, in hindsight (oracle)")
+    ax.set_xlabel("servo ticks [millions] (2 kHz: 1 M ticks = 500 s of contact)")
+    ax.set_ylabel("mean validation return (32 episodes)")
+    ax.legend(fontsize="x-small")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def easy_and_hard_seeds(seeds: Sequence[int] = range(20)) -> tuple[int, int]:
+    """Held-out seeds of an easy hand (the hindsight best constant is no damping; of those,
+    the episode that constant scores best on) and the hardest (the largest best constant)."""
+    from agents.evaluate import env_kwargs_for
+    from haptic_gym.evaluation import constant_returns
+    from haptic_gym.policies import CONSTANT_GRID
+
+    kwargs = env_kwargs_for("HapticGym/Randomized-v0", "test")
+    returns = constant_returns(kwargs, CONSTANT_GRID, seeds)
+    best = returns.argmax(axis=0)
+    seeds = list(seeds)
+    easy = [j for j in range(len(seeds)) if best[j] == 0] or [int(np.argmin(best))]
+    easy_j = max(easy, key=lambda j: returns[0, j])
+    hard_j = max(range(len(seeds)), key=lambda j: (best[j], -returns[best[j], j]))
+    return seeds[easy_j], seeds[hard_j]
+
+
+def plot_policy_damping(agent_dir: Path, path: Path, seeds: tuple[int, int] | None = None
+                        ) -> None:
+    """The commanded damping, position and PO energy over an easy and a hard held-out episode
+    (:func:`easy_and_hard_seeds`)."""
+    from agents.report import load_run_policy
+
+    meta, policy = load_run_policy(Path(agent_dir))
+    kwargs = {k: v for k, v in meta.get("env_kwargs", {}).items()
+              if k not in ("scenario", "split")}
+    easy, hard = seeds or easy_and_hard_seeds()
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 2, figsize=(9.0, 6.4), sharex="col")
+    for col, (label, seed) in enumerate((("easy hand", easy), ("hard hand", hard))):
+        env = HapticEnv(scenario="randomized", split="test", **kwargs)
+        env.record(True)
+        obs, _ = env.reset(seed=seed)
+        damping = []
+        while True:
+            action, _ = policy.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            damping += [info["agent_damping"]] * int(env.core.ticks[0])
+            if terminated or truncated:
+                break
+        out, hand = env.recording(), env.scenario.hand
+        t = out["time"]
+        axes[0, col].plot(t, out["position"][:, 0] * 1e3, lw=0.7)
+        axes[0, col].set_title(f"{label} (test seed {seed}: {hand.mass:.2g} kg, "
+                               f"{hand.stiffness:.3g} N/m, {hand.damping:.2g} N s/m)",
+                               fontsize=8)
+        axes[1, col].plot(t, damping, lw=0.8, color="tab:red")
+        axes[1, col].set_yscale("symlog", linthresh=0.1)
+        axes[2, col].plot(t, out["observed_energy"][:, 0] * 1e3, lw=0.7, label="E_obsv")
+        axes[2, col].plot(t, out["model_reference"][:, 0] * 1e3, lw=0.7, ls="--",
+                          label="S + D")
+        axes[2, col].set_xlabel("time [s]")
+    axes[0, 0].set_ylabel("position [mm]")
+    axes[1, 0].set_ylabel("commanded damping [N s/m]")
+    axes[2, 0].set_ylabel("energy [mJ]")
+    axes[2, 0].legend(fontsize=7)
+    fig.suptitle(f"{meta['algo']} seed {meta['seed']}", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.figures", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--agent", type=Path, required=True)
+    parser.add_argument("--agent", type=Path)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--records", type=Path, help="JSON from agents.evaluate --json")
+    parser.add_argument("--curves", type=Path, nargs="*", help="run folders: learning curves")
+    parser.add_argument("--policy", type=Path, help="a run folder: its commanded damping")
     parser.add_argument("--out", type=Path, default=Path("agents/reference/figures"))
     args = parser.parse_args(argv)
+    if not (args.agent or args.curves or args.policy):
+        print("error: give --agent, --curves or --policy", file=sys.stderr)
+        return 2
     try:
+        if args.curves:
+            path = args.out / "learning_curves.png"
+            plot_learning_curves(args.curves, path)
+            print(path)
+        if args.policy:
+            path = args.out / "policy_damping.png"
+            plot_policy_damping(args.policy, path)
+            print(path)
+        if not args.agent:
+            return 0
         runs = trajectories(args.agent, args.seed)
     except AgentLoadError as exc:
         print(f"error: {exc}", file=sys.stderr)
