@@ -238,6 +238,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--results", type=Path, help="add the runs of an earlier "
                         "diagnosis.json (variants run again replace theirs)")
+    parser.add_argument("--readme", type=Path, help="also replace the README's diagnosis block")
+    parser.add_argument("--aggregate", action="store_true", help="train nothing: summarise the "
+                        "runs logged in RUNS/results.jsonl")
     parser.add_argument("--resume", action="store_true", help="skip the (variant, seed) "
                         "runs already logged in RUNS/results.jsonl (each run is logged as it "
                         "ends)")
@@ -249,11 +252,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     log = args.runs / "results.jsonl"
     done = []
-    if args.resume and log.is_file():
+    if (args.resume or args.aggregate) and log.is_file():
         done = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     finished = {(r["variant"], r["seed"]) for r in done}
     jobs = [(name, seed, args.budget, args.evaluations, str(args.runs))
-            for name in args.variants for seed in args.seeds if (name, seed) not in finished]
+            for name in args.variants for seed in args.seeds if (name, seed) not in finished
+            and not args.aggregate]
     args.runs.mkdir(parents=True, exist_ok=True)
     results = [r for r in done if r["variant"] in args.variants and r["seed"] in args.seeds]
     # A fresh interpreter per worker: numba's threads and torch's need no fork-safety here.
@@ -278,6 +282,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         indent=1) + "\n")
     text = markdown(rows, lines, args.budget)
     (args.out / "diagnosis.md").write_text(text + "\n")
+    if args.readme:
+        from haptic_gym.reporting import replace_block
+
+        replace_block(args.readme, "diagnosis", text)
     plot(results, lines, args.out / "diagnosis.png")
     print(text)
     return 0

@@ -2,7 +2,7 @@
 
     python -m baselines.mutation init [--per-module 12] [--seed 0] [--session DIR]
     python -m baselines.mutation exec [--session DIR]
-    python -m baselines.mutation report [--session DIR] [--json PATH]
+    python -m baselines.mutation report [--session DIR] [--json PATH] [--readme README.md]
 
 cosmic-ray mutates inside decorated functions (mutmut 3 skips them, and every law here is a
 ``@numba.njit`` or ``@numba.vectorize``). ``init`` writes the configuration (:data:`MODULES`,
@@ -166,6 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--per-module", type=int, default=12)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--readme", type=Path, help="with report: replace the README's "
+                        "mutation block")
     args = parser.parse_args(argv)
     if args.command == "test":
         return run_tests()
@@ -179,9 +181,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return subprocess.run(["cosmic-ray", "exec", str(args.session / "cosmic-ray.toml"),
                                str(args.session / "session.sqlite")], cwd=ROOT).returncode
     result = report(args.session)
-    print(markdown(result))
+    text = markdown(result)
+    print(text)
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
+    if args.readme:
+        from haptic_gym.reporting import replace_block
+
+        replace_block(args.readme, "mutation", text)
     return 0
 
 
