@@ -1,0 +1,57 @@
+"""The mutation-testing driver: its configuration is cosmic-ray's, each law module has fast
+tests that exist, and the sample keeps the asked number of mutants per module."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cosmic_ray")
+
+from baselines import mutation
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_configuration_is_cosmic_rays_and_names_every_law_module() -> None:
+    from cosmic_ray.config import deserialize_config
+
+    config = deserialize_config(mutation.config_text())
+    assert config["module-path"] == [f"haptic_gym/{m}.py" for m in mutation.MODULES]
+    assert config.test_command.endswith("-m baselines.mutation test")
+    assert config.distributor_name == "local" and config.timeout > 0
+
+
+def test_every_module_has_fast_tests_that_exist() -> None:
+    assert set(mutation.TESTS) == set(mutation.MODULES)
+    for module, files in mutation.TESTS.items():
+        assert files, module
+        for name in files:
+            assert (ROOT / "tests" / name).is_file(), name
+
+
+def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_path,
+                                                                          monkeypatch) -> None:
+    if shutil.which("cosmic-ray") is None:
+        pytest.skip("the cosmic-ray command is not on PATH")
+    from cosmic_ray.work_db import WorkDB, use_db
+
+    monkeypatch.setattr(mutation, "MODULES", ("friction",))
+    kept = mutation.init(tmp_path, per_module=5, seed=3)
+    assert kept == {"friction": 5}
+    with use_db(str(tmp_path / "session.sqlite"), WorkDB.Mode.open) as db:
+        outcomes = [r.worker_outcome for _, r in db.completed_work_items]
+        assert db.num_work_items > 100 and len(outcomes) == db.num_work_items - 5
+        assert set(outcomes) == {"skipped"}
+    def sampled(session: Path) -> set:
+        with use_db(str(session / "session.sqlite"), WorkDB.Mode.open) as db:
+            return {(m.operator_name, m.occurrence, tuple(m.start_pos))
+                    for item in db.pending_work_items for m in item.mutations}
+
+    again = tmp_path / "again"
+    mutation.init(again, per_module=5, seed=3)
+    assert sampled(again) == sampled(tmp_path) and len(sampled(tmp_path)) == 5  # seeded
+    report = mutation.report(tmp_path)
+    assert report["pending"] == 5 and report["modules"] == {}
