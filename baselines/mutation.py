@@ -79,13 +79,15 @@ def init(session: Path, per_module: int, seed: int) -> dict[str, int]:
     rng = random.Random(seed)
     kept: dict[str, int] = {}
     with use_db(str(db), WorkDB.Mode.open) as work_db:
-        by_module: dict[str, list[str]] = {}
+        by_module: dict[str, list[tuple]] = {}
         for item in work_db.work_items:
-            by_module.setdefault(_module_of(str(item.mutations[0].module_path)), []).append(
-                item.job_id)
+            m = item.mutations[0]
+            # Ordered by what the mutant is (job ids are random): the same seed, the same sample.
+            by_module.setdefault(_module_of(str(m.module_path)), []).append(
+                (m.operator_name, m.occurrence, tuple(m.start_pos), item.job_id))
         skipped = []
-        for module, jobs in sorted(by_module.items()):
-            jobs = sorted(jobs)
+        for module, entries in sorted(by_module.items()):
+            jobs = [entry[-1] for entry in sorted(entries)]
             sample = set(rng.sample(jobs, min(per_module, len(jobs))))
             kept[module] = len(sample)
             skipped += [job for job in jobs if job not in sample]
