@@ -275,6 +275,11 @@ def write_conf(path: Path, study: Any, algo: str, command: str,
     header = (f"# {algo.upper()} hyperparameters from Optuna study {study.study_name!r}, best "
               f"trial {study.best_trial.number}\n# (mean validation return "
               f"{study.best_value:.4g}), written by:\n#   {command}\n")
+    env_kwargs = study.user_attrs.get("env_kwargs")
+    if env_kwargs:
+        items = " ".join(f"{k}:{v}" for k, v in env_kwargs.items())
+        header += (f"# The study's env options (not hyperparameters: give them to agents.train "
+                   f"or rl_zoo3.train as --env-kwargs {items}).\n")
     path.write_text(header + yaml.safe_dump(table, sort_keys=False))
 
 

@@ -34,8 +34,10 @@ __all__ = ["record_episode"]
 
 def record_episode(env: HapticEnv, policy: Policy, seed: int, steps: int, folder: Path,
                    name: str, fps: int) -> np.ndarray:
-    """Run ``policy`` for ``steps`` ticks of the episode ``seed`` under ``RecordVideo``;
-    returns the last frame.
+    """Run ``policy`` for the first ``steps`` servo ticks of the episode ``seed`` under
+    ``RecordVideo``; returns the last frame. An env with ``action_repeat=k`` draws a frame
+    every k ticks, so it records ``steps / k`` frames at ``fps / k``: the same stretch of the
+    episode, in the same slow motion.
 
     Raises:
         ValueError: on fewer than 2 steps.
@@ -44,6 +46,9 @@ def record_episode(env: HapticEnv, policy: Policy, seed: int, steps: int, folder
 
     if steps < 2:
         raise ValueError(f"--steps must be >= 2, got {steps}")
+    repeat = env.env_config.action_repeat
+    fps = max(1, round(fps / repeat))
+    steps = -(-steps // repeat)
     with warnings.catch_warnings():
         # The controllers share one folder on purpose; RecordVideo warns of any folder in use.
         warnings.filterwarnings("ignore", ".*Overwriting existing videos.*")
