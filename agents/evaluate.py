@@ -168,8 +168,10 @@ def agent_note(path: Path) -> str:
     chosen = meta.get("selected")
     selection = (f"; checkpoint of step {chosen['step']} chosen on {chosen['episodes']} "
                  f"validation episodes" if chosen else "")
+    repeat = int(meta.get("servo_ticks_per_step", 1))
+    ticks = f" ({meta['timesteps'] * repeat:,} servo ticks)" if repeat > 1 else ""
     return (f"- `{path}`: {meta['algo']} seed {meta['seed']} on {meta['env_id']}, "
-            f"{meta['timesteps']} steps on {meta['n_envs']} envs, trained in "
+            f"{meta['timesteps']} steps{ticks} on {meta['n_envs']} envs, trained in "
             f"{meta['wall_time_s'] / 60:.1f} min on this machine{selection} (`agent.json`: "
             f"`{meta.get('command', '')}`)")
 

@@ -448,8 +448,10 @@ def run_note(paths: Sequence[Path]) -> str:
     for path in paths:
         meta = json.loads((Path(path) / "agent.json").read_text())
         chosen = meta.get("selected", {})
+        repeat = int(meta.get("servo_ticks_per_step", 1))
+        ticks = f" ({meta['timesteps'] * repeat:,} servo ticks)" if repeat > 1 else ""
         lines.append(f"- `{path}`: {meta['algo']} seed {meta['seed']}, {meta['timesteps']} "
-                     f"steps on {meta['n_envs']} envs, {meta['wall_time_s'] / 60:.1f} min; "
+                     f"steps{ticks} on {meta['n_envs']} envs, {meta['wall_time_s'] / 60:.1f} min; "
                      f"checkpoint of step {chosen.get('step')} selected on the validation "
                      f"split (mean return {chosen.get('mean_return', float('nan')):.4g})")
     return "\n".join(lines)
