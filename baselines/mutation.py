@@ -109,6 +109,10 @@ def run_tests() -> int:
                            "no:cacheprovider", *tests], cwd=ROOT).returncode
 
 
+#: Test output that says numba refused to compile the mutant.
+_COMPILER_REFUSALS = ("TypingError", "NumbaTypeError", "unsupported operand type")
+
+
 def report(session: Path) -> dict:
     """Kill rate per module of the sampled mutants, and each survivor."""
     from cosmic_ray.work_db import WorkDB, use_db
@@ -124,8 +128,17 @@ def report(session: Path) -> dict:
             mutation = item.mutations[0]
             module = _module_of(str(mutation.module_path))
             row = modules.setdefault(module, {"run": 0, "killed": 0, "survived": 0,
-                                              "incompetent": 0})
+                                              "incompetent": 0, "killed_by_compiler": 0,
+                                              "killed_by_timeout": 0})
             row["run"] += 1
+            output = result.output or ""
+            if result.test_outcome == TestOutcome.KILLED:
+                # Killed, but by numba refusing to compile it (a bit operator on floats, say)
+                # or by the time limit, rather than by an assertion: counted apart.
+                if any(mark in output for mark in _COMPILER_REFUSALS):
+                    row["killed_by_compiler"] += 1
+                elif output.strip() == "timeout":
+                    row["killed_by_timeout"] += 1
             if result.test_outcome == TestOutcome.SURVIVED:
                 row["survived"] += 1
                 survivors.append({"module": module, "job": item.job_id,
@@ -147,13 +160,14 @@ def markdown(result: dict) -> str:
     """The per-module table and the survivors' lines."""
     lines = [f"Mutants of the compiled laws (cosmic-ray; a seeded sample of "
              f"{result['per_module']} per module, seed {result['seed']}):", "",
-             "| module | mutants | sampled and run | killed | survived | kill rate |",
-             "|---|---|---|---|---|---|"]
+             "| module | mutants | sampled and run | killed (by numba refusing it) | survived "
+             "| kill rate |", "|---|---|---|---|---|---|"]
     for module in MODULES:
         row = result["modules"].get(module)
         if row:
             lines.append(f"| `{module}` | {result['mutants'][module]} | {row['run']} | "
-                         f"{row['killed']} | {row['survived']} | {row['kill_rate']:.2f} |")
+                         f"{row['killed']} ({row['killed_by_compiler']}) | {row['survived']} | "
+                         f"{row['kill_rate']:.2f} |")
     for s in result["survivors"]:
         lines.append(f"- survived: `{s['module']}.{s['function']}` line {s['line']}, "
                      f"{s['operator']}")
