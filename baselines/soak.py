@@ -1,7 +1,7 @@
 """Soak: randomised vector envs stepped with random actions for a while, watching for what a
 long training run would trip on.
 
-    python -m baselines.soak [--minutes 10] [--seed 0] [--json PATH]
+    python -m baselines.soak [--minutes 10] [--seed 0] [--json PATH] [--readme README.md]
 
 Round after round it builds a native vector env of a random registered id with random options
 (batch size, ``pc``, ``observer``, ``history``, ``action_repeat``, ``device``, ``privileged``),
@@ -148,6 +148,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--round-seconds", type=float, default=4.0)
     parser.add_argument("--sample", type=float, default=10.0, help="memory sample period [s]")
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--readme", type=Path, help="also replace the README's soak block")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     if not (args.minutes > 0 and args.round_seconds > 0 and args.sample > 0):
@@ -155,9 +156,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     result = soak(args.minutes, args.seed, args.round_seconds, args.sample,
                   show_progress=not args.no_progress)
-    print(report(result))
+    text = report(result)
+    print(text)
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
+    if args.readme:
+        from haptic_gym.reporting import replace_block
+
+        replace_block(args.readme, "soak", f"`python -m baselines.soak --minutes "
+                                            f"{args.minutes:g} --seed {args.seed}`: {text}")
     return 0 if result["non_finite"] == 0 else 1
 
 
