@@ -90,8 +90,10 @@ def sample_sac(trial: Any) -> dict[str, Any]:
         "learning_rate": trial.suggest_float("learning_rate", 1e-4, 1e-3, log=True),
         "batch_size": trial.suggest_categorical("batch_size", [128, 256, 512]),
         "tau": trial.suggest_categorical("tau", [0.005, 0.01, 0.02]),
-        "train_freq": trial.suggest_categorical("train_freq", [4, 8, 16]),
-        "gradient_steps": trial.suggest_categorical("gradient_steps", [1, 2, 4]),
+        # At most one gradient step per 16 transitions (4 envs): a denser ratio made a trial
+        # of 200k decisions take over half an hour on 2 cores.
+        "train_freq": trial.suggest_categorical("train_freq", [8, 16]),
+        "gradient_steps": trial.suggest_categorical("gradient_steps", [1, 2]),
         "normalize": f"{{'norm_obs': True, 'norm_reward': True, 'gamma': {gamma}}}",
         "policy_kwargs": f"dict(net_arch={arch}, log_std_init={log_std_init:.4f})",
     }
