@@ -35,17 +35,19 @@ MODULES = ("physics", "friction", "passivity", "virtual_env", "servo", "task")
 #: The fast tests of each module, the most pointed first (a mutant is killed at the first
 #: failure). None start a subprocess: the mutated sources are this checkout's.
 TESTS: dict[str, tuple[str, ...]] = {
-    "physics": ("test_physics.py", "test_physics_reference.py", "test_closed_forms.py",
-                "test_friction.py", "test_env_core.py"),
-    "friction": ("test_friction.py", "test_closed_forms.py", "test_env_core.py"),
+    "physics": ("test_physics.py", "test_physics_reference.py", "test_law_properties.py",
+                "test_closed_forms.py", "test_friction.py", "test_env_core.py"),
+    "friction": ("test_friction.py", "test_law_properties.py", "test_closed_forms.py",
+                 "test_env_core.py"),
     "passivity": ("test_law_properties.py", "test_passivity.py", "test_successor_laws.py",
                   "test_servo.py", "test_env_core.py"),
     "virtual_env": ("test_law_properties.py", "test_virtual_envs_and_task.py",
                     "test_rendered_energy.py", "test_servo.py", "test_successor_laws.py"),
     "servo": ("test_servo.py", "test_successor_laws.py", "test_rendered_energy.py",
               "test_passivity.py", "test_env_core.py", "test_tick.py"),
-    "task": ("test_law_properties.py", "test_virtual_envs_and_task.py", "test_env_core.py",
-             "test_action_repeat.py", "test_metrics.py"),
+    "task": ("test_law_properties.py", "test_virtual_envs_and_task.py",
+             "test_rendered_energy.py", "test_env_core.py", "test_action_repeat.py",
+             "test_metrics.py"),
 }
 
 #: Seconds a mutant's tests may take before cosmic-ray counts it killed by timeout (a mutant

@@ -10,7 +10,9 @@ velocity ``v_h`` are held, so between two *friction events* the plant is linear:
   chain moves against it (``x_0`` enters its rows as a fixed wall, ``f_a`` not at all: it acts on
   the stuck mass only); static friction supplies the holding force
   ``F_hold = m_0 a_0,free = f_a - k_0 (x_0 - x_1) + b_0 v_1 + ...`` (the acceleration row of
-  ``A, B`` times ``m_0``) as long as ``|F_hold| <= f_c`` (static and kinetic levels equal).
+  ``A, B`` times ``m_0``, the mass of the body the actuator force accelerates: on a one-mass
+  device it carries the hand's mass) as long as ``|F_hold| <= f_c`` (static and kinetic levels
+  equal).
 
 Events: during slip, ``v_0`` reaching zero (then the mass sticks if ``|F_hold| <= f_c``, else it
 slips on, in the direction of ``F_hold``); during stick, ``|F_hold|`` leaving ``[-f_c, f_c]``.
@@ -44,6 +46,7 @@ from haptic_gym.physics import (
     INPUT_INTENT_VELOCITY,
     continuous_matrices,
     copy_into,
+    moving_masses,
     transition_step,
     zoh_discretize,
 )
@@ -74,7 +77,9 @@ class FrictionTables:
             in order, then ``v_h``: 15 numbers a level instead of 35 for the PHANToM's five
             states, and the same bits, since every product left out is an exact zero
             (``tests/test_friction.py`` checks it against the full table).
-        holding_row: ``(num_envs, m + 2)``: ``m_0 [A | B]`` of the actuator's acceleration row:
+        holding_row: ``(num_envs, m + 2)``: ``m_0 [A | B]`` of the actuator's acceleration row
+            (``m_0`` the body the actuator force accelerates,
+            :func:`haptic_gym.physics.moving_masses`):
             ``holding_row . [z, f_a, v_h]`` is the force static friction must supply to keep the
             actuator at rest [N].
         velocity_index: state column of the actuator velocity ``v_0``.
@@ -116,11 +121,11 @@ def stuck_part(clamped: np.ndarray, velocity_index: int, position_index: int) ->
 
 
 def _tables_one(a: np.ndarray, b: np.ndarray, servo_dt: float, velocity_index: int,
-                actuator_mass: float, levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                body_mass: float, levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     periods = servo_dt / 2.0 ** np.arange(levels)
     slip = np.concatenate(zoh_discretize(a, b, periods), axis=-1)
     stick = stuck_part(clamped_tables(a, b, velocity_index, periods), velocity_index, 0)
-    holding = actuator_mass * np.concatenate([a[velocity_index], b[velocity_index]])
+    holding = body_mass * np.concatenate([a[velocity_index], b[velocity_index]])
     return slip, stick, holding
 
 
@@ -146,7 +151,9 @@ def friction_tables(devices: list, hands: list, servo_dt: float,
     if len(sizes) != 1:
         raise ValueError("all envs of one batch must have the same number of device masses")
     n = sizes.pop()
-    parts = [_tables_one(*continuous_matrices(d, h), servo_dt, n, d.masses[0], levels)
+    # Static friction holds the body the actuator force accelerates: the actuator mass on a
+    # chain; on a one-mass device it carries the hand's mass too.
+    parts = [_tables_one(*continuous_matrices(d, h), servo_dt, n, moving_masses(d, h)[0], levels)
              for d, h in zip(devices, hands, strict=True)]
     return FrictionTables(slip=np.stack([p[0] for p in parts]),
                           stick=np.stack([p[1] for p in parts]),

@@ -48,6 +48,7 @@ __all__ = [
     "mechanical_energy",
     "mode_frequencies",
     "mode_kinetic_energy",
+    "moving_masses",
     "quantize",
     "transition_step",
     "zoh_discretize",
@@ -57,6 +58,15 @@ _SMALLEST_FLOAT = 5e-324  # the smallest positive (subnormal) double
 
 #: Input columns of every plant: actuator force [N], intention velocity [m/s].
 INPUT_FORCE, INPUT_INTENT_VELOCITY = 0, 1
+
+
+def moving_masses(device: DeviceParams, hand: HandParams | None) -> np.ndarray:
+    """The masses of the chain's bodies [kg]: the device's, the hand's mass riding on the last
+    (the gripper; on a one-mass device that is the actuator itself)."""
+    masses = np.array(device.masses, dtype=float)
+    if hand is not None:
+        masses[-1] += hand.mass
+    return masses
 
 
 def continuous_matrices(
@@ -73,7 +83,7 @@ def continuous_matrices(
         ``[x_0..x_n-1, v_0..v_n-1, x_h]`` and the input ``[f_a, v_h]``.
     """
     n = device.num_masses
-    masses = np.array(device.masses, dtype=float)
+    masses = moving_masses(device, hand)
     stiffness = np.zeros((n, n))
     damping = np.diag(np.array(device.ground_dampings, dtype=float))
     for i, (k, b) in enumerate(zip(device.link_stiffnesses, device.link_dampings, strict=False)):
@@ -86,7 +96,6 @@ def continuous_matrices(
     a = np.zeros((m, m))
     b = np.zeros((m, 2))
     if hand is not None:
-        masses[-1] += hand.mass
         stiffness[-1, -1] += hand.stiffness
         damping[-1, -1] += hand.damping
         # Arm pulls the gripper towards the intention point x_h (state) moving at v_h (input).
@@ -310,8 +319,8 @@ def flexible_plant(
         servo_dt: servo period [s].
 
     Raises:
-        ValueError: on a non-positive period, unequal numbers of devices and hands, or
-            chains of different lengths.
+        ValueError: on a non-positive period, unequal numbers of devices and hands, an empty
+            batch, or chains of different lengths.
     """
     if servo_dt <= 0 or not np.isfinite(servo_dt):
         raise ValueError(f"servo_dt must be a positive finite period in seconds, got {servo_dt!r}")
@@ -323,6 +332,8 @@ def flexible_plant(
         dev_list = devices if isinstance(devices, list) else None
         hand_list = hands if isinstance(hands, list) else None
         count = len(dev_list) if dev_list is not None else len(hand_list)  # type: ignore[arg-type]
+        if count == 0:
+            raise ValueError("a batch of plants needs at least one env: got no devices or hands")
         dev_list = dev_list or [devices] * count  # type: ignore[list-item]
         hand_list = hand_list if hand_list is not None else [hands] * count
         if len(dev_list) != len(hand_list):

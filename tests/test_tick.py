@@ -35,7 +35,8 @@ _RUN = textwrap.dedent("""
     import gymnasium as gym
     import haptic_gym
     from haptic_gym.scenarios import make_scenario, rollout
-    short = dataclasses.replace(make_scenario("wall-contact"), duration=0.15)
+    # Through the impact (at about 0.12 s) and the zero PC's first acts after it.
+    short = dataclasses.replace(make_scenario("wall-contact"), duration=0.25)
     out = rollout([short], pc="zero")
     env = gym.make("HapticGym/Randomized-v0", pc="pc-limited", history=2).unwrapped
     obs, _ = env.reset(seed=1)
@@ -67,6 +68,7 @@ def test_the_plain_python_source_gives_the_compiled_bits(tmp_path: Path) -> None
     # the rollout's records, the env's observations and rewards must be the compiled ones.
     compiled = _run(tmp_path, "compiled", disable_jit=False)
     plain = _run(tmp_path, "plain", disable_jit=True)
+    assert np.count_nonzero(compiled[0]["pc_force"]) > 10  # the PC law acted: it is covered
     for key, value in compiled[0].items():
         np.testing.assert_array_equal(plain[0][key], value, err_msg=key)
     np.testing.assert_array_equal(plain[1], compiled[1])
