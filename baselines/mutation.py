@@ -2,6 +2,7 @@
 
     python -m baselines.mutation init [--per-module 12] [--seed 0] [--session DIR]
     python -m baselines.mutation exec [--session DIR]
+    python -m baselines.mutation rerun [--session DIR]   # survivors and timeouts, then exec
     python -m baselines.mutation report [--session DIR] [--json PATH] [--readme README.md]
 
 cosmic-ray mutates inside decorated functions (mutmut 3 skips them, and every law here is a
@@ -13,8 +14,9 @@ each recompiling the tick) is too slow on 2 cores, so the sample's kill rate is 
 baselines.mutation test`` (the mutated module's tests, stopping at the first failure, with
 the compiled code: a mutant recompiles, since the package's numba cache is keyed by its
 source) and restores it. Run it in a clean checkout or a worktree of its own: the sources are
-edited in place while it runs. ``report`` gives the kill rate per module and every survivor's
-diff.
+edited in place while it runs. ``rerun`` forgets the survivors' and the timed-out mutants'
+results, so that the next ``exec`` tests them against the tests as they are now. ``report``
+gives the kill rate per module and every survivor's diff.
 """
 
 from __future__ import annotations
@@ -100,6 +102,24 @@ def init(session: Path, per_module: int, seed: int) -> dict[str, int]:
     return kept
 
 
+def rerun(session: Path) -> int:
+    """Forget the results of the mutants that survived or ran out of time, so that ``exec``
+    tests them again against the tests as they are now (after tests were added for the
+    survivors, say); returns how many."""
+    import sqlite3
+
+    from cosmic_ray.work_db import WorkDB, use_db
+    from cosmic_ray.work_item import TestOutcome
+
+    with use_db(str(session / "session.sqlite"), WorkDB.Mode.open) as work_db:
+        again = [item.job_id for item, result in work_db.completed_work_items
+                 if result.test_outcome == TestOutcome.SURVIVED
+                 or (result.output or "").strip() == "timeout"]
+    with sqlite3.connect(session / "session.sqlite") as db:
+        db.executemany("DELETE FROM work_results WHERE job_id = ?", [(j,) for j in again])
+    return len(again)
+
+
 def run_tests() -> int:
     """cosmic-ray's test command: the tests of the module it mutated (the one ``git diff``
     names), stopping at the first failure."""
@@ -179,7 +199,7 @@ def markdown(result: dict) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.mutation", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("init", "exec", "report", "test"))
+    parser.add_argument("command", choices=("init", "exec", "rerun", "report", "test"))
     parser.add_argument("--session", type=Path, default=Path("runs/mutation"))
     parser.add_argument("--per-module", type=int, default=12)
     parser.add_argument("--seed", type=int, default=0)
@@ -194,6 +214,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("error: --per-module must be >= 1", file=sys.stderr)
             return 2
         print(json.dumps(init(args.session, args.per_module, args.seed)))
+        return 0
+    if args.command == "rerun":
+        print(f"{rerun(args.session)} mutants to test again: run exec")
         return 0
     if args.command == "exec":
         return subprocess.run(["cosmic-ray", "exec", str(args.session / "cosmic-ray.toml"),
