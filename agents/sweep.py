@@ -306,6 +306,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "hyperparameter file")
     parser.add_argument("--env-kwargs", nargs="*", metavar="KEY:VALUE",
                         help="env options of every trial, rl-zoo3's syntax (action_repeat:10)")
+    parser.add_argument("--enqueue", type=Path, metavar="SUMMARY.json",
+                        help="first try the best parameters of an earlier study (its --summary "
+                             "file), scored like every other trial")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     import optuna
@@ -317,6 +320,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
+        if args.enqueue:
+            best = json.loads(args.enqueue.read_text()).get("best")
+            if not best:
+                raise ValueError(f"{args.enqueue} holds no best trial to enqueue")
+            optuna.create_study(study_name=args.study_name, storage=make_storage(args.storage),
+                                direction="maximize", load_if_exists=True).enqueue_trial(
+                best["params"], skip_if_exists=True)
         study = run_worker(args.algo, args.env, args.trials, args.n_timesteps, args.storage,
                            args.study_name, args.evaluations, args.eval_episodes, args.seed,
                            progress_bar=not args.no_progress, conf=args.conf,
