@@ -1,6 +1,7 @@
 """Mutation testing of the compiled laws with cosmic-ray, on a seeded sample of its mutants.
 
-    python -m baselines.mutation init [--per-module 12] [--seed 0] [--session DIR]
+    python -m baselines.mutation init [--per-module 12] [--seed 0] [--session DIR] [--workers N]
+    python -m baselines.mutation worker --port PORT      # with --workers N: in each checkout
     python -m baselines.mutation exec [--session DIR]
     python -m baselines.mutation rerun [--session DIR]   # survivors and timeouts, then exec
     python -m baselines.mutation report [--session DIR] [--json PATH] [--readme README.md]
@@ -17,6 +18,11 @@ source) and restores it. Run it in a clean checkout or a worktree of its own: th
 edited in place while it runs. ``rerun`` forgets the survivors' and the timed-out mutants'
 results, so that the next ``exec`` tests them against the tests as they are now. ``report``
 gives the kill rate per module and every survivor's diff.
+
+A mutant recompiles the tick and its tests run on one core, so one ``exec`` keeps one core
+busy. ``--workers N`` spreads the mutants over N cosmic-ray HTTP workers on localhost (ports
+:data:`WORKER_PORT`, ``WORKER_PORT + 1``, ...): each mutates and tests its own checkout, so
+start ``worker --port ...`` once in each of N worktrees, then ``exec`` from any one.
 """
 
 from __future__ import annotations
@@ -56,28 +62,49 @@ TESTS: dict[str, tuple[str, ...]] = {
 #: that hangs the loop); the slowest module's tests, recompiling, take about two minutes.
 TIMEOUT = 600.0
 
+#: The first HTTP worker's port on localhost (``--workers N`` uses N ports from it).
+WORKER_PORT = 9876
 
-def config_text() -> str:
-    """cosmic-ray's configuration (TOML)."""
+
+def worker_urls(workers: int) -> list[str]:
+    """The localhost URLs of ``workers`` HTTP workers."""
+    return [f"http://localhost:{WORKER_PORT + i}" for i in range(workers)]
+
+
+def config_text(workers: int = 1) -> str:
+    """cosmic-ray's configuration (TOML): the local distributor for one worker, its HTTP
+    distributor over :func:`worker_urls` for more.
+
+    Raises:
+        ValueError: when ``workers`` is below 1.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     paths = ", ".join(f'"haptic_gym/{m}.py"' for m in MODULES)
-    return (f'[cosmic-ray]\nmodule-path = [{paths}]\ntimeout = {TIMEOUT}\n'
+    text = (f'[cosmic-ray]\nmodule-path = [{paths}]\ntimeout = {TIMEOUT}\n'
             f'excluded-modules = []\ntest-command = "{sys.executable} -m baselines.mutation '
-            f'test"\n\n[cosmic-ray.distributor]\nname = "local"\n')
+            f'test"\n\n[cosmic-ray.distributor]\n')
+    if workers == 1:
+        return text + 'name = "local"\n'
+    urls = ", ".join(f'"{u}"' for u in worker_urls(workers))
+    return text + f'name = "http"\n\n[cosmic-ray.distributor.http]\nworker-urls = [{urls}]\n'
+
 
 
 def _module_of(path: str) -> str:
     return Path(path).stem
 
 
-def init(session: Path, per_module: int, seed: int) -> dict[str, int]:
-    """Write the configuration and the session, then keep a seeded sample of each module's
-    mutants (the others are marked skipped); returns the sampled count per module."""
+def init(session: Path, per_module: int, seed: int, workers: int = 1) -> dict[str, int]:
+    """Write the configuration (for ``workers`` workers) and the session, then keep a seeded
+    sample of each module's mutants (the others are marked skipped); returns the sampled count
+    per module."""
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
     session.mkdir(parents=True, exist_ok=True)
     config, db = session / "cosmic-ray.toml", session / "session.sqlite"
-    config.write_text(config_text())
+    config.write_text(config_text(workers))
     db.unlink(missing_ok=True)
     subprocess.run(["cosmic-ray", "init", str(config), str(db)], check=True, cwd=ROOT)
     rng = random.Random(seed)
@@ -199,21 +226,29 @@ def markdown(result: dict) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.mutation", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("command", choices=("init", "exec", "rerun", "report", "test"))
+    parser.add_argument("command", choices=("init", "exec", "rerun", "report", "test", "worker"))
     parser.add_argument("--session", type=Path, default=Path("runs/mutation"))
     parser.add_argument("--per-module", type=int, default=12)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--workers", type=int, default=1, help="with init: HTTP workers on "
+                        f"localhost ports {WORKER_PORT}...")
+    parser.add_argument("--port", type=int, default=WORKER_PORT, help="with worker")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--readme", type=Path, help="with report: replace the README's "
                         "mutation block")
     args = parser.parse_args(argv)
     if args.command == "test":
         return run_tests()
+    if args.command == "worker":
+        # cosmic-ray's HTTP worker, mutating and testing this checkout.
+        return subprocess.run(["cosmic-ray", "http-worker", "--port", str(args.port)],
+                              cwd=ROOT).returncode
     if args.command == "init":
-        if args.per_module < 1:
-            print("error: --per-module must be >= 1", file=sys.stderr)
-            return 2
-        print(json.dumps(init(args.session, args.per_module, args.seed)))
+        for option, value in (("--per-module", args.per_module), ("--workers", args.workers)):
+            if value < 1:
+                print(f"error: {option} must be >= 1", file=sys.stderr)
+                return 2
+        print(json.dumps(init(args.session, args.per_module, args.seed, args.workers)))
         return 0
     if args.command == "rerun":
         print(f"{rerun(args.session)} mutants to test again: run exec")

@@ -24,6 +24,18 @@ def test_the_configuration_is_cosmic_rays_and_names_every_law_module() -> None:
     assert config.distributor_name == "local" and config.timeout > 0
 
 
+def test_several_workers_get_cosmic_rays_http_distributor_one_port_each() -> None:
+    from cosmic_ray.config import deserialize_config
+
+    config = deserialize_config(mutation.config_text(workers=3))
+    assert config.distributor_name == "http"
+    urls = config.distributor_config["worker-urls"]
+    assert urls == mutation.worker_urls(3) and len(set(urls)) == 3
+    assert config["module-path"] == deserialize_config(mutation.config_text())["module-path"]
+    with pytest.raises(ValueError, match="workers"):
+        mutation.config_text(workers=0)
+
+
 def test_every_module_has_fast_tests_that_exist() -> None:
     assert set(mutation.TESTS) == set(mutation.MODULES)
     for module, files in mutation.TESTS.items():
