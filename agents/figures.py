@@ -1,7 +1,7 @@
 """Figures of the learned dissipators.
 
     python -m agents.figures --agent RUN_DIR [--seed S] [--records JSON] [--out DIR]
-    python -m agents.figures --curves RUN_DIR ... [--out agents/figures]
+    python -m agents.figures --curves RUN_DIR ... [--out agents/figures] [--readme README.md]
     python -m agents.figures --policy RUN_DIR [--out agents/figures]
 
 ``--agent``: one held-out episode's trajectories side by side (the agent and the ``zero``,
@@ -12,7 +12,10 @@ of the JSON records ``python -m agents.evaluate --json`` writes.
 ``--curves``: learning curves (``learning_curves.png``): the validation return each run's
 ``evaluations.npz`` logged against servo ticks, the mean over training seeds and its range,
 per algorithm, with the constant damper tuned on those validation episodes and the hindsight
-best constant per episode (an oracle) drawn as lines.
+best constant per episode (an oracle) drawn as lines; and a table of each algorithm's
+validation return at its first, best and last evaluations, its seed-to-seed spread and the
+curve's shape (:func:`agents.diagnose.curve_shape`), printed and with ``--readme`` written to the
+README's ``curves`` block.
 
 ``--policy``: what a policy learned (``policy_damping.png``): the damping it commands over a
 held-out episode beside the position and the PO energy against the model reference, on an easy
@@ -135,6 +138,33 @@ def curve_data(runs: Sequence[Path]) -> dict[str, dict[str, np.ndarray]]:
     return out
 
 
+def curves_markdown(runs: Sequence[Path]) -> str:
+    """Per algorithm: the mean validation return at the first, best and last evaluations
+    (± the standard deviation over seeds), the seed-to-seed spread that
+    :func:`agents.diagnose.curve_shape` judges the fall after the peak against, and the shape."""
+    from agents.diagnose import curve_shape, reference_lines
+
+    lines = reference_lines()
+    rows = ["| algorithm | seeds | servo ticks | first | best (mean curve) | last | "
+            "fall after the best | seed spread | curve |", "|---|---|---|---|---|---|---|---|---|"]
+    for algo, data in curve_data(runs).items():
+        returns = data["returns"]
+        mean = returns.mean(axis=0)
+        best = int(np.argmax(mean))
+        spread = 0.5 * (returns[:, -1].std() + returns.max(axis=1).std())
+        rows.append(
+            f"| {algo} | {returns.shape[0]} | {int(data['ticks'][-1]):,} | "
+            f"{mean[0]:.0f} ± {returns[:, 0].std():.0f} | {mean[best]:.0f} ± "
+            f"{returns[:, best].std():.0f} (at {int(data['ticks'][best]):,}) | "
+            f"{mean[-1]:.0f} ± {returns[:, -1].std():.0f} | {mean[best] - mean[-1]:.0f} | "
+            f"{spread:.0f} | {curve_shape(returns)} |")
+    tuned = lines["tuned_constant"]
+    return (f"Mean validation return (32 episodes) along training, ± std over seeds. On these "
+            f"episodes the constant tuned on them scores {tuned['mean_return']:.0f} "
+            f"(action {tuned['action']}) and the hindsight best constant per "
+            f"episode (an oracle) {lines['hindsight_constant']:.0f}.\n\n" + "\n".join(rows))
+
+
 def plot_learning_curves(runs: Sequence[Path], path: Path) -> None:
     """Validation return against servo ticks per algorithm (mean over seeds, their range),
     with the tuned constant's and the hindsight oracle's lines on the same episodes."""
@@ -237,6 +267,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--curves", type=Path, nargs="*", help="run folders: learning curves")
     parser.add_argument("--policy", type=Path, help="a run folder: its commanded damping")
     parser.add_argument("--out", type=Path, default=Path("agents/reference/figures"))
+    parser.add_argument("--readme", type=Path, help="with --curves: replace the README's "
+                        "curves block with the curves' table")
     args = parser.parse_args(argv)
     if not (args.agent or args.curves or args.policy):
         print("error: give --agent, --curves or --policy", file=sys.stderr)
@@ -246,6 +278,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             path = args.out / "learning_curves.png"
             plot_learning_curves(args.curves, path)
             print(path)
+            table = curves_markdown(args.curves)
+            print(table)
+            if args.readme:
+                from haptic_gym.reporting import replace_block
+
+                replace_block(args.readme, "curves", table)
         if args.policy:
             path = args.out / "policy_damping.png"
             plot_policy_damping(args.policy, path)
