@@ -242,7 +242,7 @@ def plot_policy_damping(agent_dir: Path, path: Path, seeds: tuple[int, int] | No
                                f"{hand.stiffness:.3g} N/m, {hand.damping:.2g} N s/m)",
                                fontsize=8)
         axes[1, col].plot(t, damping, lw=0.8, color="tab:red")
-        axes[1, col].set_yscale("symlog", linthresh=0.1)
+        axes[1, col].set_ylim(bottom=0.0)
         axes[2, col].plot(t, out["observed_energy"][:, 0] * 1e3, lw=0.7, label="E_obsv")
         axes[2, col].plot(t, out["model_reference"][:, 0] * 1e3, lw=0.7, ls="--",
                           label="S + D")

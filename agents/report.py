@@ -266,11 +266,12 @@ def _paired(learned: np.ndarray, baseline: np.ndarray) -> np.ndarray:
 
 def aggregate(records: Sequence[dict]) -> dict[str, Any]:
     """Per scenario and controller: IQM and 95% interval of every :data:`METRICS` key, the
-    stability-class fractions with intervals, and each learned method's probability of
-    improvement over each baseline.
+    mean return with its interval, the stability-class fractions with intervals, and each
+    learned method's probability of improvement over each baseline.
 
     Returns:
         ``{scenario: {"controllers": [...], "iqm": {key: {controller: (point, lo, hi)}},
+        "mean_return": {controller: (point, lo, hi)},
         "classes": {class: {controller: (point, lo, hi)}}, "improvement": {method:
         {baseline: (point, lo, hi)}}, "runs": {controller: n}, "episodes": n}}``.
     """
@@ -294,6 +295,9 @@ def aggregate(records: Sequence[dict]) -> dict[str, Any]:
             "classes": {cls: _interval({c: score_matrix(here, scenario, c, f"is_{cls}")
                                         for c in controllers}, mean)
                         for cls in STABILITY_CLASSES},
+            # The mean keeps the costly unstable episodes the IQM trims.
+            "mean_return": _interval({c: score_matrix(here, scenario, c, "return")
+                                      for c in controllers}, mean),
         }
         improvement: dict[str, dict[str, tuple[float, float, float]]] = {m: {} for m in learned}
         for m in learned:
@@ -318,9 +322,11 @@ def _separation(mine: tuple[float, float, float], theirs: tuple[float, float, fl
 
 
 def clearance(summary: dict[str, Any]) -> list[str]:
-    """Per scenario and learned method, for the IQM return and for the stable fraction: the
+    """Per scenario and learned method, for the IQM return, the mean return and the stable
+    fraction: the
     baselines whose 95% interval it clears (lies wholly above), overlaps, or trails (lies
-    wholly below); ``clears every baseline's`` when it clears them all. An oracle
+    wholly below); ``clears every baseline's`` when it clears them all (a summary without
+    mean returns, from an earlier report, is read without that line). An oracle
     (:data:`ORACLES`) is no baseline: where the method stands against it is said apart."""
     lines = []
     for scenario, entry in summary.items():
@@ -328,8 +334,10 @@ def clearance(summary: dict[str, Any]) -> list[str]:
             parts = []
             controllers = [b for b in entry["baselines"] if b not in ORACLES]
             oracles = [b for b in entry["baselines"] if b in ORACLES]
-            for label, values in (("IQM return", entry["iqm"]["return"]),
-                                  ("Stable fraction", entry["classes"]["stable"])):
+            readings = [("IQM return", entry["iqm"]["return"]),
+                        ("Mean return", entry.get("mean_return")),
+                        ("Stable fraction", entry["classes"]["stable"])]
+            for label, values in ((k, v) for k, v in readings if v is not None):
                 groups: dict[str, list[str]] = {"clears": [], "overlaps": [], "trails": []}
                 for b in controllers:
                     groups[_separation(values[method], values[b], True)].append(f"`{b}`")
@@ -363,11 +371,15 @@ def markdown_report(summary: dict[str, Any], notes: Sequence[str] = ()) -> str:
         episodes = entry["episodes"]
         count = (f"{episodes} held-out episodes" if episodes != 1 else
                  "its one episode (nothing in it is drawn)")
-        lines = [f"**{scenario}**, {count}; IQM [95% CI]:", "",
+        means = entry.get("mean_return")
+        if means is not None:
+            header.insert(2 + len(STABILITY_CLASSES), "mean return")
+        lines = [f"**{scenario}**, {count}; IQM [95% CI] (the mean return: mean [95% CI]):", "",
                  "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         for c in entry["controllers"]:
             cells = [f"`{c}`", str(entry["runs"][c])]
             cells += [_fmt(entry["classes"][cls][c]) for cls in STABILITY_CLASSES]
+            cells += [_fmt(means[c])] if means is not None else []
             cells += [_fmt(entry["iqm"][key][c], scale) for key, _, scale in METRICS]
             lines.append("| " + " | ".join(cells) + " |")
         for method, probs in entry["improvement"].items():

@@ -157,6 +157,9 @@ def test_probability_of_improvement_counts_episodes_won_by_each_run() -> None:
         return out
 
     summary = report.aggregate(records(learned))
+    mean, mean_lo, mean_hi = summary["s"]["mean_return"]["ppo"]
+    assert mean == pytest.approx(learned.mean()) and mean_lo <= mean <= mean_hi
+    assert summary["s"]["mean_return"]["none"][0] == pytest.approx(baseline.mean())
     point, lo, hi = summary["s"]["improvement"]["ppo"]["none"]
     assert point == pytest.approx(1.75 / 4)
     np.random.seed(123)  # noqa: NPY002  (the intervals do not depend on its state)
@@ -194,6 +197,12 @@ def test_clearance_sorts_baselines_by_where_their_intervals_lie() -> None:
     (line,) = report.clearance({"s": entry})
     assert line == ("- s, `ppo` (5 runs). IQM return: clears `a`; overlaps `b`; trails `c`. "
                     "Stable fraction: clears every baseline's interval.")
+    # The mean return, which keeps the episodes the IQM trims, is read between the two.
+    entry["mean_return"] = {"ppo": (-1.0, -2.0, 0.0), "a": (-9.0, -12.0, -3.0),
+                            "b": (-8.0, -10.0, -6.0), "c": (-0.5, -1.0, 0.5)}
+    (line,) = report.clearance({"s": entry})
+    assert ("IQM return: clears `a`; overlaps `b`; trails `c`. Mean return: clears `a`, `b`; "
+            "overlaps `c`. Stable fraction") in line
 
 
 def test_report_never_counts_repeated_identical_episodes(monkeypatch) -> None:
