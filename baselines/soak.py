@@ -1,14 +1,18 @@
 """Soak: randomised vector envs stepped with random actions for a while, watching for what a
 long training run would trip on.
 
-    python -m baselines.soak [--minutes 10] [--seed 0] [--json PATH] [--readme README.md]
+    python -m baselines.soak [--minutes 10] [--seed 0] [--configurations 16] [--json PATH]
+                             [--readme README.md]
 
-Round after round it builds a native vector env of a random registered id with random options
-(batch size, ``pc``, ``observer``, ``history``, ``action_repeat``, ``device``, ``privileged``),
-steps it with uniform random actions (same-step autoreset) for a few seconds, and closes it.
-It counts env-steps, servo ticks, episodes and runaway terminations, and every non-finite
-observation, reward or info value (there must be none), and samples the resident memory every
-``--sample`` seconds: after the first rounds have compiled what they need, it must not grow.
+Round after round it builds a native vector env of a registered id with options (batch size,
+``pc``, ``observer``, ``history``, ``action_repeat``, ``device``, ``privileged``) drawn from a
+pool of ``--configurations`` random configurations, steps it with uniform random actions
+(same-step autoreset) for a few seconds with fresh seeds, and closes it. It counts env-steps,
+servo ticks, episodes and runaway terminations, and every non-finite observation, reward or
+info value (there must be none), and samples the resident memory every ``--sample`` seconds.
+The first pass goes once through the pool (each configuration's first use compiles and caches
+what it needs: a cost per configuration, paid once); after it, rounds draw from the pool at
+random and the resident memory must not grow (``--max-growth`` MB/min; the exit status says).
 """
 
 from __future__ import annotations
@@ -71,9 +75,14 @@ def random_options(rng: np.random.Generator) -> tuple[str, dict]:
 
 
 def soak(minutes: float, seed: int = 0, round_seconds: float = 4.0,
-         sample_seconds: float = 10.0, show_progress: bool = True) -> dict:
-    """Soak for ``minutes``; returns the counts and the memory samples ``[(t [s], bytes)]``."""
+         sample_seconds: float = 10.0, show_progress: bool = True,
+         configurations: int = 16) -> dict:
+    """Soak for ``minutes`` over a pool of ``configurations`` random configurations; returns
+    the counts, the memory samples ``[(t [s], bytes)]``, the end of the first pass over the
+    pool ``warmup_s`` (None when the soak ended before it) and :func:`memory_growth` after it."""
     rng = np.random.default_rng(seed)
+    pool = [random_options(rng) for _ in range(configurations)]
+    warmup_s = None
     counts = {"rounds": 0, "env_steps": 0, "servo_ticks": 0, "episodes": 0,
               "terminated_unstable": 0, "non_finite": 0}
     samples: list[tuple[float, int]] = []
@@ -81,7 +90,8 @@ def soak(minutes: float, seed: int = 0, round_seconds: float = 4.0,
     end = start + 60.0 * minutes
     bar = _Bar(int(60 * minutes), show_progress)
     while time.perf_counter() < end:
-        env_id, options = random_options(rng)
+        first_pass = counts["rounds"] < len(pool)
+        env_id, options = pool[counts["rounds"] if first_pass else rng.integers(len(pool))]
         envs = gym.make_vec(env_id, **options)
         n = options["num_envs"]
         obs, _ = envs.reset(seed=int(rng.integers(2**31)))
@@ -107,20 +117,23 @@ def soak(minutes: float, seed: int = 0, round_seconds: float = 4.0,
         envs.close()
         del envs
         counts["rounds"] += 1
+        if counts["rounds"] == len(pool):
+            warmup_s = time.perf_counter() - start
         bar.update(time.perf_counter() - start)
     bar.close()
     samples.append((time.perf_counter() - start, resident_bytes()))
-    return {**counts, "minutes": minutes, "seed": seed, "memory_samples": samples,
-            **memory_growth(samples)}
+    return {**counts, "minutes": minutes, "seed": seed, "configurations": configurations,
+            "warmup_s": warmup_s, "memory_samples": samples,
+            **memory_growth(samples, warmup_s if warmup_s is not None else samples[-1][0])}
 
 
-def memory_growth(samples: Sequence[tuple[float, int]]) -> dict:
-    """Resident memory after the first fifth of the soak (the compiling rounds) and at the
-    end, and the growth between them as a slope [MB/min] of a least-squares line through the
-    later samples."""
+def memory_growth(samples: Sequence[tuple[float, int]], after: float | None = None) -> dict:
+    """Resident memory after the warm-up (from ``after`` seconds on; by default the first
+    fifth of the soak) and at the end, and the growth between them as a slope [MB/min] of a
+    least-squares line through the later samples (0 with fewer than two)."""
     times = np.array([t for t, _ in samples])
     sizes = np.array([b for _, b in samples], dtype=float)
-    later = times >= times[-1] / 5.0
+    later = times >= (times[-1] / 5.0 if after is None else after)
     if later.sum() < 2:
         return {"resident_after_warmup_mb": float(sizes[-1] / 1e6),
                 "resident_end_mb": float(sizes[-1] / 1e6), "growth_mb_per_min": 0.0}
@@ -135,9 +148,14 @@ def report(result: dict) -> str:
             f"random vector envs, {result['env_steps']:,} env-steps ({result['servo_ticks']:,} "
             f"servo ticks), {result['episodes']:,} episodes, {result['terminated_unstable']:,} "
             f"ended unstable, {result['non_finite']} non-finite values; resident memory "
-            f"{result['resident_after_warmup_mb']:.0f} MB after the first fifth, "
+            f"{result['resident_after_warmup_mb']:.0f} MB after the first pass over the "
+            f"{result['configurations']} configurations ({result['warmup_s']:.0f} s), "
             f"{result['resident_end_mb']:.0f} MB at the end "
-            f"({result['growth_mb_per_min']:+.2f} MB/min over the rest).")
+            f"({result['growth_mb_per_min']:+.2f} MB/min over the rest)."
+            if result["warmup_s"] is not None else
+            f"ended unstable, {result['non_finite']} non-finite values; the soak ended before "
+            f"its first pass over the {result['configurations']} configurations, so no "
+            f"memory growth is measured.")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -147,15 +165,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--round-seconds", type=float, default=4.0)
     parser.add_argument("--sample", type=float, default=10.0, help="memory sample period [s]")
+    parser.add_argument("--configurations", type=int, default=16,
+                        help="size of the pool of random configurations")
+    parser.add_argument("--max-growth", type=float, default=1.0,
+                        help="resident memory growth after the warm-up that fails [MB/min]")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--readme", type=Path, help="also replace the README's soak block")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
-    if not (args.minutes > 0 and args.round_seconds > 0 and args.sample > 0):
-        print("error: --minutes, --round-seconds and --sample must be > 0", file=sys.stderr)
+    if not (args.minutes > 0 and args.round_seconds > 0 and args.sample > 0
+            and args.configurations >= 1):
+        print("error: --minutes, --round-seconds and --sample must be > 0 and "
+              "--configurations >= 1", file=sys.stderr)
         return 2
     result = soak(args.minutes, args.seed, args.round_seconds, args.sample,
-                  show_progress=not args.no_progress)
+                  show_progress=not args.no_progress, configurations=args.configurations)
     text = report(result)
     print(text)
     if args.json:
@@ -165,7 +189,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         replace_block(args.readme, "soak", f"`python -m baselines.soak --minutes "
                                             f"{args.minutes:g} --seed {args.seed}`: {text}")
-    return 0 if result["non_finite"] == 0 else 1
+    grew = result["warmup_s"] is not None and result["growth_mb_per_min"] > args.max_growth
+    if grew:
+        print(f"error: resident memory grew {result['growth_mb_per_min']:.2f} MB/min after "
+              f"the warm-up (more than --max-growth {args.max_growth:g})", file=sys.stderr)
+    return 0 if result["non_finite"] == 0 and not grew else 1
 
 
 if __name__ == "__main__":

@@ -191,9 +191,10 @@ TestVectorEnv.settings = SETTINGS
 def test_the_soak_counts_what_it_stepped_and_finds_nothing_non_finite() -> None:
     from baselines.soak import memory_growth, report, soak
 
-    result = soak(minutes=0.04, seed=3, round_seconds=0.8, sample_seconds=0.5,
-                  show_progress=False)
-    assert result["rounds"] >= 1 and result["env_steps"] > 0
+    result = soak(minutes=0.04, seed=3, round_seconds=0.5, sample_seconds=0.5,
+                  show_progress=False, configurations=2)
+    assert result["rounds"] >= 2 and result["env_steps"] > 0
+    assert result["warmup_s"] is not None  # both configurations were used once
     assert result["servo_ticks"] >= result["env_steps"]
     assert result["non_finite"] == 0
     assert "non-finite values" in report(result)
@@ -202,3 +203,7 @@ def test_the_soak_counts_what_it_stepped_and_finds_nothing_non_finite() -> None:
     rising = memory_growth([(60.0 * t, 100_000_000 + 2_000_000 * t) for t in range(10)])
     assert flat["growth_mb_per_min"] == pytest.approx(0.0, abs=1e-9)
     assert rising["growth_mb_per_min"] == pytest.approx(2.0)
+    # Growth during the warm-up (first uses) is not counted; growth after it is.
+    step = [(60.0 * t, 100_000_000 + (50_000_000 if t >= 2 else 0)) for t in range(10)]
+    assert memory_growth(step, after=120.0)["growth_mb_per_min"] == pytest.approx(0.0, abs=1e-9)
+    assert memory_growth(step, after=0.0)["growth_mb_per_min"] > 1.0
