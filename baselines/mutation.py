@@ -202,21 +202,32 @@ def report(session: Path) -> dict:
     for row in modules.values():
         competent = row["run"] - row["incompetent"]
         row["kill_rate"] = row["killed"] / competent if competent else float("nan")
+        # A time-out says nothing when the machine was loaded: the rate of the decided ones.
+        decided = competent - row["killed_by_timeout"]
+        row["kill_rate_decided"] = ((row["killed"] - row["killed_by_timeout"]) / decided
+                                    if decided else float("nan"))
     return {**sample, "modules": modules, "survivors": survivors, "pending": pending}
 
 
 def markdown(result: dict) -> str:
     """The per-module table and the survivors' lines."""
+    pending = result.get("pending", 0)
     lines = [f"Mutants of the compiled laws (cosmic-ray; a seeded sample of "
-             f"{result['per_module']} per module, seed {result['seed']}):", "",
-             "| module | mutants | sampled and run | killed (by numba refusing it) | survived "
-             "| kill rate |", "|---|---|---|---|---|---|"]
+             f"{result['per_module']} per module, seed {result['seed']}"
+             + (f"; {pending} of the sample not run yet" if pending else "") + "):", "",
+             "| module | mutants | sampled | run | killed (by numba refusing it) | timed out "
+             "| survived | kill rate | kill rate without time-outs |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for module in MODULES:
-        row = result["modules"].get(module)
-        if row:
-            lines.append(f"| `{module}` | {result['mutants'][module]} | {row['run']} | "
-                         f"{row['killed']} ({row['killed_by_compiler']}) | {row['survived']} | "
-                         f"{row['kill_rate']:.2f} |")
+        row = result["modules"].get(module, {"run": 0, "killed": 0, "killed_by_compiler": 0,
+                                             "killed_by_timeout": 0, "survived": 0,
+                                             "kill_rate": float("nan"),
+                                             "kill_rate_decided": float("nan")})
+        lines.append(f"| `{module}` | {result['mutants'][module]} | "
+                     f"{result['sampled'].get(module, 0)} | {row['run']} | "
+                     f"{row['killed'] - row['killed_by_timeout']} ({row['killed_by_compiler']}) | "
+                     f"{row['killed_by_timeout']} | {row['survived']} | "
+                     f"{row['kill_rate']:.2f} | {row.get('kill_rate_decided', float('nan')):.2f} |")
     for s in result["survivors"]:
         lines.append(f"- survived: `{s['module']}.{s['function']}` line {s['line']}, "
                      f"{s['operator']}")

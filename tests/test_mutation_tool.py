@@ -67,3 +67,15 @@ def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_pa
     assert sampled(again) == sampled(tmp_path) and len(sampled(tmp_path)) == 5  # seeded
     report = mutation.report(tmp_path)
     assert report["pending"] == 5 and report["modules"] == {}
+
+
+def test_time_outs_are_shown_apart_and_left_out_of_the_decided_kill_rate() -> None:
+    row = {"run": 10, "killed": 8, "survived": 2, "incompetent": 0, "killed_by_compiler": 1,
+           "killed_by_timeout": 4, "kill_rate": 0.8, "kill_rate_decided": 4 / 6}
+    result = {"seed": 0, "per_module": 12, "sampled": {"physics": 12}, "pending": 2,
+              "mutants": {m: 100 for m in mutation.MODULES}, "modules": {"physics": row},
+              "survivors": []}
+    text = mutation.markdown(result)
+    assert "2 of the sample not run yet" in text
+    assert "| `physics` | 100 | 12 | 10 | 4 (1) | 4 | 2 | 0.80 | 0.67 |" in text
+    assert "| `friction` | 100 | 0 | 0 | 0 (0) | 0 | 0 | nan | nan |" in text
