@@ -126,6 +126,12 @@ def run_variant(job: tuple[str, int, int, int, str]) -> dict[str, Any]:
             "returns": returns, "wall_time_s": time.perf_counter() - start}
 
 
+def seed_spread(curves: np.ndarray) -> float:
+    """The seed-to-seed spread of curves ``(seeds, evaluations)``: the standard deviation over
+    seeds of the final return, averaged with that of each seed's peak."""
+    return float(0.5 * (curves[:, -1].std() + curves.max(axis=1).std()))
+
+
 def curve_shape(curves: np.ndarray) -> str:
     """The shape of seed curves ``(seeds, evaluations)`` of validation returns, judged against
     their seed-to-seed spread ``s`` (the standard deviation over seeds of the final return,
@@ -133,7 +139,7 @@ def curve_shape(curves: np.ndarray) -> str:
     ``s`` below its peak; else ``rises`` when it ends more than ``s`` above its first
     evaluation; else ``flat``."""
     mean = curves.mean(axis=0)
-    spread = 0.5 * (curves[:, -1].std() + curves.max(axis=1).std())
+    spread = seed_spread(curves)
     if mean.max() - mean[-1] > spread:
         return "peaks, then falls"
     if mean[-1] - mean[0] > spread:

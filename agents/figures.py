@@ -142,7 +142,7 @@ def curves_markdown(runs: Sequence[Path]) -> str:
     """Per algorithm: the mean validation return at the first, best and last evaluations
     (± the standard deviation over seeds), the seed-to-seed spread that
     :func:`agents.diagnose.curve_shape` judges the fall after the peak against, and the shape."""
-    from agents.diagnose import curve_shape, reference_lines
+    from agents.diagnose import curve_shape, reference_lines, seed_spread
 
     lines = reference_lines()
     rows = ["| algorithm | seeds | servo ticks | first | best (mean curve) | last | "
@@ -151,7 +151,7 @@ def curves_markdown(runs: Sequence[Path]) -> str:
         returns = data["returns"]
         mean = returns.mean(axis=0)
         best = int(np.argmax(mean))
-        spread = 0.5 * (returns[:, -1].std() + returns.max(axis=1).std())
+        spread = seed_spread(returns)
         rows.append(
             f"| {algo} | {returns.shape[0]} | {int(data['ticks'][-1]):,} | "
             f"{mean[0]:.0f} ± {returns[:, 0].std():.0f} | {mean[best]:.0f} ± "

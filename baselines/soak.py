@@ -144,18 +144,18 @@ def memory_growth(samples: Sequence[tuple[float, int]], after: float | None = No
 
 def report(result: dict) -> str:
     """The soak's figures as text."""
+    if result["warmup_s"] is None:
+        memory = (f"the soak ended before its first pass over the {result['configurations']} "
+                  f"configurations, so no memory growth is measured.")
+    else:
+        memory = (f"resident memory {result['resident_after_warmup_mb']:.0f} MB after the first "
+                  f"pass over the {result['configurations']} configurations "
+                  f"({result['warmup_s']:.0f} s), {result['resident_end_mb']:.0f} MB at the end "
+                  f"({result['growth_mb_per_min']:+.2f} MB/min over the rest).")
     return (f"Soak of {result['minutes']:g} min (seed {result['seed']}): {result['rounds']} "
             f"random vector envs, {result['env_steps']:,} env-steps ({result['servo_ticks']:,} "
             f"servo ticks), {result['episodes']:,} episodes, {result['terminated_unstable']:,} "
-            f"ended unstable, {result['non_finite']} non-finite values; resident memory "
-            f"{result['resident_after_warmup_mb']:.0f} MB after the first pass over the "
-            f"{result['configurations']} configurations ({result['warmup_s']:.0f} s), "
-            f"{result['resident_end_mb']:.0f} MB at the end "
-            f"({result['growth_mb_per_min']:+.2f} MB/min over the rest)."
-            if result["warmup_s"] is not None else
-            f"ended unstable, {result['non_finite']} non-finite values; the soak ended before "
-            f"its first pass over the {result['configurations']} configurations, so no "
-            f"memory growth is measured.")
+            f"ended unstable, {result['non_finite']} non-finite values; " + memory)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

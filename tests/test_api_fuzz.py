@@ -204,6 +204,7 @@ def test_the_soak_counts_what_it_stepped_and_finds_nothing_non_finite() -> None:
     assert result["non_finite"] == 0
     assert "non-finite values" in report(result)
     assert "no memory growth is measured" in report({**result, "warmup_s": None})
+    assert report({**result, "warmup_s": None}).startswith("Soak of 0.04 min (seed 3)")
     # The growth estimate is the slope of the later samples.
     flat = memory_growth([(float(t), 100_000_000) for t in range(10)])
     rising = memory_growth([(60.0 * t, 100_000_000 + 2_000_000 * t) for t in range(10)])
