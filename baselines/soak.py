@@ -7,9 +7,10 @@ long training run would trip on.
 Round after round it builds a native vector env of a registered id with options (batch size,
 ``pc``, ``observer``, ``history``, ``action_repeat``, ``device``, ``privileged``) drawn from a
 pool of ``--configurations`` random configurations, steps it with uniform random actions
-(same-step autoreset) for a few seconds with fresh seeds, and closes it. It counts env-steps,
-servo ticks, episodes and runaway terminations, and every non-finite observation, reward or
-info value (there must be none), and samples the resident memory every ``--sample`` seconds.
+(same-step autoreset) for a few seconds (at least one step) with fresh seeds, and closes it.
+It counts env-steps, servo ticks, episodes and runaway terminations, and every non-finite
+observation, reward or info value (there must be none), and samples the resident memory every
+``--sample`` seconds.
 The first pass goes once through the pool (each configuration's first use compiles and caches
 what it needs: a cost per configuration, paid once); after it, rounds draw from the pool at
 random and the resident memory must not grow (``--max-growth`` MB/min; the exit status says).
@@ -96,8 +97,10 @@ def soak(minutes: float, seed: int = 0, round_seconds: float = 4.0,
         n = options["num_envs"]
         obs, _ = envs.reset(seed=int(rng.integers(2**31)))
         counts["non_finite"] += int(np.count_nonzero(~np.isfinite(obs)))
+        # A round steps at least once: a cold compile cache can make building and resetting
+        # an env outlast the soak's end, and a round that never steps measures nothing.
         stop = min(end, time.perf_counter() + round_seconds)
-        while time.perf_counter() < stop:
+        while True:
             obs, rewards, terminated, truncated, infos = envs.step(
                 rng.uniform(-1.0, 1.0, (n, 1)).astype(np.float32))
             counts["env_steps"] += n
@@ -114,6 +117,8 @@ def soak(minutes: float, seed: int = 0, round_seconds: float = 4.0,
             if now >= next_sample:
                 samples.append((now - start, resident_bytes()))
                 next_sample = now + sample_seconds
+            if now >= stop:
+                break
         envs.close()
         del envs
         counts["rounds"] += 1
