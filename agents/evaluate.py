@@ -19,6 +19,7 @@ and re-running gives the same numbers (the env and the deterministic policy are 
 from __future__ import annotations
 
 import argparse
+import copy
 import functools
 import sys
 from collections.abc import Sequence
@@ -99,7 +100,14 @@ TUNING_EPISODES = 32
 @functools.cache
 def tuned_constant(env_id: str) -> dict:
     """The constant damper of ``env_id`` tuned on its validation split
-    (:func:`haptic_gym.evaluation.tune_constant` over the checkpoint-selection episodes)."""
+    (:func:`haptic_gym.evaluation.tune_constant` over the checkpoint-selection episodes); a
+    copy of the process's one tuning per id (the tuning is deterministic: the evaluation and
+    its note ask for it twice)."""
+    return copy.deepcopy(_tuned_constant(env_id))
+
+
+@functools.cache
+def _tuned_constant(env_id: str) -> dict:
     from agents.train import EVAL_SEED, validation_env_kwargs
 
     kwargs = validation_env_kwargs(env_id, env_kwargs_for(env_id, "validation"))

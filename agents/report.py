@@ -241,12 +241,13 @@ def _seeded_bootstrap() -> Iterator[None]:
         np.random.set_state(saved)  # noqa: NPY002
 
 
-def _interval(scores: dict[str, np.ndarray], func) -> dict[str, tuple[float, float, float]]:
+def _interval(scores: dict[str, np.ndarray], func,
+              reps: int = BOOTSTRAP_REPS) -> dict[str, tuple[float, float, float]]:
     from rliable import library as rly
 
     with _seeded_bootstrap():
         points, cis = rly.get_interval_estimates(
-            scores, func, task_bootstrap=True, reps=BOOTSTRAP_REPS,
+            scores, func, task_bootstrap=True, reps=reps,
             random_state=np.random.RandomState(BOOTSTRAP_SEED))
     return {k: (float(points[k][0]), float(cis[k][0][0]), float(cis[k][1][0])) for k in points}
 
@@ -264,17 +265,24 @@ def _paired(learned: np.ndarray, baseline: np.ndarray) -> np.ndarray:
     return np.stack([learned, np.repeat(baseline, learned.shape[0], axis=0)], axis=-1)
 
 
-def aggregate(records: Sequence[dict]) -> dict[str, Any]:
+def aggregate(records: Sequence[dict], reps: int = BOOTSTRAP_REPS) -> dict[str, Any]:
     """Per scenario and controller: IQM and 95% interval of every :data:`METRICS` key, the
     mean return with its interval, the stability-class fractions with intervals, and each
-    learned method's probability of improvement over each baseline.
+    learned method's probability of improvement over each baseline; ``reps`` bootstrap
+    replications for each interval (recorded in each entry).
+
+    Raises:
+        ValueError: when ``reps`` is below 100 (too few for a 95% interval's tails).
 
     Returns:
         ``{scenario: {"controllers": [...], "iqm": {key: {controller: (point, lo, hi)}},
         "mean_return": {controller: (point, lo, hi)},
         "classes": {class: {controller: (point, lo, hi)}}, "improvement": {method:
-        {baseline: (point, lo, hi)}}, "runs": {controller: n}, "episodes": n}}``.
+        {baseline: (point, lo, hi)}}, "runs": {controller: n}, "episodes": n,
+        "bootstrap_reps": reps}}``.
     """
+    if isinstance(reps, bool) or not isinstance(reps, int) or reps < 100:
+        raise ValueError(f"bootstrap reps must be an integer >= 100, got {reps!r}")
     mean = lambda x: np.array([np.mean(x)])  # noqa: E731
     out: dict[str, Any] = {}
     for scenario in dict.fromkeys(r["scenario"] for r in records):
@@ -290,14 +298,16 @@ def aggregate(records: Sequence[dict]) -> dict[str, Any]:
             "runs": {c: score_matrix(here, scenario, c, "return").shape[0]
                      for c in controllers},
             "episodes": len({r["seed"] for r in here}),
+            "bootstrap_reps": reps,
             "iqm": {key: _interval({c: score_matrix(here, scenario, c, key)
-                                    for c in controllers}, iqm) for key, _, _ in METRICS},
+                                    for c in controllers}, iqm, reps)
+                    for key, _, _ in METRICS},
             "classes": {cls: _interval({c: score_matrix(here, scenario, c, f"is_{cls}")
-                                        for c in controllers}, mean)
+                                        for c in controllers}, mean, reps)
                         for cls in STABILITY_CLASSES},
             # The mean keeps the costly unstable episodes the IQM trims.
             "mean_return": _interval({c: score_matrix(here, scenario, c, "return")
-                                      for c in controllers}, mean),
+                                      for c in controllers}, mean, reps),
         }
         improvement: dict[str, dict[str, tuple[float, float, float]]] = {m: {} for m in learned}
         for m in learned:
@@ -305,7 +315,7 @@ def aggregate(records: Sequence[dict]) -> dict[str, Any]:
                 improvement[m][b] = _interval(
                     {"pair": _paired(score_matrix(here, scenario, m, "return"),
                                      score_matrix(here, scenario, b, "return"))},
-                    probability_of_improvement)["pair"]
+                    probability_of_improvement, reps)["pair"]
         entry["improvement"] = improvement
         out[scenario] = entry
     return out
@@ -391,9 +401,10 @@ def markdown_report(summary: dict[str, Any], notes: Sequence[str] = ()) -> str:
     return "\n\n".join(parts)
 
 
-def plot_profiles(records: Sequence[dict], summary: dict[str, Any], folder: Path) -> list[Path]:
-    """Performance profiles of the return, one panel per scenario (``profiles.png``), and the
-    IQM intervals of the return (``iqm.png``)."""
+def plot_profiles(records: Sequence[dict], summary: dict[str, Any], folder: Path,
+                  reps: int = BOOTSTRAP_REPS) -> list[Path]:
+    """Performance profiles of the return with ``reps``-replication bootstrap bands, one panel
+    per scenario (``profiles.png``), and the IQM intervals of the return (``iqm.png``)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -413,7 +424,7 @@ def plot_profiles(records: Sequence[dict], summary: dict[str, Any], folder: Path
         taus = -np.geomspace(max(-lo, 1e-3), max(-hi, 1e-3), 60) if hi < 0 else \
             np.linspace(lo, hi, 60)
         with _seeded_bootstrap():
-            profiles, cis = rly.create_performance_profile(scores, taus, reps=BOOTSTRAP_REPS)
+            profiles, cis = rly.create_performance_profile(scores, taus, reps=reps)
         # Learned methods solid and dark, baselines dashed in ten distinct colours.
         palette = plt.get_cmap("tab10")
         colours = {c: ("black", "magenta", "saddlebrown")[entry["learned"].index(c) % 3]
@@ -483,6 +494,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--no-trivial", action="store_true", help="leave out the tuned "
                         "constant, the random policy and the hindsight oracle")
+    parser.add_argument("--bootstrap-reps", type=int, default=BOOTSTRAP_REPS,
+                        help="bootstrap replications per interval (>= 100)")
     parser.add_argument("--records", type=Path, help="re-aggregate the records of an earlier "
                         "--json instead of evaluating (the same numbers: evaluation is "
                         "deterministic)")
@@ -490,6 +503,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.episodes < 2:
             raise ValueError("--episodes must be >= 2 (an interval needs two episodes)")
+        if args.bootstrap_reps < 100:
+            raise ValueError("--bootstrap-reps must be >= 100")
         for pc in args.pc:
             if pc not in PC_NAMES:
                 raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
@@ -506,7 +521,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, AgentLoadError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    summary = aggregate(records)
+    summary = aggregate(records, args.bootstrap_reps)
     notes = [run_note(args.runs)] if args.runs else []
     if any(r["controller"] in TRIVIAL for r in records):
         notes += [trivial_note(env_id, tuned_constant(env_id)) for env_id in args.env]
@@ -515,7 +530,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         write_json(args.json, {"records": records, "summary": summary})
     if args.figures:
-        plot_profiles(records, summary, args.figures)
+        plot_profiles(records, summary, args.figures, args.bootstrap_reps)
     if args.readme:
         replace_block(args.readme, "report", text)
     return 0

@@ -95,8 +95,8 @@ def test_report_runs_end_to_end_with_intervals_and_profiles(two_seed_runs, tmp_p
     readme.write_text("x\n<!-- report:start -->\nold\n<!-- report:end -->\n")
     assert report.main([*map(str, two_seed_runs), "--env", ENV_ID, "HapticGym/Resetting-v0",
                         "--episodes", "3", "--pc", "none", "zero", "--workers", "1",
-                        "--json", str(out), "--figures", str(figures),
-                        "--readme", str(readme)]) == 0
+                        "--bootstrap-reps", "200", "--json", str(out),
+                        "--figures", str(figures), "--readme", str(readme)]) == 0
     data = json.loads(out.read_text())
     summary = data["summary"]
     assert set(summary) == {f"{ENV_ID}[test]", "HapticGym/Resetting-v0[test]"}
@@ -105,7 +105,7 @@ def test_report_runs_end_to_end_with_intervals_and_profiles(two_seed_runs, tmp_p
                                  "oracle-constant": 1, "ppo": 2}
         assert set(entry["improvement"]["ppo"]) == {"none", "zero", "tuned-constant", "random",
                                                     "oracle-constant"}
-        assert entry["episodes"] == 3
+        assert entry["episodes"] == 3 and entry["bootstrap_reps"] == 200
         for key, _, _ in report.METRICS:
             for point, lo, hi in entry["iqm"][key].values():
                 assert lo <= point + 1e-9 and point <= hi + 1e-9
@@ -229,6 +229,10 @@ def test_report_bad_input_is_a_clear_error(tmp_path, capsys) -> None:
     assert "not a run folder" in capsys.readouterr().err
     assert report.main(["--env", "HapticGym/Moon-v0", "--pc"]) == 2
     assert "unknown env id" in capsys.readouterr().err
+    assert report.main(["--bootstrap-reps", "10", "--pc"]) == 2
+    assert "--bootstrap-reps" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="bootstrap reps"):
+        report.aggregate([], reps=True)
 
 
 def test_storage_is_a_journal_for_a_path_and_an_rdb_for_a_url(tmp_path) -> None:

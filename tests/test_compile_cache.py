@@ -38,8 +38,22 @@ _STEP = textwrap.dedent("""
 """)
 
 
-def _copy_package(root: Path) -> Path:
-    shutil.copytree(PACKAGE, root / "haptic_gym", ignore=shutil.ignore_patterns("__pycache__"))
+# A law's force only: one small cached function compiles, not the tick.
+_LAW = textwrap.dedent("""
+    import logging, sys
+    logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="%(message)s")
+    import haptic_gym
+    from haptic_gym.passivity import pc_zero_threshold
+    print("force", float(pc_zero_threshold(-1e-3, 0.0, 1e-4)))
+    print("package", haptic_gym.__file__)
+""")
+
+
+def _copy_package(root: Path, with_cache: bool = False) -> Path:
+    """A copy of the package under ``root``; ``with_cache`` copies its compile cache too (the
+    same source, so the same cache directory, and the sources' times kept: a warm start)."""
+    ignore = None if with_cache else shutil.ignore_patterns("__pycache__")
+    shutil.copytree(PACKAGE, root / "haptic_gym", ignore=ignore)
     return root
 
 
@@ -56,6 +70,12 @@ def _ok(out: subprocess.CompletedProcess) -> str:
     assert out.returncode == 0, out.stderr[-3000:]
     assert "Traceback" not in out.stderr, out.stderr[-3000:]
     return out.stdout
+
+
+def _value(out: str, key: str) -> float:
+    """The number a run printed after ``key``."""
+    return float(next(line.split()[1] for line in out.splitlines()
+                      if line.startswith(key + " ")))
 
 
 def test_a_users_own_cached_function_is_cached_where_numba_would_put_it(tmp_path) -> None:
@@ -82,7 +102,8 @@ def test_a_users_own_cached_function_is_cached_where_numba_would_put_it(tmp_path
 
 
 def test_an_edited_law_never_runs_from_a_stale_cache(tmp_path) -> None:
-    root = _copy_package(tmp_path)
+    # Warm from the installed package's cache where it has one: only the edit compiles.
+    root = _copy_package(tmp_path, with_cache=True)
     first = _ok(_run(root))
     law = root / "haptic_gym" / "passivity.py"
     text = law.read_text()
@@ -91,15 +112,10 @@ def test_an_edited_law_never_runs_from_a_stale_cache(tmp_path) -> None:
     assert edited != text
     law.write_text(edited)
     second = _ok(_run(root))
-
-    def value(out: str, key: str) -> float:
-        return float(next(line.split()[1] for line in out.splitlines()
-                          if line.startswith(key + " ")))
-
     # The law itself and the tick compiled in servo.py (which inlines it) both see the edit.
-    assert value(second, "force") == pytest.approx(2.0 * value(first, "force"))
-    assert value(first, "force") == pytest.approx(10.0)
-    assert value(second, "tick") != value(first, "tick")
+    assert _value(second, "force") == pytest.approx(2.0 * _value(first, "force"))
+    assert _value(first, "force") == pytest.approx(10.0)
+    assert _value(second, "tick") != _value(first, "tick")
 
 
 def _read_only(path: Path) -> tuple[str, ...]:
@@ -124,17 +140,19 @@ def test_a_read_only_install_caches_user_wide_or_compiles_and_says_which(tmp_pat
     root = _copy_package(tmp_path / "site")
     prefix = _read_only(root)
     user_cache = tmp_path / "cache"
-    out = _ok(_run(root, extra_env={"XDG_CACHE_HOME": str(user_cache)}, prefix=prefix))
+    out = _ok(_run(root, _LAW, extra_env={"XDG_CACHE_HOME": str(user_cache)}, prefix=prefix))
     assert "numba cache in the user-wide cache" in out
     assert str(root / "haptic_gym") in out  # the read-only copy ran
-    assert list((user_cache / "haptic-gym").rglob("*.nbi"))
+    assert _value(out, "force") == pytest.approx(10.0)
+    assert list((user_cache / "haptic-gym").rglob("passivity.*.nbi"))
     assert not (root / "haptic_gym" / "__pycache__").exists()
-    # Nothing writable at all: it compiles in a directory of its own, and still steps.
+    # Nothing writable at all: it compiles in a directory of its own, and still computes.
     nowhere = tmp_path / "nowhere"
     nowhere.write_text("")  # a file: no cache directory can be made under it
-    out = _ok(_run(root, extra_env={"XDG_CACHE_HOME": str(nowhere), "HOME": str(nowhere)},
-                   prefix=prefix))
+    out = _ok(_run(root, _LAW, prefix=prefix,
+                   extra_env={"XDG_CACHE_HOME": str(nowhere), "HOME": str(nowhere)}))
     assert "a directory of this process's own" in out
+    assert _value(out, "force") == pytest.approx(10.0)
 
 
 def test_two_processes_starting_cold_at_once_both_succeed(tmp_path) -> None:

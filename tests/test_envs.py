@@ -351,9 +351,11 @@ def test_history_stacks_the_latest_frames_first() -> None:
 
 
 def test_reward_scores_every_physically_dominant_controller_higher() -> None:
-    """Reward validity: on 20 held-out seeds, whenever one baseline is at least as good as
-    another on every physical metric (stability class, active energy, PC impulse, mode
-    excitation, transparency) and better on one, its return is higher."""
+    """Reward validity: on the first 5 held-out seeds, whenever one baseline is at least as
+    good as another on every physical metric (stability class, active energy, PC impulse, mode
+    excitation, transparency) and better on one, its return is higher. (The main job's
+    ``agents.evaluate`` checks every controller's pairs, the trivial and learned ones too, on
+    all 20 seeds: the README's reward-validity line.)"""
     from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
     from haptic_gym.passivity import PC_NAMES
     from haptic_gym.policies import env_pc_for
@@ -362,7 +364,7 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
     records = []
     for pc in PC_NAMES:
         records += evaluate_policy(pc, lambda pc=pc: HapticEnv(**kwargs, pc=env_pc_for(pc)),
-                                   baseline_factory(pc), range(20), "Randomized-v0[test]")
+                                   baseline_factory(pc), range(5), "Randomized-v0[test]")
     pairs = dominance_pairs(records)
     assert len(pairs) >= 20  # the property is exercised, not vacuous
     wrong = [p for p in pairs if not p["reward_agrees"]]
