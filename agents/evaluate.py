@@ -153,13 +153,14 @@ def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
     """Records of every baseline, the trivial controllers (:data:`TRIVIAL`) and every agent
     on ``seeds``."""
     label = f"{env_id}[{split}]"
+    # Every agent is loaded before anything is evaluated: a bad folder is an error at once.
+    agents = [(path, load_agent(path)) for path in agent_paths]
     records: list[dict] = []
     for pc in baselines:
         records += evaluate_baseline(pc, env_id, split, seeds, label)
     if trivial:
         records += evaluate_trivial(env_id, split, seeds, label)[0]
-    for path in agent_paths:
-        agent = load_agent(path)
+    for path, agent in agents:
         if agent.env_id != env_id and haptic_gym.ENV_IDS[agent.env_id]["scenario"] != \
                 "randomized":
             print(f"note: {path} was trained on {agent.env_id}", file=sys.stderr)

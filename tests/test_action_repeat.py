@@ -18,7 +18,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from haptic_gym.envs.config import EnvConfig
 from haptic_gym.envs.core import OUTPUT_KEYS, HapticCore
 from haptic_gym.task import INFO_KEYS, REWARD_TERMS, RandomizedWallSampler
-from tests.test_env_core import WEIGHTS, ShortEpisodes
+from tests.test_env_core import WEIGHTS, ShortEpisodes, assert_same_record
 
 SUMMED = ("reward", *REWARD_TERMS, "cost")
 
@@ -51,9 +51,8 @@ def test_a_held_step_is_its_ticks_one_by_one_and_sums_the_reward(repeat: int) ->
             total = np.zeros(len(OUTPUT_KEYS))
             for tick in range(repeat):
                 core.step(actions[step, env : env + 1])
-                for name in core.record.dtype.names:
-                    np.testing.assert_array_equal(held.records[name][tick, env],
-                                                  core.record[name][0])
+                assert_same_record(held.records[tick, env], core.record[0],
+                                   f"step {step} env {env} tick {tick}")
                 values = core.outputs[:, 0]
                 total = values.copy() if tick == 0 else total + values  # tick order
                 if core.terminated[0] or core.truncated[0]:

@@ -66,6 +66,16 @@ def _same(a, b) -> None:
     np.testing.assert_array_equal(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
 
 
+def assert_same_record(batch_row: np.record, single: np.record, where: str = "") -> None:
+    """Two servo records bit for bit (one comparison of their bytes; the fields compared one
+    by one only to name the first that differs)."""
+    if batch_row.tobytes() != single.tobytes():
+        for name in single.dtype.names:
+            np.testing.assert_array_equal(batch_row[name], single[name],
+                                          err_msg=f"{name} {where}")
+        raise AssertionError(f"the records differ in bits their values do not show {where}")
+
+
 def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
                       action_high: float = 0.5, **options) -> dict[str, int]:
     """Step a batch and one one-env core per row with the same draws and actions; every
@@ -81,14 +91,13 @@ def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
     ended = {"terminated": 0, "truncated": 0}
     for t in range(steps):
         batch.step(actions[t])
+        batch_record = batch.record
         for i, core in enumerate(singles):
             core.step(actions[t, i : i + 1])
             assert (batch.rewards[i], batch.terminated[i], batch.truncated[i]) == (
                 core.rewards[0], core.terminated[0], core.truncated[0]), (t, i)
             _same(batch.info[i], core.info[0])
-            for name in core.record.dtype.names:
-                np.testing.assert_array_equal(batch.record[name][i], core.record[name][0],
-                                              err_msg=f"{name} {t} {i}")
+            assert_same_record(batch_record[i], core.record[0], f"step {t} env {i}")
         _same(batch.observation, np.concatenate([c.observation for c in singles]))
         terminated, truncated = batch.terminated.copy(), batch.truncated.copy()
         done = np.nonzero(terminated | truncated)[0]
