@@ -156,17 +156,17 @@ def test_probability_of_improvement_counts_episodes_won_by_each_run() -> None:
                                 **{k: 0.0 for k, _, _ in report.METRICS[1:]}})
         return out
 
-    summary = report.aggregate(records(learned))
+    summary = report.aggregate(records(learned), reps=200)
     mean, mean_lo, mean_hi = summary["s"]["mean_return"]["ppo"]
     assert mean == pytest.approx(learned.mean()) and mean_lo <= mean <= mean_hi
     assert summary["s"]["mean_return"]["none"][0] == pytest.approx(baseline.mean())
     point, lo, hi = summary["s"]["improvement"]["ppo"]["none"]
     assert point == pytest.approx(1.75 / 4)
     np.random.seed(123)  # noqa: NPY002  (the intervals do not depend on its state)
-    assert report.aggregate(records(learned)) == summary
+    assert report.aggregate(records(learned), reps=200) == summary
     assert lo < point < hi   # the episodes and runs are resampled
     learned[1, 3] = 2.0      # the tie becomes a win
-    assert report.aggregate(records(learned))["s"]["improvement"]["ppo"]["none"][0] == \
+    assert report.aggregate(records(learned), reps=200)["s"]["improvement"]["ppo"]["none"][0] == \
         pytest.approx(2.0 / 4)
 
 
