@@ -125,8 +125,9 @@ def constant_returns(env_kwargs: dict[str, Any], actions: Sequence[float],
                      seeds: Sequence[int]) -> np.ndarray:
     """The return of every constant action on every seed's episode, ``(len(actions),
     len(seeds))``: the episodes :func:`run_episode` plays (``reset(seed=seed)`` of an env made
-    with ``env_kwargs``) and the same sums, to the bit, stepped as one native vector env per
-    action (a constant needs no observation, so the batch plays every seed at once).
+    with ``env_kwargs``) and the same sums, to the bit, stepped as one native vector env of
+    every (action, seed) pair (a constant needs no observation, so one batch plays them all;
+    its rows are independent, so each row's sum is its single episode's).
 
     Raises:
         ValueError: on an empty ``actions`` or ``seeds``, or an action outside [-1, 1].
@@ -140,22 +141,22 @@ def constant_returns(env_kwargs: dict[str, Any], actions: Sequence[float],
         raise ValueError("constant_returns needs at least one action and one seed")
     if not all(-1.0 <= a <= 1.0 for a in actions):
         raise ValueError(f"constant actions must be in [-1, 1], got {list(actions)}")
-    n = len(seeds)
-    out = np.zeros((len(actions), n))
-    for row, action in enumerate(actions):
-        venv = HapticVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.DISABLED,
-                               **env_kwargs)
-        venv.reset(seed=seeds)
-        done = np.zeros(n, dtype=bool)
-        held = np.full((n, 1), action, dtype=np.float32)
-        while not done.all():
-            _, rewards, terminated, truncated, _ = venv.step(held)
-            out[row] += np.where(done, 0.0, rewards)  # + 0.0 leaves a finished sum as it is
-            ended = terminated | truncated
-            done |= ended
-            if ended.any() and not done.all():
-                venv.reset(options={"reset_mask": ended})  # a new episode, never summed
-    return out
+    # Row r * len(seeds) + j holds action r on seed j's episode.
+    n = len(actions) * len(seeds)
+    venv = HapticVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.DISABLED, **env_kwargs)
+    venv.reset(seed=seeds * len(actions))
+    held = np.repeat(np.asarray(actions, dtype=np.float32), len(seeds))[:, None]
+    out = np.zeros(n)
+    done = np.zeros(n, dtype=bool)
+    while not done.all():
+        _, rewards, terminated, truncated, _ = venv.step(held)
+        out += np.where(done, 0.0, rewards)  # + 0.0 leaves a finished sum as it is
+        ended = terminated | truncated
+        done |= ended
+        if ended.any() and not done.all():
+            venv.reset(options={"reset_mask": ended})  # a new episode, never summed
+    venv.close()
+    return out.reshape(len(actions), len(seeds))
 
 
 def tune_constant(env_kwargs: dict[str, Any], seeds: Sequence[int],
