@@ -28,6 +28,7 @@ start ``worker --port ...`` once in each of N worktrees, then ``exec`` from any 
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import random
 import subprocess
@@ -95,6 +96,13 @@ def _module_of(path: str) -> str:
     return Path(path).stem
 
 
+def _source(module_path) -> str:
+    """A mutated module's source as this checkout has it (report in a checkout of the
+    sources the session mutated, not in a worker's, which may be mid-mutation)."""
+    path = Path(module_path)
+    return (path if path.is_absolute() else ROOT / path).read_text()
+
+
 def init(session: Path, per_module: int, seed: int, workers: int = 1) -> dict[str, int]:
     """Write the configuration (for ``workers`` workers) and the session, then keep a seeded
     sample of each module's mutants (the others are marked skipped); returns the sampled count
@@ -115,17 +123,24 @@ def init(session: Path, per_module: int, seed: int, workers: int = 1) -> dict[st
             m = item.mutations[0]
             # Ordered by what the mutant is (job ids are random): the same seed, the same sample.
             by_module.setdefault(_module_of(str(m.module_path)), []).append(
-                (m.operator_name, m.occurrence, tuple(m.start_pos), item.job_id))
-        skipped = []
+                (m.operator_name, m.occurrence, tuple(m.start_pos), tuple(m.end_pos),
+                 item.job_id))
+        skipped, in_annotations = [], {}
         for module, entries in sorted(by_module.items()):
-            jobs = [entry[-1] for entry in sorted(entries)]
+            # Mutants of postponed annotations are equivalent by construction: not sampled.
+            spans = annotation_spans(_source(f"haptic_gym/{module}.py"))
+            candidates = [e for e in sorted(entries)
+                          if not in_annotation("", e[2], e[3], spans)]
+            in_annotations[module] = len(entries) - len(candidates)
+            jobs = [entry[-1] for entry in candidates]
             sample = set(rng.sample(jobs, min(per_module, len(jobs))))
             kept[module] = len(sample)
-            skipped += [job for job in jobs if job not in sample]
+            skipped += [entry[-1] for entry in entries if entry[-1] not in sample]
         work_db.set_multiple_results(skipped, WorkResult(worker_outcome=WorkerOutcome.SKIPPED))
     (session / "sample.json").write_text(json.dumps(
         {"seed": seed, "per_module": per_module, "sampled": kept,
-         "mutants": {m: len(j) for m, j in sorted(by_module.items())}}, indent=1) + "\n")
+         "mutants": {m: len(j) for m, j in sorted(by_module.items())},
+         "annotation_mutants": in_annotations}, indent=1) + "\n")
     return kept
 
 
@@ -158,6 +173,41 @@ def run_tests() -> int:
                            "no:cacheprovider", *tests], cwd=ROOT).returncode
 
 
+def annotation_spans(source: str) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """The ``((line, column), (line, column))`` spans of the type annotations of a module
+    that postpones its annotations (``from __future__ import annotations``); none for a
+    module that evaluates them."""
+    tree = ast.parse(source)
+    postponed = any(isinstance(node, ast.ImportFrom) and node.module == "__future__"
+                    and any(alias.name == "annotations" for alias in node.names)
+                    for node in tree.body)
+    if not postponed:
+        return []
+    spans = []
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            annotation = node.returns
+        elif isinstance(node, (ast.arg, ast.AnnAssign)):
+            annotation = node.annotation
+        else:
+            continue
+        if annotation is not None:
+            spans.append(((annotation.lineno, annotation.col_offset),
+                          (annotation.end_lineno, annotation.end_col_offset)))
+    return spans
+
+
+def in_annotation(source: str, start: Sequence[int], end: Sequence[int],
+                  spans: list | None = None) -> bool:
+    """Whether the source span ``start``-``end`` (cosmic-ray's ``(line, column)`` positions,
+    lines from 1) lies inside a type annotation of a module that postpones its annotations:
+    such a mutant is equivalent by construction, since nothing evaluates the annotation (numba
+    and the dataclasses here take types from values, not from annotations). ``spans``: the
+    module's :func:`annotation_spans`, when already computed."""
+    spans = annotation_spans(source) if spans is None else spans
+    return any(lo <= tuple(start) and tuple(end) <= hi for lo, hi in spans)
+
+
 #: Test output that says numba refused to compile the mutant.
 _COMPILER_REFUSALS = ("TypingError", "NumbaTypeError", "unsupported operand type")
 
@@ -177,7 +227,8 @@ def report(session: Path) -> dict:
             mutation = item.mutations[0]
             module = _module_of(str(mutation.module_path))
             row = modules.setdefault(module, {"run": 0, "killed": 0, "survived": 0,
-                                              "incompetent": 0, "killed_by_compiler": 0,
+                                              "equivalent": 0, "incompetent": 0,
+                                              "killed_by_compiler": 0,
                                               "killed_by_timeout": 0})
             row["run"] += 1
             output = result.output or ""
@@ -190,17 +241,23 @@ def report(session: Path) -> dict:
                     row["killed_by_timeout"] += 1
             if result.test_outcome == TestOutcome.SURVIVED:
                 row["survived"] += 1
+                equivalent = in_annotation(_source(mutation.module_path),
+                                           mutation.start_pos, mutation.end_pos)
+                row["equivalent"] += equivalent
                 survivors.append({"module": module, "job": item.job_id,
                                   "operator": mutation.operator_name,
                                   "line": mutation.start_pos[0],
-                                  "function": mutation.definition_name, "diff": result.diff})
+                                  "function": mutation.definition_name, "diff": result.diff,
+                                  "equivalent": "a type annotation (postponed: never "
+                                                "evaluated)" if equivalent else None})
             elif result.test_outcome == TestOutcome.INCOMPETENT:
                 row["incompetent"] += 1
             else:
                 row["killed"] += 1
         pending = work_db.num_work_items - work_db.num_results
     for row in modules.values():
-        competent = row["run"] - row["incompetent"]
+        # Equivalent mutants (a change nothing can observe) are no test's to kill.
+        competent = row["run"] - row["incompetent"] - row["equivalent"]
         row["kill_rate"] = row["killed"] / competent if competent else float("nan")
         # A time-out says nothing when the machine was loaded: the rate of the decided ones.
         decided = competent - row["killed_by_timeout"]
@@ -216,21 +273,29 @@ def markdown(result: dict) -> str:
              f"{result['per_module']} per module, seed {result['seed']}"
              + (f"; {pending} of the sample not run yet" if pending else "") + "):", "",
              "| module | mutants | sampled | run | killed (by numba refusing it) | timed out "
-             "| survived | kill rate | kill rate without time-outs |",
+             "| survived (equivalent) | kill rate | kill rate without time-outs |",
              "|---|---|---|---|---|---|---|---|---|"]
     for module in MODULES:
         row = result["modules"].get(module, {"run": 0, "killed": 0, "killed_by_compiler": 0,
                                              "killed_by_timeout": 0, "survived": 0,
+                                             "equivalent": 0,
                                              "kill_rate": float("nan"),
                                              "kill_rate_decided": float("nan")})
         lines.append(f"| `{module}` | {result['mutants'][module]} | "
                      f"{result['sampled'].get(module, 0)} | {row['run']} | "
                      f"{row['killed'] - row['killed_by_timeout']} ({row['killed_by_compiler']}) | "
-                     f"{row['killed_by_timeout']} | {row['survived']} | "
+                     f"{row['killed_by_timeout']} | {row['survived']} "
+                     f"({row.get('equivalent', 0)}) | "
                      f"{row['kill_rate']:.2f} | {row.get('kill_rate_decided', float('nan')):.2f} |")
+    excluded = result.get("annotation_mutants")
+    if excluded:
+        lines += ["", f"Left out of the sample: {sum(excluded.values())} mutants inside type "
+                  f"annotations, which these modules postpone (never evaluated: equivalent by "
+                  f"construction).", ""]
     for s in result["survivors"]:
         lines.append(f"- survived: `{s['module']}.{s['function']}` line {s['line']}, "
-                     f"{s['operator']}")
+                     f"{s['operator']}" + (f" (equivalent: {s['equivalent']})"
+                                           if s.get("equivalent") else ""))
     return "\n".join(lines)
 
 

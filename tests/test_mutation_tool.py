@@ -3,6 +3,7 @@ tests that exist, and the sample keeps the asked number of mutants per module.""
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -65,6 +66,14 @@ def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_pa
     again = tmp_path / "again"
     mutation.init(again, per_module=5, seed=3)
     assert sampled(again) == sampled(tmp_path) and len(sampled(tmp_path)) == 5  # seeded
+    # Mutants of the module's (postponed) annotations exist and are never sampled.
+    spans = mutation.annotation_spans((ROOT / "haptic_gym" / "friction.py").read_text())
+    excluded = json.loads((tmp_path / "sample.json").read_text())["annotation_mutants"]
+    assert spans and excluded["friction"] > 0
+    with use_db(str(tmp_path / "session.sqlite"), WorkDB.Mode.open) as db:
+        for item in db.pending_work_items:
+            m = item.mutations[0]
+            assert not mutation.in_annotation("", m.start_pos, m.end_pos, spans)
     report = mutation.report(tmp_path)
     assert report["pending"] == 5 and report["modules"] == {}
 
@@ -77,5 +86,21 @@ def test_time_outs_are_shown_apart_and_left_out_of_the_decided_kill_rate() -> No
               "survivors": []}
     text = mutation.markdown(result)
     assert "2 of the sample not run yet" in text
-    assert "| `physics` | 100 | 12 | 10 | 4 (1) | 4 | 2 | 0.80 | 0.67 |" in text
-    assert "| `friction` | 100 | 0 | 0 | 0 (0) | 0 | 0 | nan | nan |" in text
+    assert "| `physics` | 100 | 12 | 10 | 4 (1) | 4 | 2 (0) | 0.80 | 0.67 |" in text
+    assert "| `friction` | 100 | 0 | 0 | 0 (0) | 0 | 0 (0) | nan | nan |" in text
+
+
+def test_a_mutant_inside_a_postponed_annotation_is_equivalent_and_no_other_is() -> None:
+    source = ("from __future__ import annotations\n"
+              "def law(x: float | None, n: int = 1 | 2) -> float | None:\n"
+              "    y: int | None = x | n\n"
+              "    return y\n")
+    # cosmic-ray's span of each `|` operator token in the source above (line from 1).
+    assert mutation.in_annotation(source, (2, 17), (2, 18))       # x: float | None
+    assert mutation.in_annotation(source, (2, 50), (2, 51))       # -> float | None
+    assert mutation.in_annotation(source, (3, 11), (3, 12))       # y: int | None
+    assert not mutation.in_annotation(source, (2, 36), (2, 37))   # the default 1 | 2
+    assert not mutation.in_annotation(source, (3, 22), (3, 23))   # the value x | n
+    # Without postponed annotations, a def evaluates them: not equivalent.
+    evaluated = source.split("\n", 1)[1]
+    assert not mutation.in_annotation(evaluated, (1, 17), (1, 18))
