@@ -13,6 +13,7 @@ from haptic_gym.params import (
     LIGHT_HAND,
     NOMINAL_HAND,
     PHANTOM,
+    RIGID_PHANTOM,
     DeviceParams,
     HandParams,
     TimingParams,
@@ -135,6 +136,20 @@ def test_quantization_rounds_to_nearest_count() -> None:
     np.testing.assert_allclose(q, [0.0, 0.0, res, -2 * res, round(1e-3 / res) * res])
     assert np.all(np.abs(q - x) <= res / 2 + 1e-18)
     np.testing.assert_array_equal(quantize(x, 0.0), x)
+
+
+@pytest.mark.parametrize("device", [PHANTOM, RIGID_PHANTOM], ids=["flexible", "rigid"])
+@pytest.mark.parametrize("hand", [NOMINAL_HAND, FIRM_HAND])
+def test_the_plants_named_ends_are_where_the_motor_and_the_hand_act(device, hand) -> None:
+    # Over one sample, the motor's force moves the actuator's mass most, and the arm (an
+    # offset of the intention point, the last state) moves the gripper's mass most: the hand
+    # holds the gripper (params.DeviceParams: the last mass).
+    plant = flexible_plant(device, hand, 5e-4)
+    n = plant.num_masses
+    assert n == device.num_masses
+    assert int(np.argmax(np.abs(plant.bd[:n, 0]))) == plant.actuator_index == 0
+    assert int(np.argmax(np.abs(plant.ad[:n, 2 * n]))) == plant.gripper_index
+    assert plant.ad[plant.gripper_index, 2 * n] > 0.0  # towards the intention
 
 
 def test_kinematic_probe_follows_intention_exactly() -> None:
