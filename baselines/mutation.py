@@ -145,17 +145,23 @@ def init(session: Path, per_module: int, seed: int, workers: int = 1) -> dict[st
 
 
 def rerun(session: Path) -> int:
-    """Forget the results of the mutants that survived or ran out of time, so that ``exec``
-    tests them again against the tests as they are now (after tests were added for the
-    survivors, say); returns how many."""
+    """Forget the results of the mutants that survived (but for the equivalent ones, inside
+    postponed annotations: no test can kill them) or ran out of time, so that ``exec`` tests
+    them again against the tests as they are now (after tests were added for the survivors,
+    say); returns how many."""
     import sqlite3
 
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import TestOutcome
 
+    def equivalent(mutation) -> bool:
+        return in_annotation(_source(mutation.module_path), mutation.start_pos,
+                             mutation.end_pos)
+
     with use_db(str(session / "session.sqlite"), WorkDB.Mode.open) as work_db:
         again = [item.job_id for item, result in work_db.completed_work_items
-                 if result.test_outcome == TestOutcome.SURVIVED
+                 if (result.test_outcome == TestOutcome.SURVIVED
+                     and not equivalent(item.mutations[0]))
                  or (result.output or "").strip() == "timeout"]
     with sqlite3.connect(session / "session.sqlite") as db:
         db.executemany("DELETE FROM work_results WHERE job_id = ?", [(j,) for j in again])

@@ -76,6 +76,24 @@ def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_pa
             assert not mutation.in_annotation("", m.start_pos, m.end_pos, spans)
     report = mutation.report(tmp_path)
     assert report["pending"] == 5 and report["modules"] == {}
+    # Survivors: one sampled mutant, and one inside an annotation (as a session drawn before
+    # annotations were left out would hold). rerun queues the first again, never the second.
+    from cosmic_ray.work_item import TestOutcome, WorkerOutcome, WorkResult
+
+    with use_db(str(tmp_path / "session.sqlite"), WorkDB.Mode.open) as db:
+        sampled_job = next(iter(db.pending_work_items)).job_id
+        annotated_job = next(item.job_id for item, _ in db.completed_work_items
+                             if mutation.in_annotation("", item.mutations[0].start_pos,
+                                                       item.mutations[0].end_pos, spans))
+        survived = WorkResult(worker_outcome=WorkerOutcome.NORMAL,
+                              test_outcome=TestOutcome.SURVIVED, output="", diff="")
+        db.set_multiple_results([sampled_job, annotated_job], survived)
+    result = mutation.report(tmp_path)["modules"]["friction"]
+    assert (result["survived"], result["equivalent"], result["kill_rate"]) == (2, 1, 0.0)
+    assert mutation.rerun(tmp_path) == 1
+    with use_db(str(tmp_path / "session.sqlite"), WorkDB.Mode.open) as db:
+        assert sampled_job in {item.job_id for item in db.pending_work_items}
+        assert annotated_job not in {item.job_id for item in db.pending_work_items}
 
 
 def test_time_outs_are_shown_apart_and_left_out_of_the_decided_kill_rate() -> None:
