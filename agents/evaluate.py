@@ -38,7 +38,7 @@ from haptic_gym.evaluation import (
     hindsight_constants,
     tune_constant,
 )
-from haptic_gym.passivity import PC_NAMES
+from haptic_gym.laws import pc_names
 from haptic_gym.policies import ConstantPolicy, RandomPolicy, env_pc_for
 from haptic_gym.reporting import replace_block
 from haptic_gym.task import SPLITS
@@ -244,7 +244,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--env", default="HapticGym/Randomized-v0")
     parser.add_argument("--split", default="test", choices=SPLITS)
     parser.add_argument("--seeds", type=int, default=20, help="seeds 0..N-1")
-    parser.add_argument("--pc", nargs="*", default=list(PC_NAMES), help="baselines to include")
+    parser.add_argument("--pc", nargs="*", default=list(pc_names()), help="baselines to include")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--readme", type=Path, help="also replace the README's agents block")
@@ -256,8 +256,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         for pc in args.pc:
-            if pc not in PC_NAMES:
-                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
+            if pc not in pc_names():
+                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(pc_names())}")
         records = evaluate_all(args.env, list(range(args.seeds)), args.pc, args.agent,
                                args.split, trivial=not args.no_trivial)
     except (ValueError, AgentLoadError) as exc:

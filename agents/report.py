@@ -62,8 +62,8 @@ from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, write_json
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import evaluate_policy
+from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES
-from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
 
 __all__ = ["METRICS", "aggregate", "clearance", "evaluate_controllers", "iqm", "load_runs",
@@ -487,7 +487,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--env", nargs="*", default=list(haptic_gym.ENV_IDS),
                         help="scenarios (env ids); default every registered id")
     parser.add_argument("--episodes", type=int, default=20, help="held-out seeds 0..N-1")
-    parser.add_argument("--pc", nargs="*", default=list(PC_NAMES), help="baselines")
+    parser.add_argument("--pc", nargs="*", default=list(pc_names()), help="baselines")
     parser.add_argument("--json", type=Path, help="records and summary")
     parser.add_argument("--figures", type=Path, help="folder for profiles.png and iqm.png")
     parser.add_argument("--readme", type=Path, help="replace the README's report block")
@@ -506,8 +506,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.bootstrap_reps < 100:
             raise ValueError("--bootstrap-reps must be >= 100")
         for pc in args.pc:
-            if pc not in PC_NAMES:
-                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
+            if pc not in pc_names():
+                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(pc_names())}")
         for env_id in args.env:
             if env_id not in haptic_gym.ENV_IDS:
                 raise ValueError(f"unknown env id {env_id!r}; choose one of "

@@ -26,7 +26,7 @@ from agents.evaluate import env_kwargs_for
 from agents.policy import AgentLoadError, load_agent
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import Policy
-from haptic_gym.passivity import PC_NAMES
+from haptic_gym.laws import pc_names
 from haptic_gym.policies import BaselinePolicy, env_pc_for
 
 __all__ = ["record_episode"]
@@ -81,8 +81,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.env not in haptic_gym.ENV_IDS:
             raise ValueError(f"unknown env id {args.env!r}")
         for pc in args.pc:
-            if pc not in PC_NAMES:
-                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
+            if pc not in pc_names():
+                raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(pc_names())}")
         if args.fps < 1:
             raise ValueError("--fps must be >= 1")
         agent = load_agent(args.agent)

@@ -27,8 +27,8 @@ from baselines.evaluate import (
 )
 from baselines.figures import make_figures
 from haptic_gym.claims import RIGID_PHANTOM, check_claims_and_parts
+from haptic_gym.laws import pc_names
 from haptic_gym.metrics import energy_after_bounces
-from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
 from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario, rollout
 from haptic_gym.servo import OBSERVER_PORTS
@@ -136,10 +136,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("error: --seeds must be >= 1", file=sys.stderr)
         return 2
     seeds = list(range(args.seeds))
-    records = evaluate(SCENARIO_NAMES, PC_NAMES, seeds, show_progress=not args.no_progress)
-    delivered_records = evaluate(["wall-contact", "resetting"], PC_NAMES, seeds,
+    records = evaluate(SCENARIO_NAMES, pc_names(), seeds, show_progress=not args.no_progress)
+    delivered_records = evaluate(["wall-contact", "resetting"], pc_names(), seeds,
                                  show_progress=False, observer="delivered")
-    rigid_records = evaluate(["wall-contact"], PC_NAMES, seeds, show_progress=False,
+    rigid_records = evaluate(["wall-contact"], pc_names(), seeds, show_progress=False,
                              device=RIGID_PHANTOM)
     claims: dict[str, dict[str, float]] = {}
     parts: dict[str, dict[str, dict[str, np.ndarray]]] = {}

@@ -22,9 +22,9 @@ import numpy as np
 
 from baselines._progress import progress
 from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
+from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.params import DeviceParams
-from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import SCENARIO_NAMES, rollout
 
 #: Metrics shown in the Markdown table (the JSON has all of them).
@@ -53,8 +53,8 @@ def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequen
         if name not in SCENARIO_NAMES:
             raise ValueError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIO_NAMES)}")
     for pc in controllers:
-        if pc not in PC_NAMES:
-            raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(PC_NAMES)}")
+        if pc not in pc_names():
+            raise ValueError(f"unknown controller {pc!r}; choose from {', '.join(pc_names())}")
     records = []
     pairs = [(s, c) for s in scenarios for c in controllers]
     for name, pc in progress(pairs, "evaluate", total=len(pairs), enabled=show_progress):
@@ -153,7 +153,7 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
     where = "" if device == "phantom" else f", `device=\"{device}\"`"
     lines = [f"Returns on `{env_id}`{where} (default weights, {len(seeds)} seed(s)):", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for pc in PC_NAMES:
+    for pc in pc_names():
         recs = evaluate_policy(pc, lambda pc=pc: HapticEnv(**kwargs, pc=env_pc_for(pc)),
                                baseline_factory(pc), seeds, env_id)
         cells = [pc, f"{np.mean([r['return'] for r in recs]):.4g}"]
@@ -195,8 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", nargs="+", default=list(SCENARIO_NAMES),
                         metavar="S", help=f"scenarios ({', '.join(SCENARIO_NAMES)})")
-    parser.add_argument("--pc", nargs="+", default=list(PC_NAMES), metavar="P",
-                        help=f"controllers ({', '.join(PC_NAMES)})")
+    parser.add_argument("--pc", nargs="+", default=list(pc_names()), metavar="P",
+                        help=f"controllers ({', '.join(pc_names())})")
     parser.add_argument("--seeds", type=int, default=20, help="randomised seeds 0..N-1")
     parser.add_argument("--json", type=Path, help="write the per-episode records here")
     parser.add_argument("--markdown", type=Path, help="write the Markdown tables here")

@@ -33,9 +33,9 @@ import numpy as np
 from baselines._progress import progress
 from baselines.evaluate import write_json
 from haptic_gym.claims import WALL_CONTROLLERS, randomized_batch, settled, wall_contact_claims
+from haptic_gym.laws import pc_names
 from haptic_gym.metrics import episode_metrics
 from haptic_gym.params import PHANTOM, TimingParams
-from haptic_gym.passivity import PC_NAMES
 from haptic_gym.reporting import replace_block
 from haptic_gym.scenarios import make_scenario, rollout
 
@@ -45,10 +45,10 @@ MAP_CLAIMS = ("C1", "C2", "C3", "C4")
 
 def _cell_values(scenarios: list, cell_of: np.ndarray, cells: int) -> dict[str, np.ndarray]:
     """Per cell: the settled fraction of every baseline and the fraction of every claim."""
-    metrics = {pc: episode_metrics(rollout(scenarios, pc), scenarios) for pc in PC_NAMES}
+    metrics = {pc: episode_metrics(rollout(scenarios, pc), scenarios) for pc in pc_names()}
     claims = wall_contact_claims(scenarios, {pc: metrics[pc] for pc in WALL_CONTROLLERS})
     values = {}
-    for pc in PC_NAMES:
+    for pc in pc_names():
         ok = np.array([settled(m) for m in metrics[pc]], dtype=float)
         values[pc] = np.array([ok[cell_of == c].mean() for c in range(cells)])
     for claim in MAP_CLAIMS:
@@ -115,7 +115,7 @@ def summary(planes: dict, seeds: int) -> str:
     lines = [f"Phenomenon-map readings ({seeds} hands per cell; `baselines/results/maps.json`):",
              "", "| baseline | " + " | ".join(f"delay {int(d)}" for d in delay["y"]) + " |",
              "|---|" + "---|" * len(delay["y"])]
-    for pc in PC_NAMES:
+    for pc in pc_names():
         means = np.asarray(delay["values"][pc]).mean(axis=1)
         lines.append(f"| {pc} | " + " | ".join(f"{m:.2f}" for m in means) + " |")
     lines += ["", "(fraction of hands not unstable at the end of the hold, mean over the "

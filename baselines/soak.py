@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import haptic_gym
-from haptic_gym.passivity import PC_NAMES
+from haptic_gym.laws import pc_names
 
 
 def resident_bytes() -> int:
@@ -64,7 +64,7 @@ def random_options(rng: np.random.Generator) -> tuple[str, dict]:
     """A registered id and random constructor options for it."""
     env_id = str(rng.choice(list(haptic_gym.ENV_IDS)))
     options = {"num_envs": int(rng.choice([1, 4, 32, 300])),
-               "pc": str(rng.choice(PC_NAMES)),
+               "pc": str(rng.choice(pc_names())),
                "observer": str(rng.choice(["commanded", "delivered"])),
                "history": int(rng.integers(1, 4)),
                "action_repeat": int(rng.choice([1, 4, 10])),

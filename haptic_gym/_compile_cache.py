@@ -3,7 +3,9 @@
 numba checks a cached function against its own source file only: a law edited in
 ``passivity.py`` would leave the tick cached from ``servo.py`` running the old law. So this
 package's functions are cached in a directory named by a hash of the whole package's source,
-which cannot go stale; older such directories are removed. The directory is chosen once, at
+which cannot go stale, and of the source of the PC-law plugins named for this process
+(:mod:`haptic_gym.laws`: the tick is compiled with their laws); older such directories are
+removed. The directory is chosen once, at
 import, in this order: inside ``NUMBA_CACHE_DIR`` when the user set one; the package's own
 ``__pycache__`` when it is writable; a user-wide cache (``$XDG_CACHE_HOME`` or ``~/.cache``,
 ``haptic-gym/``) for a read-only install; a directory of this process's own, dropped at exit,
@@ -19,6 +21,8 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import importlib.metadata
+import importlib.util
 import logging
 import os
 import shutil
@@ -27,11 +31,42 @@ from pathlib import Path
 
 from numba.core import caching
 
-__all__ = ["PACKAGE_DIR", "cache_root", "install"]
+__all__ = ["PACKAGE_DIR", "PC_LAWS_ENV", "cache_root", "install", "plugin_law_modules"]
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 _log = logging.getLogger("haptic_gym")
 _state: dict[str, Path | str | None] = {"root": None, "where": None}
+
+#: The environment variable naming PC-law plugin modules (comma-separated).
+PC_LAWS_ENV = "HAPTIC_GYM_PC_LAWS"
+#: The entry-point group of PC-law plugin modules.
+PC_LAWS_ENTRY_POINTS = "haptic_gym.pc_laws"
+
+
+def plugin_law_modules() -> tuple[str, ...]:
+    """The modules that declare PC laws beyond the built-ins (:mod:`haptic_gym.laws`): those
+    named in ``HAPTIC_GYM_PC_LAWS``, then the ``haptic_gym.pc_laws`` entry points' modules, each
+    once, in that order."""
+    named = [name.strip() for name in os.environ.get(PC_LAWS_ENV, "").split(",")]
+    named += [point.module for point in
+              importlib.metadata.entry_points(group=PC_LAWS_ENTRY_POINTS)]
+    return tuple(dict.fromkeys(name for name in named if name))
+
+
+def _plugin_source(module: str) -> bytes:
+    """A plugin module's source, found without importing it (the package is being imported).
+
+    Raises:
+        ValueError: on a module that cannot be found.
+    """
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is None or spec.origin is None or not Path(spec.origin).is_file():
+        raise ValueError(f"PC-law plugin module {module!r} (from {PC_LAWS_ENV} or the "
+                         f"{PC_LAWS_ENTRY_POINTS} entry points) cannot be found")
+    return Path(spec.origin).read_bytes()
 
 
 def _source_digest() -> str:
@@ -39,6 +74,9 @@ def _source_digest() -> str:
     for path in sorted(PACKAGE_DIR.rglob("*.py")):
         digest.update(path.relative_to(PACKAGE_DIR).as_posix().encode())
         digest.update(path.read_bytes())
+    for module in plugin_law_modules():
+        digest.update(module.encode())
+        digest.update(_plugin_source(module))
     return digest.hexdigest()[:16]
 
 

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from haptic_gym.laws import pc_names
 from haptic_gym.metrics import (
     energy_after_bounces,
     episode_metrics,
@@ -20,7 +21,6 @@ from haptic_gym.metrics import (
     stability_class,
 )
 from haptic_gym.params import RIGID_PHANTOM, DeviceParams
-from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import Scenario, make_scenario, randomize, rollout
 from haptic_gym.servo import delivered_pc_force
 from haptic_gym.virtual_env import SpringDamperWall
@@ -93,10 +93,13 @@ def randomized_batch(name: str, seeds: Sequence[int], device: DeviceParams | Non
     return batch
 
 
-def run_batch(scenarios: Sequence[Scenario], controllers: Sequence[str] = PC_NAMES,
+def run_batch(scenarios: Sequence[Scenario], controllers: Sequence[str] | None = None,
               observer: str = "commanded"
               ) -> dict[str, tuple[dict[str, np.ndarray], list[dict]]]:
-    """Roll every controller out on the batch: ``{pc: (rollout, metrics per env)}``."""
+    """Roll every controller out on the batch: ``{pc: (rollout, metrics per env)}``; every
+    registered law by default."""
+    if controllers is None:
+        controllers = pc_names()
     return {pc: (out := rollout(scenarios, pc, observer=observer),
                  episode_metrics(out, scenarios))
             for pc in controllers}

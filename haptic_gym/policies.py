@@ -22,13 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.passivity import (
-    PC_NAMES,
-    equivalent_damping,
-    pc_damping_limited,
-    pc_reference_following,
-    pc_zero_threshold,
-)
+from haptic_gym.laws import ObservedSignals, law, plug_laws
 from haptic_gym.task import (
     DEFAULT_ALPHA_MAX,
     FEATURES,
@@ -43,8 +37,8 @@ __all__ = ["CONSTANT_GRID", "PLUG_LAWS", "BaselinePolicy", "ConstantPolicy", "Ra
            "env_pc_for"]
 
 #: Laws an agent's damping cannot express, or that read an energy store the observation lacks:
-#: they run as the env's ``pc=`` plug.
-PLUG_LAWS = ("energy-bounding", "energy-tank", "virtual-coupling", "pspm")
+#: they run as the env's ``pc=`` plug (the registry's :func:`haptic_gym.laws.plug_laws`).
+PLUG_LAWS = plug_laws()
 
 
 def env_pc_for(pc: str) -> str:
@@ -56,10 +50,11 @@ _INDEX = {name: i for i, (name, _, _) in enumerate(FEATURES + PRIVILEGED_FEATURE
 
 
 class BaselinePolicy:
-    """A PC baseline acting through the env's action space.
+    """A PC baseline acting through the env's action space: the law's policy form
+    (:attr:`haptic_gym.laws.PCLaw.policy_damping`), or no damping for a plug law.
 
     Args:
-        pc: one of :data:`haptic_gym.passivity.PC_NAMES`.
+        pc: one of :func:`haptic_gym.laws.pc_names`.
         env: the env it will act in (read once for the servo period, ``alpha_max``, whether the
             observation is privileged and, for ``coupling``, the nominal VE's design damping).
 
@@ -68,8 +63,7 @@ class BaselinePolicy:
     """
 
     def __init__(self, pc: str, env: Any) -> None:
-        if pc not in PC_NAMES:
-            raise ValueError(f"unknown baseline {pc!r}; choose one of {', '.join(PC_NAMES)}")
+        self.law = law(pc)
         base = env.unwrapped if hasattr(env, "unwrapped") else env
         self.pc = pc
         self.servo_dt = float(base.servo_dt)
@@ -78,35 +72,28 @@ class BaselinePolicy:
         if pc in PLUG_LAWS and base.env_config.pc != pc:
             raise ValueError(f"the {pc} baseline runs as the env's plug: make the env with "
                              f"pc={pc!r} (haptic_gym.policies.env_pc_for)")
-        if pc == "model" and not base.env_config.privileged:
-            raise ValueError("the model baseline needs the model reference: make the env with "
-                             "privileged=True")
-        self.coupling = (float(np.max(base.core.params["colgate_schenkel_damping"]))
-                         if pc == "coupling" else 0.0)
-        # The damping cap of pc-limited, from the nominal device the env exposes.
-        self.damping_limit = (float(np.max(base.core.params["pc_damping_limit"]))
-                              if pc == "pc-limited" else 0.0)
+        if self.law.privileged and not base.env_config.privileged:
+            raise ValueError(f"the {pc} baseline needs the model reference: make the env with "
+                             f"privileged=True")
+        self.privileged = bool(base.env_config.privileged)
+        # The law's parameters for the nominal device the env exposes.
+        self.parameters = {parameter.field: float(np.max(base.core.params[parameter.field]))
+                           for parameter in self.law.parameters}
 
     def damping(self, obs: np.ndarray) -> np.ndarray:
         """The law's damping ``alpha`` [N s/m] for a batch of observations ``(n, obs_dim)``."""
         frame = np.asarray(obs, dtype=float)[:, : self.frame_dim]
         dx = frame[:, _INDEX["velocity"]] * OBS_VELOCITY_SCALE * self.servo_dt
-        if self.pc == "none" or self.pc in PLUG_LAWS:  # a plug law acts inside the loop
+        if self.law.policy_damping is None:  # a plug law acts inside the loop
             return np.zeros(len(frame))
-        if self.pc == "coupling":
-            return np.full(len(frame), self.coupling)
-        if self.pc in ("zero", "pc-limited"):
-            predicted = signed_log_inverse(frame[:, _INDEX["predicted_energy"]])
-            # pc_zero_threshold takes E_obsv and f_2 separately; with f_2 = 0 and E_obsv equal
-            # to the predicted energy it computes exactly -E_pred / dx.
-            f_pc = pc_zero_threshold(predicted, np.zeros_like(dx), dx)
-            if self.pc == "pc-limited":
-                f_pc = pc_damping_limited(f_pc, dx, self.servo_dt, self.damping_limit)
-        else:
-            key = "model_deficit" if self.pc == "model" else "deficit"
-            deficit = signed_log_inverse(frame[:, _INDEX[key]])
-            f_pc = pc_reference_following(deficit, np.zeros_like(dx), dx)
-        return equivalent_damping(f_pc, dx, self.servo_dt)
+        signals = ObservedSignals(
+            displacement=dx,
+            predicted_energy=signed_log_inverse(frame[:, _INDEX["predicted_energy"]]),
+            deficit=signed_log_inverse(frame[:, _INDEX["deficit"]]),
+            model_deficit=(signed_log_inverse(frame[:, _INDEX["model_deficit"]])
+                           if self.privileged else None),
+            servo_dt=self.servo_dt, parameters=self.parameters)
+        return np.asarray(self.law.policy_damping(signals), dtype=float)
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,

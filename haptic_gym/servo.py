@@ -49,30 +49,22 @@ and the VE's force and state.
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba import literal_unroll
+from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from haptic_gym.friction import FrictionTables, step_env
+from haptic_gym.laws import law, pc_code, pc_laws
 from haptic_gym.passivity import (
-    PC_NAMES,
-    colgate_schenkel_damping,
     damping_force,
-    energy_bounding_reservoir_step,
-    energy_tank_step,
     model_free_reference_step,
     observed_energy_step,
-    pc_damping_limited,
-    pc_energy_bounding,
-    pc_energy_tank,
-    pc_pspm,
-    pc_reference_following,
-    pc_zero_threshold,
     predicted_energy,
-    virtual_coupling_force,
-    virtual_coupling_stiffness,
 )
 from haptic_gym.physics import (
     LinearPlant,
@@ -83,7 +75,6 @@ from haptic_gym.physics import (
     transition_step,
 )
 from haptic_gym.virtual_env import (
-    HELD_MASS,
     VE_PARAM_DIM,
     VE_STATE_FIELDS,
     VirtualEnvironment,
@@ -118,25 +109,34 @@ def records(shape: int | tuple[int, ...], dtype: np.dtype) -> np.recarray:
     return np.zeros(shape, dtype=dtype).view(np.recarray)
 
 
-#: "No cap" for the damping-limited PC, finite so that ``cap * 0`` is 0.
-_NO_CAP = float(np.finfo(float).max)
-
 #: The ports the passivity observer can watch (see the module docstring).
 OBSERVER_PORTS = ("commanded", "delivered")
 _DELIVERED = 1
 
-#: The compiled tick's codes of the PC laws: the position in :data:`PC_NAMES`.
-(PC_NONE, PC_ZERO, PC_MODEL, PC_MODEL_FREE, PC_COUPLING, PC_LIMITED, PC_ENERGY_BOUNDING,
- PC_ENERGY_TANK, PC_VIRTUAL_COUPLING, PC_PSPM) = range(10)
-assert PC_NAMES == ("none", "zero", "model", "model-free", "coupling", "pc-limited",
-                    "energy-bounding", "energy-tank", "virtual-coupling", "pspm")
 
+
+@numba.njit(cache=True)
+def _no_store(loop, params, state, displacement: float) -> None:
+    return None
+
+
+#: The registry as the compiled tick dispatches on it: per law, its code (its position in
+#: :func:`haptic_gym.laws.pc_laws`), its force and the update of its store (a no-op without
+#: one). Built once, when this module is imported; the registry is frozen from then on.
+_LAW_TABLE = tuple((code, pc_law.force, pc_law.observe if pc_law.observe is not None
+                    else _no_store) for code, pc_law in enumerate(pc_laws()))
+# Typing the unrolled loop over the table tries to unify the laws' dispatcher types, and numba
+# warns that first-class function types are experimental; the loop is unrolled, each law a
+# direct call (inlined: the tick holds no function pointer), so the warning is not about this
+# package's code and is silenced for its files only.
+warnings.filterwarnings("ignore", message="First-class function type feature is experimental",
+                        category=NumbaExperimentalFeatureWarning, module=r".*haptic_gym[/\\]")
 #: What every env of a batch shares.
 LOOP_DTYPE = np.dtype([
     ("servo_dt", "f8"),            # dT [s]
     ("encoder_resolution", "f8"),  # q [m], 0: ideal
     ("ve_kind", "i8"),             # VirtualEnvironment.KIND
-    ("pc_law", "i8"),              # position in PC_NAMES
+    ("pc_law", "i8"),              # the law's code (haptic_gym.laws.pc_code)
     ("observer", "i8"),            # position in OBSERVER_PORTS
     ("velocity_index", "i8"),      # state column of the actuator velocity (stick-slip)
 ], align=True)
@@ -153,12 +153,9 @@ def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
         ("max_force", "f8"),          # actuator saturation [N]
         ("coulomb_friction", "f8"),   # f_c [N]
         ("ve", "f8", (VE_PARAM_DIM,)),  # the VE's packed parameters
-        ("colgate_schenkel_damping", "f8"),  # pc="coupling"'s fixed damper [N s/m]
-        ("pc_damping_limit", "f8"),   # pc="pc-limited"'s alpha_max [N s/m]
-        ("physical_damping", "f8"),   # the device's own damping b the EBA credits [N s/m]
-        ("tank_capacity", "f8"),      # pc="energy-tank"'s H_max [J]
-        ("virtual_coupling_stiffness", "f8"),  # pc="virtual-coupling"'s K_c [N/m]
-        ("pspm_stiffness", "f8"),     # pc="pspm"'s spring K, the VE's design stiffness [N/m]
+        ("physical_damping", "f8"),   # the device's own damping b [N s/m]
+        # Every registered law's parameters, by their fields (haptic_gym.laws).
+        *[(parameter.field, "f8") for pc_law in pc_laws() for parameter in pc_law.parameters],
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
         # The stuck actuator's part of the same (FrictionTables.stick).
         ("stick", "f8", (friction_levels, max(state_dim - 2, 0), state_dim)),
@@ -247,7 +244,8 @@ class ServoConfig:
         max_force: actuator saturation [N], scalar or ``(num_envs,)``.
         encoder_resolution: encoder quantum [m], scalar (0: ideal).
         coulomb_friction: actuator Coulomb friction [N], scalar or ``(num_envs,)``.
-        pc: the baseline PC law run inside the loop, one of :data:`PC_NAMES`.
+        pc: the baseline PC law run inside the loop, one of
+            :func:`haptic_gym.laws.pc_names`.
         coupling_margin: margin over Colgate & Schenkel's bound for ``pc="coupling"``.
         observer: the port the PO and the references watch, one of :data:`OBSERVER_PORTS`
             (``"commanded"``, the paper's, by default).
@@ -277,8 +275,7 @@ class ServoConfig:
     physical_damping: np.ndarray | float = 0.0
 
     def __post_init__(self) -> None:
-        if self.pc not in PC_NAMES:
-            raise ValueError(f"unknown pc {self.pc!r}; choose one of {', '.join(PC_NAMES)}")
+        law(self.pc)  # raises on an unknown name
         if self.observer not in OBSERVER_PORTS:
             raise ValueError(f"unknown observer {self.observer!r}; choose one of "
                              f"{', '.join(OBSERVER_PORTS)}")
@@ -298,43 +295,18 @@ class ServoConfig:
             raise ValueError("Coulomb friction needs the plant's stick-slip tables: pass "
                              "friction_plant=haptic_gym.friction.friction_tables(...)")
 
-    @functools.cached_property
-    def colgate_schenkel_damping(self) -> np.ndarray | float:
-        """The fixed virtual damping of ``pc="coupling"`` [N s/m]."""
-        value = colgate_schenkel_damping(self.ve.design_stiffness(), self.ve.design_damping(),
-                                 self.servo_dt, self.coupling_margin)
-        return float(value) if np.ndim(value) == 0 else value
+    def law_parameter(self, field: str) -> np.ndarray | float:
+        """The value of a registered law's parameter ``field`` for this loop (its
+        :class:`haptic_gym.laws.LawParameter`), a float or ``(num_envs,)``.
 
-    @functools.cached_property
-    def pc_damping_limit(self) -> np.ndarray | float:
-        """The damping cap ``alpha_max`` of ``pc="pc-limited"`` [N s/m]: ``F_max dT / q``, the
-        damping at which a one-count move already asks the actuator's whole force (any PC force
-        beyond it on the smallest measurable motion is saturated away). Without an encoder or
-        an actuator limit (the kinematic probe) there is no such bound: the largest float."""
-        if self.encoder_resolution <= 0:
-            return _NO_CAP
-        value = np.minimum(np.asarray(self.max_force, dtype=float) * self.servo_dt
-                           / self.encoder_resolution, _NO_CAP)
-        return float(value) if np.ndim(value) == 0 else value
-
-    @functools.cached_property
-    def tank_capacity(self) -> np.ndarray | float:
-        """The capacity ``H_max`` of ``pc="energy-tank"``'s tank [J]: the energy the VE stores
-        at the actuator's full force, ``F_max^2 / (2 K)`` with ``K`` the VE's design stiffness
-        (7.2 mJ for the PHANToM at a 5000 N/m wall), enough to give back a fully loaded wall
-        and no more. Without an actuator limit (the kinematic probe) the largest float."""
-        value = (np.asarray(self.max_force, dtype=float) ** 2
-                 / (2.0 * np.asarray(self.ve.design_stiffness(), dtype=float)))
-        value = np.minimum(value, _NO_CAP)
-        return float(value) if np.ndim(value) == 0 else value
-
-    @functools.cached_property
-    def virtual_coupling_stiffness(self) -> np.ndarray | float:
-        """The spring ``K_c`` of ``pc="virtual-coupling"`` [N/m]: Colgate, Stanley & Brown's
-        ``b > K_c T / 2`` with ``coupling_margin`` over it, ``b`` the physical damping."""
-        value = virtual_coupling_stiffness(self.physical_damping, self.servo_dt,
-                                           max(self.coupling_margin, 1.0))
-        return float(value) if np.ndim(value) == 0 else value
+        Raises:
+            ValueError: on a field no registered law declares.
+        """
+        for pc_law in pc_laws():
+            for parameter in pc_law.parameters:
+                if parameter.field == field:
+                    return parameter.value(self)
+        raise ValueError(f"no registered PC law has a parameter {field!r}")
 
     @functools.cached_property
     def has_friction(self) -> bool:
@@ -352,7 +324,7 @@ class ServoConfig:
         loop["servo_dt"] = self.servo_dt
         loop["encoder_resolution"] = self.encoder_resolution
         loop["ve_kind"] = self.ve.KIND
-        loop["pc_law"] = PC_NAMES.index(self.pc)
+        loop["pc_law"] = pc_code(self.pc)
         loop["observer"] = OBSERVER_PORTS.index(self.observer)
         tables = self.friction_plant if self.has_friction else None
         levels = 0 if tables is None else tables.slip.shape[1]
@@ -361,12 +333,10 @@ class ServoConfig:
         params["max_force"] = self.max_force
         params["coulomb_friction"] = self.coulomb_friction
         params["ve"] = self.ve.packed(num_envs)
-        params["colgate_schenkel_damping"] = self.colgate_schenkel_damping
-        params["pc_damping_limit"] = self.pc_damping_limit
         params["physical_damping"] = self.physical_damping
-        params["tank_capacity"] = self.tank_capacity
-        params["virtual_coupling_stiffness"] = self.virtual_coupling_stiffness
-        params["pspm_stiffness"] = self.ve.design_stiffness()
+        for pc_law in pc_laws():
+            for parameter in pc_law.parameters:
+                params[parameter.field] = parameter.value(self)
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
                 raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
@@ -415,14 +385,10 @@ def sense_env(loop, params, state) -> None:
     observed_force = (saturate(state.port_force, max_force) if delivered_port
                       else state.port_force)
     state.observed_energy = observed_energy_step(state.observed_energy, observed_force, dx)
-    # The reservoir laws watch the force the device applied.
-    if loop.pc_law == PC_ENERGY_BOUNDING or loop.pc_law == PC_PSPM:
-        state.pc_energy = energy_bounding_reservoir_step(
-            state.pc_energy, saturate(state.port_force, max_force), dx, params.physical_damping,
-            loop.encoder_resolution, dt)
-    elif loop.pc_law == PC_ENERGY_TANK:
-        state.pc_energy = energy_tank_step(state.pc_energy, saturate(state.port_force, max_force),
-                                           dx, params.tank_capacity)
+    # A law with a store updates it (the reservoirs watch the force the device applied).
+    for entry in literal_unroll(_LAW_TABLE):
+        if loop.pc_law == entry[0]:
+            entry[2](loop, params, state, dx)
     force, stored, dissipation, in_contact = ve_evaluate(loop.ve_kind, params.ve, x, v, dx,
                                                          state.ve_state, dt)
     reference_force = force
@@ -444,35 +410,13 @@ def sense_env(loop, params, state) -> None:
 
 @numba.njit(cache=True)
 def baseline_pc_force(loop, params, state) -> float:
-    """The force ``f_PC(k)`` of the loop's baseline PC law at sample ``k`` [N] (a law with a
-    proxy, ``virtual-coupling``, moves it in ``state``)."""
-    law = loop.pc_law
-    e_obsv, dx = state.observed_energy, state.displacement
-    if law == PC_ZERO:
-        return pc_zero_threshold(e_obsv, state.reference_force, dx)
-    if law == PC_MODEL:
-        return pc_reference_following(e_obsv, state.model_reference, dx)
-    if law == PC_MODEL_FREE:
-        return pc_reference_following(e_obsv, state.model_free_reference, dx)
-    if law == PC_COUPLING:
-        return damping_force(params.colgate_schenkel_damping, dx, loop.servo_dt)
-    if law == PC_LIMITED:
-        return pc_damping_limited(pc_zero_threshold(e_obsv, state.reference_force, dx), dx,
-                                  loop.servo_dt, params.pc_damping_limit)
-    if law == PC_ENERGY_BOUNDING:
-        return pc_energy_bounding(state.ve_force, state.pc_energy, params.physical_damping,
-                                  loop.servo_dt)
-    if law == PC_ENERGY_TANK:
-        return pc_energy_tank(state.ve_force, state.pc_energy, dx)
-    if law == PC_PSPM:
-        return pc_pspm(state.ve_force, state.pc_energy, params.pspm_stiffness)
-    if law == PC_VIRTUAL_COUPLING and loop.ve_kind != HELD_MASS:
-        # The held mass is itself a mass behind a virtual coupling: rendered as it is.
-        force, state.pc_proxy = virtual_coupling_force(
-            loop.ve_kind, params.ve, state.ve_state, state.position, state.pc_proxy,
-            params.virtual_coupling_stiffness, loop.servo_dt)
-        return force - state.ve_force
-    return 0.0
+    """The force ``f_PC(k)`` of the loop's baseline PC law at sample ``k`` [N], the registered
+    law's compiled force (a law with a proxy, ``virtual-coupling``, moves it in ``state``)."""
+    force = 0.0
+    for entry in literal_unroll(_LAW_TABLE):
+        if loop.pc_law == entry[0]:
+            force = entry[1](loop, params, state)
+    return force
 
 
 @numba.njit(cache=True)

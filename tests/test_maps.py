@@ -7,7 +7,7 @@ import json
 import numpy as np
 
 from baselines.maps import MAP_CLAIMS, main, summary
-from haptic_gym.passivity import PC_NAMES
+from haptic_gym.laws import pc_names
 
 
 def test_summary_reads_the_cells_it_is_given() -> None:
@@ -15,7 +15,7 @@ def test_summary_reads_the_cells_it_is_given() -> None:
     c3 = [[0.0, 0.25, 0.75], [0.0, 0.5, 0.25]]
     planes = {
         "mass_delay": {"y": [0.0, 1.0], "values": {pc: [[1.0, 0.5], [0.0, 0.5]]
-                                                   for pc in PC_NAMES}},
+                                                   for pc in pc_names()}},
         "diolaiti": {"x": friction, "y": [0.0, 0.5], "preset": [0.4, 0.03],
                      "values": {"C1": [[0.5, 0.25, 0.0], [1.0, 0.5, 0.25]], "C2": c3,
                                 "C3": c3, "C4": [[0.0] * 3, [0.0] * 3]}},
@@ -38,7 +38,7 @@ def test_maps_script_writes_every_panel_and_the_readme_block(tmp_path) -> None:
     assert (out / "map_mass_delay.png").stat().st_size > 0
     planes = json.loads(record.read_text())["planes"]
     for plane, shape in (("diolaiti", (2, 2)), ("mass_delay", (3, 2))):
-        for key in (*PC_NAMES, *MAP_CLAIMS):
+        for key in (*pc_names(), *MAP_CLAIMS):
             grid = np.asarray(planes[plane]["values"][key])
             assert grid.shape == shape and np.all((grid >= 0) & (grid <= 1))
     text = readme.read_text()

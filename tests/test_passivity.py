@@ -237,12 +237,13 @@ def test_pc_limited_cap_is_the_damping_a_one_count_move_saturates() -> None:
     scenario = make_scenario("wall-contact")
     config = ServoConfig(plant=kinematic_probe(5e-4), ve=scenario.ve, servo_dt=5e-4,
                          max_force=8.5, encoder_resolution=3e-5, pc="pc-limited")
-    assert config.pc_damping_limit == pytest.approx(8.5 * 5e-4 / 3e-5)
+    assert config.law_parameter("pc_damping_limit") == pytest.approx(8.5 * 5e-4 / 3e-5)
     # One count in one sample at that damping asks exactly the actuator's limit.
-    assert float(damping_force(config.pc_damping_limit, 3e-5, 5e-4)) == pytest.approx(8.5)
+    cap = config.law_parameter("pc_damping_limit")
+    assert float(damping_force(cap, 3e-5, 5e-4)) == pytest.approx(8.5)
     ideal = ServoConfig(plant=kinematic_probe(5e-4), ve=scenario.ve, servo_dt=5e-4,
                         max_force=np.inf, encoder_resolution=0.0, pc="pc-limited")
-    assert ideal.pc_damping_limit == np.finfo(float).max
+    assert ideal.law_parameter("pc_damping_limit") == np.finfo(float).max
 
 
 def test_pc_limited_baseline_policy_caps_the_zero_policy_damping() -> None:
@@ -251,7 +252,7 @@ def test_pc_limited_baseline_policy_caps_the_zero_policy_damping() -> None:
 
     env = HapticEnv(scenario="wall-contact", pc="none", privileged=True)
     zero, limited = BaselinePolicy("zero", env), BaselinePolicy("pc-limited", env)
-    assert limited.damping_limit == pytest.approx(8.5 * 5e-4 / 3e-5)
+    assert limited.parameters["pc_damping_limit"] == pytest.approx(8.5 * 5e-4 / 3e-5)
     obs, _ = env.reset(seed=0)
     frames = []
     for _ in range(1500):  # through the impact, no PC acting
@@ -259,10 +260,10 @@ def test_pc_limited_baseline_policy_caps_the_zero_policy_damping() -> None:
         frames.append(obs)
     frames = np.array(frames)
     a_zero, a_limited = zero.damping(frames), limited.damping(frames)
-    np.testing.assert_allclose(a_limited, np.minimum(a_zero, limited.damping_limit),
-                               rtol=1e-9, atol=1e-12)
-    assert np.any(a_zero > limited.damping_limit)  # the cap was exercised
-    assert np.any((a_zero > 0) & (a_zero < limited.damping_limit))
+    cap = limited.parameters["pc_damping_limit"]
+    np.testing.assert_allclose(a_limited, np.minimum(a_zero, cap), rtol=1e-9, atol=1e-12)
+    assert np.any(a_zero > cap)  # the cap was exercised
+    assert np.any((a_zero > 0) & (a_zero < cap))
 
 
 def test_capping_the_zero_pc_spreads_its_action_over_many_more_samples() -> None:

@@ -152,7 +152,8 @@ def test_the_tank_never_holds_more_than_its_capacity(tank, force, dx, capacity) 
 
 def test_the_tanks_capacity_is_the_wall_loaded_to_the_actuators_force() -> None:
     config = batch_config([make_scenario("wall-contact")], pc="energy-tank")
-    assert float(np.asarray(config.tank_capacity)[0]) == pytest.approx(8.5**2 / (2 * 5000.0))
+    capacity = float(np.asarray(config.law_parameter("tank_capacity"))[0])
+    assert capacity == pytest.approx(8.5**2 / (2 * 5000.0))
 
 
 def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_wall() -> None:
@@ -167,7 +168,7 @@ def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_
     for k in range(scenario.num_steps):
         state, _ = step(config, state, velocity[k : k + 1])
         levels.append(float(state.pc_energy[0]))
-    assert max(levels) <= float(np.asarray(config.tank_capacity)[0])
+    assert max(levels) <= float(np.asarray(config.law_parameter("tank_capacity"))[0])
     # The strokes in the damped field fill the tank only to its capacity, so the wall cannot
     # draw a burst from them (the resetting problem, Figs. 11-12): it settles.
     metrics = episode_metrics(rollout([scenario], "energy-tank"), [scenario])[0]
@@ -185,7 +186,8 @@ def test_the_coupling_follows_the_design_rule_with_its_margin() -> None:
     with pytest.raises(ValueError, match="margin"):
         virtual_coupling_stiffness(b, DT, 0.5)
     config = batch_config([make_scenario("wall-contact")], pc="virtual-coupling")
-    assert float(np.asarray(config.virtual_coupling_stiffness)[0]) == pytest.approx(
+    stiffness = float(np.asarray(config.law_parameter("virtual_coupling_stiffness"))[0])
+    assert stiffness == pytest.approx(
         2 * make_scenario("wall-contact").device.ground_dampings[0] / (1.5 * DT))
 
 

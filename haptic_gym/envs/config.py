@@ -10,8 +10,8 @@ from typing import Any, Protocol
 import numpy as np
 from gymnasium import spaces
 
+from haptic_gym.laws import law
 from haptic_gym.params import DEVICES
-from haptic_gym.passivity import PC_NAMES
 from haptic_gym.scenarios import SCENARIO_NAMES, Scenario, make_scenario
 from haptic_gym.servo import OBSERVER_PORTS
 from haptic_gym.task import (
@@ -66,7 +66,7 @@ class EnvConfig:
         split: the hand split (:data:`haptic_gym.task.SPLITS`) of the randomised mix, and of
             the presets' hands when ``randomize_hand``.
         randomize_hand: draw a hand and device each episode (presets).
-        pc: the baseline PC run inside the loop (:data:`haptic_gym.passivity.PC_NAMES`).
+        pc: the baseline PC run inside the loop (:func:`haptic_gym.laws.pc_names`).
         weights: reward weights (a dict is turned into :class:`RewardWeights`).
         privileged: append the model-based reference to the observation.
         history: observation frames stacked, most recent first.
@@ -96,8 +96,7 @@ class EnvConfig:
         if self.observer not in OBSERVER_PORTS:
             raise ValueError(f"unknown observer {self.observer!r}; choose one of "
                              f"{', '.join(OBSERVER_PORTS)}")
-        if self.pc not in PC_NAMES:
-            raise ValueError(f"unknown pc {self.pc!r}; choose one of {', '.join(PC_NAMES)}")
+        law(self.pc)  # raises ValueError naming the registered laws
         if self.scenario not in SCENARIO_CHOICES:
             raise ValueError(f"unknown scenario {self.scenario!r}; choose one of "
                              f"{', '.join(SCENARIO_CHOICES)}")
