@@ -289,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     text = markdown(rows, lines, args.budget)
     (args.out / "diagnosis.md").write_text(text + "\n")
     if args.readme:
-        from haptic_gym.reporting import replace_block
+        from baselines.reporting import replace_block
 
         replace_block(args.readme, "diagnosis", text)
     plot(results, lines, args.out / "diagnosis.png")

@@ -30,6 +30,7 @@ import numpy as np
 import haptic_gym
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_outputs
+from baselines.reporting import replace_block
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import (
     baseline_factory,
@@ -40,8 +41,7 @@ from haptic_gym.evaluation import (
 )
 from haptic_gym.laws import pc_names
 from haptic_gym.policies import ConstantPolicy, RandomPolicy, env_pc_for
-from haptic_gym.reporting import replace_block
-from haptic_gym.task import SPLITS
+from haptic_gym.splits import SPLITS
 
 #: (record key, column label, scale) of the agent table: the score, then the baseline table's
 #: metrics that apply to a wall contact, then the worst deficit below the model reference.

@@ -181,7 +181,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"5% of the 500 µs servo period.")
         print(text)
         if args.readme:
-            from haptic_gym.reporting import replace_block
+            from baselines.reporting import replace_block
 
             replace_block(args.readme, "latency", text)
     return 0

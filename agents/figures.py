@@ -281,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             table = curves_markdown(args.curves)
             print(table)
             if args.readme:
-                from haptic_gym.reporting import replace_block
+                from baselines.reporting import replace_block
 
                 replace_block(args.readme, "curves", table)
         if args.policy:

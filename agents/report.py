@@ -60,11 +60,11 @@ from agents.evaluate import (
 )
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, write_json
+from baselines.reporting import replace_block
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import evaluate_policy
 from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES
-from haptic_gym.reporting import replace_block
 
 __all__ = ["METRICS", "aggregate", "clearance", "evaluate_controllers", "iqm", "load_runs",
            "markdown_report", "probability_of_improvement", "score_matrix"]

@@ -32,11 +32,11 @@ import numpy as np
 
 from baselines._progress import progress
 from baselines.evaluate import write_json
+from baselines.reporting import replace_block
 from haptic_gym.claims import WALL_CONTROLLERS, randomized_batch, settled, wall_contact_claims
 from haptic_gym.laws import pc_names
 from haptic_gym.metrics import episode_metrics
 from haptic_gym.params import PHANTOM, TimingParams
-from haptic_gym.reporting import replace_block
 from haptic_gym.scenarios import make_scenario, rollout
 
 #: The claims drawn on the maps (the wall-contact ones).

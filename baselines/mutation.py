@@ -344,7 +344,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     if args.readme:
-        from haptic_gym.reporting import replace_block
+        from baselines.reporting import replace_block
 
         replace_block(args.readme, "mutation", text)
     return 0

@@ -190,7 +190,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     if args.readme:
-        from haptic_gym.reporting import replace_block
+        from baselines.reporting import replace_block
 
         replace_block(args.readme, "soak", f"`python -m baselines.soak --minutes "
                                             f"{args.minutes:g} --seed {args.seed}`: {text}")

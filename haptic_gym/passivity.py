@@ -572,7 +572,11 @@ def __getattr__(name: str) -> tuple[str, ...]:
     # kept for code written against the constant this module had; read when first asked for,
     # which freezes the registry.
     if name == "PC_NAMES":
+        import warnings
+
         from haptic_gym.laws import pc_names
 
+        warnings.warn("haptic_gym.passivity.PC_NAMES is deprecated: use "
+                      "haptic_gym.laws.pc_names()", DeprecationWarning, stacklevel=2)
         return pc_names()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

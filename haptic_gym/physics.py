@@ -211,7 +211,7 @@ def clip_symmetric(value: float, limit: float) -> float:
 @numba.njit(cache=True)
 def copy_into(source: np.ndarray, target: np.ndarray) -> None:
     """``target[:] = source`` for 1-D arrays, as a plain loop (numba's slice assignment costs
-    some 30 ns, about as much as a plant step; ``python -m haptic_gym.bench`` measures the
+    some 30 ns, about as much as a plant step; ``python -m baselines.bench`` measures the
     tick)."""
     for i in range(source.shape[0]):
         target[i] = source[i]

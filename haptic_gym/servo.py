@@ -185,7 +185,7 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
         ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
         # Work space of the plant step; carries nothing from one tick to the next. A field of
         # the record rather than an array argument: every array passed to a compiled function
-        # costs a reference count, some 15 ns a tick (``python -m haptic_gym.bench``).
+        # costs a reference count, some 15 ns a tick (``python -m baselines.bench``).
         ("work", "f8", (state_dim,)),
     ], align=True)
 

@@ -18,11 +18,11 @@ import pytest
 from haptic_gym.envs.config import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.scenarios import Scenario, make_scenario, randomize
+from haptic_gym.splits import RandomizedWallSampler
 from haptic_gym.task import (
     INFO_KEYS,
     REWARD_TERMS,
     RUNAWAY_DISTANCE,
-    RandomizedWallSampler,
     RewardWeights,
     damping_to_action,
 )
@@ -223,7 +223,7 @@ def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str
     # damping it must give the very trajectory haptic_gym.scenarios.rollout gives for the
     # scenarios it drew.
     from haptic_gym.scenarios import rollout
-    from haptic_gym.task import FixedSampler
+    from haptic_gym.splits import FixedSampler
 
     base = make_scenario(name)
     short = dataclasses.replace(base, duration=min(base.duration, base.contact_window[0] + 0.15))
@@ -286,7 +286,7 @@ def test_friction_drawn_into_a_batch_built_without_it_is_a_value_error() -> None
 @pytest.mark.parametrize("num_envs", [1, 2])
 def test_a_device_without_an_internal_mode_pays_no_mode_vibration(num_envs: int) -> None:
     from haptic_gym.params import RIGID_PHANTOM
-    from haptic_gym.task import FixedSampler
+    from haptic_gym.splits import FixedSampler
 
     rigid = dataclasses.replace(make_scenario("wall-contact"), device=RIGID_PHANTOM,
                                 duration=0.3)

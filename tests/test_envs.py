@@ -19,13 +19,8 @@ from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.params import HandParams
 from haptic_gym.policies import BaselinePolicy
 from haptic_gym.scenarios import make_scenario
-from haptic_gym.task import (
-    FixedSampler,
-    RandomizedWallSampler,
-    action_to_damping,
-    damping_to_action,
-    split_of,
-)
+from haptic_gym.splits import FixedSampler, RandomizedWallSampler, split_of
+from haptic_gym.task import action_to_damping, damping_to_action
 
 ENV_IDS = list(haptic_gym.ENV_IDS)
 
@@ -419,7 +414,7 @@ def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options
 
 def test_bench_runs_and_reports_every_ratio() -> None:
     # A smoke test of the benchmark's plumbing (no timing is asserted: that is the bench's job).
-    from haptic_gym.bench import report, run
+    from baselines.bench import report, run
 
     result = run(0.05, vector_sizes=(2,), rounds=2)
     assert result["single"]["haptic"] > 0 and result["single"]["ratio_vs_Pendulum-v1"] > 0

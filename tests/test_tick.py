@@ -25,7 +25,7 @@ from haptic_gym.scenarios import (
     piecewise_linear_position,
 )
 from haptic_gym.servo import ServoState, initial_state, step
-from haptic_gym.task import FixedSampler
+from haptic_gym.splits import FixedSampler
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -15,13 +15,8 @@ from hypothesis import strategies as st
 from haptic_gym.params import HAND_RANGES, NOMINAL_HAND, PHANTOM, HandParams
 from haptic_gym.physics import internal_mode_frequency, mechanical_energy
 from haptic_gym.scenarios import make_scenario
-from haptic_gym.task import (
-    SPLIT_CELLS,
-    FixedSampler,
-    RandomizedWallSampler,
-    RewardWeights,
-    split_of,
-)
+from haptic_gym.splits import SPLIT_CELLS, FixedSampler, RandomizedWallSampler, split_of
+from haptic_gym.task import RewardWeights
 from haptic_gym.virtual_env import DampedFieldWall
 
 DT = 5e-4

@@ -14,15 +14,13 @@ from haptic_gym.laws import law
 from haptic_gym.params import DEVICES
 from haptic_gym.scenarios import SCENARIO_NAMES, Scenario, make_scenario
 from haptic_gym.servo import OBSERVER_PORTS
+from haptic_gym.splits import FixedSampler, RandomizedWallSampler, check_split
 from haptic_gym.task import (
     DEFAULT_ALPHA_MAX,
     FEATURES,
     OBS_BOUND,
     PRIVILEGED_FEATURES,
-    FixedSampler,
-    RandomizedWallSampler,
     RewardWeights,
-    check_split,
 )
 
 __all__ = ["SCENARIO_CHOICES", "EnvConfig", "Sampler", "make_sampler"]
@@ -63,7 +61,7 @@ class EnvConfig:
 
     Attributes:
         scenario: a preset name or ``"randomized"`` (:data:`SCENARIO_CHOICES`).
-        split: the hand split (:data:`haptic_gym.task.SPLITS`) of the randomised mix, and of
+        split: the hand split (:data:`haptic_gym.splits.SPLITS`) of the randomised mix, and of
             the presets' hands when ``randomize_hand``.
         randomize_hand: draw a hand and device each episode (presets).
         pc: the baseline PC run inside the loop (:func:`haptic_gym.laws.pc_names`).

@@ -206,7 +206,7 @@ def row_records(num_envs: int, width: int, dtype: type) -> np.ndarray:
 def _compiled(dispatcher, *arg_sets: tuple):
     """The machine code ``dispatcher`` compiled for the types of the argument tuples (all of
     one signature), callable without numba's per-call type dispatch (about 200 ns per
-    structured-array argument, a tenth of the single env's step; ``python -m haptic_gym.bench``
+    structured-array argument, a tenth of the single env's step; ``python -m baselines.bench``
     measures the step). The dispatcher itself when JIT is disabled (``NUMBA_DISABLE_JIT=1``)
     or the tuples' types differ."""
     overloads = getattr(dispatcher, "overloads", None)

@@ -115,7 +115,7 @@ class HapticEnv(gym.Env):
     ## Starting State
     Device and hand at rest in static equilibrium at the first intention point (e.g. 2 cm above
     the wall), the PO at zero. ``HapticGym/Randomized-v0`` draws a hand, device, wall and approach
-    each episode from :data:`haptic_gym.task.RANDOMIZED_RANGES` within its split.
+    each episode from :data:`haptic_gym.splits.RANDOMIZED_RANGES` within its split.
 
     ## Episode End
     ``terminated`` when the state becomes non-finite, the device strays more than 5 cm from where

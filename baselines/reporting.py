@@ -1,4 +1,5 @@
-"""Small helpers shared by the scripts that write results into the README."""
+"""Small helpers shared by the repository's scripts (baselines/, agents/) that write results into
+the README."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Throughput benchmark, side by side with Gymnasium's classic-control envs, in one run.
 
-    python -m haptic_gym.bench [--json PATH] [--seconds S] [--scaling N ...] [--main-job]
+    python -m baselines.bench [--json PATH] [--seconds S] [--scaling N ...] [--main-job]
 
 Measures single-env steps/s of ``HapticGym/WallContact-v0`` against ``Pendulum-v1`` and
 ``CartPole-v1``, and vector env-steps/s at 1, 64 and 1024 envs against Gymnasium's
@@ -39,7 +39,7 @@ import gymnasium as gym
 import numpy as np
 
 import haptic_gym  # noqa: F401  (registers the ids)
-from haptic_gym.reporting import replace_block
+from baselines.reporting import replace_block
 
 ENV_ID = "HapticGym/WallContact-v0"
 
@@ -164,7 +164,7 @@ _THREADS = textwrap.dedent("""
     import sys, json
     import numba
     import numpy as np
-    from haptic_gym.bench import _interleaved, vector_env_stepper
+    from baselines.bench import _interleaved, vector_env_stepper
     from haptic_gym.envs.core import _step_env
     from haptic_gym.envs.vector import HapticVectorEnv
 
@@ -225,10 +225,15 @@ _SCALING = textwrap.dedent("""
 """)
 
 
+#: The repository's root: the fresh interpreters import this module's package from it.
+_REPO = Path(__file__).resolve().parents[1]
+
+
 def _python(source: str, *args: str, env: dict | None = None) -> str:
-    """Run ``source`` in a fresh interpreter; its last line of output."""
+    """Run ``source`` in a fresh interpreter (at the repository's root); its last line of
+    output."""
     out = subprocess.run([sys.executable, "-c", source, *args], check=True, capture_output=True,
-                         text=True, env=env)
+                         text=True, env=env, cwd=_REPO)
     return out.stdout.strip().splitlines()[-1]
 
 
@@ -321,7 +326,7 @@ def report(result: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m haptic_gym.bench", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m baselines.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", type=Path, help="write the measurements here")
     # Rounds of a second each, alternating: this machine's speed drifts over seconds.
