@@ -44,6 +44,7 @@ import numpy as np
 
 from haptic_gym.physics import (
     INPUT_INTENT_VELOCITY,
+    chain_length,
     continuous_matrices,
     copy_into,
     moving_masses,
@@ -147,10 +148,7 @@ def friction_tables(devices: list, hands: list, servo_dt: float,
                          f"devices and {len(hands)} hands")
     if levels < 2:
         raise ValueError(f"friction_tables needs levels >= 2, got {levels!r}")
-    sizes = {d.num_masses for d in devices}
-    if len(sizes) != 1:
-        raise ValueError("all envs of one batch must have the same number of device masses")
-    n = sizes.pop()
+    n = chain_length(devices)
     # Static friction holds the body the actuator force accelerates: the actuator mass on a
     # chain; on a one-mass device it carries the hand's mass too.
     parts = [_tables_one(*continuous_matrices(d, h), servo_dt, n, moving_masses(d, h)[0], levels)

@@ -22,6 +22,8 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+from haptic_gym import checks
+
 __all__ = [
     "DEVICES",
     "FIRM_HAND",
@@ -184,13 +186,8 @@ class TimingParams:
     delay_steps: int = 0
 
     def __post_init__(self) -> None:
-        _check_positive(self, "servo_dt", self.servo_dt)
-        if not isinstance(self.delay_steps, int) or isinstance(self.delay_steps, bool):
-            raise ValueError(
-                f"TimingParams.delay_steps must be a whole number, got {self.delay_steps!r}"
-            )
-        if self.delay_steps < 0:
-            raise ValueError(f"TimingParams.delay_steps must be >= 0, got {self.delay_steps!r}")
+        checks.positive("TimingParams.servo_dt", self.servo_dt, "s")
+        checks.whole("TimingParams.delay_steps", self.delay_steps, 0)
 
     @property
     def servo_rate(self) -> float:

@@ -34,10 +34,12 @@ import numba
 import numpy as np
 import scipy.linalg
 
+from haptic_gym import checks
 from haptic_gym.params import DeviceParams, HandParams
 
 __all__ = [
     "LinearPlant",
+    "chain_length",
     "clip_symmetric",
     "continuous_matrices",
     "copy_into",
@@ -306,6 +308,19 @@ class LinearPlant:
         return out
 
 
+def chain_length(devices: list[DeviceParams]) -> int:
+    """The number of device masses every env of a batch shares.
+
+    Raises:
+        ValueError: when the devices' chains differ in length (one compiled plant step holds
+            one state size).
+    """
+    sizes = {d.num_masses for d in devices}
+    if len(sizes) != 1:
+        raise ValueError("all envs of one batch must have the same number of device masses")
+    return sizes.pop()
+
+
 def flexible_plant(
     devices: DeviceParams | list[DeviceParams],
     hands: HandParams | list[HandParams | None] | None,
@@ -322,8 +337,7 @@ def flexible_plant(
         ValueError: on a non-positive period, unequal numbers of devices and hands, an empty
             batch, or chains of different lengths.
     """
-    if servo_dt <= 0 or not np.isfinite(servo_dt):
-        raise ValueError(f"servo_dt must be a positive finite period in seconds, got {servo_dt!r}")
+    checks.positive("servo_dt", servo_dt, "s")
     shared = isinstance(devices, DeviceParams) and not isinstance(hands, list)
     if shared:
         ad, bd = zoh_discretize(*continuous_matrices(devices, hands), servo_dt)
@@ -340,10 +354,7 @@ def flexible_plant(
             raise ValueError(
                 f"got {len(dev_list)} devices but {len(hand_list)} hands; give one per env"
             )
-        sizes = {d.num_masses for d in dev_list}
-        if len(sizes) != 1:
-            raise ValueError("all envs of one batch must have the same number of device masses")
-        n = sizes.pop()
+        n = chain_length(dev_list)
         pairs = [zoh_discretize(*continuous_matrices(d, h), servo_dt)
                  for d, h in zip(dev_list, hand_list, strict=True)]
         ad = np.stack([p[0] for p in pairs])

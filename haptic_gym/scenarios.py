@@ -65,6 +65,7 @@ __all__ = [
     "Scenario",
     "SinusoidalIntent",
     "batch_config",
+    "check_batch",
     "make_scenario",
     "piecewise_linear_position",
     "randomize",
@@ -419,6 +420,34 @@ def _stack_ve(ves: Sequence[VirtualEnvironment]) -> VirtualEnvironment:
     return type(first)(**kwargs)
 
 
+def check_batch(scenarios: Sequence[Scenario]) -> None:
+    """That ``scenarios`` can run side by side in one batch: one compiled tick holds one servo
+    period and delay, one encoder, one VE type and one plant size (probe or device, and the
+    device's chain length); hands, devices and VE parameters may differ per env.
+
+    Raises:
+        ValueError: naming the first scenario that differs from the first, and in what.
+    """
+    if not scenarios:
+        raise ValueError("a batch needs at least one scenario")
+    first = scenarios[0]
+    for scenario in scenarios[1:]:
+        differs = ("servo period and delay" if scenario.timing != first.timing
+                   else "kind (kinematic probe or device)"
+                   if scenario.kinematic != first.kinematic
+                   else "VE type" if type(scenario.ve) is not type(first.ve)
+                   else None)
+        if differs is None and not first.kinematic:
+            differs = ("device chain length"
+                       if scenario.device.num_masses != first.device.num_masses
+                       else "encoder" if scenario.device.encoder_resolution
+                       != first.device.encoder_resolution else None)
+        if differs is not None:
+            raise ValueError(f"the scenarios of a batch must share servo period, delay, "
+                             f"encoder, VE type and device chain length: {scenario.name!r} "
+                             f"has another {differs} than {first.name!r}")
+
+
 def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
                  coupling_margin: float = 1.5, observer: str = "commanded") -> ServoConfig:
     """One servo configuration running ``scenarios`` side by side (one env each).
@@ -430,11 +459,8 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
         ValueError: when the scenarios do not share timing, kind (probe or device) or
             encoder, or on an unknown ``pc`` or ``observer``.
     """
+    check_batch(scenarios)
     first = scenarios[0]
-    if any(s.timing != first.timing for s in scenarios):
-        raise ValueError("a batch must share one TimingParams")
-    if any(s.kinematic != first.kinematic for s in scenarios):
-        raise ValueError("a batch cannot mix kinematic probes and devices")
     dt = first.timing.servo_dt
     if first.kinematic:
         plant = kinematic_probe(dt)
@@ -444,9 +470,6 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
             plant = flexible_plant(first.device, first.hand, dt)
     max_force = np.array([s.device.max_force for s in scenarios])
     friction = np.array([s.device.coulomb_friction for s in scenarios])
-    resolutions = {s.device.encoder_resolution for s in scenarios}
-    if len(resolutions) != 1:
-        raise ValueError("a batch must share one encoder resolution")
     friction_plant = None
     if not first.kinematic and np.any(friction > 0):
         friction_plant = friction_tables([s.device for s in scenarios],
@@ -455,7 +478,7 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
         plant=plant, ve=_stack_ve([s.ve for s in scenarios]), servo_dt=dt,
         delay_steps=first.timing.delay_steps,
         max_force=np.inf if first.kinematic else max_force,
-        encoder_resolution=0.0 if first.kinematic else resolutions.pop(),
+        encoder_resolution=0.0 if first.kinematic else first.device.encoder_resolution,
         coulomb_friction=0.0 if first.kinematic else friction,
         pc=pc, coupling_margin=coupling_margin, observer=observer,
         friction_plant=friction_plant,

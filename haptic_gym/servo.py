@@ -58,6 +58,7 @@ import numpy as np
 from numba import literal_unroll
 from numba.core.errors import NumbaExperimentalFeatureWarning
 
+from haptic_gym import checks
 from haptic_gym.friction import FrictionTables, step_env
 from haptic_gym.laws import law, pc_code, pc_laws
 from haptic_gym.passivity import (
@@ -129,8 +130,9 @@ _LAW_TABLE = tuple((code, pc_law.force, pc_law.observe if pc_law.observe is not 
 # warns that first-class function types are experimental; the loop is unrolled, each law a
 # direct call (inlined: the tick holds no function pointer), so the warning is not about this
 # package's code and is silenced for its files only.
-warnings.filterwarnings("ignore", message="First-class function type feature is experimental",
+warnings.filterwarnings("ignore", message=".*First-class function type feature is experimental",
                         category=NumbaExperimentalFeatureWarning, module=r".*haptic_gym[/\\]")
+
 #: What every env of a batch shares.
 LOOP_DTYPE = np.dtype([
     ("servo_dt", "f8"),            # dT [s]
@@ -276,21 +278,11 @@ class ServoConfig:
 
     def __post_init__(self) -> None:
         law(self.pc)  # raises on an unknown name
-        if self.observer not in OBSERVER_PORTS:
-            raise ValueError(f"unknown observer {self.observer!r}; choose one of "
-                             f"{', '.join(OBSERVER_PORTS)}")
-        if not (np.isfinite(self.servo_dt) and self.servo_dt > 0):
-            raise ValueError(f"servo_dt must be a positive period [s], got {self.servo_dt!r}")
-        if int(self.delay_steps) != self.delay_steps or self.delay_steps < 0:
-            raise ValueError(f"delay_steps must be a whole number >= 0, got {self.delay_steps!r}")
-        if np.any(np.asarray(self.coulomb_friction) < 0) or not np.all(
-                np.isfinite(self.coulomb_friction)):
-            raise ValueError(f"coulomb_friction must be finite and >= 0 N, got "
-                             f"{self.coulomb_friction!r}")
-        if np.any(np.asarray(self.physical_damping) < 0) or not np.all(
-                np.isfinite(self.physical_damping)):
-            raise ValueError(f"physical_damping must be finite and >= 0 N s/m, got "
-                             f"{self.physical_damping!r}")
+        checks.choice("observer", self.observer, OBSERVER_PORTS)
+        checks.positive("servo_dt", self.servo_dt, "s")
+        checks.whole("delay_steps", self.delay_steps, 0)
+        checks.nonnegative("coulomb_friction", self.coulomb_friction, "N")
+        checks.nonnegative("physical_damping", self.physical_damping, "N s/m")
         if self.has_friction and self.friction_plant is None:
             raise ValueError("Coulomb friction needs the plant's stick-slip tables: pass "
                              "friction_plant=haptic_gym.friction.friction_tables(...)")

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -26,19 +27,25 @@ from haptic_gym.scenarios import (
     piecewise_linear_position,
     sinusoid_position,
 )
+from haptic_gym.servo import delivered_pc_force
 
 __all__ = [
     "ACTION_RANGE_RATIO",
     "DEFAULT_ALPHA_MAX",
     "EPISODE_DTYPE",
     "FEATURES",
+    "OUTPUT_KEYS",
     "PRIVILEGED_FEATURES",
     "REWARD_TERMS",
     "RUNAWAY_DISTANCE",
     "RUNAWAY_VELOCITY",
+    "SUMMED_OUTPUTS",
+    "TASK_DTYPE",
     "RewardWeights",
+    "StepOutputs",
     "action_to_damping",
     "damping_to_action",
+    "decode_outputs",
     "energy_scale",
     "episode_end",
     "force_scale",
@@ -48,6 +55,8 @@ __all__ = [
     "signed_log",
     "signed_log_inverse",
     "start_episode",
+    "task_record",
+    "task_step",
     ]
 
 #: Upper end of the learned series-PC damping [N s/m]: a one-count (0.03 mm) move per 0.5 ms
@@ -200,6 +209,26 @@ REWARD_TERMS = ("active_energy", "pc_impulse", "pc_magnitude", "pc_rate", "mode_
 #: the diagnostics (``unstable`` is a flag, the rest floats).
 INFO_KEYS = (*REWARD_TERMS, "cost", "unstable", "pc_force", "applied_force", "observed_energy",
              "model_reference", "position", "agent_damping")
+#: What :func:`task_step` returns, a row per key of the env core's output matrix: the reward,
+#: whether time ran out, then ``info`` (``unstable`` is the termination flag).
+OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
+#: Which outputs an action held over several ticks sums (the reward, its terms and the cost);
+#: the others are the last tick's.
+SUMMED_OUTPUTS = tuple(key in ("reward", *REWARD_TERMS, "cost") for key in OUTPUT_KEYS)
+_REWARD, _TRUNCATED = OUTPUT_KEYS.index("reward"), OUTPUT_KEYS.index("truncated")
+_INFO, _UNSTABLE = OUTPUT_KEYS.index(INFO_KEYS[0]), OUTPUT_KEYS.index("unstable")
+
+#: What the task shares across a batch: the reward weights (:data:`REWARD_TERMS` order), the
+#: termination rate, the action's damping range and the observation's layout.
+TASK_DTYPE = np.dtype([
+    ("weights", "f8", (len(REWARD_TERMS),)),
+    ("termination_rate", "f8"),  # paid per step an unstable episode was cut short by
+    ("alpha_max", "f8"),         # the action's damping range [N s/m]
+    ("privileged", "?"),
+    ("frame_dim", "i8"),
+    ("num_masses", "i8"),        # device masses (the internal mode needs two)
+    ("action_repeat", "i8"),     # servo ticks an action is held for
+], align=True)
 
 _WAYPOINTS, _SINUSOID = 0, 1
 
@@ -369,3 +398,93 @@ def __getattr__(name: str):
                       DeprecationWarning, stacklevel=2)
         return getattr(splits, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def task_record(weights: RewardWeights, alpha_max: float, privileged: bool, frame_dim: int,
+                num_masses: int, action_repeat: int) -> np.recarray:
+    """The batch's :data:`TASK_DTYPE` record ``(1,)``: the weights in :data:`REWARD_TERMS`
+    order, the termination rate (``termination`` times one step's cost bound, paid per step an
+    unstable episode was cut short by), the action's range [N s/m], the observation's layout
+    and the action repeat."""
+    task = np.zeros(1, dtype=TASK_DTYPE).view(np.recarray)
+    task["weights"] = [getattr(weights, name) for name in REWARD_TERMS]
+    task["termination_rate"] = weights.termination * weights.per_step_bound
+    task["alpha_max"] = alpha_max
+    task["privileged"] = privileged
+    task["frame_dim"] = frame_dim
+    task["num_masses"] = num_masses
+    task["action_repeat"] = action_repeat
+    return task
+
+
+@numba.njit(cache=True, inline="always")
+def task_step(shared, episode, state, record, ve_force: float, pc_force: float,
+              applied_force: float, max_force: float, deficit_before: float,
+              intent_next: float, agent_damping: float, finite: bool) -> tuple[float, ...]:
+    """The task's side of one servo tick of one env, after the tick: the reward terms, the
+    weighted reward, the termination and its penalty, and the episode's clock advanced.
+
+    Args:
+        shared: the batch's :data:`TASK_DTYPE` record.
+        episode: the env's :data:`EPISODE_DTYPE` record; its clock, intention and last PC
+            force advance.
+        state: the servo state sensed at ``k + 1``; record: the servo record of sample ``k``.
+        ve_force: ``f_2(k)`` [N]; pc_force: the commanded ``f_PC(k)`` [N];
+            applied_force: ``sat(f_1)`` over the period [N]; max_force: the saturation [N].
+        deficit_before: ``max(0, S + D - E_obsv)`` at ``k`` [J].
+        intent_next: the intention at ``k + 1`` [m]; agent_damping: ``alpha(k)`` [N s/m].
+        finite: whether the state sensed at ``k + 1`` is finite (a non-finite env ends here
+            and pays no non-finite cost).
+
+    Returns:
+        The outputs in :data:`OUTPUT_KEYS` order.
+    """
+    n_mass = shared.num_masses
+    delivered = delivered_pc_force(ve_force, pc_force, max_force)
+    z = state.plant
+    terms = reward_terms(episode, ve_force, delivered, applied_force, deficit_before,
+                         max(0.0, state.model_reference - state.observed_energy),
+                         z[n_mass] if n_mass >= 2 else 0.0,
+                         z[n_mass + 1] if n_mass >= 2 else 0.0)
+    cost = 0.0
+    for j in range(len(terms)):  # summed in REWARD_TERMS order, left to right
+        cost += shared.weights[j] * terms[j]
+    episode.step = episode.step + 1
+    episode.intent = intent_next
+    episode.last_pc_force = delivered
+    if not np.isfinite(cost):
+        cost = 0.0  # pay no non-finite cost; a non-finite env ends here
+    ended, time_up = episode_end(episode, z[0], state.velocity, intent_next, finite)
+    penalty = 0.0
+    if ended:
+        penalty = shared.termination_rate * (max(episode.num_steps - episode.step, 0) + 1)
+    # OUTPUT_KEYS: the reward, truncation, then INFO_KEYS (the terms, cost, unstable, ...).
+    return ((-cost - penalty, 1.0 if time_up else 0.0) + terms  # noqa: RUF005 (numba)
+            + (terms[0], 1.0 if ended else 0.0, delivered, applied_force,
+               record.observed_energy, record.model_reference, record.position, agent_damping))
+
+
+class StepOutputs(NamedTuple):
+    """A step's outputs for a batch of envs, decoded from the output matrix
+    (:func:`decode_outputs`).
+
+    Attributes:
+        rewards: ``(num_envs,)``.
+        terminated: ``(num_envs,)`` bool, the episode ended unstable.
+        truncated: ``(num_envs,)`` bool, the episode ran out of time.
+        info: ``{key: (num_envs,)}`` for :data:`INFO_KEYS` (``unstable`` as bool).
+    """
+
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    info: dict[str, np.ndarray]
+
+
+def decode_outputs(outputs: np.ndarray) -> StepOutputs:
+    """The output matrix ``(len(OUTPUT_KEYS), num_envs)`` of a step as named arrays (views
+    of ``outputs``, but the flags)."""
+    terminated = outputs[_UNSTABLE] != 0.0
+    info = dict(zip(INFO_KEYS, outputs[_INFO:], strict=True))
+    info["unstable"] = terminated
+    return StepOutputs(outputs[_REWARD], terminated, outputs[_TRUNCATED] != 0.0, info)

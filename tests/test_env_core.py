@@ -269,7 +269,7 @@ def test_a_sampler_drawing_an_incompatible_scenario_is_a_value_error(change: str
             device, encoder_resolution=1e-5)),
     }[change]
     core = _core(_Alternating(base, other), 1)
-    with pytest.raises(ValueError, match="sharing servo period, delay, encoder, VE type and "
+    with pytest.raises(ValueError, match="must share servo period, delay, encoder, VE type and "
                                          "device chain length"):
         core.reset_envs(np.array([0]), [np.random.default_rng(0)])
 

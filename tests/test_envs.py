@@ -14,13 +14,12 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.vector import AutoresetMode
 
 import haptic_gym
-from haptic_gym.envs.core import REWARD_TERMS
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.params import HandParams
 from haptic_gym.policies import BaselinePolicy
 from haptic_gym.scenarios import make_scenario
 from haptic_gym.splits import FixedSampler, RandomizedWallSampler, split_of
-from haptic_gym.task import action_to_damping, damping_to_action
+from haptic_gym.task import REWARD_TERMS, action_to_damping, damping_to_action
 
 ENV_IDS = list(haptic_gym.ENV_IDS)
 

@@ -291,7 +291,7 @@ def test_a_zero_period_is_refused_when_discretising() -> None:
     from haptic_gym.physics import flexible_plant
 
     for period in (0.0, -1e-3, math.nan):
-        with pytest.raises(ValueError, match="servo_dt must be a positive finite period"):
+        with pytest.raises(ValueError, match=r"servo_dt must be finite and > 0 \[s\]"):
             flexible_plant(PHANTOM, NOMINAL_HAND, period)
 
 

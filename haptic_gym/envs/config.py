@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 from gymnasium import spaces
 
+from haptic_gym import checks
 from haptic_gym.laws import law
 from haptic_gym.params import DEVICES
 from haptic_gym.scenarios import SCENARIO_NAMES, Scenario, make_scenario
@@ -43,13 +43,10 @@ def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = Fal
     Raises:
         ValueError: on an unknown scenario or device name.
     """
-    if device not in DEVICES:
-        raise ValueError(f"unknown device {device!r}; choose one of {', '.join(DEVICES)}")
+    checks.choice("device", device, DEVICES)
+    checks.choice("scenario", scenario, SCENARIO_CHOICES)
     if scenario == "randomized":
         return RandomizedWallSampler(split, device=DEVICES[device])
-    if scenario not in SCENARIO_NAMES:
-        raise ValueError(f"unknown scenario {scenario!r}; choose one of "
-                         f"{', '.join(SCENARIO_CHOICES)}")
     preset = dataclasses.replace(make_scenario(scenario), device=DEVICES[device])
     return FixedSampler(preset, randomize_hand=randomize_hand, split=split)
 
@@ -91,28 +88,14 @@ class EnvConfig:
     action_repeat: int = 1
 
     def __post_init__(self) -> None:
-        if self.observer not in OBSERVER_PORTS:
-            raise ValueError(f"unknown observer {self.observer!r}; choose one of "
-                             f"{', '.join(OBSERVER_PORTS)}")
+        checks.choice("observer", self.observer, OBSERVER_PORTS)
         law(self.pc)  # raises ValueError naming the registered laws
-        if self.scenario not in SCENARIO_CHOICES:
-            raise ValueError(f"unknown scenario {self.scenario!r}; choose one of "
-                             f"{', '.join(SCENARIO_CHOICES)}")
+        checks.choice("scenario", self.scenario, SCENARIO_CHOICES)
         check_split(self.split)
-        if self.device not in DEVICES:
-            raise ValueError(f"unknown device {self.device!r}; choose one of "
-                             f"{', '.join(DEVICES)}")
-        if not (isinstance(self.history, int) and not isinstance(self.history, bool)
-                and self.history >= 1):
-            raise ValueError(f"history must be a whole number >= 1, got {self.history!r}")
-        if not (isinstance(self.action_repeat, (int, np.integer))
-                and not isinstance(self.action_repeat, bool) and self.action_repeat >= 1):
-            raise ValueError(f"action_repeat must be a whole number of servo ticks >= 1, got "
-                             f"{self.action_repeat!r}")
-        if not (isinstance(self.alpha_max, (int, float)) and math.isfinite(self.alpha_max)
-                and self.alpha_max > 0):
-            raise ValueError(f"alpha_max must be a positive damping in N s/m, got "
-                             f"{self.alpha_max!r}")
+        checks.choice("device", self.device, DEVICES)
+        checks.whole("history", self.history, 1)
+        checks.whole("action_repeat", self.action_repeat, 1)
+        checks.positive("alpha_max", self.alpha_max, "N s/m")
         weights: Any = self.weights
         if isinstance(weights, dict):
             weights = RewardWeights(**weights)

@@ -14,12 +14,12 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from haptic_gym import checks
 from haptic_gym.envs.config import EnvConfig, Sampler
 from haptic_gym.envs.threads import chunk_bounds, run_chunks, thread_count
 from haptic_gym.physics import fill
-from haptic_gym.scenarios import Scenario, batch_config
+from haptic_gym.scenarios import Scenario, batch_config, check_batch
 from haptic_gym.servo import (
-    delivered_pc_force,
     record_dtype,
     records,
     start_env,
@@ -29,38 +29,22 @@ from haptic_gym.servo import (
 from haptic_gym.task import (
     EPISODE_DTYPE,
     INFO_KEYS,
-    REWARD_TERMS,
+    OUTPUT_KEYS,
+    SUMMED_OUTPUTS,
+    StepOutputs,
     action_to_damping,
-    episode_end,
+    decode_outputs,
     intent_position,
     observation_frame,
-    reward_terms,
     start_episode,
+    task_record,
+    task_step,
 )
 
-__all__ = ["OUTPUT_KEYS", "PARALLEL_MIN_ENVS", "TASK_DTYPE", "HapticCore", "row_records",
+__all__ = ["PARALLEL_MIN_ENVS", "HapticCore", "row_records",
            "step_envs"]
 
-#: What the task shares across a batch: the reward weights (:data:`REWARD_TERMS` order), the
-#: termination rate, the action's damping range and the observation's layout.
-TASK_DTYPE = np.dtype([
-    ("weights", "f8", (len(REWARD_TERMS),)),
-    ("termination_rate", "f8"),  # paid per step an unstable episode was cut short by
-    ("alpha_max", "f8"),         # [N s/m]
-    ("privileged", "?"),
-    ("frame_dim", "i8"),
-    ("num_masses", "i8"),        # device masses (the internal mode needs two)
-    ("action_repeat", "i8"),     # servo ticks an action is held for
-], align=True)
-
-#: Rows of the step's output matrix (a column per env): the reward, whether time ran out, then
-#: ``info`` (``unstable`` is the termination flag).
-OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
-_REWARD, _TRUNCATED = OUTPUT_KEYS.index("reward"), OUTPUT_KEYS.index("truncated")
-_TERMS, _UNSTABLE = OUTPUT_KEYS.index(REWARD_TERMS[0]), OUTPUT_KEYS.index("unstable")
-#: Which outputs an action held over several ticks sums (the reward, its terms and the cost);
-#: the others are the last tick's.
-_SUMMED = tuple(key in ("reward", *REWARD_TERMS, "cost") for key in OUTPUT_KEYS)
+_TRUNCATED, _UNSTABLE = OUTPUT_KEYS.index("truncated"), OUTPUT_KEYS.index("unstable")
 #: Batches of at least this many envs are cut into chunks stepped on threads
 #: (:mod:`haptic_gym.envs.threads`; smaller ones would pay more for the hand-over than they
 #: gain).
@@ -94,43 +78,20 @@ def _all_finite(values: np.ndarray) -> bool:
 @numba.njit(cache=True, inline="always")
 def _tick_task(settings, shared, params, state, episode, action: float,
                record) -> tuple[float, ...]:
-    """One servo tick of one env; returns the task's outputs (:data:`OUTPUT_KEYS`)."""
+    """One servo tick of one env and the task's outputs for it (:data:`OUTPUT_KEYS`)."""
     dt = settings.servo_dt
-    n_mass = shared.num_masses
-    k = episode.step
     intent_now = episode.intent
-    intent_next = intent_position(episode, k + 1, dt)
+    intent_next = intent_position(episode, episode.step + 1, dt)
     agent_damping = action_to_damping(min(max(action, -1.0), 1.0), shared.alpha_max)
     ve_force = state.ve_force
     deficit_before = max(0.0, state.model_reference - state.observed_energy)
     pc_force, _, applied = tick_env(settings, params, state,
                                     (intent_next - intent_now) / dt, agent_damping, record)
-
-    delivered = delivered_pc_force(ve_force, pc_force, params.max_force)
-    z = state.plant
-    terms = reward_terms(episode, ve_force, delivered, applied, deficit_before,
-                         max(0.0, state.model_reference - state.observed_energy),
-                         z[n_mass] if n_mass >= 2 else 0.0,
-                         z[n_mass + 1] if n_mass >= 2 else 0.0)
-    cost = 0.0
-    for j in range(len(terms)):  # summed in REWARD_TERMS order, left to right
-        cost += shared.weights[j] * terms[j]
-    episode.step = k + 1
-    episode.intent = intent_next
-    episode.last_pc_force = delivered
-    finite = _all_finite(z) and np.isfinite(state.observed_energy)
-    if not np.isfinite(cost):
-        cost = 0.0  # pay no non-finite cost; a non-finite env ends here
-    ended, time_up = episode_end(episode, z[0], state.velocity, intent_next, finite)
-    penalty = 0.0
-    if ended:
-        penalty = shared.termination_rate * (max(episode.num_steps - episode.step, 0) + 1)
-    # OUTPUT_KEYS: the reward, truncation, then INFO_KEYS (the terms, cost, unstable, ...).
-    outputs = ((-cost - penalty, 1.0 if time_up else 0.0) + terms  # noqa: RUF005 (numba)
-               + (terms[0], 1.0 if ended else 0.0, delivered, applied, record.observed_energy,
-                  record.model_reference, record.position, agent_damping))
+    finite = _all_finite(state.plant) and np.isfinite(state.observed_energy)
+    outputs = task_step(shared, episode, state, record, ve_force, pc_force, applied,
+                        params.max_force, deficit_before, intent_next, agent_damping, finite)
     if not finite:
-        # Keep the state finite so the observation stays in its box; the episode ends here.
+        # Keep the state finite so the observation stays in its box; the episode ended.
         fill(state.plant, 0.0)
         state.position = state.velocity = state.displacement = 0.0
         state.ve_force = state.reference_force = 0.0
@@ -153,7 +114,7 @@ def _step_env(settings, shared, params, state, episode, action: float, observati
                             records[tick, env])
         ticks += 1
         for key in range(len(values)):
-            if tick > 0 and _SUMMED[key]:
+            if tick > 0 and SUMMED_OUTPUTS[key]:
                 outputs[key, env] += values[key]
             else:
                 outputs[key, env] = values[key]
@@ -249,8 +210,7 @@ class HapticCore:
 
     def __init__(self, num_envs: int, config: EnvConfig, probe_rng: np.random.Generator,
                  sampler: Sampler | None = None) -> None:
-        if not (isinstance(num_envs, int) and num_envs >= 1):
-            raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        checks.whole("num_envs", num_envs, 1)
         self.num_envs = num_envs
         self.config = config
         self.sampler = config.sampler() if sampler is None else sampler
@@ -263,15 +223,8 @@ class HapticCore:
         self.loop = packed.loop
 
         self.params = np.repeat(packed.params, num_envs, axis=0).view(np.recarray)
-        weights = config.weights
-        self.task = records(1, TASK_DTYPE)
-        self.task["weights"] = [getattr(weights, name) for name in REWARD_TERMS]
-        self.task["termination_rate"] = weights.termination * weights.per_step_bound
-        self.task["alpha_max"] = config.alpha_max
-        self.task["privileged"] = config.privileged
-        self.task["frame_dim"] = config.frame_dim
-        self.task["num_masses"] = servo.plant.num_masses
-        self.task["action_repeat"] = config.action_repeat
+        self.task = task_record(config.weights, config.alpha_max, config.privileged,
+                                config.frame_dim, servo.plant.num_masses, config.action_repeat)
         m = servo.plant.state_dim
         self.state = records(num_envs, state_dtype(m, int(servo.delay_steps)))
         self.episodes = records(num_envs, EPISODE_DTYPE)
@@ -323,17 +276,6 @@ class HapticCore:
         return batch_config([scenario], pc=self.config.pc, observer=self.config.observer)
 
     # ------------------------------------------------------------------ episodes
-    def _check_compatible(self, scenario: Scenario) -> None:
-        t = self.template
-        same = (scenario.timing == t.timing and scenario.kinematic == t.kinematic
-                and type(scenario.ve) is type(t.ve)
-                and (t.kinematic or (scenario.device.num_masses == t.device.num_masses
-                                     and scenario.device.encoder_resolution
-                                     == t.device.encoder_resolution)))
-        if not same:
-            raise ValueError("a sampler must draw scenarios sharing servo period, delay, encoder, "
-                             "VE type and device chain length")
-
     def reset_envs(self, index: np.ndarray, rngs: list[np.random.Generator]) -> None:
         """Start new episodes in the rows ``index``, each drawn with its own generator.
 
@@ -348,7 +290,7 @@ class HapticCore:
         plant_states = []
         for row, rng in zip(index, rngs, strict=True):
             scenario = self.sampler.sample(rng)
-            self._check_compatible(scenario)
+            check_batch([self.template, scenario])
             if scenario is not self._packed_scenario:  # a preset draws one scenario each time
                 self._packed_params = self._servo_config(scenario).pack(1).params[0]
                 self._packed_scenario = scenario
@@ -395,25 +337,30 @@ class HapticCore:
             return self.records[0]
         return self.records[self.ticks - 1, np.arange(self.num_envs)].view(np.recarray)
 
+    def outputs_of_step(self) -> StepOutputs:
+        """The last step's outputs, decoded (:func:`haptic_gym.task.decode_outputs`): views
+        of ``outputs``, valid until the next step."""
+        return decode_outputs(self.outputs)
+
     @property
     def rewards(self) -> np.ndarray:
         """The last step's rewards ``(num_envs,)`` (a view)."""
-        return self.outputs[_REWARD]
+        return self.outputs_of_step().rewards
 
     @property
     def terminated(self) -> np.ndarray:
         """Whether each env's episode ended unstable on the last step."""
-        return self.outputs[_UNSTABLE] != 0.0
+        return self.outputs_of_step().terminated
 
     @property
     def truncated(self) -> np.ndarray:
         """Whether each env's episode ran out of time on the last step."""
-        return self.outputs[_TRUNCATED] != 0.0
+        return self.outputs_of_step().truncated
 
     @property
     def info(self) -> np.ndarray:
         """The last step's ``info`` values ``(num_envs, len(INFO_KEYS))`` (a view)."""
-        return self.outputs[_TERMS:].T
+        return self.outputs[len(OUTPUT_KEYS) - len(INFO_KEYS):].T
 
     def recording(self) -> dict[str, np.ndarray]:
         """The recorded steps as a rollout (``(T, num_envs)`` arrays of the servo record keys,

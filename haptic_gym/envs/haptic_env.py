@@ -12,7 +12,7 @@ from haptic_gym.envs.config import EnvConfig, make_sampler
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.envs.render import ScopeRenderer
 from haptic_gym.servo import delivered_pc_force
-from haptic_gym.task import DEFAULT_ALPHA_MAX, INFO_KEYS, RewardWeights
+from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights
 
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
 
@@ -218,10 +218,10 @@ class HapticEnv(gym.Env):
             raise RuntimeError("the episode has ended: call reset() before step()")
         core = self.core
         core.step(validate_single_action(action))
-        reward, time_up, *values = core.outputs[:, 0].tolist()
-        info = dict(zip(INFO_KEYS, values, strict=True))
-        terminated = info["unstable"] = info["unstable"] != 0.0
-        truncated = time_up != 0.0
+        outputs = core.outputs_of_step()
+        reward = float(outputs.rewards[0])
+        terminated, truncated = bool(outputs.terminated[0]), bool(outputs.truncated[0])
+        info = {key: value[0].item() for key, value in outputs.info.items()}
         self._episode_over = terminated or truncated
         if self._renderer is not None:
             self._push_scope()

@@ -9,10 +9,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from haptic_gym import checks
 from haptic_gym.envs.config import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.envs.haptic_env import validate_action
-from haptic_gym.task import DEFAULT_ALPHA_MAX, INFO_KEYS, RewardWeights
+from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, decode_outputs
 
 __all__ = ["HapticVectorEnv"]
 
@@ -46,8 +47,7 @@ class HapticVectorEnv(VectorEnv):
                  observer: str = "commanded", action_repeat: int = 1,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
                  render_mode: str | None = None) -> None:
-        if not (isinstance(num_envs, int) and num_envs >= 1):
-            raise ValueError(f"num_envs must be a whole number >= 1, got {num_envs!r}")
+        checks.whole("num_envs", num_envs, 1)
         if render_mode is not None:
             raise ValueError("the vector env does not render; use the single env's rgb_array")
         mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
@@ -113,14 +113,13 @@ class HapticVectorEnv(VectorEnv):
                                "reset(options={'reset_mask': mask}) first")
         core = self.core
         core.step(a)
-        rewards, time_up, *columns = core.outputs.copy()  # one copy; its rows are the outputs
+        outputs = decode_outputs(core.outputs.copy())  # one copy; its rows are the outputs
+        rewards, terminated, truncated = outputs.rewards, outputs.terminated, outputs.truncated
         infos: dict[str, Any] = {}
         every = self._every  # every env reports every key
-        for key, value in zip(INFO_KEYS, columns, strict=True):
+        for key, value in outputs.info.items():
             infos[key] = value
             infos["_" + key] = every
-        terminated = infos["unstable"] = infos["unstable"] != 0.0
-        truncated = time_up != 0.0
         done = terminated | truncated
         obs = core.observation.copy()
         if done.any():
