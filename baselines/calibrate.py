@@ -44,11 +44,12 @@ import numpy as np
 import scipy.optimize
 
 from baselines.evaluate import write_json
+from haptic_gym.batch import rollout
 from haptic_gym.claims import randomized_batch, settled
 from haptic_gym.metrics import episode_metrics, fast_motion, stability_class
 from haptic_gym.params import NOMINAL_HAND, PHANTOM, DeviceParams
 from haptic_gym.physics import internal_mode_frequency
-from haptic_gym.scenarios import Scenario, rollout
+from haptic_gym.scenarios import Scenario
 
 #: Calibration seeds: disjoint from the evaluation seeds 0..19 of every table.
 CALIBRATION_SEEDS = tuple(range(1000, 1012))

@@ -21,11 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from baselines._progress import progress
+from haptic_gym.batch import rollout
 from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
 from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.params import DeviceParams
-from haptic_gym.scenarios import SCENARIO_NAMES, rollout
+from haptic_gym.scenarios import SCENARIO_NAMES
 
 #: Metrics shown in the Markdown table (the JSON has all of them).
 TABLE_METRICS = (

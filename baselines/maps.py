@@ -33,11 +33,12 @@ import numpy as np
 from baselines._progress import progress
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
+from haptic_gym.batch import rollout
 from haptic_gym.claims import WALL_CONTROLLERS, randomized_batch, settled, wall_contact_claims
 from haptic_gym.laws import pc_names
 from haptic_gym.metrics import episode_metrics
 from haptic_gym.params import PHANTOM, TimingParams
-from haptic_gym.scenarios import make_scenario, rollout
+from haptic_gym.scenarios import make_scenario
 
 #: The claims drawn on the maps (the wall-contact ones).
 MAP_CLAIMS = ("C1", "C2", "C3", "C4")

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from haptic_gym.batch import rollout
 from haptic_gym.laws import pc_names
 from haptic_gym.metrics import (
     energy_after_bounces,
@@ -21,7 +22,7 @@ from haptic_gym.metrics import (
     stability_class,
 )
 from haptic_gym.params import RIGID_PHANTOM, DeviceParams
-from haptic_gym.scenarios import Scenario, make_scenario, randomize, rollout
+from haptic_gym.scenarios import Scenario, make_scenario, randomize
 from haptic_gym.servo import delivered_pc_force
 from haptic_gym.virtual_env import SpringDamperWall
 

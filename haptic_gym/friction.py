@@ -42,11 +42,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from haptic_gym.kernel import copy_into
 from haptic_gym.physics import (
     INPUT_INTENT_VELOCITY,
     chain_length,
     continuous_matrices,
-    copy_into,
     moving_masses,
     transition_step,
     zoh_discretize,

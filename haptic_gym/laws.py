@@ -4,7 +4,7 @@ A law is a :class:`PCLaw`: its name (the env's ``pc=``), its compiled force ``f_
 parameters it reads from the loop's parameter record (each with its unit and how it follows
 from the loop's configuration), and the store it keeps if any. The compiled tick
 (:mod:`haptic_gym.servo`) dispatches on the law's code, its position in the registry, never a
-number written by hand; the parameter record (:func:`haptic_gym.servo.params_dtype`) holds every
+number written by hand; the parameter record (:func:`haptic_gym.kernel.params_dtype`) holds every
 registered law's parameters by name; the env's ``pc=`` choices, the baseline policies
 (:mod:`haptic_gym.policies`) and the tables (:mod:`baselines.benchmark`,
 :mod:`baselines.evaluate`) list :func:`pc_names`.

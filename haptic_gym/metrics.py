@@ -1,6 +1,6 @@
 """Episode metrics: one module used by every script, the tests and the Gymnasium env.
 
-All functions take a rollout (:func:`haptic_gym.scenarios.rollout`: arrays ``(T, num_envs)``)
+All functions take a rollout (:func:`haptic_gym.batch.rollout`: arrays ``(T, num_envs)``)
 and the scenarios that produced it, and return one value per env. Units are SI and stated.
 """
 

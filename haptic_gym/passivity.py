@@ -358,7 +358,7 @@ def virtual_coupling_force(kind: int, params: np.ndarray, ve_state: np.ndarray, 
 
 
 # --- The laws as the servo tick runs them (haptic_gym.laws): one declaration each, in code
-# order. The compiled forces read the state sensed at sample k (haptic_gym.servo.state_dtype).
+# order. The compiled forces read the state sensed at sample k (haptic_gym.kernel.state_dtype).
 
 
 def _scalar_or_array(value: np.ndarray | float) -> np.ndarray | float:

@@ -42,8 +42,6 @@ __all__ = [
     "chain_length",
     "clip_symmetric",
     "continuous_matrices",
-    "copy_into",
-    "fill",
     "flexible_plant",
     "internal_mode_frequency",
     "kinematic_probe",
@@ -211,22 +209,6 @@ def clip_symmetric(value: float, limit: float) -> float:
 
 
 @numba.njit(cache=True)
-def copy_into(source: np.ndarray, target: np.ndarray) -> None:
-    """``target[:] = source`` for 1-D arrays, as a plain loop (numba's slice assignment costs
-    some 30 ns, about as much as a plant step; ``python -m baselines.bench`` measures the
-    tick)."""
-    for i in range(source.shape[0]):
-        target[i] = source[i]
-
-
-@numba.njit(cache=True)
-def fill(target: np.ndarray, value: float) -> None:
-    """``target[:] = value`` for a 1-D array, as a plain loop (see :func:`copy_into`)."""
-    for i in range(target.shape[0]):
-        target[i] = value
-
-
-@numba.njit(cache=True)
 def transition_step(transition: np.ndarray, z: np.ndarray, force: float,
                     intent_velocity: float, out: np.ndarray) -> None:
     """One exact servo period of one env: ``z(k+1) = A_d z(k) + B_d [f_a(k), v_h(k)]``.
@@ -375,3 +357,17 @@ def kinematic_probe(servo_dt: float) -> LinearPlant:
     bd = np.array([[0.0, servo_dt]])
     return LinearPlant(ad=ad, bd=bd, actuator_index=0, gripper_index=0,
                        num_masses=0)
+
+
+def __getattr__(name: str):
+    # copy_into and fill moved to haptic_gym.kernel (the compiler's plumbing); the old names
+    # still resolve, with a DeprecationWarning.
+    if name in ("copy_into", "fill"):
+        import warnings
+
+        from haptic_gym import kernel
+
+        warnings.warn(f"haptic_gym.physics.{name} moved to haptic_gym.kernel.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(kernel, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

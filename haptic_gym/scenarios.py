@@ -19,19 +19,18 @@ intention trajectory and the duration. The presets follow the paper:
 ==================  =====================================================================
 
 :func:`randomize` draws hands and devices from documented ranges; :func:`rollout` runs a batch of
-scenarios through the one compiled servo tick (:func:`haptic_gym.servo.rollout_batch`).
+scenarios through the one compiled servo tick (:func:`haptic_gym.batch.rollout_batch`).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numba
 import numpy as np
 
-from haptic_gym.friction import friction_tables
 from haptic_gym.params import (
     HAND_RANGES,
     PHANTOM,
@@ -40,15 +39,7 @@ from haptic_gym.params import (
     HandParams,
     TimingParams,
 )
-from haptic_gym.physics import continuous_matrices, flexible_plant, kinematic_probe
-from haptic_gym.servo import (
-    RECORD_KEYS,
-    ServoConfig,
-    initial_state,
-    record_dtype,
-    records,
-    rollout_batch,
-)
+from haptic_gym.physics import continuous_matrices
 from haptic_gym.virtual_env import (
     DampedFieldWall,
     HeldMass,
@@ -64,12 +55,9 @@ __all__ = [
     "PiecewiseLinearIntent",
     "Scenario",
     "SinusoidalIntent",
-    "batch_config",
-    "check_batch",
     "make_scenario",
     "piecewise_linear_position",
     "randomize",
-    "rollout",
     "sinusoid_position",
 ]
 
@@ -409,119 +397,18 @@ def randomize(scenario: Scenario, rng: np.random.Generator,
     return dataclasses.replace(scenario, hand=hand, device=device)
 
 
-def _stack_ve(ves: Sequence[VirtualEnvironment]) -> VirtualEnvironment:
-    first = ves[0]
-    if any(type(v) is not type(first) for v in ves):
-        raise ValueError("a batch must share one VE type")
-    if all(v == first for v in ves):
-        return first
-    kwargs = {f.name: np.array([getattr(v, f.name) for v in ves], dtype=float)
-              for f in fields(first)}  # type: ignore[arg-type]
-    return type(first)(**kwargs)
+#: Names that moved to :mod:`haptic_gym.batch` (the batch builders, beside the tick's batch
+#: loops); importing them from here still works, with a DeprecationWarning.
+_MOVED_TO_BATCH = ("batch_config", "check_batch", "rollout")
 
 
-def check_batch(scenarios: Sequence[Scenario]) -> None:
-    """That ``scenarios`` can run side by side in one batch: one compiled tick holds one servo
-    period and delay, one encoder, one VE type and one plant size (probe or device, and the
-    device's chain length); hands, devices and VE parameters may differ per env.
+def __getattr__(name: str):
+    if name in _MOVED_TO_BATCH:
+        import warnings
 
-    Raises:
-        ValueError: naming the first scenario that differs from the first, and in what.
-    """
-    if not scenarios:
-        raise ValueError("a batch needs at least one scenario")
-    first = scenarios[0]
-    for scenario in scenarios[1:]:
-        differs = ("servo period and delay" if scenario.timing != first.timing
-                   else "kind (kinematic probe or device)"
-                   if scenario.kinematic != first.kinematic
-                   else "VE type" if type(scenario.ve) is not type(first.ve)
-                   else None)
-        if differs is None and not first.kinematic:
-            differs = ("device chain length"
-                       if scenario.device.num_masses != first.device.num_masses
-                       else "encoder" if scenario.device.encoder_resolution
-                       != first.device.encoder_resolution else None)
-        if differs is not None:
-            raise ValueError(f"the scenarios of a batch must share servo period, delay, "
-                             f"encoder, VE type and device chain length: {scenario.name!r} "
-                             f"has another {differs} than {first.name!r}")
+        from haptic_gym import batch
 
-
-def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
-                 coupling_margin: float = 1.5, observer: str = "commanded") -> ServoConfig:
-    """One servo configuration running ``scenarios`` side by side (one env each).
-
-    All must share timing, VE type and device chain length; hands, devices and VE parameters may
-    differ per env. ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
-
-    Raises:
-        ValueError: when the scenarios do not share timing, kind (probe or device) or
-            encoder, or on an unknown ``pc`` or ``observer``.
-    """
-    check_batch(scenarios)
-    first = scenarios[0]
-    dt = first.timing.servo_dt
-    if first.kinematic:
-        plant = kinematic_probe(dt)
-    else:
-        plant = flexible_plant([s.device for s in scenarios], [s.hand for s in scenarios], dt)
-        if all(s.device == first.device and s.hand == first.hand for s in scenarios):
-            plant = flexible_plant(first.device, first.hand, dt)
-    max_force = np.array([s.device.max_force for s in scenarios])
-    friction = np.array([s.device.coulomb_friction for s in scenarios])
-    friction_plant = None
-    if not first.kinematic and np.any(friction > 0):
-        friction_plant = friction_tables([s.device for s in scenarios],
-                                         [s.hand for s in scenarios], dt)
-    return ServoConfig(
-        plant=plant, ve=_stack_ve([s.ve for s in scenarios]), servo_dt=dt,
-        delay_steps=first.timing.delay_steps,
-        max_force=np.inf if first.kinematic else max_force,
-        encoder_resolution=0.0 if first.kinematic else first.device.encoder_resolution,
-        coulomb_friction=0.0 if first.kinematic else friction,
-        pc=pc, coupling_margin=coupling_margin, observer=observer,
-        friction_plant=friction_plant,
-        physical_damping=0.0 if first.kinematic else np.array(
-            [s.device.ground_dampings[0] for s in scenarios]),
-    )
-
-
-def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
-            coupling_margin: float = 1.5, observer: str = "commanded") -> dict[str, np.ndarray]:
-    """Run a batch of episodes to the end with a baseline PC.
-
-    Learned dissipators run through the Gymnasium env instead (:mod:`haptic_gym.evaluation`).
-
-    Args:
-        scenarios: one scenario or a batch (run side by side).
-        pc: baseline PC law (:data:`haptic_gym.passivity.PC_NAMES`).
-        coupling_margin: margin for ``pc="coupling"``.
-        observer: the port the PO watches, ``"commanded"`` (the paper's) or ``"delivered"``.
-
-    Returns:
-        Every record key of :func:`haptic_gym.servo.step` stacked over time ``(T, num_envs)``
-        (``plant``: ``(T, num_envs, m)``), plus ``time`` ``(T,)`` [s] and ``intent``
-        ``(T, num_envs)`` [m].
-
-    Raises:
-        ValueError: on an empty batch, episodes of different lengths, or as
-            :func:`batch_config`.
-    """
-    batch = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
-    if not batch:
-        raise ValueError("rollout needs at least one scenario")
-    config = batch_config(batch, pc=pc, coupling_margin=coupling_margin, observer=observer)
-    steps = batch[0].num_steps
-    if any(s.num_steps != steps for s in batch):
-        raise ValueError("a batch must share one episode length")
-    intent = np.stack([s.intent_positions() for s in batch], axis=1)
-    intent_velocity = np.ascontiguousarray(np.diff(intent, axis=0) / config.servo_dt)
-    state = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
-    packed = config.pack(len(batch))
-    tick_records = records((steps, len(batch)), record_dtype(config.plant.state_dim))
-    rollout_batch(packed.loop, packed.params, state.data, intent_velocity, tick_records)
-    out = {key: np.ascontiguousarray(tick_records[key]) for key in RECORD_KEYS}
-    out["time"] = np.arange(steps) * config.servo_dt
-    out["intent"] = intent[:-1]
-    return out
+        warnings.warn(f"haptic_gym.scenarios.{name} moved to haptic_gym.batch.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(batch, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -21,7 +21,7 @@ Per servo tick ``k``, per env:
 
 Steps 1-3 are :func:`sense_env`, steps 4-6 :func:`act_env`; both are compiled (numba) and take
 one env's records, so the single env, the vector env (a loop over envs), :func:`step` and
-:func:`haptic_gym.scenarios.rollout` run the same machine code on the same numbers, and an env's
+:func:`haptic_gym.batch.rollout` run the same machine code on the same numbers, and an env's
 trajectory does not depend on the batch it is in. ``NUMBA_DISABLE_JIT=1`` runs the same source as
 plain Python, for a debugger.
 
@@ -38,12 +38,9 @@ Observer port (``ServoConfig.observer``):
   one port, the device's. Mixing the two (a delivered PO against an unsaturated reference) makes
   ``W = E_obsv - S`` go negative for a reason the VE never caused.
 
-Data: a batch is structured arrays, one record per env. The **loop** record holds what every env
-shares (:data:`LOOP_DTYPE`), the **parameter** records what is fixed during an episode
-(:func:`params_dtype`: the plant's transition, the limits, the VE's parameters and, when a device
-has friction, its stick-slip tables), the **state** records the loop after sensing sample ``k``
-(:func:`state_dtype`): the plant at ``t_k``, the encoder reading, the observer, the references
-and the VE's force and state.
+Data: a batch is structured arrays, one record per env (:mod:`haptic_gym.kernel` defines
+them: the loop, the parameters, the state after sensing sample ``k``, a tick's record); the
+batch-level loops over this tick and the Python stepping are :mod:`haptic_gym.batch`'s.
 """
 
 from __future__ import annotations
@@ -51,7 +48,6 @@ from __future__ import annotations
 import functools
 import warnings
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -60,6 +56,7 @@ from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from haptic_gym import checks
 from haptic_gym.friction import FrictionTables, step_env
+from haptic_gym.kernel import LOOP_DTYPE, PackedLoop, copy_into, fill, params_dtype, records
 from haptic_gym.laws import law, pc_code, pc_laws
 from haptic_gym.passivity import (
     damping_force,
@@ -70,14 +67,10 @@ from haptic_gym.passivity import (
 from haptic_gym.physics import (
     LinearPlant,
     clip_symmetric,
-    copy_into,
-    fill,
     quantize,
     transition_step,
 )
 from haptic_gym.virtual_env import (
-    VE_PARAM_DIM,
-    VE_STATE_FIELDS,
     VirtualEnvironment,
     ve_evaluate,
     ve_initial_state,
@@ -85,30 +78,17 @@ from haptic_gym.virtual_env import (
 )
 
 __all__ = [
-    "LOOP_DTYPE",
     "OBSERVER_PORTS",
-    "RECORD_KEYS",
-    "PackedLoop",
     "ServoConfig",
-    "ServoState",
     "act_env",
+    "baseline_pc_force",
     "delivered_pc_force",
-    "initial_state",
-    "params_dtype",
-    "record_dtype",
-    "records",
     "saturate",
     "sense_env",
-    "state_dtype",
-    "step",
+    "start_env",
     "tick_env",
+    "write_record",
 ]
-
-def records(shape: int | tuple[int, ...], dtype: np.dtype) -> np.recarray:
-    """Zeroed records of ``dtype``: a structured array whose elements read their fields as
-    attributes, both in compiled code and, with ``NUMBA_DISABLE_JIT=1``, in plain Python."""
-    return np.zeros(shape, dtype=dtype).view(np.recarray)
-
 
 #: The ports the passivity observer can watch (see the module docstring).
 OBSERVER_PORTS = ("commanded", "delivered")
@@ -133,79 +113,6 @@ _LAW_TABLE = tuple((code, pc_law.force, pc_law.observe if pc_law.observe is not 
 warnings.filterwarnings("ignore", message=".*First-class function type feature is experimental",
                         category=NumbaExperimentalFeatureWarning, module=r".*haptic_gym[/\\]")
 
-#: What every env of a batch shares.
-LOOP_DTYPE = np.dtype([
-    ("servo_dt", "f8"),            # dT [s]
-    ("encoder_resolution", "f8"),  # q [m], 0: ideal
-    ("ve_kind", "i8"),             # VirtualEnvironment.KIND
-    ("pc_law", "i8"),              # the law's code (haptic_gym.laws.pc_code)
-    ("observer", "i8"),            # position in OBSERVER_PORTS
-    ("velocity_index", "i8"),      # state column of the actuator velocity (stick-slip)
-], align=True)
-
-
-@functools.cache
-def params_dtype(state_dim: int, friction_levels: int = 0) -> np.dtype:
-    """One env's parameters, fixed during an episode, for a plant of ``state_dim`` states, with
-    stick-slip tables of ``friction_levels`` levels (0 for a batch without friction;
-    :class:`haptic_gym.friction.FrictionTables` explains them)."""
-    transition = (state_dim, state_dim + 2)
-    return np.dtype([
-        ("transition", "f8", transition),  # [A_d | B_d]
-        ("max_force", "f8"),          # actuator saturation [N]
-        ("coulomb_friction", "f8"),   # f_c [N]
-        ("ve", "f8", (VE_PARAM_DIM,)),  # the VE's packed parameters
-        ("physical_damping", "f8"),   # the device's own damping b [N s/m]
-        # Every registered law's parameters, by their fields (haptic_gym.laws).
-        *[(parameter.field, "f8") for pc_law in pc_laws() for parameter in pc_law.parameters],
-        ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
-        # The stuck actuator's part of the same (FrictionTables.stick).
-        ("stick", "f8", (friction_levels, max(state_dim - 2, 0), state_dim)),
-        ("holding", "f8", (state_dim + 2,)),  # m_0 [A | B] of the actuator's acceleration row
-    ], align=True)
-
-
-@functools.cache
-def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
-    """One env's loop state after sensing sample ``k``."""
-    return np.dtype([
-        ("plant", "f8", (state_dim,)),   # z(t_k)
-        ("position", "f8"),              # x(k) [m]
-        ("displacement", "f8"),          # dx(k) [m]
-        ("velocity", "f8"),              # v(k) = dx / dT [m/s]
-        ("observed_energy", "f8"),       # E_obsv(k) [J]
-        ("ve_force", "f8"),              # f_2(k) [N]
-        ("reference_force", "f8"),       # f_2 at the observed port [N]
-        ("model_reference", "f8"),       # S(k) + D(k) [J]
-        ("model_free_reference", "f8"),  # E_mf(k), Eqn. 6 [J]
-        ("dissipated_energy", "f8"),     # D(k) [J]
-        ("in_contact", "?"),
-        ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
-        ("pc_energy", "f8"),             # a reservoir PC law's energy (EBA, tank, PSPM) [J]
-        ("pc_proxy", "f8"),              # the virtual coupling's proxy y [m]
-        ("port_force", "f8"),            # f_1 applied over [t_k-1, t_k) [N]
-        ("delay_queue", "f8", (delay_steps,)),  # f_1 computed, not yet applied, oldest first
-        # Work space of the plant step; carries nothing from one tick to the next. A field of
-        # the record rather than an array argument: every array passed to a compiled function
-        # costs a reference count, some 15 ns a tick (``python -m baselines.bench``).
-        ("work", "f8", (state_dim,)),
-    ], align=True)
-
-
-#: The record of one tick (:func:`step`, :func:`haptic_gym.scenarios.rollout`).
-RECORD_KEYS = ("position", "displacement", "velocity", "ve_force", "pc_force", "port_force",
-               "applied_force", "observed_energy", "model_reference", "model_free_reference",
-               "predicted_energy", "in_contact", "plant")
-
-
-@functools.cache
-def record_dtype(state_dim: int) -> np.dtype:
-    """One env's record of sample ``k`` (:data:`RECORD_KEYS`)."""
-    return np.dtype([(key, "?") if key == "in_contact" else
-                     (key, "f8", (state_dim,)) if key == "plant" else (key, "f8")
-                     for key in RECORD_KEYS], align=True)
-
-
 @numba.vectorize(cache=True)
 def saturate(force: float, max_force: float) -> float:
     """Symmetric actuator saturation ``clip(f, -max_force, max_force)`` [N]."""
@@ -220,18 +127,6 @@ def delivered_pc_force(ve_force: float, pc_force: float, max_force: float) -> fl
     ``f_PC = -W / dx`` itself can be far larger when ``dx`` is one encoder count.
     """
     return saturate(ve_force + pc_force, max_force) - saturate(ve_force, max_force)
-
-
-class PackedLoop(NamedTuple):
-    """A configuration as the compiled tick reads it.
-
-    Attributes:
-        loop: ``(1,)`` :data:`LOOP_DTYPE`.
-        params: ``(num_envs,)`` :func:`params_dtype`.
-    """
-
-    loop: np.ndarray
-    params: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -337,30 +232,6 @@ class ServoConfig:
             params["slip"], params["stick"] = tables.slip, tables.stick
             params["holding"] = tables.holding_row
         return PackedLoop(loop, params)
-
-
-class ServoState:
-    """The loop's state for a batch of envs after sensing sample ``k``: a structured array
-    ``data`` with one :func:`state_dtype` record per env; each field reads as an attribute
-    (``state.plant`` is ``(num_envs, m)``, ``state.observed_energy`` ``(num_envs,)``)."""
-
-    __slots__ = ("data",)
-
-    def __init__(self, data: np.ndarray) -> None:
-        self.data = data
-
-    def __getattr__(self, name: str) -> np.ndarray:
-        try:
-            return self.data[name]
-        except (KeyError, ValueError):
-            raise AttributeError(f"ServoState has no field {name!r}") from None
-
-    @property
-    def predicted_energy(self) -> np.ndarray:
-        """One-step-ahead ``E_obsv(k) + f_2(k) dx(k)`` (Eqn. 3) [J], ``f_2`` at the observed
-        port."""
-        return predicted_energy(self.data["observed_energy"], self.data["reference_force"],
-                                self.data["displacement"])
 
 
 @numba.njit(cache=True)
@@ -486,24 +357,6 @@ def tick_env(loop, params, state, intent_velocity: float, agent_damping: float,
 
 
 @numba.njit(cache=True)
-def tick_batch(loop, params, state, intent_velocity: np.ndarray, agent_damping: np.ndarray,
-               record) -> None:
-    """:func:`tick_env` for every env."""
-    for env in range(state.shape[0]):
-        tick_env(loop[0], params[env], state[env], intent_velocity[env], agent_damping[env],
-                 record[env])
-
-
-@numba.njit(cache=True)
-def rollout_batch(loop, params, state, intent_velocity: np.ndarray, records) -> None:
-    """:func:`tick_batch` for every sample of ``intent_velocity`` ``(T, num_envs)``, no agent;
-    ``records`` ``(T, num_envs)`` receives every tick's record."""
-    no_damping = np.zeros(state.shape[0])
-    for k in range(intent_velocity.shape[0]):
-        tick_batch(loop, params, state, intent_velocity[k], no_damping, records[k])
-
-
-@numba.njit(cache=True)
 def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: float) -> None:
     """Write the loop at rest before sample 0 into ``state``, then sense sample 0."""
     copy_into(plant_state, state.plant)
@@ -520,82 +373,21 @@ def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: floa
     sense_env(loop, params, state)
 
 
-@numba.njit(cache=True)
-def _start_batch(loop, params, state, plant_state: np.ndarray,
-                 initial_energy: np.ndarray) -> None:
-    for env in range(state.shape[0]):
-        start_env(loop[0], params[env], state[env], plant_state[env], initial_energy[env])
+#: Names that moved: the records and their layouts to :mod:`haptic_gym.kernel`, the batch-level
+#: loops and the Python stepping to :mod:`haptic_gym.batch`. Importing them from here still
+#: works, with a DeprecationWarning.
+_MOVED = {**dict.fromkeys(("LOOP_DTYPE", "RECORD_KEYS", "PackedLoop", "params_dtype",
+                           "record_dtype", "records", "state_dtype"), "kernel"),
+          **dict.fromkeys(("ServoState", "initial_state", "step", "tick_batch",
+                           "rollout_batch"), "batch")}
 
 
-def initial_state(config: ServoConfig, plant_state: np.ndarray,
-                  initial_energy: np.ndarray | float = 0.0) -> ServoState:
-    """The loop at rest before sample 0, sensed at sample 0.
+def __getattr__(name: str):
+    if name in _MOVED:
+        import importlib
 
-    Args:
-        config: the loop.
-        plant_state: initial plant states ``(num_envs, m)``.
-        initial_energy: initial PO energy [J] (0: a fresh observer).
-
-    Raises:
-        ValueError: on a plant state of the wrong shape or non-finite values.
-    """
-    z = np.array(plant_state, dtype=float, copy=True)
-    if z.ndim != 2 or z.shape[1] != config.plant.state_dim:
-        raise ValueError(f"plant_state must be shaped (num_envs, {config.plant.state_dim}), "
-                         f"got {z.shape}")
-    if not np.all(np.isfinite(z)):
-        raise ValueError("plant_state holds non-finite positions or velocities (NaN or inf)")
-    if not np.all(np.isfinite(initial_energy)):
-        raise ValueError(f"initial_energy must be finite, got {initial_energy!r}")
-    n = z.shape[0]
-    packed = _packed(config, n)
-    data = records(n, state_dtype(z.shape[1], int(config.delay_steps)))
-    _start_batch(packed.loop, packed.params, data, z,
-                 np.ascontiguousarray(np.broadcast_to(initial_energy, (n,)), dtype=float))
-    return ServoState(data)
-
-
-def _packed(config: ServoConfig, num_envs: int) -> PackedLoop:
-    # Packed once per config and batch size (the config is frozen).
-    cache = config.__dict__.setdefault("_packed", {})
-    if num_envs not in cache:
-        cache[num_envs] = config.pack(num_envs)
-    return cache[num_envs]
-
-
-def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
-         agent_damping: np.ndarray | None = None) -> tuple[ServoState, dict[str, np.ndarray]]:
-    """Advance every env by one servo period (:func:`act_env`, then :func:`sense_env`).
-
-    Args:
-        config: the loop.
-        state: its state sensed at sample ``k``; not modified.
-        intent_velocity: held intention velocity over ``[t_k, t_k+1)`` [m/s], ``(num_envs,)``.
-        agent_damping: extra series-PC damping ``alpha(k) >= 0`` [N s/m]; ``None`` for none.
-
-    Returns:
-        The state sensed at ``k + 1`` and a record of sample ``k`` (arrays ``(num_envs,)``):
-        ``position``, ``displacement``, ``velocity``, ``ve_force``, ``pc_force`` (commanded),
-        ``port_force`` (the network's output ``f_1`` applied over ``[t_k, t_k+1)``, before
-        saturation), ``applied_force`` (``sat(f_1)``, what the actuator delivered over it),
-        ``observed_energy``, ``model_reference`` (``S + D``), ``model_free_reference``,
-        ``predicted_energy`` (Eqn. 3), ``in_contact``, ``plant`` (the plant state at ``t_k``).
-
-    Raises:
-        ValueError: on a non-finite intention velocity or a negative or non-finite damping.
-    """
-    n = state.data.shape[0]
-    velocity = np.ascontiguousarray(np.broadcast_to(intent_velocity, (n,)), dtype=float)
-    if not np.all(np.isfinite(velocity)):
-        raise ValueError("intent_velocity holds NaN or inf")
-    damping = np.zeros(n)
-    if agent_damping is not None:
-        damping = np.ascontiguousarray(np.broadcast_to(agent_damping, (n,)), dtype=float)
-        if not (np.all(np.isfinite(damping)) and np.all(damping >= 0.0)):
-            raise ValueError("agent_damping must be finite and >= 0 N s/m (a PC only "
-                             "dissipates)")
-    packed = _packed(config, n)
-    new = state.data.copy()
-    record = records(n, record_dtype(config.plant.state_dim))
-    tick_batch(packed.loop, packed.params, new, velocity, damping, record)
-    return ServoState(new), {key: record[key] for key in RECORD_KEYS}
+        home = _MOVED[name]
+        warnings.warn(f"haptic_gym.servo.{name} moved to haptic_gym.{home}.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(f"haptic_gym.{home}"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -102,7 +102,8 @@ class VirtualEnvironment:
         one."""
         x = np.atleast_1d(np.asarray(position, dtype=float))
         state = np.zeros((x.size, len(VE_STATE_FIELDS)))
-        _initial_state_batch(self.KIND, self.packed(x.size), x, state)
+        from haptic_gym import kernel  # imports this module: not at the top
+        kernel.ve_initial_state_batch(self.KIND, self.packed(x.size), x, state)
         return self._state_dict(state)
 
     def _state_dict(self, state: np.ndarray) -> dict[str, np.ndarray]:
@@ -136,8 +137,9 @@ class VirtualEnvironment:
                 ve_state[:, j] = state[name]
         out = np.empty((3, n))
         contact = np.empty(n, dtype=np.bool_)
-        _evaluate_batch(self.KIND, self.packed(n), x, v, dx, ve_state, float(servo_dt), out,
-                        contact)
+        from haptic_gym import kernel  # imports this module: not at the top
+        kernel.ve_evaluate_batch(self.KIND, self.packed(n), x, v, dx, ve_state, float(servo_dt),
+                                 out, contact)
         return VEOutput(out[0], out[1], out[2], contact), self._state_dict(ve_state)
 
     def rendered_energy(self, position: Any, velocity: Any, displacement: Any, out: VEOutput,
@@ -153,8 +155,10 @@ class VirtualEnvironment:
             return np.ascontiguousarray(np.broadcast_to(value, (n,)), dtype=float)
 
         result = np.empty((2, n))
-        _rendered_batch(self.KIND, self.packed(n), x, row(out.force), row(out.stored_energy),
-                        row(out.dissipation_increment), row(max_force), result)
+        from haptic_gym import kernel  # imports this module: not at the top
+        kernel.ve_rendered_batch(self.KIND, self.packed(n), x, row(out.force),
+                                 row(out.stored_energy), row(out.dissipation_increment),
+                                 row(max_force), result)
         return result[0], result[1]
 
 
@@ -440,30 +444,3 @@ def ve_rendered_energy(kind: int, params: np.ndarray, position: float, force: fl
         rendered = stiffness * pn * (limited / (exponent + 1.0) + (penetration - limited))
         return rendered, dissipation if unsaturated else 0.0
     return stored, dissipation
-
-
-@numba.njit(cache=True)
-def _initial_state_batch(kind: int, params: np.ndarray, position: np.ndarray,
-                         state: np.ndarray) -> None:
-    for env in range(position.shape[0]):
-        ve_initial_state(kind, params[env], position[env], state[env])
-
-
-@numba.njit(cache=True)
-def _evaluate_batch(kind: int, params: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-                    displacement: np.ndarray, state: np.ndarray, servo_dt: float,
-                    out: np.ndarray, contact: np.ndarray) -> None:
-    for env in range(position.shape[0]):
-        out[0, env], out[1, env], out[2, env], contact[env] = ve_evaluate(
-            kind, params[env], position[env], velocity[env], displacement[env], state[env],
-            servo_dt)
-
-
-@numba.njit(cache=True)
-def _rendered_batch(kind: int, params: np.ndarray, position: np.ndarray, force: np.ndarray,
-                    stored: np.ndarray, dissipation: np.ndarray, max_force: np.ndarray,
-                    out: np.ndarray) -> None:
-    for env in range(position.shape[0]):
-        out[0, env], out[1, env] = ve_rendered_energy(
-            kind, params[env], position[env], force[env], stored[env], dissipation[env],
-            max_force[env])

@@ -35,8 +35,9 @@ _SCRIPT = textwrap.dedent("""
     from haptic_gym.laws import LawParameter, PCLaw, law, pc_code, pc_names, register_pc_law
     from haptic_gym.passivity import pc_zero_threshold
     from haptic_gym.policies import BaselinePolicy, env_pc_for
-    from haptic_gym.scenarios import make_scenario, rollout
-    from haptic_gym.servo import params_dtype
+    from haptic_gym.scenarios import make_scenario
+    from haptic_gym.batch import rollout
+    from haptic_gym.kernel import params_dtype
 
     out = {"names": list(pc_names()), "code": pc_code("threshold"),
            "field": "threshold_energy" in params_dtype(4).names}

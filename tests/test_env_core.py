@@ -3,7 +3,7 @@
 ``tests/test_metrics.py`` recomputes every reward term of a one-env core from its info and state;
 these tests hold a batch, row by row, to one-env cores' bits, across partial resets, episodes of
 different lengths, runaway termination and a non-finite env, and the core's servo records to
-:func:`haptic_gym.scenarios.rollout`. They are cheap enough for the mutation-testing subset
+:func:`haptic_gym.batch.rollout`. They are cheap enough for the mutation-testing subset
 (``[tool.mutmut]`` in ``pyproject.toml``), which the slow whole-episode tests in
 ``tests/test_envs.py`` are not.
 """
@@ -220,9 +220,9 @@ def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str
                                                               num_envs: int) -> None:
     # The env core builds its loop configuration itself (per-env parameters, limits,
     # friction tables, the PC and observer options, the intention from waypoints); with no agent
-    # damping it must give the very trajectory haptic_gym.scenarios.rollout gives for the
+    # damping it must give the very trajectory haptic_gym.batch.rollout gives for the
     # scenarios it drew.
-    from haptic_gym.scenarios import rollout
+    from haptic_gym.batch import rollout
     from haptic_gym.splits import FixedSampler
 
     base = make_scenario(name)

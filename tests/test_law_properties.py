@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.servo import records, state_dtype
+from haptic_gym.kernel import records, state_dtype
 from haptic_gym.task import (
     FEATURES,
     OBS_BOUND,

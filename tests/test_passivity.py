@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from haptic_gym.batch import initial_state, rollout, step
 from haptic_gym.passivity import (
     MIN_DISPLACEMENT,
     colgate_schenkel_damping,
@@ -20,8 +21,8 @@ from haptic_gym.passivity import (
     pc_zero_threshold,
 )
 from haptic_gym.physics import kinematic_probe
-from haptic_gym.scenarios import SinusoidalIntent, make_scenario, rollout
-from haptic_gym.servo import ServoConfig, initial_state, step
+from haptic_gym.scenarios import SinusoidalIntent, make_scenario
+from haptic_gym.servo import ServoConfig
 from haptic_gym.virtual_env import HeldMass, HuntCrossleyWall, SpringDamperWall
 
 energies = st.floats(-10.0, 10.0, allow_nan=False)

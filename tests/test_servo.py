@@ -8,10 +8,11 @@ import itertools
 import numpy as np
 import pytest
 
+from haptic_gym.batch import initial_state, rollout, step
 from haptic_gym.params import PHANTOM, HandParams
 from haptic_gym.physics import flexible_plant, kinematic_probe
-from haptic_gym.scenarios import make_scenario, randomize, rollout
-from haptic_gym.servo import ServoConfig, initial_state, saturate, step
+from haptic_gym.scenarios import make_scenario, randomize
+from haptic_gym.servo import ServoConfig, saturate
 from haptic_gym.virtual_env import SpringDamperWall
 
 

@@ -14,13 +14,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import haptic_gym  # noqa: F401
+from haptic_gym.batch import batch_config, rollout
 from haptic_gym.passivity import (
     energy_bounding_force_limit,
     energy_bounding_reservoir_step,
     pc_energy_bounding,
 )
 from haptic_gym.policies import BaselinePolicy, env_pc_for
-from haptic_gym.scenarios import batch_config, make_scenario, rollout
+from haptic_gym.scenarios import make_scenario
 
 DT = 5e-4
 
@@ -157,8 +158,8 @@ def test_the_tanks_capacity_is_the_wall_loaded_to_the_actuators_force() -> None:
 
 
 def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_wall() -> None:
+    from haptic_gym.batch import initial_state, step
     from haptic_gym.metrics import episode_metrics
-    from haptic_gym.servo import initial_state, step
 
     scenario = make_scenario("resetting")
     config = batch_config([scenario], pc="energy-tank")
@@ -253,7 +254,7 @@ def test_pspms_port_reservoir_runs_dry_in_contact_and_the_force_falls_away() -> 
     # The README's reading of the pspm rows: the sampled 5000 N/m spring generates energy the
     # PHANToM's damping does not pay for, so the reservoir kept at the port empties in contact
     # and the wall's force is gone at the deepest point.
-    from haptic_gym.servo import initial_state, step
+    from haptic_gym.batch import initial_state, step
 
     scenario = make_scenario("wall-contact")
     config = batch_config([scenario], pc="pspm")

@@ -296,8 +296,7 @@ def test_a_zero_period_is_refused_when_discretising() -> None:
 
 
 def test_the_loop_accepts_zero_agent_damping_and_refuses_negative() -> None:
-    from haptic_gym.scenarios import batch_config
-    from haptic_gym.servo import initial_state, step
+    from haptic_gym.batch import batch_config, initial_state, step
 
     scenario = make_scenario("wall-contact")
     config = batch_config([scenario])

@@ -15,17 +15,19 @@ import numba
 import numpy as np
 
 from haptic_gym import checks
+from haptic_gym.batch import batch_config, check_batch
 from haptic_gym.envs.config import EnvConfig, Sampler
 from haptic_gym.envs.threads import chunk_bounds, run_chunks, thread_count
-from haptic_gym.physics import fill
-from haptic_gym.scenarios import Scenario, batch_config, check_batch
-from haptic_gym.servo import (
+from haptic_gym.kernel import (
+    compiled_entry_point,
+    fill,
     record_dtype,
     records,
-    start_env,
+    row_records,
     state_dtype,
-    tick_env,
 )
+from haptic_gym.scenarios import Scenario
+from haptic_gym.servo import start_env, tick_env
 from haptic_gym.task import (
     EPISODE_DTYPE,
     INFO_KEYS,
@@ -41,7 +43,7 @@ from haptic_gym.task import (
     task_step,
 )
 
-__all__ = ["PARALLEL_MIN_ENVS", "HapticCore", "row_records",
+__all__ = ["PARALLEL_MIN_ENVS", "HapticCore",
            "step_envs"]
 
 _TRUNCATED, _UNSTABLE = OUTPUT_KEYS.index("truncated"), OUTPUT_KEYS.index("unstable")
@@ -52,10 +54,8 @@ PARALLEL_MIN_ENVS = 256
 
 
 # Each env's row of the observation is a record (one nested array), like its parameters and
-# state, and its outputs come back as a tuple that the loop over envs writes into its column of
-# the outputs: no view of a batch's array is made per env. A view takes a reference on the
-# batch's array, an atomic increment and decrement of a counter all threads share, per env (over
-# a third of the serial kernel's samples in ``perf`` before this layout; inlining kept them).
+# state, and its outputs come back as a tuple written into its column of the outputs: no view
+# of a batch's array is made per env (each would take a reference count all threads share).
 @numba.njit(cache=True, inline="always")
 def _push_frame(state, episode, task, observation: np.ndarray) -> None:
     """Shift the env's stacked frames one back and write the newest first."""
@@ -131,7 +131,7 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
     ends within them) with the agent's actions, and the task's outputs.
 
     Args:
-        loop, task: the batch's shared records (:data:`haptic_gym.servo.LOOP_DTYPE`,
+        loop, task: the batch's shared records (:data:`haptic_gym.kernel.LOOP_DTYPE`,
             :data:`TASK_DTYPE`), ``(1,)``.
         params, state, episodes: per-env records, ``(num_envs,)``; state and episodes advance.
         actions: ``a`` per env, finite (checked by the env), clipped to [-1, 1] here.
@@ -158,26 +158,6 @@ def _start_rows(loop, task, params, state, episodes, rows: np.ndarray, plant_sta
         _push_frame(state[env], episodes[env], task[0], observation[env].values)
 
 
-def row_records(num_envs: int, width: int, dtype: type) -> np.ndarray:
-    """``num_envs`` records of one field, ``values``: ``width`` numbers of ``dtype`` per env.
-    ``rows["values"]`` is the same memory as a C-contiguous ``(num_envs, width)`` array."""
-    return records(num_envs, np.dtype([("values", dtype, (width,))]))
-
-
-def _compiled(dispatcher, *arg_sets: tuple):
-    """The machine code ``dispatcher`` compiled for the types of the argument tuples (all of
-    one signature), callable without numba's per-call type dispatch (about 200 ns per
-    structured-array argument, a tenth of the single env's step; ``python -m baselines.bench``
-    measures the step). The dispatcher itself when JIT is disabled (``NUMBA_DISABLE_JIT=1``)
-    or the tuples' types differ."""
-    overloads = getattr(dispatcher, "overloads", None)
-    if not overloads:
-        return dispatcher
-    signatures = {tuple(numba.typeof(arg) for arg in args) for args in arg_sets}
-    compiled = overloads.get(signatures.pop()) if len(signatures) == 1 else None
-    return dispatcher if compiled is None else compiled.entry_point
-
-
 class HapticCore:
     """``num_envs`` haptic episodes stepped together.
 
@@ -196,7 +176,7 @@ class HapticCore:
         observation: ``(num_envs, history * frame_dim)`` float32, the latest frame first.
         outputs: the last step's ``(len(OUTPUT_KEYS), num_envs)`` outputs, a row per key;
             ``rewards``, ``terminated``, ``truncated`` and ``info`` read them.
-        records: the last step's servo records (:func:`haptic_gym.servo.record_dtype`),
+        records: the last step's servo records (:func:`haptic_gym.kernel.record_dtype`),
             ``(action_repeat, num_envs)``: tick ``r`` of env ``i`` in ``records[r, i]``, for
             ``r < ticks[i]``.
         ticks: the servo ticks each env took on the last step (``action_repeat``, or fewer
@@ -323,7 +303,7 @@ class HapticCore:
             # every chunk calls its machine code directly; views are made once per batch.
             self._chunk_args = self._step_args()
             step_envs(*self._chunk_args[0])
-            self._compiled_step = _compiled(step_envs, *self._chunk_args)
+            self._compiled_step = compiled_entry_point(step_envs, *self._chunk_args)
             run_chunks(self._compiled_step, self._chunk_args[1:])
         else:
             run_chunks(self._compiled_step, self._chunk_args)
