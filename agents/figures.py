@@ -62,14 +62,14 @@ def trajectories(agent_dir: Path, seed: int) -> dict[str, tuple[dict, object]]:
     for name, policy, kwargs in controllers:
         env = HapticEnv(scenario="randomized", split="test", **kwargs)
         actor = BaselinePolicy(policy, env) if isinstance(policy, str) else policy
-        env.record(True)
+        env.log_ticks(True)
         obs, _ = env.reset(seed=seed)
         while True:
             action, _ = actor.predict(obs, deterministic=True)
             obs, _, terminated, truncated, _ = env.step(action)
             if terminated or truncated:
                 break
-        runs[name] = (env.recording(), env.scenario)
+        runs[name] = (env.logged_rollout(), env.scenario)
     return runs
 
 
@@ -226,7 +226,7 @@ def plot_policy_damping(agent_dir: Path, path: Path, seeds: tuple[int, int] | No
     fig, axes = plt.subplots(3, 2, figsize=(9.0, 6.4), sharex="col")
     for col, (label, seed) in enumerate((("easy hand", easy), ("hard hand", hard))):
         env = HapticEnv(scenario="randomized", split="test", **kwargs)
-        env.record(True)
+        env.log_ticks(True)
         obs, _ = env.reset(seed=seed)
         damping = []
         while True:
@@ -235,7 +235,7 @@ def plot_policy_damping(agent_dir: Path, path: Path, seeds: tuple[int, int] | No
             damping += [info["agent_damping"]] * int(env.core.ticks[0])
             if terminated or truncated:
                 break
-        out, hand = env.recording(), env.scenario.hand
+        out, hand = env.logged_rollout(), env.scenario.hand
         t = out["time"]
         axes[0, col].plot(t, out["position"][:, 0] * 1e3, lw=0.7)
         axes[0, col].set_title(f"{label} (test seed {seed}: {hand.mass:.2g} kg, "

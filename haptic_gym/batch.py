@@ -198,11 +198,15 @@ def check_batch(scenarios: Sequence[Scenario]) -> None:
 
 
 def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
-                 coupling_margin: float = 1.5, observer: str = "commanded") -> ServoConfig:
+                 coupling_margin: float | None = None, observer: str = "commanded",
+                 colgate_schenkel_margin: float = 1.5,
+                 virtual_coupling_margin: float = 1.5) -> ServoConfig:
     """One servo configuration running ``scenarios`` side by side (one env each).
 
     All must share timing, VE type and device chain length; hands, devices and VE parameters may
-    differ per env. ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
+    differ per env. ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`); the two
+    margins are :class:`~haptic_gym.servo.ServoConfig`'s (``coupling_margin``, deprecated, sets
+    both).
 
     Raises:
         ValueError: when the scenarios do not share timing, kind (probe or device) or
@@ -230,6 +234,8 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
         encoder_resolution=0.0 if first.kinematic else first.device.encoder_resolution,
         coulomb_friction=0.0 if first.kinematic else friction,
         pc=pc, coupling_margin=coupling_margin, observer=observer,
+        colgate_schenkel_margin=colgate_schenkel_margin,
+        virtual_coupling_margin=virtual_coupling_margin,
         friction_plant=friction_plant,
         physical_damping=0.0 if first.kinematic else np.array(
             [s.device.ground_dampings[0] for s in scenarios]),
@@ -237,7 +243,9 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
 
 
 def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
-            coupling_margin: float = 1.5, observer: str = "commanded") -> dict[str, np.ndarray]:
+            coupling_margin: float | None = None, observer: str = "commanded",
+            colgate_schenkel_margin: float = 1.5,
+            virtual_coupling_margin: float = 1.5) -> dict[str, np.ndarray]:
     """Run a batch of episodes to the end with a baseline PC.
 
     Learned dissipators run through the Gymnasium env instead (:mod:`haptic_gym.evaluation`).
@@ -245,7 +253,7 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
     Args:
         scenarios: one scenario or a batch (run side by side).
         pc: baseline PC law (:data:`haptic_gym.passivity.PC_NAMES`).
-        coupling_margin: margin for ``pc="coupling"``.
+        coupling_margin: deprecated, both margins at once.
         observer: the port the PO watches, ``"commanded"`` (the paper's) or ``"delivered"``.
 
     Returns:
@@ -260,7 +268,9 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
     batch = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
     if not batch:
         raise ValueError("rollout needs at least one scenario")
-    config = batch_config(batch, pc=pc, coupling_margin=coupling_margin, observer=observer)
+    config = batch_config(batch, pc=pc, coupling_margin=coupling_margin, observer=observer,
+                          colgate_schenkel_margin=colgate_schenkel_margin,
+                          virtual_coupling_margin=virtual_coupling_margin)
     steps = batch[0].num_steps
     if any(s.num_steps != steps for s in batch):
         raise ValueError("a batch must share one episode length")

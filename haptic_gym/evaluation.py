@@ -46,7 +46,7 @@ class Policy(Protocol):
 
 def run_episode(env: HapticEnv, policy: Policy, seed: int) -> dict[str, Any]:
     """One episode from ``reset(seed=seed)``: return, summed reward terms, metrics, length."""
-    env.record(True)
+    env.log_ticks(True)
     obs, _ = env.reset(seed=seed)
     state, start = None, np.ones(1, dtype=bool)
     total, terms = 0.0, dict.fromkeys(REWARD_TERMS, 0.0)
@@ -63,8 +63,8 @@ def run_episode(env: HapticEnv, policy: Policy, seed: int) -> dict[str, Any]:
         if terminated or truncated:
             unstable = bool(info["unstable"])
             break
-    metrics = episode_metrics(env.recording(), [env.scenario])[0]
-    env.record(False)
+    metrics = episode_metrics(env.logged_rollout(), [env.scenario])[0]
+    env.log_ticks(False)
     if unstable:
         metrics["stable"] = False
         metrics["stability"] = "unstable"

@@ -435,7 +435,7 @@ def _colgate_schenkel_force(loop, params, state) -> float:
 def _colgate_schenkel_value(config: ServoConfig) -> np.ndarray | float:
     return _scalar_or_array(colgate_schenkel_damping(
         config.ve.design_stiffness(), config.ve.design_damping(), config.servo_dt,
-        config.coupling_margin))
+        config.colgate_schenkel_margin))
 
 
 register_pc_law(PCLaw(
@@ -443,7 +443,7 @@ register_pc_law(PCLaw(
     force=_colgate_schenkel_force,
     parameters=(LawParameter(
         "colgate_schenkel_damping", "N s/m",
-        "the fixed damper, coupling_margin times K T / 2 + |B| (colgate_schenkel_damping)",
+        "the fixed damper, colgate_schenkel_margin times K T / 2 + |B|",
         _colgate_schenkel_value),),
     policy_damping=lambda signals: np.full(
         len(signals.displacement), signals.parameters["colgate_schenkel_damping"])))
@@ -542,7 +542,7 @@ def _virtual_coupling_port_force(loop, params, state) -> float:
 
 def _virtual_coupling_value(config: ServoConfig) -> np.ndarray | float:
     return _scalar_or_array(virtual_coupling_stiffness(
-        config.physical_damping, config.servo_dt, max(config.coupling_margin, 1.0)))
+        config.physical_damping, config.servo_dt, config.virtual_coupling_margin))
 
 
 register_pc_law(PCLaw(

@@ -143,7 +143,12 @@ class ServoConfig:
         coulomb_friction: actuator Coulomb friction [N], scalar or ``(num_envs,)``.
         pc: the baseline PC law run inside the loop, one of
             :func:`haptic_gym.laws.pc_names`.
-        coupling_margin: margin over Colgate & Schenkel's bound for ``pc="coupling"``.
+        colgate_schenkel_margin: margin over Colgate & Schenkel's bound ``K T / 2 + |B|`` of
+            ``pc="coupling"``'s fixed damper, > 0.
+        virtual_coupling_margin: margin over Colgate, Stanley & Brown's ``b > K_c T / 2`` of
+            ``pc="virtual-coupling"``'s spring, >= 1 (below 1 the rule would not hold).
+        coupling_margin: deprecated, both margins at once (the one margin the two laws used to
+            share); ``None`` to use the two above.
         observer: the port the PO and the references watch, one of :data:`OBSERVER_PORTS`
             (``"commanded"``, the paper's, by default).
         friction_plant: the stick-slip tables of the plant
@@ -166,13 +171,28 @@ class ServoConfig:
     encoder_resolution: float = 0.0
     coulomb_friction: np.ndarray | float = 0.0
     pc: str = "none"
-    coupling_margin: float = 1.5
+    colgate_schenkel_margin: float = 1.5
     observer: str = "commanded"
     friction_plant: FrictionTables | None = None
     physical_damping: np.ndarray | float = 0.0
+    virtual_coupling_margin: float = 1.5
+    coupling_margin: float | None = None
 
     def __post_init__(self) -> None:
+        if self.coupling_margin is not None:
+            warnings.warn("ServoConfig(coupling_margin=...) is deprecated: give "
+                          "colgate_schenkel_margin and virtual_coupling_margin", DeprecationWarning,
+                          stacklevel=3)
+            object.__setattr__(self, "colgate_schenkel_margin", self.coupling_margin)
+            # The shared margin was held at 1 or more for the virtual coupling.
+            object.__setattr__(self, "virtual_coupling_margin", max(self.coupling_margin, 1.0))
+            object.__setattr__(self, "coupling_margin", None)
         law(self.pc)  # raises on an unknown name
+        checks.positive("colgate_schenkel_margin", self.colgate_schenkel_margin, "-")
+        checks.positive("virtual_coupling_margin", self.virtual_coupling_margin, "-")
+        if self.virtual_coupling_margin < 1.0:
+            raise ValueError(f"virtual_coupling_margin must be >= 1 (the design rule would not "
+                             f"hold), got {self.virtual_coupling_margin!r}")
         checks.choice("observer", self.observer, OBSERVER_PORTS)
         checks.positive("servo_dt", self.servo_dt, "s")
         checks.whole("delay_steps", self.delay_steps, 0)

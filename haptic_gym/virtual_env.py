@@ -7,21 +7,27 @@ actuator exerts on the device is ``-f``. A wall occupying ``x < 0`` therefore ha
 
 Each VE is a frozen dataclass of its parameters (a float shared by every env, or a
 ``(num_envs,)`` array, one per env) and one compiled law (numba), evaluated per env inside the
-servo tick (:func:`ve_evaluate`, dispatched on the VE's :attr:`~VirtualEnvironment.KIND`);
-:meth:`VirtualEnvironment.evaluate` runs that same law over a batch from Python. A VE returns
-its force and, for the model-based reference (paper Sec. IV.1, Eqn. 4), its stored energy ``S(k)``
-relative to its initial state and the increment of its dissipated energy ``D``. ``D`` counts only
-the *passive* part of the model (negative damping is the defect the reference must not copy: the
-paper's Fig. 7 reference is the same wall with ``B = 0``); it is accumulated by the caller.
+servo tick (:func:`ve_evaluate`, dispatched on the VE's :attr:`~VirtualEnvironment.KIND`). Each
+class is declared once, beside its compiled law (:func:`register_ve`: its force, its stored and
+dissipated energies, as rendered through a saturating actuator, and its state at rest, the
+parameters read by name through :func:`parameter_index`); its ``KIND`` is its position in that
+registry. :meth:`VirtualEnvironment.evaluate` runs that same law over a batch from Python. A VE
+returns its force and, for the model-based reference (paper Sec. IV.1, Eqn. 4), its stored
+energy ``S(k)`` relative to its initial state and the increment of its dissipated energy ``D``.
+``D`` counts only the *passive* part of the model (negative damping is the defect the reference
+must not copy: the paper's Fig. 7 reference is the same wall with ``B = 0``); it is accumulated
+by the caller.
 """
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, NamedTuple
 
 import numba
 import numpy as np
+from numba import literal_unroll
 
 __all__ = [
     "VE_PARAM_DIM",
@@ -32,6 +38,8 @@ __all__ = [
     "SpringDamperWall",
     "VEOutput",
     "VirtualEnvironment",
+    "parameter_index",
+    "register_ve",
     "ve_evaluate",
     "ve_initial_state",
     "ve_rendered_energy",
@@ -41,9 +49,6 @@ __all__ = [
 VE_PARAM_DIM = 5
 #: The VE's internal state, per env (only the held mass has one; the walls leave it at 0).
 VE_STATE_FIELDS = ("mass_position", "mass_velocity", "energy0")
-
-#: The compiled laws' dispatch codes, one per VE class (its ``KIND``).
-SPRING_DAMPER_WALL, DAMPED_FIELD_WALL, HUNT_CROSSLEY_WALL, HELD_MASS = 0, 1, 2, 3
 
 GRAVITY = 9.81  # [m/s^2]
 
@@ -75,9 +80,11 @@ class VEOutput(NamedTuple):
 
 class VirtualEnvironment:
     """Protocol of a batched VE. Subclasses are frozen dataclasses of their parameters, whose
-    fields (in order) are the packed parameters of the compiled law ``KIND``."""
+    fields (in order) are the packed parameters of its compiled law; each is declared once,
+    beside its class, with :func:`register_ve` (which gives it its ``KIND``)."""
 
-    #: Dispatch code of the compiled law (:func:`ve_evaluate`).
+    #: Dispatch code of the compiled law (:func:`ve_evaluate`): the class's position in the
+    #: registry (:func:`register_ve`).
     KIND: ClassVar[int] = -1
 
     def design_stiffness(self) -> np.ndarray | float:
@@ -162,6 +169,51 @@ class VirtualEnvironment:
         return result[0], result[1]
 
 
+#: The registered VE classes, in code order, and their compiled functions (:func:`register_ve`).
+_VE_CLASSES: list[type] = []
+_VE_FUNCTIONS: list[tuple] = []
+
+
+def parameter_index(cls: type) -> tuple:
+    """The packed position of each of a VE class's parameters, by name (a named tuple of ints
+    the compiled law reads its parameters with: ``params[_P.stiffness]``)."""
+    names = [f.name for f in fields(cls)]
+    if len(names) > VE_PARAM_DIM:
+        raise ValueError(f"{cls.__name__} has {len(names)} parameters; the packed vector holds "
+                         f"{VE_PARAM_DIM} (VE_PARAM_DIM)")
+    return namedtuple(f"{cls.__name__}Parameters", names)(*range(len(names)))
+
+
+def register_ve(cls: type, evaluate: Any, rendered_energy: Any, initial_state: Any) -> type:
+    """Declare a VE class and its compiled law, once; sets ``cls.KIND`` (its code).
+
+    Args:
+        cls: the frozen dataclass of its parameters.
+        evaluate: compiled ``(params, x, v, dx, state, dT) -> (f_2, S, dD, in_contact)``.
+        rendered_energy: compiled ``(params, x, f_2, S, dD, F_max) -> (S, dD)`` as rendered
+            through an actuator saturating at ``F_max``.
+        initial_state: compiled ``(params, x_0, state) -> None`` writing its state at rest
+            (``state`` zeroed before).
+    """
+    if cls in _VE_CLASSES:
+        raise ValueError(f"{cls.__name__} is registered already")
+    cls.KIND = len(_VE_CLASSES)
+    _VE_CLASSES.append(cls)
+    _VE_FUNCTIONS.append((cls.KIND, evaluate, rendered_energy, initial_state))
+    return cls
+
+
+@numba.njit(cache=True)
+def _no_state(params: np.ndarray, position: float, state: np.ndarray) -> None:
+    return None
+
+
+@numba.njit(cache=True)
+def _model_energies(params: np.ndarray, position: float, force: float, stored: float,
+                    dissipation: float, max_force: float) -> tuple[float, float]:
+    return stored, dissipation
+
+
 @numba.njit(cache=True)
 def _saturated_spring_energy(stiffness: float, depth: float, max_force: float) -> float:
     """``integral_0^|d| min(K s, F) ds`` [J]: the energy a spring of stiffness K stores when
@@ -191,8 +243,6 @@ class SpringDamperWall(VirtualEnvironment):
         wall_position: x_w [m].
     """
 
-    KIND: ClassVar[int] = SPRING_DAMPER_WALL
-
     stiffness: float | np.ndarray = 5000.0
     damping: float | np.ndarray = 0.0
     wall_position: float | np.ndarray = 0.0
@@ -207,14 +257,32 @@ class SpringDamperWall(VirtualEnvironment):
         return np.abs(self.damping)
 
 
+_SD = parameter_index(SpringDamperWall)
+
+
 @numba.njit(cache=True)
-def _spring_damper_wall(stiffness: float, damping: float, wall_position: float, position: float,
-                        velocity: float, displacement: float) -> tuple[float, float, float, bool]:
-    depth = position - wall_position
+def _spring_damper_wall(params: np.ndarray, position: float, velocity: float,
+                        displacement: float, state: np.ndarray,
+                        servo_dt: float) -> tuple[float, float, float, bool]:
+    stiffness, damping = params[_SD.stiffness], params[_SD.damping]
+    depth = position - params[_SD.wall_position]
     if depth < 0.0:
         return (stiffness * depth + damping * velocity, 0.5 * stiffness * depth * depth,
                 max(damping, 0.0) * velocity * displacement, True)
     return 0.0, 0.0, 0.0, False
+
+
+@numba.njit(cache=True)
+def _spring_damper_wall_rendered(params: np.ndarray, position: float, force: float,
+                                 stored: float, dissipation: float,
+                                 max_force: float) -> tuple[float, float]:
+    depth = position - params[_SD.wall_position]
+    rendered = (_saturated_spring_energy(params[_SD.stiffness], depth, max_force)
+                if depth < 0.0 else 0.0)
+    return rendered, dissipation if abs(force) <= max_force else 0.0
+
+
+register_ve(SpringDamperWall, _spring_damper_wall, _spring_damper_wall_rendered, _no_state)
 
 
 @dataclass(frozen=True)
@@ -239,8 +307,6 @@ class DampedFieldWall(VirtualEnvironment):
             the field ends below its start.
     """
 
-    KIND: ClassVar[int] = DAMPED_FIELD_WALL
-
     stiffness: float | np.ndarray = 5000.0
     damping: float | np.ndarray = 0.0
     field_damping: float | np.ndarray = 15.0
@@ -260,16 +326,33 @@ class DampedFieldWall(VirtualEnvironment):
         return np.maximum(np.abs(self.damping), self.field_damping)
 
 
+_DF = parameter_index(DampedFieldWall)
+
+
 @numba.njit(cache=True)
-def _damped_field_wall(stiffness: float, damping: float, field_damping: float,
-                       field_start: float, field_end: float, position: float, velocity: float,
-                       displacement: float) -> tuple[float, float, float, bool]:
+def _damped_field_wall(params: np.ndarray, position: float, velocity: float,
+                       displacement: float, state: np.ndarray,
+                       servo_dt: float) -> tuple[float, float, float, bool]:
+    stiffness, damping = params[_DF.stiffness], params[_DF.damping]
+    field_damping = params[_DF.field_damping]
     if position < 0.0:
         return (stiffness * position + damping * velocity, 0.5 * stiffness * position * position,
                 max(damping, 0.0) * velocity * displacement, True)
-    if field_start <= position <= field_end:
+    if params[_DF.field_start] <= position <= params[_DF.field_end]:
         return field_damping * velocity, 0.0, field_damping * velocity * displacement, False
     return 0.0, 0.0, 0.0, False
+
+
+@numba.njit(cache=True)
+def _damped_field_wall_rendered(params: np.ndarray, position: float, force: float,
+                                stored: float, dissipation: float,
+                                max_force: float) -> tuple[float, float]:
+    rendered = (_saturated_spring_energy(params[_DF.stiffness], position, max_force)
+                if position < 0.0 else 0.0)
+    return rendered, dissipation if abs(force) <= max_force else 0.0
+
+
+register_ve(DampedFieldWall, _damped_field_wall, _damped_field_wall_rendered, _no_state)
 
 
 @dataclass(frozen=True)
@@ -289,8 +372,6 @@ class HuntCrossleyWall(VirtualEnvironment):
         damping_ratio: lambda / K [s/m].
     """
 
-    KIND: ClassVar[int] = HUNT_CROSSLEY_WALL
-
     stiffness: float | np.ndarray = 1.58e5
     exponent: float | np.ndarray = 1.5
     damping_ratio: float | np.ndarray = 0.2
@@ -303,10 +384,15 @@ class HuntCrossleyWall(VirtualEnvironment):
         return self.exponent * self.stiffness * 1e-3 ** (self.exponent - 1.0)
 
 
+_HC = parameter_index(HuntCrossleyWall)
+
+
 @numba.njit(cache=True)
-def _hunt_crossley_wall(stiffness: float, exponent: float, damping_ratio: float,
-                        position: float, velocity: float,
-                        displacement: float) -> tuple[float, float, float, bool]:
+def _hunt_crossley_wall(params: np.ndarray, position: float, velocity: float,
+                        displacement: float, state: np.ndarray,
+                        servo_dt: float) -> tuple[float, float, float, bool]:
+    stiffness, exponent = params[_HC.stiffness], params[_HC.exponent]
+    damping_ratio = params[_HC.damping_ratio]
     penetration = max(-position, 0.0)
     pn = penetration ** exponent
     elastic = stiffness * pn
@@ -317,6 +403,22 @@ def _hunt_crossley_wall(stiffness: float, exponent: float, damping_ratio: float,
     dissipation = (damping_ratio * stiffness * pn * velocity * displacement if push > 0.0
                    else 0.0)
     return force, stored, dissipation, inside
+
+
+@numba.njit(cache=True)
+def _hunt_crossley_wall_rendered(params: np.ndarray, position: float, force: float,
+                                 stored: float, dissipation: float,
+                                 max_force: float) -> tuple[float, float]:
+    stiffness, exponent = params[_HC.stiffness], params[_HC.exponent]
+    penetration = max(-position, 0.0)
+    limit = (max_force / stiffness) ** (1.0 / exponent)
+    limited = min(max(penetration, 0.0), limit)
+    pn = limited ** exponent
+    rendered = stiffness * pn * (limited / (exponent + 1.0) + (penetration - limited))
+    return rendered, dissipation if abs(force) <= max_force else 0.0
+
+
+register_ve(HuntCrossleyWall, _hunt_crossley_wall, _hunt_crossley_wall_rendered, _no_state)
 
 
 @dataclass(frozen=True)
@@ -339,8 +441,6 @@ class HeldMass(VirtualEnvironment):
         coupling_stiffness: k_c [N/m].
         coupling_damping: b_c [N s/m] (the VE's own damper, not a passivity controller's).
     """
-
-    KIND: ClassVar[int] = HELD_MASS
 
     mass: float | np.ndarray = 0.4
     coupling_stiffness: float | np.ndarray = 800.0
@@ -369,10 +469,14 @@ def _held_mass_energy(mass: float, coupling_stiffness: float, position: float,
             + 0.5 * coupling_stiffness * (stretch * stretch))
 
 
+_HM = parameter_index(HeldMass)
+
+
 @numba.njit(cache=True)
-def _held_mass(mass: float, coupling_stiffness: float, coupling_damping: float,
-               position: float, velocity: float, state: np.ndarray,
-               servo_dt: float) -> tuple[float, float, float, bool]:
+def _held_mass(params: np.ndarray, position: float, velocity: float, displacement: float,
+               state: np.ndarray, servo_dt: float) -> tuple[float, float, float, bool]:
+    mass, coupling_stiffness = params[_HM.mass], params[_HM.coupling_stiffness]
+    coupling_damping = params[_HM.coupling_damping]
     y, w = state[0], state[1]
     relative_velocity = velocity - w
     force = coupling_stiffness * (position - y) + coupling_damping * relative_velocity
@@ -385,15 +489,32 @@ def _held_mass(mass: float, coupling_stiffness: float, coupling_damping: float,
 
 
 @numba.njit(cache=True)
+def _held_mass_initial_state(params: np.ndarray, position: float, state: np.ndarray) -> None:
+    mass, stiffness = params[_HM.mass], params[_HM.coupling_stiffness]
+    state[0] = position - mass * GRAVITY / stiffness
+    state[2] = _held_mass_energy(mass, stiffness, position, state[0], 0.0)
+
+
+# The held mass keeps its model energies as rendered, exact while its force stays below the
+# saturation.
+register_ve(HeldMass, _held_mass, _model_energies, _held_mass_initial_state)
+
+#: The dispatch codes of the VE classes (their ``KIND``), as the tick and the laws name them.
+SPRING_DAMPER_WALL, DAMPED_FIELD_WALL = SpringDamperWall.KIND, DampedFieldWall.KIND
+HUNT_CROSSLEY_WALL, HELD_MASS = HuntCrossleyWall.KIND, HeldMass.KIND
+#: The registry as the compiled dispatch unrolls it: per class, its code and its functions.
+_VE_TABLE = tuple(_VE_FUNCTIONS)
+
+
+@numba.njit(cache=True)
 def ve_initial_state(kind: int, params: np.ndarray, position: float, state: np.ndarray) -> None:
     """Write the VE's state for an env starting at ``position`` [m] into ``state``
     (:data:`VE_STATE_FIELDS`; zeros for a VE without one)."""
     for j in range(state.shape[0]):
         state[j] = 0.0
-    if kind == HELD_MASS:
-        mass, stiffness = params[0], params[1]
-        state[0] = position - mass * GRAVITY / stiffness
-        state[2] = _held_mass_energy(mass, stiffness, position, state[0], 0.0)
+    for entry in literal_unroll(_VE_TABLE):
+        if kind == entry[0]:
+            entry[3](params, position, state)
 
 
 @numba.njit(cache=True)
@@ -410,16 +531,11 @@ def ve_evaluate(kind: int, params: np.ndarray, position: float, velocity: float,
         state: the VE's state, advanced in place to after sample ``k``.
         servo_dt: servo period [s].
     """
-    if kind == SPRING_DAMPER_WALL:
-        return _spring_damper_wall(params[0], params[1], params[2], position, velocity,
-                                   displacement)
-    if kind == DAMPED_FIELD_WALL:
-        return _damped_field_wall(params[0], params[1], params[2], params[3], params[4],
-                                  position, velocity, displacement)
-    if kind == HUNT_CROSSLEY_WALL:
-        return _hunt_crossley_wall(params[0], params[1], params[2], position, velocity,
-                                   displacement)
-    return _held_mass(params[0], params[1], params[2], position, velocity, state, servo_dt)
+    out = (0.0, 0.0, 0.0, False)
+    for entry in literal_unroll(_VE_TABLE):
+        if kind == entry[0]:
+            out = entry[1](params, position, velocity, displacement, state, servo_dt)
+    return out
 
 
 @numba.njit(cache=True)
@@ -427,20 +543,9 @@ def ve_rendered_energy(kind: int, params: np.ndarray, position: float, force: fl
                        stored: float, dissipation: float,
                        max_force: float) -> tuple[float, float]:
     """``S(k)`` and ``D(k) - D(k-1)`` of the VE *as rendered* through an actuator saturating
-    at ``max_force`` [J] (each class's docstring gives its closed form); the held mass keeps its
-    model energies, exact while its force stays below the saturation."""
-    unsaturated = abs(force) <= max_force
-    if kind == SPRING_DAMPER_WALL or kind == DAMPED_FIELD_WALL:
-        depth = position - params[2] if kind == SPRING_DAMPER_WALL else position
-        rendered = (_saturated_spring_energy(params[0], depth, max_force) if depth < 0.0
-                    else 0.0)
-        return rendered, dissipation if unsaturated else 0.0
-    if kind == HUNT_CROSSLEY_WALL:
-        stiffness, exponent = params[0], params[1]
-        penetration = max(-position, 0.0)
-        limit = (max_force / stiffness) ** (1.0 / exponent)
-        limited = min(max(penetration, 0.0), limit)
-        pn = limited ** exponent
-        rendered = stiffness * pn * (limited / (exponent + 1.0) + (penetration - limited))
-        return rendered, dissipation if unsaturated else 0.0
-    return stored, dissipation
+    at ``max_force`` [J] (each class's docstring gives its closed form)."""
+    out = (stored, dissipation)
+    for entry in literal_unroll(_VE_TABLE):
+        if kind == entry[0]:
+            out = entry[2](params, position, force, stored, dissipation, max_force)
+    return out

@@ -81,11 +81,11 @@ def test_a_held_step_is_its_ticks_one_by_one_and_sums_the_reward(repeat: int) ->
 
 def test_the_damping_is_held_for_the_whole_block() -> None:
     env = gym.make("HapticGym/WallContact-v0", action_repeat=10).unwrapped
-    env.record(True)
+    env.log_ticks(True)
     env.reset(seed=0)
     for action in (-0.2, 0.3, -1.0):
         env.step(np.array([action], np.float32))
-    recorded = env.recording()
+    recorded = env.logged_rollout()
     assert recorded["position"].shape[0] == 30
     from haptic_gym.passivity import damping_force
     from haptic_gym.task import action_to_damping

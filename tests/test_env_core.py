@@ -91,13 +91,13 @@ def _run_side_by_side(sampler, num_envs: int, steps: int, seed: int = 0,
     ended = {"terminated": 0, "truncated": 0}
     for t in range(steps):
         batch.step(actions[t])
-        batch_record = batch.record
+        batch_record = batch.last_tick_records
         for i, core in enumerate(singles):
             core.step(actions[t, i : i + 1])
             assert (batch.rewards[i], batch.terminated[i], batch.truncated[i]) == (
                 core.rewards[0], core.terminated[0], core.truncated[0]), (t, i)
             _same(batch.info[i], core.info[0])
-            assert_same_record(batch_record[i], core.record[0], f"step {t} env {i}")
+            assert_same_record(batch_record[i], core.last_tick_records[0], f"step {t} env {i}")
         _same(batch.observation, np.concatenate([c.observation for c in singles]))
         terminated, truncated = batch.terminated.copy(), batch.truncated.copy()
         done = np.nonzero(terminated | truncated)[0]
@@ -231,12 +231,12 @@ def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str
     n = num_envs
     core = _core(sampler, n, pc=pc, observer=observer, history=1)
     core.reset_envs(np.arange(n), [np.random.default_rng(10 + i) for i in range(n)])
-    core.recorder = []
+    core.tick_log = []
     for _ in range(short.num_steps):
         core.step(-np.ones(n))
     assert np.all(core.truncated)
     expected = rollout(core.scenarios, pc, observer=observer)
-    got = core.recording()
+    got = core.logged_rollout()
     for key, value in expected.items():
         np.testing.assert_array_equal(got[key], value, err_msg=key)
 
@@ -313,7 +313,7 @@ def test_the_agent_damping_acts_as_a_series_pc(num_envs: int) -> None:
     n = num_envs
     core = _core(sampler, n, pc="none")
     core.reset_envs(np.arange(n), [np.random.default_rng(i) for i in range(n)])
-    core.recorder = []
+    core.tick_log = []
     actions = damping_to_action(np.array([20.0, 60.0])[:n])
     dampings = []
     for _ in range(500):
@@ -321,7 +321,7 @@ def test_the_agent_damping_acts_as_a_series_pc(num_envs: int) -> None:
         dampings.append(_info(core)["agent_damping"].copy())
     alpha = np.stack(dampings)
     np.testing.assert_allclose(alpha[0], [20.0, 60.0][:n], rtol=1e-12)
-    recorded = core.recording()
+    recorded = core.logged_rollout()
     pc, dx = recorded["pc_force"], recorded["displacement"]
     np.testing.assert_array_equal(pc, damping_force(alpha, dx, core.servo_dt))
     assert np.count_nonzero(pc) > 50  # it moved, so the damper pushed back

@@ -367,7 +367,7 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
 
 def test_active_energy_term_sums_to_the_generated_energy_metric() -> None:
     env = HapticEnv(scenario="wall-contact", pc="zero", privileged=True)
-    env.record(True)
+    env.log_ticks(True)
     env.reset(seed=0)
     total = 0.0
     while True:
@@ -378,7 +378,7 @@ def test_active_energy_term_sums_to_the_generated_energy_metric() -> None:
     from haptic_gym.metrics import episode_metrics
     from haptic_gym.task import energy_scale
 
-    metric = episode_metrics(env.recording(), [env.scenario])[0]["active_energy"]
+    metric = episode_metrics(env.logged_rollout(), [env.scenario])[0]["active_energy"]
     assert metric > 0.0
     # The env's sum also counts the rise after the last recorded sample; nothing else differs.
     assert total * energy_scale(env.scenario) == pytest.approx(metric, rel=1e-3, abs=1e-9)

@@ -373,10 +373,10 @@ def test_held_mass_episode_cut_before_its_window_has_no_release_reading() -> Non
     """An episode that ends (unstable) before the held mass is lowered gives NaN for the
     displayed release rather than indexing past its record."""
     env = HapticEnv(scenario="active-display")
-    env.record(True)
+    env.log_ticks(True)
     env.reset(seed=0)
     for _ in range(50):   # 25 ms, the lowering starts at 0.3 s
         env.step(np.array([-1.0], dtype=np.float32))
-    metrics = episode_metrics(env.recording(), [env.scenario])[0]
+    metrics = episode_metrics(env.logged_rollout(), [env.scenario])[0]
     assert env.scenario.contact_window[0] > 50 * env.servo_dt
     assert np.isnan(metrics["displayed_release_fraction"])

@@ -124,7 +124,7 @@ def test_coupling_pc_uses_the_documented_margin_over_colgate_schenkel() -> None:
                          ve=SpringDamperWall(stiffness=1000.0, damping=-2.0))
     assert config.law_parameter("colgate_schenkel_damping") == pytest.approx(
         1.5 * (1000.0 * 1e-3 / 2 + 2.0))
-    wider = dataclasses.replace(config, coupling_margin=3.0)
+    wider = dataclasses.replace(config, colgate_schenkel_margin=3.0)
     assert wider.law_parameter("colgate_schenkel_damping") == pytest.approx(
         3.0 * (1000.0 * 1e-3 / 2 + 2.0))
 

@@ -181,7 +181,7 @@ class HapticCore:
             ``r < ticks[i]``.
         ticks: the servo ticks each env took on the last step (``action_repeat``, or fewer
             when its episode ended within them).
-        recorder: when a list, a copy of every tick's records is appended to it, a
+        tick_log: when a list, a copy of every tick's records is appended to it, a
             ``(ticks, num_envs)`` block per step (``ticks`` the most any env took).
 
     Raises:
@@ -218,7 +218,7 @@ class HapticCore:
         self.ticks = np.zeros(num_envs, dtype=np.int64)
         threads = thread_count() if num_envs >= PARALLEL_MIN_ENVS else 1
         self._chunks = chunk_bounds(num_envs, min(threads, num_envs))
-        self.recorder: list[np.ndarray] | None = None
+        self.tick_log: list[np.ndarray] | None = None
         self._compiled_step = None
         self._packed_scenario: Scenario | None = None
         self._packed_params: np.record | None = None
@@ -307,11 +307,11 @@ class HapticCore:
             run_chunks(self._compiled_step, self._chunk_args[1:])
         else:
             run_chunks(self._compiled_step, self._chunk_args)
-        if self.recorder is not None:
-            self.recorder.append(self.records[: self.ticks.max()].copy())
+        if self.tick_log is not None:
+            self.tick_log.append(self.records[: self.ticks.max()].copy())
 
     @property
-    def record(self) -> np.ndarray:
+    def last_tick_records(self) -> np.ndarray:
         """Each env's record of the last tick it took on the last step ``(num_envs,)``."""
         if self.records.shape[0] == 1:
             return self.records[0]
@@ -342,16 +342,17 @@ class HapticCore:
         """The last step's ``info`` values ``(num_envs, len(INFO_KEYS))`` (a view)."""
         return self.outputs[len(OUTPUT_KEYS) - len(INFO_KEYS):].T
 
-    def recording(self) -> dict[str, np.ndarray]:
-        """The recorded steps as a rollout (``(T, num_envs)`` arrays of the servo record keys,
-        ``time``, ``intent``) that :func:`haptic_gym.metrics.episode_metrics` accepts.
+    def logged_rollout(self) -> dict[str, np.ndarray]:
+        """The logged steps (:attr:`tick_log`) as a rollout (``(T, num_envs)`` arrays of the
+        servo record keys, ``time``, ``intent``) that :func:`haptic_gym.metrics.episode_metrics`
+        accepts.
 
         Raises:
             RuntimeError: when nothing was recorded.
         """
-        if not self.recorder:
-            raise RuntimeError("nothing recorded: call record() before reset() and step()")
-        recorded = np.concatenate(self.recorder)
+        if not self.tick_log:
+            raise RuntimeError("nothing logged: call log_ticks() before reset() and step()")
+        recorded = np.concatenate(self.tick_log)
         out = {key: np.ascontiguousarray(recorded[key]) for key in recorded.dtype.names}
         steps = recorded.shape[0]
         out["time"] = np.arange(steps) * self.servo_dt

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -203,8 +204,8 @@ class HapticEnv(gym.Env):
         super().reset(seed=seed)
         self.core.reset_envs(np.array([0]), [self.np_random])
         self._episode_over = False
-        if self.core.recorder is not None:
-            self.core.recorder.clear()
+        if self.core.tick_log is not None:
+            self.core.tick_log.clear()
         if self.render_mode == "rgb_array":
             # A new scope each episode: the wall (if any) and the scenario may change.
             wall = getattr(self.scenario.ve, "wall_position", None)
@@ -239,18 +240,31 @@ class HapticEnv(gym.Env):
                                  "observed_energy": tick["observed_energy"],
                                  "model_reference": tick["model_reference"]})
 
-    def record(self, enabled: bool = True) -> None:
-        """Start (or stop) keeping every servo record of the episode, for :meth:`recording`."""
-        self.core.recorder = [] if enabled else None
+    def log_ticks(self, enabled: bool = True) -> None:
+        """Start (or stop) keeping every servo tick's record of the episode, for
+        :meth:`logged_rollout`."""
+        self.core.tick_log = [] if enabled else None
 
-    def recording(self) -> dict[str, np.ndarray]:
-        """The recorded steps as a rollout (``(T, 1)`` arrays, ``time``, ``intent``) that
+    def logged_rollout(self) -> dict[str, np.ndarray]:
+        """The logged ticks as a rollout (``(T, 1)`` arrays, ``time``, ``intent``) that
         :func:`haptic_gym.metrics.episode_metrics` accepts.
 
         Raises:
-            RuntimeError: when nothing was recorded.
+            RuntimeError: when nothing was logged.
         """
-        return self.core.recording()
+        return self.core.logged_rollout()
+
+    def record(self, enabled: bool = True) -> None:
+        """Deprecated name of :meth:`log_ticks`."""
+        warnings.warn("HapticEnv.record() is deprecated: use log_ticks()", DeprecationWarning,
+                      stacklevel=2)
+        self.log_ticks(enabled)
+
+    def recording(self) -> dict[str, np.ndarray]:
+        """Deprecated name of :meth:`logged_rollout`."""
+        warnings.warn("HapticEnv.recording() is deprecated: use logged_rollout()",
+                      DeprecationWarning, stacklevel=2)
+        return self.logged_rollout()
 
     def render(self):
         """The labelled scope (:class:`~haptic_gym.envs.render.ScopeRenderer`) of the last
