@@ -146,7 +146,8 @@ def pc_damping_limited(pc_force: np.ndarray, displacement: np.ndarray, servo_dt:
     Preusche, Hannaford & Hirzinger 2005, Sec. III; Ryu, Kim & Hannaford 2004).
 
     The law's force ``f_PC`` (here the zero-threshold PC's, Eqn. 3) is limited to the damping
-    ``alpha_max`` [N s/m]: ``|f_PC(k)| <= alpha_max |dx(k)| / dT``, keeping its sign, so
+    ``alpha_lim`` [N s/m] (``max_damping``; not the agent's action range ``alpha_max``):
+    ``|f_PC(k)| <= alpha_lim |dx(k)| / dT``, keeping its sign, so
     ``f_PC dx >= 0`` still (it only absorbs). What the cap leaves undissipated is not dropped:
     the observer integrates only the force that was commanded, so the unmet deficit stays in
     ``E_obsv`` and is carried into the next samples' predictions.
@@ -478,7 +479,7 @@ register_pc_law(PCLaw(
     force=_damping_limited_force,
     parameters=(LawParameter(
         "pc_damping_limit", "N s/m",
-        "the cap alpha_max = F_max dT / q (the largest float without an encoder)",
+        "the cap alpha_lim = F_max dT / q (the largest float without an encoder)",
         _damping_limit_value),),
     policy_damping=_damping_limited_damping))
 

@@ -159,8 +159,9 @@ class ServoConfig:
 
     Raises:
         ValueError: on an unknown ``pc`` or ``observer``, a non-positive ``servo_dt``, a
-            negative or fractional ``delay_steps``, a negative or non-finite friction, or
-            friction without its tables.
+            negative or fractional ``delay_steps``, a negative or non-finite friction or
+            physical damping, a margin out of its range, or friction without its tables (the
+            rules of :mod:`haptic_gym.checks`, the same the env's configuration applies).
     """
 
     plant: LinearPlant

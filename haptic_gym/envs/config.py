@@ -53,8 +53,9 @@ def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = Fal
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Everything an env is built from, validated once (the arguments of
-    :class:`~haptic_gym.envs.haptic_env.HapticEnv`, whose docstring explains each).
+    """Everything an env is built from, validated here, once for the env (the arguments of
+    :class:`~haptic_gym.envs.haptic_env.HapticEnv`, whose docstring explains each), with the
+    rules of :mod:`haptic_gym.checks` the loop below applies to the same values.
 
     Attributes:
         scenario: a preset name or ``"randomized"`` (:data:`SCENARIO_CHOICES`).
