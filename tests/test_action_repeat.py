@@ -52,7 +52,7 @@ def test_a_held_step_is_its_ticks_one_by_one_and_sums_the_reward(repeat: int) ->
             total = np.zeros(len(OUTPUT_KEYS))
             for tick in range(repeat):
                 core.step(actions[step, env : env + 1])
-                assert_same_record(held.records[tick, env], core.record[0],
+                assert_same_record(held.records[tick, env], core.last_tick_records[0],
                                    f"step {step} env {env} tick {tick}")
                 values = core.outputs[:, 0]
                 total = values.copy() if tick == 0 else total + values  # tick order
