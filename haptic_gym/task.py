@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -465,25 +465,27 @@ def task_step(shared, episode, state, record, ve_force: float, pc_force: float,
 
 
 class StepOutputs(NamedTuple):
-    """A step's outputs for a batch of envs, decoded from the output matrix
-    (:func:`decode_outputs`).
+    """A step's outputs, decoded from the output matrix (:func:`decode_outputs`): arrays
+    ``(num_envs,)`` for a batch, Python numbers for one env's column.
 
     Attributes:
-        rewards: ``(num_envs,)``.
-        terminated: ``(num_envs,)`` bool, the episode ended unstable.
-        truncated: ``(num_envs,)`` bool, the episode ran out of time.
-        info: ``{key: (num_envs,)}`` for :data:`INFO_KEYS` (``unstable`` as bool).
+        rewards: the rewards.
+        terminated: whether the episode ended unstable (bool).
+        truncated: whether the episode ran out of time (bool).
+        info: ``{key: value}`` for :data:`INFO_KEYS` (``unstable`` as bool).
     """
 
-    rewards: np.ndarray
-    terminated: np.ndarray
-    truncated: np.ndarray
-    info: dict[str, np.ndarray]
+    rewards: Any
+    terminated: Any
+    truncated: Any
+    info: dict[str, Any]
 
 
-def decode_outputs(outputs: np.ndarray) -> StepOutputs:
-    """The output matrix ``(len(OUTPUT_KEYS), num_envs)`` of a step as named arrays (views
-    of ``outputs``, but the flags)."""
+def decode_outputs(outputs: Any) -> StepOutputs:
+    """The outputs of a step by name: ``outputs`` is the output matrix
+    ``(len(OUTPUT_KEYS), num_envs)`` (the arrays returned are views of its rows, but the
+    flags), or one env's column as a list (``matrix[:, env].tolist()``: Python numbers, the
+    single env's cheap path)."""
     terminated = outputs[_UNSTABLE] != 0.0
     info = dict(zip(INFO_KEYS, outputs[_INFO:], strict=True))
     info["unstable"] = terminated

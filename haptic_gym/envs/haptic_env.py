@@ -13,7 +13,7 @@ from haptic_gym.envs.config import EnvConfig, make_sampler
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.envs.render import ScopeRenderer
 from haptic_gym.servo import delivered_pc_force
-from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights
+from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, decode_outputs
 
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
 
@@ -219,10 +219,7 @@ class HapticEnv(gym.Env):
             raise RuntimeError("the episode has ended: call reset() before step()")
         core = self.core
         core.step(validate_single_action(action))
-        outputs = core.outputs_of_step()
-        reward = float(outputs.rewards[0])
-        terminated, truncated = bool(outputs.terminated[0]), bool(outputs.truncated[0])
-        info = {key: value[0].item() for key, value in outputs.info.items()}
+        reward, terminated, truncated, info = decode_outputs(core.outputs[:, 0].tolist())
         self._episode_over = terminated or truncated
         if self._renderer is not None:
             self._push_scope()
