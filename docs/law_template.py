@@ -18,6 +18,7 @@ The guide is ``docs/adding_a_law.md``.
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 from haptic_gym.laws import LawParameter, ObservedSignals, PCLaw, register_pc_law
 from haptic_gym.passivity import equivalent_damping, pc_zero_threshold
@@ -36,7 +37,7 @@ def threshold_force(loop, params, state) -> float:
                              state.reference_force, state.displacement)
 
 
-def threshold_damping(signals: ObservedSignals):
+def threshold_damping(signals: ObservedSignals) -> np.ndarray:
     """The same law from the observation (for the baseline policy, an agent's action space)."""
     dx = signals.displacement
     f_pc = pc_zero_threshold(signals.predicted_energy + signals.parameters["threshold_energy"],

@@ -169,7 +169,7 @@ class PCLaw:
     @property
     def plug_only(self) -> bool:
         """Whether it runs only as the env's ``pc=`` plug (no policy form)."""
-        return self.policy_damping is None and self.name != "none"
+        return self.policy_damping is None
 
 
 @dataclass
@@ -210,7 +210,12 @@ def _freeze() -> None:
         return
     importlib.import_module("haptic_gym.passivity")  # the built-in laws
     for module in plugin_law_modules():
-        importlib.import_module(module)
+        try:
+            importlib.import_module(module)
+        except ImportError as error:
+            raise ImportError(f"the PC-law plugin module {module!r} (HAPTIC_GYM_PC_LAWS or the "
+                              f"haptic_gym.pc_laws entry points) failed to import: {error}"
+                              ) from error
     _REGISTRY.frozen = True
 
 
