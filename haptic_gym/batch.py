@@ -252,7 +252,7 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
 
     Args:
         scenarios: one scenario or a batch (run side by side).
-        pc: baseline PC law (:data:`haptic_gym.passivity.PC_NAMES`).
+        pc: baseline PC law (:func:`haptic_gym.laws.pc_names`).
         coupling_margin: deprecated, both margins at once.
         observer: the port the PO watches, ``"commanded"`` (the paper's) or ``"delivered"``.
 

@@ -351,12 +351,12 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
     ``agents.evaluate`` checks every controller's pairs, the trivial and learned ones too, on
     all 20 seeds: the README's reward-validity line.)"""
     from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
-    from haptic_gym.passivity import PC_NAMES
+    from haptic_gym.laws import pc_names
     from haptic_gym.policies import env_pc_for
 
     kwargs = dict(haptic_gym.ENV_IDS["HapticGym/Randomized-v0"], privileged=True, split="test")
     records = []
-    for pc in PC_NAMES:
+    for pc in pc_names():
         records += evaluate_policy(pc, lambda pc=pc: HapticEnv(**kwargs, pc=env_pc_for(pc)),
                                    baseline_factory(pc), range(5), "Randomized-v0[test]")
     pairs = dominance_pairs(records)
