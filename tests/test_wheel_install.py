@@ -52,7 +52,7 @@ def test_a_non_editable_install_outside_the_repository_makes_and_runs_every_id(t
     # What a source distribution holds: the package, its metadata and the readme it names.
     shutil.copytree(REPO / "haptic_gym", source / "haptic_gym",
                     ignore=shutil.ignore_patterns("__pycache__"))
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(REPO / name, source / name)
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],

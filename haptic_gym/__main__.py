@@ -1,0 +1,66 @@
+"""``python -m haptic_gym``: what this install has, the env ids, the PC laws and the tools.
+
+The library (the wheel) holds the envs and the laws; the tools that regenerate the benchmark,
+train and report are the repository's (``baselines/``, ``agents/``), listed when they can be
+imported (a clone, run from its root).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib.util
+from collections.abc import Sequence
+from pathlib import Path
+
+#: The tools, by module, in the order a user meets them.
+TOOLS = ("baselines.benchmark", "baselines.evaluate", "baselines.figures", "baselines.maps",
+         "baselines.calibrate", "baselines.soak", "baselines.bench", "baselines.mutation",
+         "agents.sweep", "agents.train", "agents.select", "agents.evaluate", "agents.report",
+         "agents.diagnose", "agents.figures", "agents.video", "agents.export")
+
+
+def _summary(module: str) -> str | None:
+    """The first line of ``module``'s docstring, read without importing it; ``None`` when the
+    module is not importable here."""
+    try:
+        spec = importlib.util.find_spec(module)
+    except (ImportError, ValueError):
+        return None
+    if spec is None or spec.origin is None or not Path(spec.origin).is_file():
+        return None
+    docstring = ast.get_docstring(ast.parse(Path(spec.origin).read_text())) or ""
+    return docstring.splitlines()[0] if docstring else ""
+
+
+def describe() -> str:
+    """The listing ``python -m haptic_gym`` prints."""
+    import haptic_gym
+    from haptic_gym.laws import pc_laws
+
+    lines = [f"haptic-gym {haptic_gym.__version__}", "", "Env ids (gymnasium.make, make_vec):"]
+    lines += [f"  {env_id:28s} scenario={kwargs['scenario']}"
+              for env_id, kwargs in haptic_gym.ENV_IDS.items()]
+    lines += ["", "PC laws (pc=..., haptic_gym.laws; plugins by HAPTIC_GYM_PC_LAWS):"]
+    lines += [f"  {law.name:18s} {law.summary}" for law in pc_laws()]
+    found = [(module, summary) for module in TOOLS
+             if (summary := _summary(module)) is not None]
+    lines += ["", "Tools (python -m <tool> --help):"]
+    if found:
+        lines += [f"  {module:22s} {summary}" for module, summary in found]
+    else:
+        lines.append("  none here: the tools are the repository's (baselines/, agents/); run "
+                     "them from a clone's root")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m haptic_gym", description=describe(),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.parse_args(argv)
+    print(describe())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
