@@ -11,7 +11,7 @@ registered law's parameters by name; the env's ``pc=`` choices, the baseline pol
 
 The built-in laws are declared in :mod:`haptic_gym.passivity`, beside their equations. A law of
 your own lives in a module of your own (the guide is ``docs/adding_a_law.md``; the template
-``haptic_gym/law_template.py``), named before the package compiles its tick, by either
+``docs/law_template.py`` in the repository), named before the package compiles its tick, by either
 
 - the environment variable ``HAPTIC_GYM_PC_LAWS`` (module names, comma-separated), or
 - an entry point of the group ``haptic_gym.pc_laws`` in the distribution that ships it.
