@@ -159,9 +159,8 @@ def step(config: ServoConfig, state: ServoState, intent_velocity: np.ndarray,
 
 
 def _stack_ve(ves: Sequence[VirtualEnvironment]) -> VirtualEnvironment:
+    # One VE type (check_batch): its parameters stacked, one per env, unless all are equal.
     first = ves[0]
-    if any(type(v) is not type(first) for v in ves):
-        raise ValueError("a batch must share one VE type")
     if all(v == first for v in ves):
         return first
     kwargs = {f.name: np.array([getattr(v, f.name) for v in ves], dtype=float)
@@ -218,9 +217,11 @@ def batch_config(scenarios: Sequence[Scenario], pc: str = "none",
     if first.kinematic:
         plant = kinematic_probe(dt)
     else:
-        plant = flexible_plant([s.device for s in scenarios], [s.hand for s in scenarios], dt)
         if all(s.device == first.device and s.hand == first.hand for s in scenarios):
             plant = flexible_plant(first.device, first.hand, dt)
+        else:
+            plant = flexible_plant([s.device for s in scenarios], [s.hand for s in scenarios],
+                                   dt)
     max_force = np.array([s.device.max_force for s in scenarios])
     friction = np.array([s.device.coulomb_friction for s in scenarios])
     friction_plant = None
@@ -277,7 +278,7 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
     intent = np.stack([s.intent_positions() for s in batch], axis=1)
     intent_velocity = np.ascontiguousarray(np.diff(intent, axis=0) / config.servo_dt)
     state = initial_state(config, np.stack([s.initial_plant_state() for s in batch]))
-    packed = config.pack(len(batch))
+    packed = _packed(config, len(batch))
     tick_records = records((steps, len(batch)), record_dtype(config.plant.state_dim))
     rollout_batch(packed.loop, packed.params, state.data, intent_velocity, tick_records)
     out = {key: np.ascontiguousarray(tick_records[key]) for key in RECORD_KEYS}

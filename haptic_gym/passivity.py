@@ -400,15 +400,17 @@ def _model_reference_force(loop, params, state) -> float:
                                   state.displacement)
 
 
-def _model_reference_damping(signals: ObservedSignals) -> np.ndarray:
+def _deficit_damping(deficit: np.ndarray, signals: ObservedSignals) -> np.ndarray:
+    """The damping of Eqn. 5's force on ``W = deficit`` (``E_obsv`` minus a reference)."""
     dx = signals.displacement
-    f_pc = pc_reference_following(signals.model_deficit, np.zeros_like(dx), dx)
+    f_pc = pc_reference_following(deficit, np.zeros_like(dx), dx)
     return equivalent_damping(f_pc, dx, signals.servo_dt)
 
 
 register_pc_law(PCLaw(
     name="model", summary="reference-following PC, model reference S + D (Eqns. 4-5)",
-    force=_model_reference_force, policy_damping=_model_reference_damping, privileged=True))
+    force=_model_reference_force, privileged=True,
+    policy_damping=lambda signals: _deficit_damping(signals.model_deficit, signals)))
 
 
 @numba.njit(cache=True)
@@ -417,15 +419,10 @@ def _model_free_reference_force(loop, params, state) -> float:
                                   state.displacement)
 
 
-def _model_free_reference_damping(signals: ObservedSignals) -> np.ndarray:
-    dx = signals.displacement
-    f_pc = pc_reference_following(signals.deficit, np.zeros_like(dx), dx)
-    return equivalent_damping(f_pc, dx, signals.servo_dt)
-
-
 register_pc_law(PCLaw(
     name="model-free", summary="reference-following PC, model-free reference (Eqns. 5-6)",
-    force=_model_free_reference_force, policy_damping=_model_free_reference_damping))
+    force=_model_free_reference_force,
+    policy_damping=lambda signals: _deficit_damping(signals.deficit, signals)))
 
 
 @numba.njit(cache=True)

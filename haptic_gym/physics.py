@@ -35,6 +35,7 @@ import numpy as np
 import scipy.linalg
 
 from haptic_gym import checks
+from haptic_gym._moved import moved_names
 from haptic_gym.params import DeviceParams, HandParams
 
 __all__ = [
@@ -359,15 +360,6 @@ def kinematic_probe(servo_dt: float) -> LinearPlant:
                        num_masses=0)
 
 
-def __getattr__(name: str):
-    # copy_into and fill moved to haptic_gym.kernel (the compiler's plumbing); the old names
-    # still resolve, with a DeprecationWarning.
-    if name in ("copy_into", "fill"):
-        import warnings
-
-        from haptic_gym import kernel
-
-        warnings.warn(f"haptic_gym.physics.{name} moved to haptic_gym.kernel.{name}",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(kernel, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# copy_into and fill moved to haptic_gym.kernel (the compiler's plumbing); the old names still
+# resolve, with a DeprecationWarning.
+__getattr__ = moved_names(__name__, dict.fromkeys(("copy_into", "fill"), "haptic_gym.kernel"))

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from haptic_gym._moved import moved_names
 from haptic_gym.params import (
     HAND_RANGES,
     PHANTOM,
@@ -399,16 +400,5 @@ def randomize(scenario: Scenario, rng: np.random.Generator,
 
 #: Names that moved to :mod:`haptic_gym.batch` (the batch builders, beside the tick's batch
 #: loops); importing them from here still works, with a DeprecationWarning.
-_MOVED_TO_BATCH = ("batch_config", "check_batch", "rollout")
-
-
-def __getattr__(name: str):
-    if name in _MOVED_TO_BATCH:
-        import warnings
-
-        from haptic_gym import batch
-
-        warnings.warn(f"haptic_gym.scenarios.{name} moved to haptic_gym.batch.{name}",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(batch, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names(__name__, dict.fromkeys(("batch_config", "check_batch", "rollout"),
+                                                  "haptic_gym.batch"))

@@ -52,9 +52,9 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from numba import literal_unroll
-from numba.core.errors import NumbaExperimentalFeatureWarning
 
 from haptic_gym import checks
+from haptic_gym._moved import moved_names
 from haptic_gym.friction import FrictionTables, step_env
 from haptic_gym.kernel import LOOP_DTYPE, PackedLoop, copy_into, fill, params_dtype, records
 from haptic_gym.laws import law, pc_code, pc_laws
@@ -106,12 +106,10 @@ def _no_store(loop, params, state, displacement: float) -> None:
 #: one). Built once, when this module is imported; the registry is frozen from then on.
 _LAW_TABLE = tuple((code, pc_law.force, pc_law.observe if pc_law.observe is not None
                     else _no_store) for code, pc_law in enumerate(pc_laws()))
-# Typing the unrolled loop over the table tries to unify the laws' dispatcher types, and numba
-# warns that first-class function types are experimental; the loop is unrolled, each law a
-# direct call (inlined: the tick holds no function pointer), so the warning is not about this
-# package's code and is silenced for its files only.
-warnings.filterwarnings("ignore", message=".*First-class function type feature is experimental",
-                        category=NumbaExperimentalFeatureWarning, module=r".*haptic_gym[/\\]")
+# Typing the unrolled loop over the table, numba first tries to unify the laws' dispatcher
+# types and warns, once per compilation, that first-class function types are experimental. The
+# loop is unrolled and each law is a direct, inlined call (the tick holds no function pointer);
+# the warning is left to show rather than silenced by a filter installed at import.
 
 @numba.vectorize(cache=True)
 def saturate(force: float, max_force: float) -> float:
@@ -189,11 +187,6 @@ class ServoConfig:
             object.__setattr__(self, "virtual_coupling_margin", max(self.coupling_margin, 1.0))
             object.__setattr__(self, "coupling_margin", None)
         law(self.pc)  # raises on an unknown name
-        checks.positive("colgate_schenkel_margin", self.colgate_schenkel_margin, "-")
-        checks.positive("virtual_coupling_margin", self.virtual_coupling_margin, "-")
-        if self.virtual_coupling_margin < 1.0:
-            raise ValueError(f"virtual_coupling_margin must be >= 1 (the design rule would not "
-                             f"hold), got {self.virtual_coupling_margin!r}")
         checks.choice("observer", self.observer, OBSERVER_PORTS)
         checks.positive("servo_dt", self.servo_dt, "s")
         checks.whole("delay_steps", self.delay_steps, 0)
@@ -202,19 +195,26 @@ class ServoConfig:
         if self.has_friction and self.friction_plant is None:
             raise ValueError("Coulomb friction needs the plant's stick-slip tables: pass "
                              "friction_plant=haptic_gym.friction.friction_tables(...)")
+        _ = self.law_parameters  # each law's own rules (e.g. its margin's range) raise here
+
+    @functools.cached_property
+    def law_parameters(self) -> dict[str, np.ndarray | float]:
+        """Every registered law's parameters for this loop, by field (each its
+        :class:`haptic_gym.laws.LawParameter`'s value: a float or ``(num_envs,)``), computed
+        once: the parameter record holds them all, whichever law runs (the baseline policies
+        read a damper's parameters from an env without its plug)."""
+        return {parameter.field: parameter.value(self) for pc_law in pc_laws()
+                for parameter in pc_law.parameters}
 
     def law_parameter(self, field: str) -> np.ndarray | float:
-        """The value of a registered law's parameter ``field`` for this loop (its
-        :class:`haptic_gym.laws.LawParameter`), a float or ``(num_envs,)``.
+        """The value of a registered law's parameter ``field`` for this loop.
 
         Raises:
             ValueError: on a field no registered law declares.
         """
-        for pc_law in pc_laws():
-            for parameter in pc_law.parameters:
-                if parameter.field == field:
-                    return parameter.value(self)
-        raise ValueError(f"no registered PC law has a parameter {field!r}")
+        if field not in self.law_parameters:
+            raise ValueError(f"no registered PC law has a parameter {field!r}")
+        return self.law_parameters[field]
 
     @functools.cached_property
     def has_friction(self) -> bool:
@@ -242,9 +242,8 @@ class ServoConfig:
         params["coulomb_friction"] = self.coulomb_friction
         params["ve"] = self.ve.packed(num_envs)
         params["physical_damping"] = self.physical_damping
-        for pc_law in pc_laws():
-            for parameter in pc_law.parameters:
-                params[parameter.field] = parameter.value(self)
+        for field, value in self.law_parameters.items():
+            params[field] = value
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
                 raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
@@ -397,18 +396,8 @@ def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: floa
 #: Names that moved: the records and their layouts to :mod:`haptic_gym.kernel`, the batch-level
 #: loops and the Python stepping to :mod:`haptic_gym.batch`. Importing them from here still
 #: works, with a DeprecationWarning.
-_MOVED = {**dict.fromkeys(("LOOP_DTYPE", "RECORD_KEYS", "PackedLoop", "params_dtype",
-                           "record_dtype", "records", "state_dtype"), "kernel"),
-          **dict.fromkeys(("ServoState", "initial_state", "step", "tick_batch",
-                           "rollout_batch"), "batch")}
-
-
-def __getattr__(name: str):
-    if name in _MOVED:
-        import importlib
-
-        home = _MOVED[name]
-        warnings.warn(f"haptic_gym.servo.{name} moved to haptic_gym.{home}.{name}",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(importlib.import_module(f"haptic_gym.{home}"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = moved_names(__name__, {
+    **dict.fromkeys(("LOOP_DTYPE", "RECORD_KEYS", "PackedLoop", "params_dtype", "record_dtype",
+                     "records", "state_dtype"), "haptic_gym.kernel"),
+    **dict.fromkeys(("ServoState", "initial_state", "step", "tick_batch", "rollout_batch"),
+                    "haptic_gym.batch")})

@@ -18,6 +18,7 @@ from typing import Any, NamedTuple
 import numba
 import numpy as np
 
+from haptic_gym._moved import moved_names
 from haptic_gym.passivity import predicted_energy
 from haptic_gym.physics import clip_symmetric, mode_kinetic_energy
 from haptic_gym.scenarios import (
@@ -381,25 +382,6 @@ def episode_end(episode, position: float, velocity: float, intent_next: float,
     return runaway, (not runaway) and episode.step >= episode.num_steps
 
 
-#: Names that moved to :mod:`haptic_gym.splits` (the hand splits and the episode samplers);
-#: importing them from here still works, with a DeprecationWarning.
-_MOVED_TO_SPLITS = ("FixedSampler", "RANDOMIZED_RANGES", "SPLITS", "SPLIT_CELLS",
-                    "STIFFNESS_BANDS", "VALIDATION_BANDS", "RandomizedWallSampler",
-                    "check_split", "split_of")
-
-
-def __getattr__(name: str):
-    if name in _MOVED_TO_SPLITS:
-        import warnings
-
-        from haptic_gym import splits
-
-        warnings.warn(f"haptic_gym.task.{name} moved to haptic_gym.splits.{name}",
-                      DeprecationWarning, stacklevel=2)
-        return getattr(splits, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 def task_record(weights: RewardWeights, alpha_max: float, privileged: bool, frame_dim: int,
                 num_masses: int, action_repeat: int) -> np.recarray:
     """The batch's :data:`TASK_DTYPE` record ``(1,)``: the weights in :data:`REWARD_TERMS`
@@ -490,3 +472,11 @@ def decode_outputs(outputs: Any) -> StepOutputs:
     info = dict(zip(INFO_KEYS, outputs[_INFO:], strict=True))
     info["unstable"] = terminated
     return StepOutputs(outputs[_REWARD], terminated, outputs[_TRUNCATED] != 0.0, info)
+
+
+#: Names that moved to :mod:`haptic_gym.splits` (the hand splits and the episode samplers);
+#: importing them from here still works, with a DeprecationWarning.
+__getattr__ = moved_names(__name__, dict.fromkeys(
+    ("FixedSampler", "RANDOMIZED_RANGES", "SPLITS", "SPLIT_CELLS", "STIFFNESS_BANDS",
+     "VALIDATION_BANDS", "RandomizedWallSampler", "check_split", "split_of"),
+    "haptic_gym.splits"))

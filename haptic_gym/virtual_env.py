@@ -185,7 +185,8 @@ def parameter_index(cls: type) -> tuple:
 
 
 def register_ve(cls: type, evaluate: Any, rendered_energy: Any, initial_state: Any) -> type:
-    """Declare a VE class and its compiled law, once; sets ``cls.KIND`` (its code).
+    """Declare a VE class and its compiled law, once; sets ``cls.KIND`` (its code). Called
+    beside each class in this module: the dispatch table is built at the module's end.
 
     Args:
         cls: the frozen dataclass of its parameters.

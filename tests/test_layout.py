@@ -47,7 +47,7 @@ def test_the_two_coupling_laws_have_their_own_margins_and_the_shared_one_is_depr
     assert damping == pytest.approx(3.0 * 5000.0 * scenario.timing.servo_dt / 2)
     b = scenario.device.ground_dampings[0]
     assert stiffness == pytest.approx(2 * b / (2.0 * scenario.timing.servo_dt))
-    with pytest.raises(ValueError, match="virtual_coupling_margin must be >= 1"):
+    with pytest.raises(ValueError, match="virtual coupling margin must be >= 1"):
         batch_config([scenario], virtual_coupling_margin=0.5)
     with pytest.warns(DeprecationWarning, match="coupling_margin"):
         shared = batch_config([scenario], coupling_margin=0.8)

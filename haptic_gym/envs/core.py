@@ -43,8 +43,7 @@ from haptic_gym.task import (
     task_step,
 )
 
-__all__ = ["PARALLEL_MIN_ENVS", "HapticCore",
-           "step_envs"]
+__all__ = ["PARALLEL_MIN_ENVS", "HapticCore", "step_envs"]
 
 _TRUNCATED, _UNSTABLE = OUTPUT_KEYS.index("truncated"), OUTPUT_KEYS.index("unstable")
 #: Batches of at least this many envs are cut into chunks stepped on threads
