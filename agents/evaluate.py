@@ -31,9 +31,7 @@ import haptic_gym
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_outputs
 from baselines.reporting import replace_block
-from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import (
-    baseline_factory,
     dominance_pairs,
     env_kwargs_for,
     evaluate_policy,
@@ -41,7 +39,7 @@ from haptic_gym.evaluation import (
     tune_constant,
 )
 from haptic_gym.laws import pc_names
-from haptic_gym.policies import ConstantPolicy, RandomPolicy, env_pc_for
+from haptic_gym.policies import ConstantPolicy, RandomPolicy, RowConstants, law_policy
 from haptic_gym.splits import SPLITS
 
 #: (record key, column label, scale) of the agent table: the score, then the baseline table's
@@ -64,11 +62,9 @@ def agent_env_kwargs(env_id: str, split: str, trained_kwargs: dict) -> dict:
 
 def evaluate_baseline(pc: str, env_id: str, split: str, seeds: Sequence[int],
                       label: str) -> list[dict]:
-    """Records of the baseline PC ``pc`` on ``seeds`` (its env privileged, so that the
-    model-based reference is the VE's own)."""
-    kwargs = env_kwargs_for(env_id, split, privileged=True)
-    return evaluate_policy(pc, lambda: HapticEnv(**kwargs, pc=env_pc_for(pc)),
-                           baseline_factory(pc), seeds, label)
+    """Records of the PC law ``pc`` itself on ``seeds``: the env's compiled plug ``pc=``, no
+    damping added (:func:`haptic_gym.evaluation.law_policy`)."""
+    return evaluate_policy(pc, env_kwargs_for(env_id, split, pc=pc), law_policy, seeds, label)
 
 
 #: The trivial controllers every learned result is compared with (their records' names): the
@@ -104,15 +100,14 @@ def evaluate_trivial(env_id: str, split: str, seeds: Sequence[int],
     constant's record (its action, damping, grid and validation returns)."""
     kwargs = env_kwargs_for(env_id, split)
     choice = tuned_constant(env_id)
-    records = evaluate_policy("tuned-constant", lambda: HapticEnv(**kwargs),
+    records = evaluate_policy("tuned-constant", kwargs,
                               lambda env: ConstantPolicy(choice["action"]), seeds, label)
-    records += evaluate_policy("random", lambda: HapticEnv(**kwargs),
-                               lambda env: RandomPolicy(0), seeds, label)
+    records += evaluate_policy("random", kwargs, lambda env: RandomPolicy(0), seeds, label)
     best = hindsight_constants(kwargs, seeds)
-    for seed in seeds:
-        records += evaluate_policy("oracle-constant", lambda: HapticEnv(**kwargs),
-                                   lambda env, a=best[int(seed)]: ConstantPolicy(a), [seed],
-                                   label)
+    # Each row its own episode's hindsight constant: one batch for every seed.
+    records += evaluate_policy("oracle-constant", kwargs,
+                               lambda env: RowConstants([best[int(s)] for s in seeds]), seeds,
+                               label)
     for record in records:
         if record["controller"] == "oracle-constant":
             record["oracle_action"] = best[int(record["seed"])]
@@ -150,8 +145,7 @@ def evaluate_all(env_id: str, seeds: Sequence[int], baselines: Sequence[str],
             print(f"note: {path} was trained on {agent.env_id}", file=sys.stderr)
         kwargs = agent_env_kwargs(env_id, split, agent.env_kwargs)
         name = f"agent:{agent.meta['algo']}:{Path(path).name}"
-        records += evaluate_policy(name, lambda kw=kwargs: HapticEnv(**kw),
-                                   lambda env, a=agent: a, seeds, label)
+        records += evaluate_policy(name, kwargs, lambda env, a=agent: a, seeds, label)
     return records
 
 

@@ -57,7 +57,6 @@ from agents.evaluate import (
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
-from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import episode_seeds, evaluate_policy
 from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES
@@ -115,8 +114,7 @@ def _evaluate_job(job: tuple[str, str, str, list[int]]) -> list[dict[str, Any]]:
         return evaluate_trivial(env_id, "test", seeds, label)[0]
     meta, policy = load_run_policy(Path(name))
     kwargs = agent_env_kwargs(env_id, "test", meta.get("env_kwargs", {}))
-    records = evaluate_policy(meta["algo"], lambda: HapticEnv(**kwargs), lambda env: policy,
-                              seeds, label)
+    records = evaluate_policy(meta["algo"], kwargs, lambda env: policy, seeds, label)
     for record in records:
         record["run"] = str(name)
         record["training_seed"] = int(meta["seed"])

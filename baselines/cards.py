@@ -3,8 +3,11 @@
     python -m baselines.cards [--out baselines/results/cards] [--leaderboard LEADERBOARD.md]
                               [--readme README.md] [--workers 2] [--no-progress] [--rank-only]
 
-Every registered PC law (``baseline:LAW``, its env privileged so that the model reference is
-the VE's own), the two references (``random``, ``tuned-constant``), the shipped reference agent
+Every registered PC law itself (``baseline:LAW``: the env's compiled plug, no damping added),
+the damping form of each law a damping action can express (``damping-form:LAW``, kind
+``damping-form``: the damping that reproduces the law's force, computed from the float32
+privileged observation and capped at ``alpha_max``, to show what an agent's action can say of
+it), the two references (``random``, ``tuned-constant``), the shipped reference agent
 (``agents/reference``) and every shipped run (``agents/runs/*``) is scored by
 :func:`haptic_gym.score.score_many` on one set of jobs; each card goes to ``OUT/NAME/card.json``
 and ``card.md`` (a card folder of a name no longer shipped is removed), and the ranked list to
@@ -28,6 +31,7 @@ from pathlib import Path
 
 from baselines.reporting import replace_block
 from haptic_gym.laws import pc_names
+from haptic_gym.policies import PLUG_LAWS
 from haptic_gym.score import (
     PROTOCOL,
     compare,
@@ -48,6 +52,9 @@ def shipped_contestants() -> list:
     paths relative to the repository's root, the working directory, so that a card names the
     same source on every clone)."""
     contestants = [resolve(f"baseline:{law}") for law in pc_names()]
+    # "none" has no damping form of its own: adding no damping is the law itself.
+    contestants += [resolve(f"damping-form:{law}") for law in pc_names()
+                    if law not in PLUG_LAWS and law != "none"]
     contestants += [resolve("random"), resolve("tuned-constant")]
     contestants.append(resolve("agents/reference", name="reference"))
     contestants += [resolve(f"agents/runs/{run.name}", name=run.name)

@@ -124,14 +124,13 @@ def claims_table(columns: dict[str, dict[str, float]], seeds: int) -> str:
 
 def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int] = (0,),
                   device: str = "phantom") -> str:
-    """Episode return and its reward terms per baseline, run through the Gymnasium env with
-    :class:`haptic_gym.policies.BaselinePolicy` (mean over ``seeds``; ``WallContact-v0`` is
-    deterministic, one seed suffices), on the device preset ``device`` (``phantom`` or the
-    ``rigid`` control case)."""
+    """Episode return and its reward terms per PC law, each law itself run through the
+    Gymnasium env (``pc=LAW``, no damping added: :func:`haptic_gym.policies.law_policy`; mean
+    over ``seeds``; ``WallContact-v0`` is deterministic, one seed suffices), on the device
+    preset ``device`` (``phantom`` or the ``rigid`` control case)."""
     import haptic_gym
-    from haptic_gym.envs.haptic_env import HapticEnv
-    from haptic_gym.evaluation import baseline_factory, evaluate_policy
-    from haptic_gym.policies import env_pc_for
+    from haptic_gym.evaluation import evaluate_policy
+    from haptic_gym.policies import law_policy
     from haptic_gym.task import REWARD_TERMS
 
     if env_id not in haptic_gym.ENV_IDS:
@@ -142,8 +141,7 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
     lines = [f"Returns on `{env_id}`{where} (default weights, {len(seeds)} seed(s)):", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for pc in pc_names():
-        recs = evaluate_policy(pc, lambda pc=pc: HapticEnv(**kwargs, pc=env_pc_for(pc)),
-                               baseline_factory(pc), seeds, env_id)
+        recs = evaluate_policy(pc, {**kwargs, "pc": pc}, law_policy, seeds, env_id)
         cells = [pc, f"{np.mean([r['return'] for r in recs]):.4g}"]
         cells += [f"{np.mean([r['reward_' + k] for r in recs]):.4g}" for k in REWARD_TERMS]
         cells.append(f"{np.mean([r['terminated_unstable'] for r in recs]):.2f}")

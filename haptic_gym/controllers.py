@@ -118,27 +118,35 @@ def is_controller(obj: Any) -> bool:
 
 
 class ControllerPolicy:
-    """A :class:`Controller` behind SB3's ``predict`` protocol, for the env it reads.
+    """Controllers behind SB3's ``predict`` protocol, one per row of the env they read.
 
     Each call reads the env's loop (not the observation: a controller sees the signals in SI
-    units and float64, as the compiled laws do) and returns ``[f_PC]`` [N]. At an episode's
-    start (``episode_start``, or the first call) it gives the controller the episode's
-    :class:`ControllerContext`.
+    units and float64, as the compiled laws do) and returns ``[f_PC]`` [N] per row. At a row's
+    episode start (``episode_start``, or the first call) it gives that row's controller the
+    episode's :class:`ControllerContext`. In a vector env each row has its own controller
+    instance, so a batch of episodes runs each exactly as a single env would.
 
     Args:
-        controller: the controller.
-        env: the env it acts in, made with ``action_type="newtons"`` and ``action_repeat=1``
-            (a law acts every sample).
+        controller: the controller, or one per row of ``env`` (a list).
+        env: the env it acts in (a single env, or the native vector env), made with
+            ``action_type="newtons"`` and ``action_repeat=1`` (a law acts every sample).
 
     Raises:
-        ValueError: on an env of another action type or action repeat, or an object that is
-            not a controller; at ``predict``, on a force that is not a finite number.
+        ValueError: on an env of another action type or action repeat, an object that is
+            not a controller, or a number of controllers other than the env's rows; at
+            ``predict``, on a force that is not a finite number.
     """
 
-    def __init__(self, controller: Controller, env: Any) -> None:
-        if not is_controller(controller):
-            raise ValueError(f"{controller!r} is not a controller: it needs reset(context) and "
-                             f"force(signals)")
+    #: Each row has its own controller: a batch runs each as a single env would.
+    batch_invariant = True
+
+    def __init__(self, controller: Controller | list[Controller], env: Any) -> None:
+        controllers = list(controller) if isinstance(controller, (list, tuple)) \
+            else [controller]
+        for each in controllers:
+            if not is_controller(each):
+                raise ValueError(f"{each!r} is not a controller: it needs reset(context) and "
+                                 f"force(signals)")
         base = env.unwrapped if hasattr(env, "unwrapped") else env
         config = base.env_config
         if config.action_type != "newtons":
@@ -147,15 +155,19 @@ class ControllerPolicy:
         if config.action_repeat != 1:
             raise ValueError(f"a controller acts every servo sample: make the env with "
                              f"action_repeat=1, got {config.action_repeat}")
-        self.controller = controller
+        if len(controllers) != base.core.num_envs:
+            raise ValueError(f"give one controller per env row ({base.core.num_envs}), got "
+                             f"{len(controllers)}")
+        self.controllers = controllers
+        self.controller = controllers[0]
         self.env = base
-        self._started = False
+        self._started = np.zeros(len(controllers), dtype=bool)
 
-    def context(self) -> ControllerContext:
-        """The current episode's :class:`ControllerContext`."""
-        core, base = self.env.core, self.env
-        params = core.params[0]
-        ve = base.scenario.ve
+    def context(self, row: int = 0) -> ControllerContext:
+        """The current episode's :class:`ControllerContext` in row ``row``."""
+        core = self.env.core
+        params = core.params[row]
+        ve = core.scenarios[row].ve
         fields = [p.field for pc_law in pc_laws() for p in pc_law.parameters]
         return ControllerContext(
             servo_dt=float(core.servo_dt), max_force=float(params["max_force"]),
@@ -163,13 +175,13 @@ class ControllerPolicy:
             physical_damping=float(params["physical_damping"]),
             design_stiffness=float(np.ravel(ve.design_stiffness())[0]),
             design_damping=float(np.ravel(ve.design_damping())[0]),
-            observer=str(base.env_config.observer),
+            observer=str(self.env.env_config.observer),
             law_parameters={field: float(params[field]) for field in fields})
 
-    def signals(self) -> Signals:
-        """What the loop sensed at the current sample."""
-        state = self.env.core.state[0]
-        episode = self.env.core.episodes[0]
+    def signals(self, row: int = 0) -> Signals:
+        """What the loop sensed at the current sample in row ``row``."""
+        state = self.env.core.state[row]
+        episode = self.env.core.episodes[row]
         port = float(state["port_force"])
         return Signals(
             sample=int(episode["step"]), position=float(state["position"]),
@@ -181,28 +193,36 @@ class ControllerPolicy:
             port_force=port, applied_force=float(state["applied_force"]),
             in_contact=bool(state["in_contact"]))
 
-    def predict(self, observation: np.ndarray, state: Any = None,
-                episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        starting = not self._started or (episode_start is not None
-                                         and bool(np.asarray(episode_start).any()))
-        if starting:
-            self.controller.reset(self.context())
-            self._started = True
-        signals = self.signals()
-        force = self.controller.force(signals)
+    def _force(self, row: int) -> float:
+        controller = self.controllers[row]
+        signals = self.signals(row)
+        force = controller.force(signals)
         try:
             value = float(force)
         except (TypeError, ValueError):
-            raise ValueError(f"{type(self.controller).__name__}.force returned {force!r} at "
+            raise ValueError(f"{type(controller).__name__}.force returned {force!r} at "
                              f"sample {signals.sample}: it must be one number [N]") from None
         if np.ndim(force) not in (0, 1) or np.size(force) != 1:
-            raise ValueError(f"{type(self.controller).__name__}.force returned shape "
+            raise ValueError(f"{type(controller).__name__}.force returned shape "
                              f"{np.shape(force)} at sample {signals.sample}: one number [N]")
         if not math.isfinite(value):
-            raise ValueError(f"{type(self.controller).__name__}.force returned {value} N at "
+            raise ValueError(f"{type(controller).__name__}.force returned {value} N at "
                              f"sample {signals.sample}: the force must be finite")
-        return np.array([value]), None
+        return value
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """``[f_PC]`` [N] for a single env's observation, ``(rows, 1)`` for a vector env's."""
+        rows = len(self.controllers)
+        starting = ~self._started
+        if episode_start is not None:
+            starting |= np.asarray(episode_start, dtype=bool).reshape(rows)
+        for row in np.flatnonzero(starting):
+            self.controllers[row].reset(self.context(row))
+        self._started[:] = True
+        forces = np.array([self._force(row) for row in range(rows)])
+        return (forces if np.asarray(observation).ndim == 1 else forces[:, None]), None
 
 
 class ZeroThresholdController:

@@ -23,9 +23,10 @@ from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.policies import CONSTANT_GRID, BaselinePolicy
 from haptic_gym.task import REWARD_TERMS
 
-__all__ = ["PHYSICAL_METRICS", "Policy", "baseline_factory", "constant_returns",
-           "dominance_pairs", "env_kwargs_for", "episode_seeds", "evaluate_policy",
-           "hindsight_constants", "run_episode", "tune_constant"]
+__all__ = ["PHYSICAL_METRICS", "Policy", "RowwisePolicy", "baseline_factory",
+           "constant_returns", "dominance_pairs", "env_kwargs_for", "episode_seeds",
+           "evaluate_policy", "hindsight_constants", "is_batch_invariant", "run_episode",
+           "run_episodes", "tune_constant"]
 
 #: The physical metrics a reward must respect, each lower-is-better, from an evaluation record:
 #: the stability class (its rank in STABILITY_CLASSES), the active energy generated beyond the
@@ -76,23 +77,149 @@ def run_episode(env: HapticEnv, policy: Policy, seed: int) -> dict[str, Any]:
             **{f"reward_{k}": v for k, v in terms.items()}, **metrics}
 
 
-def baseline_factory(pc: str) -> Callable[[HapticEnv], Policy]:
-    """Build :class:`BaselinePolicy` ``pc`` for a given env."""
+def baseline_factory(pc: str) -> Callable[[Any], Policy]:
+    """Build :class:`BaselinePolicy` ``pc`` (the law's damping form) for a given env."""
     return lambda env: BaselinePolicy(pc, env)
 
 
-def evaluate_policy(name: str, make_env: Callable[[], HapticEnv],
-                    make_policy: Callable[[HapticEnv], Policy], seeds: Sequence[int],
+def is_batch_invariant(policy: Any) -> bool:
+    """Whether ``policy`` gives each row of a batch the action it gives that row alone, to the
+    bit, so one ``predict`` call can serve every row of the evaluation: the package's own
+    policies say so (``batch_invariant = True``); anything else is called row by row."""
+    return bool(getattr(policy, "batch_invariant", False))
+
+
+class RowwisePolicy:
+    """A policy of unknown batch behaviour (an SB3 model, a user's object) behind one batched
+    ``predict``: each row gets its own call with its own observation ``(obs_dim,)``, recurrent
+    state and ``episode_start``, exactly what the single-env loop gives it.
+
+    Why not one call for the batch: torch's CPU kernels take another path for a batch of one
+    than for twenty (the shipped PPO's actions differ by up to 6e-8 between the two), and a
+    plain callable may not accept a batch at all; a rounding difference in an action can grow
+    over an unstable episode, so a batched call would not reproduce the single-env loop.
+    """
+
+    batch_invariant = True
+
+    def __init__(self, policy: Policy) -> None:
+        self.policy = policy
+        self._states: list[Any] | None = None
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation)
+        rows = obs.shape[0]
+        if self._states is None or len(self._states) != rows:
+            self._states = [None] * rows
+        starts = np.ones(rows, dtype=bool) if episode_start is None else episode_start
+        actions = np.empty((rows, 1), dtype=np.float64)
+        for row in range(rows):
+            action, self._states[row] = self.policy.predict(
+                obs[row], state=self._states[row], episode_start=starts[row:row + 1],
+                deterministic=deterministic)
+            values = np.asarray(action, dtype=np.float64).reshape(-1)
+            if values.size != 1:
+                raise ValueError(f"the policy returned an action of shape {np.shape(action)} "
+                                 f"for one observation; the env takes shape (1,)")
+            actions[row] = values
+        return actions, None
+
+
+def _row_rollout(recorded: np.ndarray, row: int, ticks: int, servo_dt: float,
+                 scenario: Any) -> dict[str, np.ndarray]:
+    """Row ``row``'s first ``ticks`` servo records of a batch's log ``(T, num_envs)`` as a
+    one-env rollout, the arrays :meth:`haptic_gym.envs.core.HapticCore.logged_rollout` gives a
+    single env."""
+    mine = recorded[:ticks, row:row + 1]
+    out = {key: np.ascontiguousarray(mine[key]) for key in mine.dtype.names}
+    out["time"] = np.arange(ticks) * servo_dt
+    out["intent"] = scenario.intent.position(out["time"])[:, None]
+    return out
+
+
+def run_episodes(env_kwargs: dict[str, Any], make_policy: Callable[[Any], Policy],
+                 seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """One episode per seed, all of them rows of one native vector env
+    (:class:`~haptic_gym.envs.vector.HapticVectorEnv`, row ``i`` from ``reset(seed=seeds[i])``),
+    one ``predict`` call per step for every row: each row's result is what :func:`run_episode`
+    gives for that seed in a single env, to the bit (``tests/test_batched_evaluation.py``).
+
+    ``make_policy(venv)`` builds the policy for the vector env; a policy that is not
+    :func:`is_batch_invariant` runs row by row (:class:`RowwisePolicy`). A row whose episode has
+    ended is reset (its new episode is played but never counted) until every row has ended.
+
+    Raises:
+        ValueError: on no seeds, or a non-finite or misshaped action.
+    """
+    from gymnasium.vector import AutoresetMode
+
+    from haptic_gym.envs.vector import HapticVectorEnv
+
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("run_episodes needs at least one seed")
+    n = len(seeds)
+    venv = HapticVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.DISABLED, **env_kwargs)
+    policy = make_policy(venv)
+    if not is_batch_invariant(policy):
+        policy = RowwisePolicy(policy)
+    venv.core.tick_log = []
+    obs, _ = venv.reset(seed=seeds)
+    scenarios = list(venv.core.scenarios)
+    state, start = None, np.ones(n, dtype=bool)
+    totals, steps, ticks = np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+    terms = {key: np.zeros(n) for key in REWARD_TERMS}
+    unstable = np.zeros(n, dtype=bool)
+    active = np.ones(n, dtype=bool)
+    while True:
+        action, state = policy.predict(obs, state=state, episode_start=start,
+                                       deterministic=True)
+        start = np.zeros(n, dtype=bool)
+        obs, rewards, terminated, truncated, info = venv.step(action)
+        # Each row's sums in the single loop's order; a finished row adds nothing (+ 0.0
+        # leaves a sum as it is).
+        totals += np.where(active, rewards, 0.0)
+        for key in REWARD_TERMS:
+            terms[key] += np.where(active, info[key], 0.0)
+        steps += active
+        ticks += np.where(active, venv.core.ticks, 0)
+        ended = active & (terminated | truncated)
+        unstable |= ended & (info["unstable"] != 0)
+        active &= ~ended
+        if not active.any():
+            break
+        finished = terminated | truncated  # a counted episode, or an uncounted one after it
+        if finished.any():
+            obs, _ = venv.reset(options={"reset_mask": finished})
+    # Each step logged the ticks the longest row took; a row that took fewer (its episode
+    # ended inside an action repeat) ended there, so its ticks are the first of the log.
+    recorded = np.concatenate(venv.core.tick_log)
+    results = []
+    for row, scenario in enumerate(scenarios):
+        rollout = _row_rollout(recorded, row, int(ticks[row]), venv.servo_dt, scenario)
+        metrics = episode_metrics(rollout, [scenario])[0]
+        if unstable[row]:
+            metrics["stable"] = False
+            metrics["stability"] = "unstable"
+        results.append({"return": float(totals[row]), "steps": int(steps[row]),
+                        "terminated_unstable": bool(unstable[row]),
+                        **{f"reward_{k}": float(v[row]) for k, v in terms.items()}, **metrics})
+    venv.close()
+    return results
+
+
+def evaluate_policy(name: str, env_kwargs: dict[str, Any],
+                    make_policy: Callable[[Any], Policy], seeds: Sequence[int],
                     scenario_label: str) -> list[dict[str, Any]]:
-    """Records ``{scenario, controller, seed, return, reward_*, ...metrics}`` per seed."""
-    env = make_env()
-    policy = make_policy(env)
-    records = []
-    for seed in seeds:
-        result = run_episode(env, policy, int(seed))
-        records.append({"scenario": scenario_label, "controller": name, "seed": int(seed),
-                        **result})
-    return records
+    """Records ``{scenario, controller, seed, return, reward_*, ...metrics}`` per seed, the
+    seeds played together as rows of the native vector env made with ``env_kwargs``
+    (:func:`run_episodes`; ``make_policy`` receives that vector env)."""
+    seeds = [int(s) for s in seeds]
+    return [{"scenario": scenario_label, "controller": name, "seed": seed, **result}
+            for seed, result in zip(seeds, run_episodes(env_kwargs, make_policy, seeds),
+                                    strict=True)]
 
 
 def dominance_pairs(records: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:

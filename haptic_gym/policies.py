@@ -33,8 +33,8 @@ from haptic_gym.task import (
     signed_log_inverse,
 )
 
-__all__ = ["CONSTANT_GRID", "PLUG_LAWS", "BaselinePolicy", "ConstantPolicy", "RandomPolicy",
-           "env_pc_for"]
+__all__ = ["CONSTANT_GRID", "NO_DAMPING", "PLUG_LAWS", "BaselinePolicy", "ConstantPolicy",
+           "RandomPolicy", "RowConstants", "env_pc_for", "law_policy"]
 
 #: Laws an agent's damping cannot express, or that read an energy store the observation lacks:
 #: they run as the env's ``pc=`` plug (the registry's :func:`haptic_gym.laws.plug_laws`).
@@ -61,6 +61,9 @@ class BaselinePolicy:
     Raises:
         ValueError: on an unknown law, or ``model`` without the privileged observation.
     """
+
+    #: Element-wise arithmetic on each row: a batch gets what each row would alone.
+    batch_invariant = True
 
     def __init__(self, pc: str, env: Any) -> None:
         self.law = law(pc)
@@ -145,6 +148,9 @@ class ConstantPolicy:
         self.action = float(action)
         self.damping = float(action_to_damping(self.action, alpha_max))
 
+    #: One action for every row: a batch gets what each row would alone.
+    batch_invariant = True
+
     @classmethod
     def from_damping(cls, damping: float, alpha_max: float = DEFAULT_ALPHA_MAX
                      ) -> ConstantPolicy:
@@ -164,24 +170,80 @@ class ConstantPolicy:
         return _actions(observation, self.action), None
 
 
+class RowConstants:
+    """One constant action per row of a batch, row ``i`` holding ``actions[i]`` throughout
+    (e.g. each held-out episode's hindsight constant, all of them in one batch).
+
+    Raises:
+        ValueError: on an action that is not a finite number in [-1, 1]; at ``predict``, on
+            a batch of another number of rows.
+    """
+
+    batch_invariant = True
+
+    def __init__(self, actions: list[float]) -> None:
+        self.actions = np.array([ConstantPolicy(a).action for a in actions], dtype=np.float32)
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """SB3's protocol: row ``i``'s action for a batch ``(len(actions), obs_dim)``."""
+        obs = np.asarray(observation)
+        rows = 1 if obs.ndim == 1 else obs.shape[0]
+        if rows != self.actions.size:
+            raise ValueError(f"RowConstants holds {self.actions.size} actions, got {rows} rows")
+        return (self.actions.copy() if obs.ndim == 1 else self.actions[:, None].copy()), None
+
+
+#: The action that adds no damping (``alpha = 0``): what the agent does while a law runs
+#: alone as the env's ``pc=`` plug.
+NO_DAMPING = -1.0
+
+
+def law_policy(env: Any) -> ConstantPolicy:
+    """The policy under which an env made with ``pc=LAW`` runs the law itself, exactly as
+    ``gym.make(id, pc=LAW)`` stepped with ``action_space.low``: no damping added."""
+    return ConstantPolicy(NO_DAMPING)
+
+
 class RandomPolicy:
-    """Actions drawn uniformly from [-1, 1] at every step, from a generator seeded once, so an
-    evaluation over the same seeds in the same order repeats itself. The lower reference of a
-    learning curve: what acting without looking earns.
+    """Actions drawn uniformly from [-1, 1] at every step: what acting without looking earns,
+    the lower reference of a learning curve and of the score.
+
+    Each episode has its own generator: episode ``j`` (numbered in the order the policy sees
+    episodes start, row by row within a call, call after call) draws from
+    ``numpy.random.default_rng([seed, j])``. So an episode's actions do not depend on how long
+    the episodes before it lasted, and a batch with one episode per row draws what a single
+    env playing the same episodes one after another draws (``tests/test_batched_evaluation.py``).
 
     Args:
-        seed: the generator's seed.
+        seed: the seed of every episode's generator.
     """
+
+    batch_invariant = True
 
     def __init__(self, seed: int = 0) -> None:
         self.seed = seed
-        self.rng = np.random.default_rng(seed)
+        self.episodes = 0
+        self._rngs: list[np.random.Generator | None] = []
 
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
         """SB3's protocol: uniform actions (``deterministic`` changes nothing: it is the
-        policy)."""
+        policy). A row starts a new episode at ``episode_start``, and on the first call (or
+        when the number of rows changes)."""
         obs = np.asarray(observation)
         count = 1 if obs.ndim == 1 else obs.shape[0]
-        return _actions(observation, self.rng.uniform(-1.0, 1.0, count)), None
+        if len(self._rngs) != count:
+            starts = np.ones(count, dtype=bool)
+            self._rngs = [None] * count
+        elif episode_start is None:
+            starts = np.zeros(count, dtype=bool)
+        else:
+            starts = np.asarray(episode_start, dtype=bool).reshape(count)
+        for row in np.flatnonzero(starts):
+            self._rngs[row] = np.random.default_rng([self.seed, self.episodes])
+            self.episodes += 1
+        draws = np.array([rng.uniform(-1.0, 1.0) for rng in self._rngs])
+        return _actions(observation, draws), None

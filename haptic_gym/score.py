@@ -16,8 +16,19 @@ POLICY is one of:
   callable ``observation -> action``, or a :class:`haptic_gym.controllers.Controller` (a PC law
   in Python that sees the loop's signals in SI units; it runs through the env's
   ``action_type="newtons"``, a new one from ``factory()`` per evaluation env);
-- ``baseline:LAW`` (a registered PC law, :func:`haptic_gym.laws.pc_names`), ``random``,
-  ``tuned-constant`` or ``constant:A`` (one action ``A`` held throughout).
+- ``baseline:LAW``: a registered PC law (:func:`haptic_gym.laws.pc_names`) itself, the env's
+  compiled ``pc=LAW`` plug with no damping added, its episodes those of ``gym.make(id,
+  pc=LAW)`` stepped with ``action_space.low``;
+- ``damping-form:LAW``: the law's damping form, an approximation with its own name (kind
+  ``damping-form``): the damping action that reproduces the law's force, computed from the
+  float32 privileged observation and capped at ``alpha_max``
+  (:class:`haptic_gym.policies.BaselinePolicy`); not defined for the plug laws no damping
+  expresses;
+- ``random``, ``tuned-constant`` or ``constant:A`` (one action ``A`` held throughout).
+
+Every contestant's episodes on an id are played together, each seed a row of the native
+vector env (:func:`haptic_gym.evaluation.evaluate_policy`); each row's episode is the one a
+single env plays for its seed, to the bit.
 
 ``--env-kwargs`` sets the controller's own env options (``pc``, ``privileged``, ``history``,
 ``alpha_max``, ``action_repeat``, ``action_type``); the options that define the task
@@ -73,7 +84,7 @@ from haptic_gym.evaluation import (
 )
 from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES
-from haptic_gym.policies import BaselinePolicy, ConstantPolicy, RandomPolicy, env_pc_for
+from haptic_gym.policies import PLUG_LAWS, BaselinePolicy, ConstantPolicy, RandomPolicy
 from haptic_gym.statistics import BOOTSTRAP_SEED, METRICS, aggregate
 
 __all__ = ["CARD_SCHEMA", "CONTROLLER_ENV_KWARGS", "PROTOCOL", "PROTOCOLS", "Contestant",
@@ -276,9 +287,13 @@ def _from_factory(spec: str, env_kwargs: dict[str, Any], name: str | None) -> Co
                              f"(action_type='newtons'), not {env_kwargs['action_type']!r}")
         first = [made]
 
-        def make_controller(env: HapticEnv, env_id: str,
-                            protocol: ScoreProtocol) -> ControllerPolicy:
-            return ControllerPolicy(first.pop() if first else factory(), env)
+        def make_controller(env: Any, env_id: str, protocol: ScoreProtocol
+                            ) -> ControllerPolicy:
+            # A new instance per env row, the first the one made to check the factory.
+            rows = env.unwrapped.core.num_envs if hasattr(env, "unwrapped") \
+                else env.core.num_envs
+            return ControllerPolicy([first.pop() if first else factory()
+                                     for _ in range(rows)], env)
 
         return Contestant(name or attribute, "controller", spec,
                           {**env_kwargs, "action_type": "newtons"}, make_controller)
@@ -302,13 +317,21 @@ def resolve(spec: str, env_kwargs: dict[str, Any] | None = None,
             law or kind, or env options the protocol fixes.
     """
     extra = _check_env_kwargs(env_kwargs or {})
-    if spec.startswith("baseline:"):
-        law_name = spec.split(":", 1)[1]
+    if spec.startswith(("baseline:", "damping-form:")):
+        form, law_name = spec.split(":", 1)
         if law_name not in pc_names():
             raise ValueError(f"unknown PC law {law_name!r}; choose one of "
                              f"{', '.join(pc_names())}")
-        kwargs = {"pc": env_pc_for(law_name), "privileged": True, **extra}
-        return Contestant(name or law_name, "baseline", spec, kwargs,
+        if form == "baseline":
+            # The law itself: the env's compiled plug, no damping added (a = -1, alpha = 0).
+            kwargs = {"pc": law_name, **extra}
+            return Contestant(name or law_name, "law", spec, kwargs,
+                              lambda env, env_id, protocol: ConstantPolicy(-1.0))
+        if law_name in PLUG_LAWS:
+            raise ValueError(f"{law_name!r} has no damping form (no damping action expresses "
+                             f"it); score the law itself, baseline:{law_name}")
+        kwargs = {"pc": "none", "privileged": True, **extra}
+        return Contestant(name or f"{law_name}-damping-form", "damping-form", spec, kwargs,
                           lambda env, env_id, protocol: BaselinePolicy(law_name, env))
     if spec == "random":
         return Contestant(name or "random", "trivial", spec, extra,
@@ -390,8 +413,10 @@ _EPISODE_KEYS = ("seed", "return", "steps", "stability",
 
 
 def _play(contestant: Contestant, env_id: str, protocol: ScoreProtocol) -> list[dict[str, Any]]:
+    """The contestant's episodes on ``env_id``, every seed a row of one native vector env
+    (:func:`haptic_gym.evaluation.evaluate_policy`)."""
     records = evaluate_policy(contestant.name,
-                              lambda: _make_env(env_id, protocol, contestant.env_kwargs),
+                              env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
                               lambda env: contestant.make_policy(env, env_id, protocol),
                               protocol.seeds(env_id), env_id)
     return [{key: record[key] for key in ("scenario", "controller", *_EPISODE_KEYS)}

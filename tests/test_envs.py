@@ -357,8 +357,8 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
     kwargs = dict(haptic_gym.ENV_IDS["HapticGym/Randomized-v0"], privileged=True, split="test")
     records = []
     for pc in pc_names():
-        records += evaluate_policy(pc, lambda pc=pc: HapticEnv(**kwargs, pc=env_pc_for(pc)),
-                                   baseline_factory(pc), range(5), "Randomized-v0[test]")
+        records += evaluate_policy(pc, {**kwargs, "pc": env_pc_for(pc)}, baseline_factory(pc),
+                                   range(5), "Randomized-v0[test]")
     pairs = dominance_pairs(records)
     assert len(pairs) >= 20  # the property is exercised, not vacuous
     wrong = [p for p in pairs if not p["reward_agrees"]]
