@@ -401,13 +401,21 @@ def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options
         obs_2, r_2, term_2, trunc_2, info_2 = two.step(actions[t])
         np.testing.assert_array_equal(obs_1[0], obs_2[0])
         assert (r_1[0], term_1[0], trunc_1[0]) == (r_2[0], term_2[0], trunc_2[0])
+        # A finished row's step info is in final_info (Gymnasium's same-step convention; with
+        # one row the top level then has no info at all, as SyncVectorEnv's).
+        finished = term_1[0] or trunc_1[0]
+        step_1 = info_1["final_info"] if finished else info_1
+        step_2 = info_2["final_info"] if finished else info_2
         for key in (*REWARD_TERMS, "cost", "unstable", "pc_force", "position",
                     "observed_energy", "model_reference", "agent_damping"):
-            assert info_1[key][0] == info_2[key][0] and info_1[key].dtype == info_2[key].dtype
-        if term_1[0] or trunc_1[0]:
+            assert step_1[key][0] == step_2[key][0] and step_1[key].dtype == step_2[key].dtype
+            assert step_1["_" + key][0] and step_2["_" + key][0]
+        if finished:
             ended += 1
             np.testing.assert_array_equal(info_1["final_obs"][0], info_2["final_obs"][0])
-            assert info_1["final_info"]["position"][0] == info_1["position"][0]
+            assert "position" not in info_1 and not info_2["_position"][0]
+            # An autoreset must not overwrite the step's info values.
+            assert info_2["final_info"]["position"][0] == info_2["position"][0]
     assert ended >= 1
 
 

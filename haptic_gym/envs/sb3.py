@@ -51,10 +51,12 @@ class SB3VecEnv(VecEnv):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         self._actions = None
         dones = terminated | truncated
-        keys = [k for k in infos if not k.startswith("_") and not k.startswith("final")]
         out: list[dict[str, Any]] = []
         for i in range(self.num_envs):
-            info = {k: infos[k][i].item() for k in keys}
+            # A finished env's info is its last step's, which Gymnasium puts in final_info.
+            source = infos["final_info"] if dones[i] else infos
+            info = {k: v[i].item() for k, v in source.items()
+                    if not k.startswith(("_", "final"))}
             info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             if dones[i]:
                 info["terminal_observation"] = infos["final_obs"][i]

@@ -22,15 +22,25 @@ class HapticVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~haptic_gym.envs.haptic_env.HapticEnv` stepped as one batch.
 
     Same arguments, observation, action, reward and info as the single env (see its docstring),
-    plus ``num_envs`` and ``autoreset_mode``: ``SAME_STEP`` (default; a finished env is reset
-    inside the step that finished it, its last observation and info are in
-    ``infos["final_obs"]`` and ``infos["final_info"]``) or ``DISABLED`` (call
-    ``reset(options={"reset_mask": mask})`` yourself). Env ``i`` seeded with ``seed + i`` follows
-    exactly the trajectory of a single env seeded with ``seed + i``.
+    plus ``num_envs`` and ``autoreset_mode``, each of Gymnasium's three, step for step what
+    ``SyncVectorEnv`` of the single env does in the same mode (``tests/test_autoreset.py``):
+
+    - ``SAME_STEP`` (default; what SB3 needs): a finished env is reset inside the step that
+      finished it; its last observation and info are in ``infos["final_obs"]`` and
+      ``infos["final_info"]`` (masks ``_final_obs``, ``_final_info``), and its ``_key`` masks
+      at the top level are False (the values stay: they are the step's, as in ``final_info``).
+    - ``NEXT_STEP`` (Gymnasium's default; what its vector wrappers, e.g.
+      ``RecordEpisodeStatistics``, need): a finished env is reset on the next step, which
+      ignores its action and returns the new episode's first observation, reward 0, neither
+      flag and no info (its masks False).
+    - ``DISABLED``: call ``reset(options={"reset_mask": mask})`` yourself.
+
+    Env ``i`` seeded with ``seed + i`` follows exactly the trajectory of a single env seeded
+    with ``seed + i``.
 
     Raises:
         ValueError: on an unknown or out-of-range argument (:class:`EnvConfig`), a
-            ``num_envs`` below 1, ``render_mode`` or an unsupported ``autoreset_mode``; at ``reset``
+            ``num_envs`` below 1, ``render_mode`` or an unknown ``autoreset_mode``; at ``reset``
             a ``reset_mask`` of the wrong shape or the wrong number of seeds; at ``step`` a NaN,
             infinite or misshaped action.
         RuntimeError: on ``step`` before ``reset``, or (autoreset ``DISABLED``) with ended envs
@@ -51,9 +61,15 @@ class HapticVectorEnv(VectorEnv):
         checks.whole("num_envs", num_envs, 1)
         if render_mode is not None:
             raise ValueError("the vector env does not render; use the single env's rgb_array")
-        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
-        if mode not in (AutoresetMode.SAME_STEP, AutoresetMode.DISABLED):
-            raise ValueError(f"autoreset_mode must be SAME_STEP or DISABLED, got {mode!r}")
+        try:
+            mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode must be one of "
+                             f"{[m.value for m in AutoresetMode]}, got {autoreset_mode!r}") \
+                from None
+        if not isinstance(mode, AutoresetMode):
+            raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
+                             f"got {autoreset_mode!r}")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
         self.env_config = config = EnvConfig(
@@ -111,33 +127,54 @@ class HapticVectorEnv(VectorEnv):
         if self._rngs is None:
             raise RuntimeError("call reset() before step()")
         a = validate_action(actions, (self.num_envs,), clip=False)  # the step clips (or not)
-        if self.autoreset_mode == AutoresetMode.DISABLED and self._needs_reset.any():
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._needs_reset.any():
             raise RuntimeError("some envs ended and were not reset (autoreset DISABLED): call "
                                "reset(options={'reset_mask': mask}) first")
         core = self.core
         core.step(a)
         outputs = decode_outputs(core.outputs.copy())  # one copy; its rows are the outputs
         rewards, terminated, truncated = outputs.rewards, outputs.terminated, outputs.truncated
-        infos: dict[str, Any] = {}
-        every = self._every  # every env reports every key
-        for key, value in outputs.info.items():
-            infos[key] = value
-            infos["_" + key] = every
+        # Which rows report this step's info (Gymnasium's `_key` masks): every row, but a row
+        # that is reset in this step reports its reset's info instead, which is empty.
+        reporting = self._every
+        if mode == AutoresetMode.NEXT_STEP and self._needs_reset.any():
+            # The rows that ended on the last step start their next episode now, as
+            # SyncVectorEnv does: their step is discarded (reward 0, neither flag), the new
+            # episode's first observation is returned.
+            index = np.nonzero(self._needs_reset)[0]
+            core.reset_envs(index, [self._rngs[i] for i in index])
+            rewards[index] = 0.0
+            terminated, truncated = terminated.copy(), truncated.copy()
+            terminated[index] = truncated[index] = False
+            reporting = ~self._needs_reset
         done = terminated | truncated
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            reporting = ~done
+        infos: dict[str, Any] = {}
+        if reporting.any():
+            for key, value in outputs.info.items():
+                infos[key] = value
+                infos["_" + key] = reporting
         obs = core.observation.copy()
-        if done.any():
-            if self.autoreset_mode == AutoresetMode.SAME_STEP:
-                final_obs = np.full(self.num_envs, None, dtype=object)
-                index = np.nonzero(done)[0]
-                for i in index:
-                    final_obs[i] = obs[i].copy()
-                infos["final_obs"] = final_obs
-                infos["_final_obs"] = done.copy()
-                infos["final_info"] = {k: v.copy() for k, v in infos.items()
-                                       if not k.startswith(("final", "_final"))}
-                infos["_final_info"] = done.copy()
-                core.reset_envs(index, [self._rngs[i] for i in index])
-                obs = core.observation.copy()
-            else:
-                self._needs_reset |= done
+        if mode == AutoresetMode.NEXT_STEP:
+            self._needs_reset = done.copy()
+        elif mode == AutoresetMode.DISABLED:
+            self._needs_reset |= done
+        elif done.any():
+            # The finished rows' last observation and info, then their next episode.
+            index = np.nonzero(done)[0]
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in index:
+                final_obs[i] = obs[i].copy()
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done.copy()
+            final_info: dict[str, Any] = {}
+            for key, value in outputs.info.items():
+                final_info[key] = value.copy()
+                final_info["_" + key] = done.copy()
+            infos["final_info"] = final_info
+            infos["_final_info"] = done.copy()
+            core.reset_envs(index, [self._rngs[i] for i in index])
+            obs = core.observation.copy()
         return obs, rewards, terminated.copy(), truncated, infos
