@@ -58,10 +58,11 @@ def trajectories(agent_dir: Path, seed: int) -> dict[str, tuple[dict, object]]:
     runs: dict[str, tuple[dict, object]] = {}
     controllers = [("agent", agent, {k: v for k, v in agent.env_kwargs.items()
                                      if k not in ("scenario", "split")})]
-    controllers += [(pc, pc, {"privileged": True}) for pc in ("zero", "model", "model-free")]
+    # The paper's laws themselves: the env's plug, no damping added.
+    controllers += [(pc, None, {"pc": pc}) for pc in ("zero", "model", "model-free")]
     for name, policy, kwargs in controllers:
         env = HapticEnv(scenario="randomized", split="test", **kwargs)
-        actor = BaselinePolicy(policy, env) if isinstance(policy, str) else policy
+        actor = law_policy(env) if policy is None else policy
         env.log_ticks(True)
         obs, _ = env.reset(seed=seed)
         while True:

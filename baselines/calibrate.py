@@ -215,7 +215,7 @@ def calibrate_continuous(popsize: int, maxiter: int, seed: int,
 def _write_record(args: argparse.Namespace, record: dict, text: str, block: str) -> int:
     """A record of its own to ``--json``, its table printed and, with ``--readme``, into
     ``block``."""
-    write_json(args.json, record)
+    write_json(args.json, record, digits=None)  # identified parameters: every digit
     print(text)
     if args.readme is not None:
         replace_block(args.readme, block, text)
@@ -293,7 +293,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                    **{k: best[k] for k in best if k.startswith("fraction_") or k in TERMS},
                    "mode_frequency_hz": best["mode_frequency_hz"]},
     }
-    write_json(args.json, record)
+    write_json(args.json, record, digits=None)  # identified parameters: every digit
     for run in runs:
         print(f"delay {run['delay_steps']}: objective {run['objective']:.3f} "
               + ", ".join(f"{k} {run[k]:.2f}" for k in TERMS))
@@ -419,7 +419,7 @@ def _write_continuous(args: argparse.Namespace) -> int:
                   **{k: run[k] for k in run if k.startswith("fraction_") or k in TERMS},
                   "mode_frequency_hz": run["mode_frequency_hz"]},
     }
-    write_json(args.json, record)
+    write_json(args.json, record, digits=None)  # identified parameters: every digit
     text = continuous_summary(record)
     print(text)
     if args.readme is not None:

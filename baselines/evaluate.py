@@ -149,20 +149,31 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
     return "\n".join(lines)
 
 
-def _json_safe(obj: object) -> object:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
+#: Significant digits a record's floats are written with: what the computation holds from one
+#: machine to another (the same episodes on another CPU differ in the last one or two of the
+#: 17 digits a float prints with: a sum's order, a libm), so that a fresh clone regenerates
+#: the committed records byte for byte.
+RECORD_DIGITS = 12
+
+
+def _json_safe(obj: object, digits: int | None) -> object:
+    if isinstance(obj, float):
+        if not math.isfinite(obj):
+            return None
+        return obj if digits is None else float(f"{obj:.{digits}g}")
     if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_json_safe(v) for v in obj]
+        return {k: _json_safe(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v, digits) for v in obj]
     return obj
 
 
-def write_json(path: Path, payload: object) -> None:
-    """Write ``payload`` as JSON (non-finite numbers become null)."""
+def write_json(path: Path, payload: object, digits: int | None = RECORD_DIGITS) -> None:
+    """Write ``payload`` as JSON, its floats to ``digits`` significant digits (``None``: every
+    digit, for a record of parameters the library reads back exactly, as the calibration's);
+    non-finite numbers become null."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_json_safe(payload), indent=1) + "\n")
+    path.write_text(json.dumps(_json_safe(payload, digits), indent=1) + "\n")
 
 
 def write_outputs(text: str, records: Sequence[dict], json_path: Path | None,

@@ -21,6 +21,16 @@ def block_files(readme: Path) -> list[Path]:
     return [readme, *(page for page in pages if "_build" not in page.parts)]
 
 
+def _lock(stream) -> None:
+    """An exclusive lock on an open file until it is closed (none where ``fcntl`` is missing,
+    as on Windows: there run one writer at a time)."""
+    try:
+        import fcntl
+    except ImportError:
+        return
+    fcntl.flock(stream.fileno(), fcntl.LOCK_EX)
+
+
 def _replace(content: str, name: str, text: str) -> str:
     start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
     head, rest = content.split(start, 1)
@@ -43,10 +53,16 @@ def replace_block(readme: Path, name: str, text: str) -> list[Path]:
     for path in block_files(Path(readme)):
         if not path.is_file():
             continue
-        content = path.read_text()
-        if start in content and end in content:
-            path.write_text(_replace(content, name, text))
-            written.append(path)
+        # Read, replace and write under a lock on the page: the pipeline runs steps in
+        # parallel, and two of them may rewrite blocks of one page at once.
+        with open(path, "r+") as page:
+            _lock(page)
+            content = page.read()
+            if start in content and end in content:
+                page.seek(0)
+                page.write(_replace(content, name, text))
+                page.truncate()
+                written.append(path)
     if not written:
         raise ValueError(f"neither {readme} nor a page of {Path(readme).parent / 'docs'} has a "
                          f"{start} ... {end} block")

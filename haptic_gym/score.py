@@ -685,12 +685,31 @@ def _atomic_write(path: Path, text: str) -> None:
     os.replace(temporary, path)
 
 
+#: Significant digits of a written card's floats: what the computation holds from one machine
+#: to another (another CPU changes the last one or two of a float's 17), so that the same card
+#: scored on another machine is the same file.
+CARD_DIGITS = 12
+
+
+def _portable(value: Any) -> Any:
+    """``value`` with every float rounded to :data:`CARD_DIGITS` significant digits."""
+    if isinstance(value, float):
+        return float(f"{value:.{CARD_DIGITS}g}") if np.isfinite(value) else value
+    if isinstance(value, dict):
+        return {k: _portable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_portable(v) for v in value]
+    return value
+
+
 def write_card(card: dict[str, Any], folder: Path) -> None:
-    """Write ``card.json`` and ``card.md`` into ``folder`` (each replaced whole: a reader sees
-    the old file or the new one, never half of one)."""
+    """Write ``card.json`` (floats to :data:`CARD_DIGITS` significant digits) and ``card.md``
+    into ``folder`` (each replaced whole: a reader sees the old file or the new one, never half
+    of one)."""
     validate_card(card)
     folder.mkdir(parents=True, exist_ok=True)
-    _atomic_write(folder / "card.json", json.dumps(card, indent=1, sort_keys=True) + "\n")
+    _atomic_write(folder / "card.json",
+                  json.dumps(_portable(card), indent=1, sort_keys=True) + "\n")
     _atomic_write(folder / "card.md", markdown_card(card))
 
 

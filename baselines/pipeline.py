@@ -1,0 +1,389 @@
+"""The full reproduction as a pipeline: every generated block and record, each step with its
+inputs and outputs declared, run by doit.
+
+    python -m baselines.pipeline                 # run what is out of date (2 at a time)
+    python -m baselines.pipeline --dry-run       # say what would run, and why, running nothing
+    python -m baselines.pipeline references      # the expensive references too, where stale
+    python -m baselines.pipeline DOIT-ARGS ...   # anything doit takes (list, info STEP, ...)
+
+Why doit (pydoit): a pipeline of Python commands whose inputs are source files, data and other
+steps' outputs, in plain Python, with nothing to install beside it (Snakemake brings a DSL and
+dozens of packages; DVC wants its own repository layout and a cache). Its up-to-date check is
+pluggable: this one (:class:`ContentChecker`) compares each input's **content** (MD5) with the
+content it had when the step last ran, never its modification time, so the state file
+(:data:`STATE_FILE`, committed) says the same on every clone: on a fresh clone the shipped
+outputs are up to date, and a step reruns when, and only when, an input's content changed.
+
+Two groups of steps (:data:`STEPS`):
+
+- ``main``: the tables, figures, agents, cards and leaderboard (minutes). Their inputs are the
+  step's command module and every repository module it imports, directly or not, and the data
+  they read.
+- ``reference``: the expensive or machine-specific references (the calibration, the learning
+  diagnosis, the throughput and latency benches, the soak, the mutation sample). Their inputs
+  are their own script and the modules of the model they measure, named with the step (a
+  change elsewhere in the library does not make hours of training stale; a change to what they
+  measure does). They run only when asked (``references``); ``manual`` ones (the mutation
+  sample, which needs worktrees and workers) print their commands instead.
+
+The default run also writes the time each step took (:data:`TIMINGS_FILE`) and the
+``pipeline-timings`` block of the reproducing guide.
+"""
+
+from __future__ import annotations
+
+import ast
+import glob
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from doit.dependency import FileChangedChecker
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The pipeline's state: each step's inputs' content when it last ran (committed).
+STATE_FILE = "baselines/results/pipeline-state.json"
+#: The seconds each step took when it last ran, and on what machine.
+TIMINGS_FILE = "baselines/results/pipeline-timings.json"
+#: Generated-looking blocks that no step writes: hand-written text a test checks.
+HAND_WRITTEN_BLOCKS = {
+    "score-example": "the own-controller guide's example, run by tests/test_score.py",
+    "name": "the reproducing guide's own mention of the block syntax",
+}
+_PACKAGES = ("haptic_gym", "baselines", "agents")
+
+
+@dataclass(frozen=True)
+class Step:
+    """One step of the pipeline.
+
+    Attributes:
+        name: the doit task's name.
+        command: what runs, after ``python -m``.
+        blocks: the generated blocks it writes (README and docs pages).
+        outputs: the files it writes (glob patterns, relative to the repository).
+        inputs: the data it reads (glob patterns): other steps' outputs, shipped agents.
+        code: for a ``main`` step, none (its command module and all it imports are its code);
+            for a ``reference`` step, the modules of what it measures.
+        group: ``main`` or ``reference``.
+        manual: a step that does not run from here (its ``command`` is printed instead).
+        cost: what it takes, for the listing.
+    """
+
+    name: str
+    command: tuple[str, ...]
+    blocks: tuple[str, ...]
+    outputs: tuple[str, ...]
+    inputs: tuple[str, ...] = ()
+    code: tuple[str, ...] = ()
+    group: str = "main"
+    manual: bool = False
+    cost: str = ""
+
+
+def _law_blocks() -> tuple[str, ...]:
+    from haptic_gym.laws import pc_names
+
+    return tuple(f"rows-{law}" for law in pc_names())
+
+
+_SIMULATOR = ("haptic_gym/physics.py", "haptic_gym/friction.py", "haptic_gym/params.py",
+              "haptic_gym/virtual_env.py", "haptic_gym/passivity.py", "haptic_gym/laws.py",
+              "haptic_gym/servo.py", "haptic_gym/kernel.py", "haptic_gym/scenarios.py",
+              "haptic_gym/splits.py", "haptic_gym/batch.py", "haptic_gym/claims.py",
+              "haptic_gym/metrics.py")
+_ENV = (*_SIMULATOR, "haptic_gym/task.py", "haptic_gym/envs/core.py",
+        "haptic_gym/envs/config.py", "haptic_gym/envs/haptic_env.py",
+        "haptic_gym/envs/vector.py", "haptic_gym/envs/sb3.py")
+_CARDS_AND_AGENTS = ("agents/reference/*", "agents/runs/*/*", "agents/runs/*/*/*")
+
+
+def steps() -> tuple[Step, ...]:
+    """The pipeline's steps, in the order the reproducing guide lists them."""
+    return (
+        Step("calibrate", ("baselines.calibrate", "--json", "baselines/results/calibration.json"),
+             (), ("baselines/results/calibration.json",), code=("baselines/calibrate.py",
+                                                                *_SIMULATOR),
+             group="reference", cost="about 10 min"),
+        Step("calibrate-delay", ("baselines.calibrate", "--continuous-delay", "--json",
+                                 "baselines/results/calibration_delay.json", "--readme",
+                                 "README.md"),
+             ("calibration-delay",), ("baselines/results/calibration_delay.json",),
+             code=("baselines/calibrate.py", *_SIMULATOR), group="reference",
+             cost="about 10 min"),
+        Step("calibrate-profile", ("baselines.calibrate", "--delay-profile", "--json",
+                                   "baselines/results/calibration_profile.json", "--readme",
+                                   "README.md"),
+             ("calibration-profile",), ("baselines/results/calibration_profile.json",),
+             inputs=("baselines/results/calibration.json",),
+             code=("baselines/calibrate.py", *_SIMULATOR), group="reference",
+             cost="a few minutes"),
+        Step("calibrate-predictions", ("baselines.calibrate", "--predictions", "--json",
+                                       "baselines/results/claims_by_delay.json", "--readme",
+                                       "README.md"),
+             ("calibration-predictions",), ("baselines/results/claims_by_delay.json",),
+             inputs=("baselines/results/calibration.json",
+                     "baselines/results/calibration_delay.json"),
+             code=("baselines/calibrate.py", *_SIMULATOR), group="reference", cost="3 min"),
+        Step("benchmark", ("baselines.benchmark", "--readme", "README.md"),
+             ("headline", "benchmark", *_law_blocks(), "returns"),
+             ("baselines/results/baselines.md", "baselines/results/baselines.json",
+              "baselines/results/claims.json", "baselines/results/returns.md",
+              "baselines/results/figures/fig*.png"),
+             inputs=("baselines/results/calibration.json",), cost="about 1 min"),
+        Step("maps", ("baselines.maps", "--readme", "README.md"), ("maps", "zwidth"),
+             ("baselines/results/maps.json", "baselines/results/figures/map_*.png"),
+             cost="about 2 min"),
+        Step("agents-evaluate", ("agents.evaluate", "--agent", "agents/reference", "--seeds",
+                                 "20", "--readme", "README.md", "--json",
+                                 "baselines/results/agents.json"),
+             ("agents",), ("baselines/results/agents.json",), inputs=("agents/reference/*",),
+             cost="about 1 min"),
+        Step("agents-report", ("agents.report", "agents/runs/*", "--readme", "README.md",
+                               "--json", "baselines/results/report.json", "--figures",
+                               "agents/figures"),
+             ("report",), ("baselines/results/report.json", "agents/figures/iqm.png",
+                           "agents/figures/profiles.png"),
+             inputs=("agents/runs/*/*", "agents/runs/*/*/*"), cost="a few minutes"),
+        Step("agents-figures", ("agents.figures", "--curves", "agents/runs/*", "--policy",
+                                "agents/reference", "--out", "agents/figures", "--readme",
+                                "README.md"),
+             ("curves",), ("agents/figures/learning_curves.png",
+                           "agents/figures/policy_damping.png"),
+             inputs=_CARDS_AND_AGENTS, cost="under a minute"),
+        Step("cards", ("baselines.cards", "--readme", "README.md"),
+             ("leaderboard-top", "leaderboard"),
+             ("LEADERBOARD.md", "baselines/results/cards/*/card.json",
+              "baselines/results/cards/*/card.md"),
+             inputs=(*_CARDS_AND_AGENTS, "baselines/results/cards/submitted/*/card.json"),
+             cost="a few minutes"),
+        Step("bench", ("baselines.bench", "--json", "baselines/results/bench.json", "--readme",
+                       "README.md"),
+             ("bench",), ("baselines/results/bench.json",),
+             code=("baselines/bench.py", *_ENV), group="reference",
+             cost="several minutes, machine-specific"),
+        Step("delay-bench", ("baselines.bench", "--fractional-delay", "--readme", "README.md"),
+             ("delay-bench",), (), code=("baselines/bench.py", *_SIMULATOR),
+             group="reference", cost="a few minutes, machine-specific"),
+        Step("latency", ("agents.export", "agents/reference", "--bench", "--readme",
+                         "README.md"),
+             ("latency",), ("agents/reference/policy_numpy.npz",),
+             inputs=("agents/reference/model.zip",),
+             code=("agents/export.py", "haptic_gym/numpy_policy.py"), group="reference",
+             cost="a minute, machine-specific"),
+        Step("diagnosis", ("agents.diagnose", "--seeds", "0", "1", "2", "--budget", "2000000",
+                           "--readme", "README.md"),
+             ("diagnosis",), ("agents/diagnosis/diagnosis.json", "agents/diagnosis/diagnosis.md"),
+             code=("agents/diagnose.py", "agents/train.py", *_ENV), group="reference",
+             cost="hours"),
+        Step("soak", ("baselines.soak", "--minutes", "10", "--readme", "README.md"),
+             ("soak",), (), code=("baselines/soak.py", *_ENV), group="reference",
+             cost="10 min"),
+        Step("mutation", ("baselines.mutation", "report", "--session", "../mutation",
+                          "--readme", "README.md"),
+             ("mutation",), (), code=("baselines/mutation.py", *_SIMULATOR, "haptic_gym/task.py"),
+             group="reference", manual=True,
+             cost="about an hour on 2 workers: the reproducing guide's commands"),
+    )
+
+
+def local_imports(module_file: Path) -> set[Path]:
+    """The repository's modules ``module_file`` imports, directly or through others (its
+    absolute imports of :data:`_PACKAGES`, read from the source, nothing executed)."""
+    found: set[Path] = set()
+    todo = [module_file]
+    while todo:
+        tree = ast.parse(todo.pop().read_text())
+        names: set[str] = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                names |= {alias.name for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.add(node.module)
+                names |= {f"{node.module}.{alias.name}" for alias in node.names}
+        for name in names:
+            if name.split(".")[0] not in _PACKAGES:
+                continue
+            base = ROOT / name.replace(".", "/")
+            for path in (base.with_suffix(".py"), base / "__init__.py"):
+                if path.is_file() and path not in found:
+                    found.add(path)
+                    todo.append(path)
+                    # A package's modules import through its __init__: its parents count too.
+            for parent in base.parents:
+                init = parent / "__init__.py"
+                if parent != ROOT and init.is_file() and init not in found \
+                        and ROOT in init.parents:
+                    found.add(init)
+                    todo.append(init)
+    return found
+
+
+def _module_file(module: str) -> Path:
+    base = ROOT / module.replace(".", "/")
+    return base.with_suffix(".py") if base.with_suffix(".py").is_file() else base / "__init__.py"
+
+
+def _expand(patterns: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    for pattern in patterns:
+        out += sorted(p for p in glob.glob(pattern, root_dir=ROOT) if (ROOT / p).is_file())
+    return list(dict.fromkeys(out))
+
+
+def step_inputs(step: Step) -> list[str]:
+    """Every file ``step`` reads, relative to the repository: its code and its data."""
+    if step.group == "main":
+        module = _module_file(step.command[0])
+        code = {module, *local_imports(module)}
+        files = sorted(str(p.relative_to(ROOT)) for p in code)
+    else:
+        files = list(step.code)
+    outputs = set(_expand(step.outputs))
+    return [f for f in dict.fromkeys([*files, *_expand(step.inputs)]) if f not in outputs]
+
+
+class ContentChecker(FileChangedChecker):
+    """doit's up-to-date check by content alone: an input is unchanged when its MD5 is the one
+    recorded when the step last ran (no modification time is stored or compared, so the
+    committed state holds on every clone)."""
+
+    def check_modified(self, file_path: str, file_stat: os.stat_result, state) -> bool:
+        return state != _md5(file_path)
+
+    def get_state(self, dep: str, current_state):
+        md5 = _md5(dep)
+        return None if current_state == md5 else md5
+
+
+def _md5(path: str) -> str:
+    return hashlib.md5(Path(path).read_bytes()).hexdigest()
+
+
+_TIMINGS_LOCK = threading.Lock()
+
+
+def _argv(step: Step) -> list[str]:
+    """The step's command, its ``agents/runs/*`` patterns expanded as a shell would."""
+    argv: list[str] = []
+    for word in step.command:
+        matches = sorted(glob.glob(word, root_dir=ROOT)) if "*" in word else []
+        argv += matches or [word]
+    return [sys.executable, "-m", *argv]
+
+
+def run_step(step: Step) -> bool:
+    """Run ``step``'s command in the repository and record how long it took."""
+    if step.manual:
+        print(f"{step.name} does not run from the pipeline ({step.cost}); its last command: "
+              f"python -m {' '.join(step.command)}")
+        return False
+    started = time.perf_counter()
+    result = subprocess.run(_argv(step), cwd=ROOT, check=False)
+    seconds = time.perf_counter() - started
+    if result.returncode != 0:
+        print(f"{step.name} failed (exit {result.returncode})", file=sys.stderr)
+        return False
+    with _TIMINGS_LOCK:
+        path = ROOT / TIMINGS_FILE
+        timings = json.loads(path.read_text()) if path.is_file() else {"steps": {}}
+        timings["steps"][step.name] = round(seconds, 1)
+        timings["machine"] = {"cores": os.cpu_count(), "python": sys.version.split()[0]}
+        path.write_text(json.dumps(timings, indent=1, sort_keys=True) + "\n")
+    return True
+
+
+def timings_block() -> str:
+    """The ``pipeline-timings`` block: each step's last time, in the order of :func:`steps`."""
+    path = ROOT / TIMINGS_FILE
+    timings = json.loads(path.read_text()) if path.is_file() else {"steps": {}}
+    lines = ["Each step's wall time when it last ran (`python -m baselines.pipeline` writes "
+             f"them to `{TIMINGS_FILE}` and this table; "
+             f"{timings.get('machine', {}).get('cores', '?')} cores):", "",
+             "| step | group | seconds | what it writes |", "|---|---|---|---|"]
+    for step in steps():
+        seconds = timings["steps"].get(step.name)
+        shown = f"{seconds:.0f}" if seconds is not None else f"not run here ({step.cost})"
+        writes = ", ".join([*(f"`{b}`" for b in step.blocks if not b.startswith("rows-")),
+                            *(["`rows-LAW`"] if any(b.startswith("rows-")
+                                                    for b in step.blocks) else [])])
+        lines.append(f"| `{step.name}` | {step.group} | {shown} | {writes or '(records only)'} |")
+    main = [timings["steps"][s.name] for s in steps()
+            if s.group == "main" and s.name in timings["steps"]]
+    lines += ["", f"The main group's steps add up to {sum(main):.0f} s; run two at a time, "
+                  f"the pipeline takes less."]
+    return "\n".join(lines)
+
+
+def write_timings_block() -> bool:
+    from baselines.reporting import replace_block
+
+    replace_block(ROOT / "README.md", "pipeline-timings", timings_block())
+    return True
+
+
+def tasks() -> dict:
+    """The doit task generators, one per step, and the timings block after the main ones."""
+    out: dict = {}
+    for step in steps():
+        def task(step: Step = step) -> dict:
+            return {"basename": step.name,
+                    "doc": f"{step.group}: {' '.join(step.command[:1])} ({step.cost})",
+                    "actions": [(run_step, [step])],
+                    "file_dep": step_inputs(step),
+                    "targets": _expand(step.outputs),
+                    "verbosity": 2}
+        out[f"task_{step.name.replace('-', '_')}"] = task
+    main_steps = [s.name for s in steps() if s.group == "main"]
+
+    def task_timings() -> dict:
+        return {"basename": "timings", "doc": "main: the pipeline-timings block",
+                "actions": [write_timings_block], "task_dep": main_steps,
+                "file_dep": [TIMINGS_FILE] if (ROOT / TIMINGS_FILE).is_file() else [],
+                "verbosity": 2}
+    out["task_timings"] = task_timings
+    out["DOIT_CONFIG"] = {"dep_file": STATE_FILE, "backend": "json",
+                          "check_file_uptodate": ContentChecker,
+                          "default_tasks": [*main_steps, "timings"],
+                          "num_process": 2, "par_type": "thread", "verbosity": 2}
+    return out
+
+
+def dry_run() -> list[tuple[str, str]]:
+    """``(step, reason)`` for every step that would run, asking doit and running nothing."""
+    from doit.cmd_base import ModuleTaskLoader
+    from doit.doit_cmd import DoitMain
+
+    os.chdir(ROOT)
+    loader = ModuleTaskLoader(tasks())
+    main = DoitMain(loader)
+    print("what `python -m baselines.pipeline` would run (R) and what is up to date (U); "
+          "reference steps run with `references`:")
+    return main.run(["list", "--all", "--status", "--sort", "definition"])
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from doit.cmd_base import ModuleTaskLoader
+    from doit.doit_cmd import DoitMain
+
+    args = list(sys.argv[1:] if argv is None else argv)
+    os.chdir(ROOT)
+    if args[:1] == ["--dry-run"]:
+        return dry_run()
+    if args[:1] == ["--help"] or args[:1] == ["-h"]:
+        print(__doc__)
+        return 0
+    if args[:1] == ["references"]:
+        args = ["run", *(s.name for s in steps() if s.group == "reference" and not s.manual)]
+    return DoitMain(ModuleTaskLoader(tasks())).run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
