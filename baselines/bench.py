@@ -2,6 +2,7 @@
 
     python -m baselines.bench [--json PATH] [--seconds S] [--scaling N ...] [--main-job]
     python -m baselines.bench --fractional-delay [--json PATH] [--readme README.md]
+    python -m baselines.bench --scoring [--json PATH] [--readme README.md]
 
 Measures single-env steps/s of ``HapticGym/WallContact-v0`` against ``Pendulum-v1`` and
 ``CartPole-v1``, and vector env-steps/s at 1, 64 and 1024 envs against Gymnasium's
@@ -22,11 +23,14 @@ divided by its size; the throughput is stepped within the first episodes, resets
 with ``--main-job`` the wall time of the main job's baseline half (``python -m
 baselines.benchmark``, into a temporary directory). ``--fractional-delay`` times the tick with
 a delay of 1.3 samples against the calibrated one sample instead, side by side.
+``--scoring`` times the scoring of a policy (:data:`SCORING_POLICIES`) with the batched
+evaluation against the single-env loop it replaced, side by side.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -375,6 +379,82 @@ def report(result: dict) -> str:
     return "\n".join(lines)
 
 
+#: The policies ``--scoring`` times: the shipped agent (NumPy export, a decision every 10
+#: ticks), a law itself and its damping form (a decision every tick).
+SCORING_POLICIES = ("agents/reference", "baseline:zero", "damping-form:zero")
+
+
+def _single_env_evaluate(name: str, env_kwargs: dict, make_policy: Callable, seeds: Sequence,
+                         scenario_label: str) -> list[dict]:
+    """The loop the batched evaluation replaced, the peer of ``--scoring``: one single env,
+    one episode after another (:func:`haptic_gym.evaluation.run_episode`)."""
+    from haptic_gym.envs.haptic_env import HapticEnv
+    from haptic_gym.evaluation import run_episode
+
+    env = HapticEnv(**env_kwargs)
+    policy = make_policy(env)
+    return [{"scenario": scenario_label, "controller": name, "seed": int(seed),
+             **run_episode(env, policy, int(seed))} for seed in seeds]
+
+
+def scoring_times(specs: Sequence[str] = SCORING_POLICIES, rounds: int = 1) -> dict:
+    """Seconds to score each policy under protocol v1 (its episodes, then the whole card) with
+    the batched evaluation and with the single-env loop, alternating, in one process; the
+    references are played first, once, as a scoring run plays them once. Each pair's cards
+    must be the same card (checked), so the two time the same work."""
+    from unittest import mock
+
+    from haptic_gym import score as scoring
+
+    protocol = scoring.get_protocol(scoring.PROTOCOL)
+    scoring.score_many([scoring.resolve("random")], protocol)  # references, compiled kernels
+    out = {}
+    for spec in specs:
+        contestant = scoring.resolve(spec)
+        jobs = [(contestant, env_id) for env_id in protocol.env_ids]
+        times: dict[str, dict[str, list[float]]] = {"batched": {"episodes": [], "card": []},
+                                                    "single": {"episodes": [], "card": []}}
+        cards = {}
+        for _ in range(rounds):
+            for mode in ("single", "batched"):
+                patch = (mock.patch.object(scoring, "evaluate_policy", _single_env_evaluate)
+                         if mode == "single" else contextlib.nullcontext())
+                with patch:
+                    started = time.perf_counter()
+                    scoring._run(jobs, protocol, 1, False)
+                    times[mode]["episodes"].append(time.perf_counter() - started)
+                    started = time.perf_counter()
+                    cards[mode] = scoring.score(contestant, protocol)
+                    times[mode]["card"].append(time.perf_counter() - started)
+        same = json.dumps(cards["single"], sort_keys=True) == json.dumps(cards["batched"],
+                                                                          sort_keys=True)
+        if not same:
+            raise RuntimeError(f"{spec}: the batched card differs from the single loop's")
+        out[spec] = {mode: {part: float(np.median(v)) for part, v in parts.items()}
+                     for mode, parts in times.items()}
+    return out
+
+
+def scoring_report(times: dict) -> str:
+    """The ``scoring-bench`` block: per policy, single-env loop against batched evaluation."""
+    lines = ["Scoring one policy under protocol v1 (100 held-out episodes, references "
+             "played once beforehand), the single-env loop against the batched evaluation, "
+             "in one run (`python -m baselines.bench --scoring --readme README.md`; the same "
+             "card both ways, checked):", "",
+             "| policy | episodes: single loop [s] | episodes: batched [s] | ratio | "
+             "card: single loop [s] | card: batched [s] | ratio |",
+             "|---|---|---|---|---|---|---|"]
+    for spec, modes in times.items():
+        single, batched = modes["single"], modes["batched"]
+        lines.append(f"| `{spec}` | {single['episodes']:.1f} | {batched['episodes']:.1f} | "
+                     f"{single['episodes'] / batched['episodes']:.1f} | "
+                     f"{single['card']:.1f} | {batched['card']:.1f} | "
+                     f"{single['card'] / batched['card']:.1f} |")
+    lines += ["", "A card's time beyond its episodes is the statistics (rliable's stratified "
+                  "bootstrap, 2000 replications of every interval), the same both ways."]
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -390,6 +470,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="skip the fresh-process first-step (compile) times")
     parser.add_argument("--main-job", action="store_true",
                         help="also time python -m baselines.benchmark")
+    parser.add_argument("--scoring", action="store_true",
+                        help="only the time to score a policy, batched evaluation against the "
+                             "single-env loop (the scoring-bench block with --readme)")
     parser.add_argument("--fractional-delay", action="store_true",
                         help="only the tick with a fractional delay against the whole-sample "
                              "one (the README's delay-bench block with --readme)")
@@ -403,6 +486,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if any(n < 1 for n in args.scaling):
         print("error: --scaling sizes must be >= 1", file=sys.stderr)
         return 2
+    if args.scoring:
+        times = scoring_times()
+        print(scoring_report(times))
+        if args.json:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(times, indent=1) + "\n")
+        if args.readme:
+            replace_block(args.readme, "scoring-bench", scoring_report(times))
+        return 0
     if args.fractional_delay:
         delay = fractional_delay(args.seconds, args.rounds)
         print(fractional_delay_report(delay))

@@ -172,6 +172,10 @@ def steps() -> tuple[Step, ...]:
         Step("delay-bench", ("baselines.bench", "--fractional-delay", "--readme", "README.md"),
              ("delay-bench",), (), code=("baselines/bench.py", *_SIMULATOR),
              group="reference", cost="a few minutes, machine-specific"),
+        Step("scoring-bench", ("baselines.bench", "--scoring", "--readme", "README.md"),
+             ("scoring-bench",), (), code=("baselines/bench.py", "haptic_gym/score.py",
+                                           "haptic_gym/evaluation.py", *_ENV),
+             group="reference", cost="about 5 min, machine-specific"),
         Step("latency", ("agents.export", "agents/reference", "--bench", "--readme",
                          "README.md"),
              ("latency",), ("agents/reference/policy_numpy.npz",),
@@ -370,19 +374,24 @@ def dry_run() -> list[tuple[str, str]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import argparse
+
     from doit.cmd_base import ModuleTaskLoader
     from doit.doit_cmd import DoitMain
 
-    args = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.pipeline", description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Any other arguments go to doit (e.g. `list`, `info STEP`, `run STEP`).")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="list every step, R where it would run, U where up to date")
+    own, rest = parser.parse_known_args(argv)
     os.chdir(ROOT)
-    if args[:1] == ["--dry-run"]:
+    if own.dry_run:
         return dry_run()
-    if args[:1] == ["--help"] or args[:1] == ["-h"]:
-        print(__doc__)
-        return 0
-    if args[:1] == ["references"]:
-        args = ["run", *(s.name for s in steps() if s.group == "reference" and not s.manual)]
-    return DoitMain(ModuleTaskLoader(tasks())).run(args)
+    if rest[:1] == ["references"]:
+        rest = ["run", *(s.name for s in steps() if s.group == "reference" and not s.manual)]
+    return DoitMain(ModuleTaskLoader(tasks())).run(rest)
 
 
 if __name__ == "__main__":
