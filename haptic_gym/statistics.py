@@ -6,6 +6,7 @@ scenario and controller. Used by ``agents.report`` and the score card
 
 from __future__ import annotations
 
+import functools
 import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -15,8 +16,8 @@ import numpy as np
 
 from haptic_gym.metrics import STABILITY_CLASSES, TABLE_METRICS
 
-__all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "METRICS", "aggregate", "interval", "iqm",
-           "paired", "probability_of_improvement", "score_matrix", "seeded_bootstrap"]
+__all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "METRICS", "aggregate", "interval", "intervals",
+           "iqm", "paired", "probability_of_improvement", "score_matrix", "seeded_bootstrap"]
 
 #: (record key, label, scale) of the IQM columns: the score, the active energy generated, then
 #: the baseline table's physical metrics that apply to every scenario (lower is better for each).
@@ -102,6 +103,85 @@ def interval(scores: dict[str, np.ndarray], func,
     return {k: (float(points[k][0]), float(cis[k][0][0]), float(cis[k][1][0])) for k in points}
 
 
+@functools.lru_cache(maxsize=8)
+def _bootstrap_indices(shapes: tuple[tuple[int, int], ...],
+                       reps: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The indices :func:`interval` draws for score matrices of ``shapes`` ``(runs, tasks)``,
+    in order: rliable 1.2's stratified bootstrap with ``task_bootstrap=True`` draws, each
+    replication, a run for every cell (``np.random.choice(runs, (runs, tasks))``) and a task
+    for every column (``np.random.choice(tasks, (1, tasks))``) from NumPy's global generator,
+    seeded once per call (:func:`seeded_bootstrap`); these are those draws, replayed.
+
+    Returns:
+        Per shape ``(run_index (reps, runs, tasks), task_index (reps, 1, tasks))``.
+    """
+    out = []
+    with seeded_bootstrap():
+        for runs, tasks in shapes:
+            run_index = np.empty((reps, runs, tasks), dtype=np.int64)
+            task_index = np.empty((reps, 1, tasks), dtype=np.int64)
+            for rep in range(reps):
+                run_index[rep] = np.random.choice(runs, (runs, tasks), replace=True)  # noqa: NPY002
+                task_index[rep] = np.random.choice(tasks, (1, tasks), replace=True)  # noqa: NPY002
+            run_index.flags.writeable = task_index.flags.writeable = False  # cached
+            out.append((run_index, task_index))
+    return out
+
+
+#: The interval's percentiles as arch computes them for a two-sided 95% interval.
+_ALPHA = (1.0 - 0.95) / 2
+_PERCENTILES = [100 * _ALPHA, 100 * (1.0 - _ALPHA)]
+
+
+def _replicated(matrix: np.ndarray, indices: tuple[np.ndarray, np.ndarray],
+                statistic: str) -> np.ndarray:
+    """``statistic`` (``"iqm"`` or ``"mean"``) of every bootstrap replication of ``matrix``,
+    ``(reps,)``: the arithmetic of :func:`iqm` and of ``np.mean`` on each resampled matrix,
+    one row per replication (equality with rliable tested)."""
+    run_index, task_index = indices
+    resampled = matrix[run_index, task_index].reshape(run_index.shape[0], -1)
+    if statistic == "mean":
+        return resampled.mean(axis=1)
+    ordered = np.sort(resampled, axis=1)
+    cut = int(0.25 * ordered.shape[1])
+    return ordered[:, cut:ordered.shape[1] - cut].mean(axis=1)
+
+
+def intervals(scores: dict[str, dict[str, np.ndarray]], statistic: str,
+              reps: int = BOOTSTRAP_REPS) -> dict[str, dict[str, tuple[float, float, float]]]:
+    """:func:`interval` of many score sets at once, to the bit: ``{key: {name: (point, lo,
+    hi)}}`` for ``scores`` ``{key: {name: (runs, tasks) matrix}}`` whose keys share the names
+    and each name's shape (the metrics of one scenario's controllers), ``statistic`` the
+    interquartile mean (``"iqm"``, :func:`iqm`) or the mean (``"mean"``).
+
+    Every call of :func:`interval` seeds the same generator, so score sets of the same shapes
+    draw the same indices: they are drawn once here (:func:`_bootstrap_indices`) and every set
+    is resampled with them in one array operation, not thousands of rliable calls.
+
+    Raises:
+        ValueError: on another statistic, or keys whose names or shapes differ.
+    """
+    if statistic not in ("iqm", "mean"):
+        raise ValueError(f"statistic must be 'iqm' or 'mean', got {statistic!r}")
+    if not scores:
+        return {}
+    first = next(iter(scores.values()))
+    shapes = [tuple(np.shape(m)) for m in first.values()]
+    for key, sets in scores.items():
+        if list(sets) != list(first) or [tuple(np.shape(m)) for m in sets.values()] != shapes:
+            raise ValueError(f"score set {key!r}: its names or shapes differ from the first's")
+    indices = _bootstrap_indices(tuple(shapes), reps)
+    point = iqm if statistic == "iqm" else (lambda x: np.array([np.mean(x)]))
+    out: dict[str, dict[str, tuple[float, float, float]]] = {}
+    for key, sets in scores.items():
+        out[key] = {}
+        for (name, matrix), drawn in zip(sets.items(), indices, strict=True):
+            matrix = np.asarray(matrix, dtype=float)
+            low, high = np.percentile(_replicated(matrix, drawn, statistic), _PERCENTILES)
+            out[key][name] = (float(point(matrix)[0]), float(low), float(high))
+    return out
+
+
 def paired(learned: np.ndarray, baseline: np.ndarray) -> np.ndarray:
     """``(runs, episodes, 2)``: a learned method's runs beside a one-run baseline repeated, so
     that rliable's stratified bootstrap resamples episodes and runs of the pair together (a
@@ -135,7 +215,6 @@ def aggregate(records: Sequence[dict], reps: int = BOOTSTRAP_REPS) -> dict[str, 
     """
     if isinstance(reps, bool) or not isinstance(reps, int) or reps < 100:
         raise ValueError(f"bootstrap reps must be an integer >= 100, got {reps!r}")
-    mean = lambda x: np.array([np.mean(x)])  # noqa: E731
     out: dict[str, Any] = {}
     for scenario in dict.fromkeys(r["scenario"] for r in records):
         # The stability class as one indicator per class, so its fractions bootstrap alike.
@@ -151,16 +230,18 @@ def aggregate(records: Sequence[dict], reps: int = BOOTSTRAP_REPS) -> dict[str, 
                      for c in controllers},
             "episodes": len({r["seed"] for r in here}),
             "bootstrap_reps": reps,
-            "iqm": {key: interval({c: score_matrix(here, scenario, c, key)
-                                    for c in controllers}, iqm, reps)
-                    for key, _, _ in METRICS},
-            "classes": {cls: interval({c: score_matrix(here, scenario, c, f"is_{cls}")
-                                        for c in controllers}, mean, reps)
-                        for cls in STABILITY_CLASSES},
-            # The mean keeps the costly unstable episodes the IQM trims.
-            "mean_return": interval({c: score_matrix(here, scenario, c, "return")
-                                      for c in controllers}, mean, reps),
+            "iqm": intervals({key: {c: score_matrix(here, scenario, c, key)
+                                     for c in controllers} for key, _, _ in METRICS},
+                             "iqm", reps),
         }
+        # The mean keeps the costly unstable episodes the IQM trims.
+        means = intervals({**{f"is_{cls}": {c: score_matrix(here, scenario, c, f"is_{cls}")
+                                            for c in controllers}
+                              for cls in STABILITY_CLASSES},
+                           "return": {c: score_matrix(here, scenario, c, "return")
+                                      for c in controllers}}, "mean", reps)
+        entry["classes"] = {cls: means[f"is_{cls}"] for cls in STABILITY_CLASSES}
+        entry["mean_return"] = means["return"]
         improvement: dict[str, dict[str, tuple[float, float, float]]] = {m: {} for m in learned}
         for m in learned:
             for b in baselines:

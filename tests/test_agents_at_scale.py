@@ -189,6 +189,29 @@ def test_fast_statistics_equal_rliables(runs: int, episodes: int, seed: int,
         metrics.probability_of_improvement(x, y), rel=1e-12, abs=1e-12)
 
 
+@settings(max_examples=25, deadline=None)
+@given(runs=st.lists(st.integers(1, 5), min_size=1, max_size=3), episodes=st.integers(1, 12),
+       seed=st.integers(0, 10**6), levels=st.integers(2, 50))
+def test_the_vectorised_intervals_are_rliables_to_the_bit(runs: list[int], episodes: int,
+                                                          seed: int, levels: int) -> None:
+    """``intervals`` (the bootstrap's indices drawn once for every metric) gives each score set
+    what one rliable call per set gives (``interval``), point and bounds, to the bit."""
+    from haptic_gym.statistics import interval, intervals
+
+    rng = np.random.default_rng(seed)
+    sets = {key: {f"c{i}": rng.integers(0, levels, size=(r, episodes)).astype(float)
+                  for i, r in enumerate(runs)} for key in ("return", "is_stable")}
+    mean = lambda x: np.array([np.mean(x)])  # noqa: E731
+    for statistic, func in (("iqm", report.iqm), ("mean", mean)):
+        fast = intervals(sets, statistic, reps=150)
+        for key, scores in sets.items():
+            assert fast[key] == interval(scores, func, reps=150), (statistic, key)
+    with pytest.raises(ValueError, match="statistic"):
+        intervals(sets, "median")
+    with pytest.raises(ValueError, match="shapes differ"):
+        intervals({"a": {"c0": np.zeros((1, 3))}, "b": {"c0": np.zeros((2, 3))}}, "mean")
+
+
 def test_clearance_sorts_baselines_by_where_their_intervals_lie() -> None:
     entry = {"learned": ["ppo"], "baselines": ["a", "b", "c"], "runs": {"ppo": 5},
              "iqm": {"return": {"ppo": (0.0, -1.0, 1.0), "a": (-5.0, -6.0, -2.0),
