@@ -20,7 +20,7 @@ TOOLS = ("baselines.benchmark", "baselines.evaluate", "baselines.figures", "base
          "baselines.calibrate", "baselines.soak", "baselines.bench", "baselines.mutation",
          "agents.sweep", "agents.train", "agents.select", "agents.evaluate", "agents.report",
          "agents.diagnose", "agents.figures", "agents.video", "agents.export",
-         "baselines.cards")
+         "baselines.cards", "baselines.pipeline")
 
 
 def _summary(module: str) -> str | None:

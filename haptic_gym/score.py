@@ -560,6 +560,7 @@ def score_many(contestants: Sequence[Contestant | str], protocol: ScoreProtocol 
             "episodes": [{"env_id": env_id, **{k: _plain(r[k]) for k in _EPISODE_KEYS}}
                          for env_id in protocol.env_ids for r in played[env_id]],
         }
+        card = _portable(card)  # the record as written: what another machine writes too
         validate_card(card)
         cards.append(card)
     return cards

@@ -19,6 +19,9 @@ from haptic_gym.evaluation import _episode_fingerprint, env_kwargs_for
 from haptic_gym.score import ScoreProtocol, _overall_interval, score
 
 DT = 5e-4
+#: A card keeps 12 significant digits (``haptic_gym.score.CARD_DIGITS``): what a number
+#: recomputed from its rounded episodes agrees with it to.
+CARD_PRECISION = 1e-11
 
 
 @settings(max_examples=300, deadline=None)
@@ -101,8 +104,8 @@ def test_the_normalised_score_is_of_the_mean_return_not_the_iqm(four_episode_car
     expected = 100.0 * (returns.mean() - lower) / (upper - lower)
     # Non-vacuous: on these four episodes the IQM (the middle two) is not the mean.
     assert abs(entry["iqm"]["return"][0] - returns.mean()) > 1.0
-    assert entry["normalized_score"][0] == pytest.approx(expected, rel=1e-12)
-    assert card["normalized_score"][0] == pytest.approx(expected, rel=1e-12)
+    assert entry["normalized_score"][0] == pytest.approx(expected, rel=CARD_PRECISION)
+    assert card["normalized_score"][0] == pytest.approx(expected, rel=CARD_PRECISION)
 
 
 def test_the_overall_interval_is_a_95_percent_interval() -> None:

@@ -25,6 +25,9 @@ from haptic_gym.score import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
+#: A card keeps 12 significant digits (``haptic_gym.score.CARD_DIGITS``): what a number
+#: recomputed from its rounded episodes agrees with it to.
+CARD_PRECISION = 10.0 ** (1 - scoring.CARD_DIGITS)
 #: Two held-out episodes of one scenario, the constant tuned on two validation episodes.
 TINY = ScoreProtocol("tiny", ("HapticGym/WallContact-v0",), episodes=2, tuning_episodes=2,
                      bootstrap_reps=100)
@@ -103,9 +106,9 @@ def test_the_references_score_0_and_100_and_the_scale_is_linear(zero_card) -> No
     lower, upper = entry["references"]["random"], entry["references"]["tuned-constant"]
     assert upper > lower
     mean = float(np.mean(_returns(zero_card)))
-    assert entry["mean_return"][0] == pytest.approx(mean, rel=1e-12)
+    assert entry["mean_return"][0] == pytest.approx(mean, rel=CARD_PRECISION)
     assert entry["normalized_score"][0] == pytest.approx(100 * (mean - lower) / (upper - lower),
-                                                         rel=1e-12)
+                                                         rel=CARD_PRECISION)
     assert score("random", TINY)["normalized_score"][0] == pytest.approx(0.0, abs=1e-9)
     assert score("tuned-constant", TINY)["normalized_score"][0] == pytest.approx(100.0,
                                                                                  abs=1e-9)
