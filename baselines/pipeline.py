@@ -314,7 +314,7 @@ def timings_block() -> str:
              "| step | group | seconds | what it writes |", "|---|---|---|---|"]
     for step in steps():
         seconds = timings["steps"].get(step.name)
-        shown = f"{seconds:.0f}" if seconds is not None else f"not run here ({step.cost})"
+        shown = f"{seconds:.0f}" if seconds is not None else f"not timed ({step.cost})"
         writes = ", ".join([*(f"`{b}`" for b in step.blocks if not b.startswith("rows-")),
                             *(["`rows-LAW`"] if any(b.startswith("rows-")
                                                     for b in step.blocks) else [])])
