@@ -455,6 +455,16 @@ def scoring_report(times: dict) -> str:
     return "\n".join(lines)
 
 
+def _publish(args: argparse.Namespace, result: dict, text: str, block: str) -> None:
+    """Print a measurement's table; write its JSON (``--json``) and its block (``--readme``)."""
+    print(text)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1) + "\n")
+    if args.readme:
+        replace_block(args.readme, block, text)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m baselines.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -488,21 +498,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if args.scoring:
         times = scoring_times()
-        print(scoring_report(times))
-        if args.json:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(times, indent=1) + "\n")
-        if args.readme:
-            replace_block(args.readme, "scoring-bench", scoring_report(times))
+        _publish(args, times, scoring_report(times), "scoring-bench")
         return 0
     if args.fractional_delay:
         delay = fractional_delay(args.seconds, args.rounds)
-        print(fractional_delay_report(delay))
-        if args.json:
-            args.json.parent.mkdir(parents=True, exist_ok=True)
-            args.json.write_text(json.dumps(delay, indent=1) + "\n")
-        if args.readme:
-            replace_block(args.readme, "delay-bench", fractional_delay_report(delay))
+        _publish(args, delay, fractional_delay_report(delay), "delay-bench")
         return 0
     result = run(args.seconds, rounds=args.rounds)
     result["stepping"] = {"num_envs": 1024,
@@ -513,12 +513,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result["scaling"] = scaling(args.scaling, args.seconds)
     if args.main_job:
         result["main_job_baselines_seconds"] = main_job_time()
-    print(report(result))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=1) + "\n")
-    if args.readme:
-        replace_block(args.readme, "bench", report(result))
+    _publish(args, result, report(result), "bench")
     return 0
 
 
