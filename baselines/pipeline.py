@@ -213,20 +213,18 @@ def local_imports(module_file: Path) -> set[Path]:
                 names.add(node.module)
                 names |= {f"{node.module}.{alias.name}" for alias in node.names}
         for name in names:
-            if name.split(".")[0] not in _PACKAGES:
+            parts = name.split(".")
+            if parts[0] not in _PACKAGES:
                 continue
-            base = ROOT / name.replace(".", "/")
-            for path in (base.with_suffix(".py"), base / "__init__.py"):
+            # The module (or package) itself, and every package above it: importing
+            # a.b.c runs a/__init__.py and a/b/__init__.py first.
+            base = ROOT.joinpath(*parts)
+            candidates = [base.with_suffix(".py"), base / "__init__.py",
+                          *(ROOT.joinpath(*parts[:i], "__init__.py") for i in range(1, len(parts)))]
+            for path in candidates:
                 if path.is_file() and path not in found:
                     found.add(path)
                     todo.append(path)
-                    # A package's modules import through its __init__: its parents count too.
-            for parent in base.parents:
-                init = parent / "__init__.py"
-                if parent != ROOT and init.is_file() and init not in found \
-                        and ROOT in init.parents:
-                    found.add(init)
-                    todo.append(init)
     return found
 
 
@@ -360,8 +358,9 @@ def tasks() -> dict:
     return out
 
 
-def dry_run() -> list[tuple[str, str]]:
-    """``(step, reason)`` for every step that would run, asking doit and running nothing."""
+def dry_run() -> int:
+    """Print every step, R where it would run and U where it is up to date (doit's ``list
+    --status``), running nothing; doit's exit code."""
     from doit.cmd_base import ModuleTaskLoader
     from doit.doit_cmd import DoitMain
 
