@@ -26,7 +26,7 @@ from haptic_gym.task import REWARD_TERMS
 __all__ = ["PHYSICAL_METRICS", "Policy", "RowwisePolicy", "baseline_factory",
            "constant_returns", "dominance_pairs", "env_kwargs_for", "episode_seeds",
            "evaluate_policy", "hindsight_constants", "is_batch_invariant", "run_episode",
-           "run_episodes", "tune_constant"]
+           "run_episodes", "schedule_returns", "tune_constant"]
 
 #: The physical metrics a reward must respect, each lower-is-better, from an evaluation record:
 #: the stability class (its rank in STABILITY_CLASSES), the active energy generated beyond the
@@ -263,31 +263,70 @@ def constant_returns(env_kwargs: dict[str, Any], actions: Sequence[float],
     Raises:
         ValueError: on an empty ``actions`` or ``seeds``, or an action outside [-1, 1].
     """
-    from gymnasium.vector import AutoresetMode
-
-    from haptic_gym.envs.vector import HapticVectorEnv
-
     seeds = [int(s) for s in seeds]
     if not seeds or not len(actions):
         raise ValueError("constant_returns needs at least one action and one seed")
     if not all(-1.0 <= a <= 1.0 for a in actions):
         raise ValueError(f"constant actions must be in [-1, 1], got {list(actions)}")
-    # Row r * len(seeds) + j holds action r on seed j's episode.
-    n = len(actions) * len(seeds)
-    venv = HapticVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.DISABLED, **env_kwargs)
-    venv.reset(seed=seeds * len(actions))
-    held = np.repeat(np.asarray(actions, dtype=np.float32), len(seeds))[:, None]
-    out = np.zeros(n)
-    done = np.zeros(n, dtype=bool)
+    # Row r * len(seeds) + j holds action r on seed j's episode: a schedule of one segment.
+    held = np.repeat(np.asarray(actions, dtype=np.float64), len(seeds))[:, None]
+    out = schedule_returns(env_kwargs, seeds * len(actions), held,
+                           int(env_kwargs.get("action_repeat", 1)))
+    return out.reshape(len(actions), len(seeds))
+
+
+def schedule_returns(env_kwargs: dict[str, Any], seeds: Sequence[int], schedules: np.ndarray,
+                     decision_ticks: int = 1) -> np.ndarray:
+    """The return of row ``i``'s schedule on seed ``seeds[i]``'s episode, every row a row of
+    one native vector env made with ``env_kwargs`` (autoreset disabled).
+
+    ``schedules`` is ``(rows, segments)`` of actions in [-1, 1]: the episode's decision periods
+    (``decision_ticks`` servo ticks each; ``K`` of them cover its ``num_steps`` ticks) are cut
+    into ``segments`` equal runs, period ``k`` in segment ``k * segments // K``, each run
+    holding its action. The env's ``action_repeat`` must divide ``decision_ticks``: then each
+    step lies inside one period, and the episode is the same whatever the repeat (its return
+    the same but for the rounding of the reward's sums). One segment is a constant held for
+    the whole episode, the same sum :func:`constant_returns` gives.
+
+    Raises:
+        ValueError: on shapes that do not match, actions outside [-1, 1] or not finite, or an
+            ``action_repeat`` that does not divide ``decision_ticks``.
+    """
+    from gymnasium.vector import AutoresetMode
+
+    from haptic_gym.envs.vector import HapticVectorEnv
+
+    seeds = [int(s) for s in seeds]
+    plan = np.asarray(schedules, dtype=np.float64)
+    if plan.ndim != 2 or plan.shape[0] != len(seeds) or plan.shape[1] < 1 or not seeds:
+        raise ValueError(f"schedules must be (rows, segments) with one row per seed "
+                         f"({len(seeds)}), got shape {plan.shape}")
+    if not np.isfinite(plan).all() or np.abs(plan).max() > 1.0:
+        raise ValueError("schedule actions must be finite and in [-1, 1]")
+    repeat = int(env_kwargs.get("action_repeat", 1))
+    if isinstance(decision_ticks, bool) or int(decision_ticks) < 1 or decision_ticks % repeat:
+        raise ValueError(f"the env's action_repeat ({repeat}) must divide decision_ticks "
+                         f"({decision_ticks!r})")
+    rows, segments = plan.shape
+    actions = plan.astype(np.float32)  # what a policy's float32 action would carry
+    venv = HapticVectorEnv(num_envs=rows, autoreset_mode=AutoresetMode.DISABLED, **env_kwargs)
+    venv.reset(seed=seeds)
+    periods = -(-venv.core.episodes["num_steps"].astype(np.int64) // decision_ticks)
+    elapsed = np.zeros(rows, dtype=np.int64)  # ticks each counted episode has run
+    out = np.zeros(rows)
+    done = np.zeros(rows, dtype=bool)
+    index = np.arange(rows)
     while not done.all():
-        _, rewards, terminated, truncated, _ = venv.step(held)
+        segment = np.minimum(segments - 1, (elapsed // decision_ticks) * segments // periods)
+        _, rewards, terminated, truncated, _ = venv.step(actions[index, segment][:, None])
         out += np.where(done, 0.0, rewards)  # + 0.0 leaves a finished sum as it is
+        elapsed += np.where(done, 0, venv.core.ticks)
         ended = terminated | truncated
         done |= ended
         if ended.any() and not done.all():
             venv.reset(options={"reset_mask": ended})  # a new episode, never summed
     venv.close()
-    return out.reshape(len(actions), len(seeds))
+    return out
 
 
 def tune_constant(env_kwargs: dict[str, Any], seeds: Sequence[int],

@@ -24,6 +24,8 @@ POLICY is one of:
   float32 privileged observation and capped at ``alpha_max``
   (:class:`haptic_gym.policies.BaselinePolicy`); not defined for the plug laws no damping
   expresses;
+- ``identify-then-damp``: the adaptive classical controller (:mod:`haptic_gym.adaptive`),
+  its table the shipped one, fit on the training split;
 - ``random``, ``tuned-constant`` or ``constant:A`` (one action ``A`` held throughout).
 
 Every contestant's episodes on an id are played together, each seed a row of the native
@@ -115,6 +117,11 @@ class ScoreProtocol:
             ``agents.train``).
         bootstrap_reps: replications of every 95% interval.
         random_seed: the seed of the lower reference's generator.
+        headroom: whether the card carries the headroom references, per episode the
+            hindsight constant and the hindsight planner's ceiling (read from the shipped
+            :func:`haptic_gym.headroom.ceiling_path` file of the protocol, checked against
+            its episodes fingerprint), and the fraction of the headroom closed,
+            ``(R - R_tuned) / (R_ceiling - R_tuned)``.
     """
 
     name: str
@@ -124,6 +131,7 @@ class ScoreProtocol:
     tuning_episodes: int = 32
     bootstrap_reps: int = 2000
     random_seed: int = 0
+    headroom: bool = False
     split: str = field(default="test", init=False)
     lower_reference: str = field(default="random", init=False)
     upper_reference: str = field(default="tuned-constant", init=False)
@@ -143,6 +151,8 @@ class ScoreProtocol:
     def as_dict(self) -> dict[str, Any]:
         """The protocol as the card records it."""
         out = asdict(self)
+        if not self.headroom:
+            del out["headroom"]  # v1's record as it was before the option existed
         out["env_ids"] = list(self.env_ids)
         out["statistics"] = {
             "per_scenario": "IQM and mean of the return and of the physical metrics, with 95% "
@@ -152,12 +162,28 @@ class ScoreProtocol:
                           "overall the mean over scenarios, its interval a bootstrap "
                           "resampling episodes within each scenario",
             "metrics": [key for key, _, _ in METRICS]}
+        if self.headroom:
+            out["statistics"]["headroom_closed"] = (
+                "(R - R_tuned) / (R_ceiling - R_tuned), R the mean return, R_ceiling the mean "
+                "of the hindsight planner's per-episode best (a lower bound of the true "
+                "ceiling); overall the mean over scenarios")
         return out
 
 
-#: The protocols, by name. ``v1``: every registered id, 20 held-out episodes each (the
-#: kinematic probe its one), the references tuned on the 32 checkpoint-selection episodes.
-PROTOCOLS: dict[str, ScoreProtocol] = {"v1": ScoreProtocol("v1", tuple(haptic_gym.ENV_IDS), 20)}
+#: The ids the protocols score, a literal: registering a new id changes no protocol.
+PROTOCOL_ENV_IDS = ("HapticGym/WallContact-v0", "HapticGym/ActiveWall-v0",
+                    "HapticGym/Resetting-v0", "HapticGym/ActiveDisplay-v0",
+                    "HapticGym/Randomized-v0")
+
+#: The protocols, by name. ``v1``: the five ids, 20 held-out episodes each (the kinematic probe
+#: its one), the references tuned on the 32 checkpoint-selection episodes. ``v2``: the same ids
+#: and references on 100 held-out episodes each (seeds 0-99 of the test split, v1's 20 among
+#: them), with the headroom references (the hindsight constant and the planner's ceiling) and
+#: the fraction of the headroom closed; v1's 20 left intervals as wide as the effects.
+PROTOCOLS: dict[str, ScoreProtocol] = {
+    "v1": ScoreProtocol("v1", PROTOCOL_ENV_IDS, 20),
+    "v2": ScoreProtocol("v2", PROTOCOL_ENV_IDS, 100, headroom=True),
+}
 
 
 def get_protocol(name: str) -> ScoreProtocol:
@@ -201,7 +227,21 @@ def _fixed(policy: Any) -> Callable[[HapticEnv, str, ScoreProtocol], Any]:
     return lambda env, env_id, protocol: policy
 
 
+#: Env options a scored controller may never set: they show it what a blind controller cannot
+#: know (``informed``: the episode's hand, device and wall).
+REFUSED_ENV_KWARGS = {"informed": "it observes the episode's own hand, device and wall "
+                                  "parameters, which a blind controller cannot know"}
+
+
+def _refuse_informed(env_kwargs: dict[str, Any], where: str) -> None:
+    for key, why in REFUSED_ENV_KWARGS.items():
+        if env_kwargs.get(key):
+            raise ValueError(f"{where} sets {key}=True: the score protocol refuses it ({why}); "
+                             f"evaluate such an agent with haptic_gym.evaluation instead")
+
+
 def _check_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    _refuse_informed(env_kwargs, "--env-kwargs")
     fixed = sorted(set(env_kwargs) - set(CONTROLLER_ENV_KWARGS))
     if fixed:
         raise ValueError(f"--env-kwargs may set only the controller's options "
@@ -216,6 +256,7 @@ def _meta_env_kwargs(folder: Path) -> dict[str, Any]:
     if not meta.is_file():
         return {}
     kwargs = json.loads(meta.read_text()).get("env_kwargs", {})
+    _refuse_informed(kwargs, f"the agent's {meta}")
     return {k: v for k, v in kwargs.items() if k in CONTROLLER_ENV_KWARGS}
 
 
@@ -333,6 +374,15 @@ def resolve(spec: str, env_kwargs: dict[str, Any] | None = None,
         kwargs = {"pc": "none", "privileged": True, **extra}
         return Contestant(name or f"{law_name}-damping-form", "damping-form", spec, kwargs,
                           lambda env, env_id, protocol: BaselinePolicy(law_name, env))
+    if spec == "identify-then-damp":
+        if int(extra.get("action_repeat", 1)) != 1:
+            raise ValueError("identify-then-damp reads every servo tick: it runs with "
+                             "action_repeat=1")
+        from haptic_gym.adaptive import shipped
+
+        table = shipped()  # read once: the file's errors come before anything is played
+        return Contestant(name or spec, "classical", spec, extra,
+                          lambda env, env_id, protocol: type(table)(table.table))
     if spec == "random":
         return Contestant(name or "random", "trivial", spec, extra,
                           lambda env, env_id, protocol: RandomPolicy(0))
@@ -378,8 +428,8 @@ def resolve(spec: str, env_kwargs: dict[str, Any] | None = None,
     if ":" in spec and "/" not in spec and not spec.endswith(":"):
         return _from_factory(spec, extra, name)
     raise ValueError(f"POLICY {spec!r} is not an existing folder or .zip/.npz file, nor "
-                     f"package.module:factory, nor baseline:LAW, random, tuned-constant or "
-                     f"constant:A")
+                     f"package.module:factory, nor baseline:LAW, identify-then-damp, random, "
+                     f"tuned-constant or constant:A")
 
 
 def _tuned_policy(env: HapticEnv, env_id: str, protocol: ScoreProtocol) -> ConstantPolicy:
@@ -481,10 +531,45 @@ def _overall_interval(samples: list[np.ndarray], reps: int) -> tuple[float, floa
     return float(low), float(high)
 
 
+#: The headroom references of a protocol with ``headroom``, per env id and seed: the hindsight
+#: constant's return and the planner's ceiling, from the shipped file (read once per process).
+_HEADROOM: dict[ScoreProtocol, dict[str, dict[str, dict[int, float]]]] = {}
+
+
+def headroom_references(protocol: ScoreProtocol) -> dict[str, dict[str, dict[int, float]]]:
+    """``{"hindsight-constant": {env_id: {seed: R}}, "ceiling": {...}}`` of a protocol with
+    ``headroom``, from its shipped ceiling file (:func:`haptic_gym.headroom.load_ceilings`).
+
+    Raises:
+        ValueError: when the protocol has no headroom references, or the file is missing or
+            was computed for other episodes.
+    """
+    if not protocol.headroom:
+        raise ValueError(f"protocol {protocol.name!r} has no headroom references")
+    if protocol not in _HEADROOM:
+        from haptic_gym.headroom import load_ceilings
+
+        _HEADROOM[protocol] = load_ceilings(protocol)
+    return _HEADROOM[protocol]
+
+
+def _iqm(values: Sequence[float]) -> float:
+    """The interquartile mean (rliable's: the mean of the middle 50%, scipy's trim_mean)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(values, dtype=float), 0.25))
+
+
+def _closed(value: Any, tuned: float, ceiling: float) -> Any:
+    return (value - tuned) / (ceiling - tuned)
+
+
 def _summarise(played: dict[str, list[dict]],
                references: dict[str, dict[str, list[dict]]],
                protocol: ScoreProtocol) -> dict[str, Any]:
     scenarios, normalised_samples, points = {}, [], []
+    closed_samples, closed_points = [], []
+    headroom = headroom_references(protocol) if protocol.headroom else None
     for env_id in protocol.env_ids:
         lower = references[protocol.lower_reference][env_id]
         upper = references[protocol.upper_reference][env_id]
@@ -513,8 +598,27 @@ def _summarise(played: dict[str, list[dict]],
             "references": {protocol.lower_reference: lower_mean,
                            protocol.upper_reference: upper_mean},
         }
+        if headroom is not None:
+            seeds = [int(r["seed"]) for r in played[env_id]]
+            per_seed = {name: [values[env_id][seed] for seed in seeds]
+                        for name, values in headroom.items()}
+            ceiling = float(np.mean(per_seed["ceiling"]))
+            entry = scenarios[env_id]
+            entry["references"].update({name: float(np.mean(v)) for name, v in per_seed.items()})
+            entry["references_iqm"] = {
+                protocol.lower_reference: _iqm([r["return"] for r in lower]),
+                protocol.upper_reference: _iqm([r["return"] for r in upper]),
+                **{name: _iqm(v) for name, v in per_seed.items()}}
+            if ceiling > upper_mean:  # a scenario with no headroom has no fraction to close
+                entry["headroom_closed"] = [_closed(v, upper_mean, ceiling) for v in mean]
+                closed_samples.append(_closed(returns, upper_mean, ceiling))
+                closed_points.append(entry["headroom_closed"][0])
     low, high = _overall_interval(normalised_samples, protocol.bootstrap_reps)
-    return {"scenarios": scenarios, "normalized_score": [float(np.mean(points)), low, high]}
+    out = {"scenarios": scenarios, "normalized_score": [float(np.mean(points)), low, high]}
+    if closed_samples:
+        low, high = _overall_interval(closed_samples, protocol.bootstrap_reps)
+        out["headroom_closed"] = [float(np.mean(closed_points)), low, high]
+    return out
 
 
 #: The references' records per protocol, computed once per process.
@@ -621,7 +725,11 @@ CARD_SCHEMA: dict[str, Any] = {
                 "classes": {"type": "object", "required": list(STABILITY_CLASSES),
                             "additionalProperties": _TRIPLE},
                 "references": {"type": "object", "additionalProperties": {"type": "number"}},
+                "references_iqm": {"type": "object",
+                                   "additionalProperties": {"type": "number"}},
+                "headroom_closed": _TRIPLE,
             }}},
+        "headroom_closed": _TRIPLE,
         "episodes": {"type": "array", "items": {
             "type": "object", "required": ["env_id", *_EPISODE_KEYS],
             "properties": {"stability": {"enum": list(STABILITY_CLASSES)}}}},
@@ -663,19 +771,32 @@ def markdown_card(card: dict[str, Any]) -> str:
              f"`{card['episodes_fingerprint'][:16]}`",
              f"- **normalised score {_fmt(card['normalized_score'])}** (0: "
              f"`{protocol['lower_reference']}`, 100: `{protocol['upper_reference']}`; mean over "
-             f"scenarios, 95% CI)", "",
-             "| scenario | episodes | normalised [95% CI] | mean return [95% CI] | "
-             "IQM return [95% CI] | " + " / ".join(STABILITY_CLASSES) + " | active E [mJ] (IQM) | "
-             "PC impulse [N s] (IQM) | references (mean return) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"scenarios, 95% CI)"]
+    headroom = "headroom_closed" in card
+    if headroom:
+        lines.append(f"- **headroom closed {_fmt([100 * v for v in card['headroom_closed']])}%** "
+                     f"(0: `{protocol['upper_reference']}`, 100: the hindsight planner's "
+                     f"ceiling; mean over the scenarios with headroom, 95% CI)")
+    lines += ["", "| scenario | episodes | normalised [95% CI] | mean return [95% CI] | "
+              "IQM return [95% CI] | " + " / ".join(STABILITY_CLASSES) + " | active E [mJ] "
+              "(IQM) | PC impulse [N s] (IQM) | "
+              + ("headroom closed [%] | " if headroom else "")
+              + "references (mean return" + ("; IQM" if headroom else "") + ") |",
+              "|---|---|---|---|---|---|---|---|---|" + ("---|" if headroom else "")]
     for env_id, entry in card["scenarios"].items():
         classes = " / ".join(f"{entry['classes'][c][0]:.2f}" for c in STABILITY_CLASSES)
-        refs = "; ".join(f"{k} {v:.4g}" for k, v in entry["references"].items())
+        iqm = entry.get("references_iqm", {})
+        refs = "; ".join(f"{k} {v:.4g}" + (f" ({iqm[k]:.4g})" if k in iqm else "")
+                         for k, v in entry["references"].items())
+        closed = ""
+        if headroom:
+            closed = (f"{_fmt([100 * v for v in entry['headroom_closed']])} | "
+                      if "headroom_closed" in entry else "none to close | ")
         lines.append(f"| {env_id} | {entry['episodes']} | {_fmt(entry['normalized_score'])} | "
                      f"{_fmt(entry['mean_return'], '.4g')} | "
                      f"{_fmt(entry['iqm']['return'], '.4g')} | {classes} | "
                      f"{entry['iqm']['active_energy'][0] * 1e3:.3g} | "
-                     f"{entry['iqm']['pc_impulse'][0]:.3g} | {refs} |")
+                     f"{entry['iqm']['pc_impulse'][0]:.3g} | {closed}{refs} |")
     return "\n".join(lines) + "\n"
 
 
@@ -769,12 +890,17 @@ def leaderboard(cards: Sequence[dict[str, Any]], top: int | None = None) -> str:
              f"`{protocol['upper_reference']}` (mean return per scenario; overall the mean over "
              f"scenarios, 95% CI); episodes fingerprint "
              f"`{ranked[0]['episodes_fingerprint'][:16]}`.", "",
-             "| rank | controller | kind | score [95% CI] | " + " | ".join(short) + " |",
-             "|---|---|---|---|" + "---|" * len(short)]
+             "| rank | controller | kind | score [95% CI] | "
+             + ("headroom closed [%] [95% CI] | " if "headroom_closed" in ranked[0] else "")
+             + " | ".join(short) + " |",
+             "|---|---|---|---|" + ("---|" if "headroom_closed" in ranked[0] else "")
+             + "---|" * len(short)]
     for rank, card in enumerate(ranked[:top], 1):
         cells = [f"{card['scenarios'][e]['normalized_score'][0]:.1f}" for e in env_ids]
+        closed = (f"{_fmt([100 * v for v in card['headroom_closed']])} | "
+                  if "headroom_closed" in card else "")
         lines.append(f"| {rank} | `{card['controller']['name']}` | {card['controller']['kind']} "
-                     f"| {_fmt(card['normalized_score'])} | " + " | ".join(cells) + " |")
+                     f"| {_fmt(card['normalized_score'])} | {closed}" + " | ".join(cells) + " |")
     if top is not None and len(ranked) > top:
         lines += ["", f"({len(ranked) - top} more below rank {top}.)"]
     return "\n".join(lines)

@@ -20,6 +20,7 @@ import numpy as np
 
 from haptic_gym import checks
 from haptic_gym._moved import moved_names
+from haptic_gym.params import NOMINAL_HAND, PHANTOM
 from haptic_gym.passivity import predicted_energy
 from haptic_gym.physics import clip_symmetric, mode_kinetic_energy
 from haptic_gym.scenarios import (
@@ -37,6 +38,7 @@ __all__ = [
     "DEFAULT_ALPHA_MAX",
     "EPISODE_DTYPE",
     "FEATURES",
+    "INFORMED_FEATURES",
     "OUTPUT_KEYS",
     "PRIVILEGED_FEATURES",
     "REWARD_TERMS",
@@ -53,6 +55,7 @@ __all__ = [
     "energy_scale",
     "episode_end",
     "force_scale",
+    "informed_features",
     "intent_position",
     "observation_frame",
     "reward_terms",
@@ -106,6 +109,50 @@ PRIVILEGED_FEATURES: tuple[tuple[str, str, str], ...] = (
     ("model_reference", "J", "slog(S + D)"),
     ("model_deficit", "J", "slog(E_obsv - S - D)"),
 )
+
+
+#: Appended with ``informed=True``, after the stacked frames and constant over an episode: the
+#: episode's own physical parameters, each the natural log of its ratio to the preset's value
+#: (the nominal hand, the calibrated PHANToM, a 4 kN/m wall) but the wall's damping, in N s/m.
+#: Not a blind controller's observation (the score protocol refuses it): an informed agent
+#: measures what inferring the hand and the device costs a blind one.
+INFORMED_FEATURES: tuple[tuple[str, str, str], ...] = (
+    ("hand_mass", "kg", "log(m_h / 0.3 kg)"),
+    ("hand_stiffness", "N/m", "log(k_h / 200 N/m)"),
+    ("hand_damping", "N s/m", "log(b_h / 2 N s/m)"),
+    ("device_mass", "kg", "log(sum m_i / PHANToM's)"),
+    ("link_stiffness", "N/m", "log(k_1 / PHANToM's); 0 for a rigid device"),
+    ("link_damping", "N s/m", "log(b_1 / PHANToM's); 0 for a rigid device"),
+    ("wall_stiffness", "N/m", "log(K / 4000 N/m); 0 without a wall"),
+    ("wall_damping", "N s/m", "B; 0 without a wall"),
+)
+#: The wall stiffness the informed feature is relative to [N/m].
+INFORMED_WALL_STIFFNESS = 4000.0
+
+
+def informed_features(scenario: Scenario) -> np.ndarray:
+    """The :data:`INFORMED_FEATURES` of ``scenario``, float32, each clipped to
+    ``[-OBS_BOUND, OBS_BOUND]``."""
+    hand, device, ve = scenario.hand, scenario.device, scenario.ve
+
+    def ratio(value: float, reference: float) -> float:
+        return math.log(float(value) / float(reference))
+
+    links = len(device.link_stiffnesses) > 0 and len(PHANTOM.link_stiffnesses) > 0
+    stiffness = getattr(ve, "stiffness", None)
+    damping = getattr(ve, "damping", None)
+    values = (
+        ratio(hand.mass, NOMINAL_HAND.mass),
+        ratio(hand.stiffness, NOMINAL_HAND.stiffness),
+        ratio(hand.damping, NOMINAL_HAND.damping),
+        ratio(sum(device.masses), sum(PHANTOM.masses)),
+        ratio(device.link_stiffnesses[0], PHANTOM.link_stiffnesses[0]) if links else 0.0,
+        ratio(device.link_dampings[0], PHANTOM.link_dampings[0]) if links else 0.0,
+        ratio(np.ravel(stiffness)[0], INFORMED_WALL_STIFFNESS) if stiffness is not None
+        else 0.0,
+        float(np.ravel(damping)[0]) if damping is not None else 0.0,
+    )
+    return np.clip(np.array(values, dtype=np.float32), -OBS_BOUND, OBS_BOUND)
 
 
 @numba.vectorize(cache=True)

@@ -19,6 +19,7 @@ from haptic_gym.task import (
     ACTION_TYPES,
     DEFAULT_ALPHA_MAX,
     FEATURES,
+    INFORMED_FEATURES,
     OBS_BOUND,
     PRIVILEGED_FEATURES,
     RewardWeights,
@@ -93,6 +94,9 @@ class EnvConfig:
         pc: the baseline PC run inside the loop (:func:`haptic_gym.laws.pc_names`).
         weights: reward weights (a dict is turned into :class:`RewardWeights`).
         privileged: append the model-based reference to the observation.
+        informed: append the episode's physical parameters (hand, device, wall:
+            :data:`haptic_gym.task.INFORMED_FEATURES`) after the stacked frames; not a blind
+            controller's observation, refused by the score protocol.
         history: observation frames stacked, most recent first.
         alpha_max: upper end of the agent's damping [N s/m].
         device: device preset (:data:`haptic_gym.params.DEVICES`).
@@ -114,6 +118,7 @@ class EnvConfig:
     pc: str = "none"
     weights: RewardWeights = field(default_factory=RewardWeights)
     privileged: bool = False
+    informed: bool = False
     history: int = 1
     alpha_max: float = DEFAULT_ALPHA_MAX
     device: str = "phantom"
@@ -130,6 +135,9 @@ class EnvConfig:
         check_split(self.split)
         checks.choice("device", self.device, DEVICES)
         checks.whole("history", self.history, 1)
+        for flag in ("privileged", "informed", "randomize_hand"):
+            if not isinstance(getattr(self, flag), (bool, np.bool_)):
+                raise ValueError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         checks.whole("action_repeat", self.action_repeat, 1)
         checks.positive("alpha_max", self.alpha_max, "N s/m")
         if self.computation_delay is not None:
@@ -162,9 +170,22 @@ class EnvConfig:
         return len(self.features)
 
     @property
+    def informed_dim(self) -> int:
+        """Informed features after the frames (0 unless ``informed``)."""
+        return len(INFORMED_FEATURES) if self.informed else 0
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """The name of every observation entry: each frame's features (``name[t]``, ``t``
+        frames back), then the informed features."""
+        return (tuple(f"{name}[{t}]" for t in range(self.history) for name in self.feature_names)
+                + tuple(name for name, _, _ in INFORMED_FEATURES[:self.informed_dim]))
+
+    @property
     def observation_space(self) -> spaces.Box:
-        """``Box(-OBS_BOUND, OBS_BOUND, (history * frame_dim,), float32)``."""
-        return spaces.Box(-OBS_BOUND, OBS_BOUND, (self.history * self.frame_dim,), np.float32)
+        """``Box(-OBS_BOUND, OBS_BOUND, (history * frame_dim + informed_dim,), float32)``."""
+        return spaces.Box(-OBS_BOUND, OBS_BOUND,
+                          (self.history * self.frame_dim + self.informed_dim,), np.float32)
 
     @property
     def action_space(self) -> spaces.Box:

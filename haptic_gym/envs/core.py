@@ -36,6 +36,7 @@ from haptic_gym.task import (
     StepOutputs,
     agent_command,
     decode_outputs,
+    informed_features,
     intent_position,
     observation_frame,
     start_episode,
@@ -214,6 +215,8 @@ class HapticCore:
         self._observation_rows = row_records(num_envs, config.history * config.frame_dim,
                                              np.float32)
         self.observation = self._observation_rows["values"]
+        # The informed block (``informed=True``): constant over an episode, set at its reset.
+        self.informed = np.zeros((num_envs, config.informed_dim), np.float32)
         self.actions = np.zeros(num_envs)
         self.outputs = np.zeros((len(OUTPUT_KEYS), num_envs))
         self.records = records((config.action_repeat, num_envs), record_dtype(m))
@@ -226,6 +229,8 @@ class HapticCore:
         self._packed_params: np.record | None = None
         plant_states = np.stack([start_episode(template, self.episodes[env])
                                  for env in range(num_envs)])
+        if config.informed:
+            self.informed[:] = informed_features(template)
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes,
                     np.arange(num_envs), plant_states, self._observation_rows)
 
@@ -289,9 +294,20 @@ class HapticCore:
             else:
                 self.params[row] = params
             self.scenarios[row] = scenario
+            if self.config.informed:
+                self.informed[row] = informed_features(scenario)
             plant_states.append(start_episode(scenario, self.episodes[row]))
         _start_rows(self.loop, self.task, self.params, self.state, self.episodes, index,
                     np.stack(plant_states), self._observation_rows)
+
+    def observed(self, row: int | None = None) -> np.ndarray:
+        """A copy of what the envs observe, ``(num_envs, obs_dim)`` (one row's ``(obs_dim,)``
+        with ``row``): the stacked frames, then the informed block when ``informed``."""
+        frames = self.observation if row is None else self.observation[row]
+        if not self.config.informed:
+            return frames.copy()
+        informed = self.informed if row is None else self.informed[row]
+        return np.concatenate([frames, informed], axis=-1)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray | float) -> None:

@@ -112,6 +112,14 @@ class HapticEnv(gym.Env):
     ``slog(E) = sign(E) log(1 + |E| / 1e-4 J)``. Every feature is clipped to [-50, 50]. The
     model-based reference is the VE's own model: privileged, behind ``privileged=True``.
 
+    With ``informed=True`` the observation ends with the episode's physical parameters, constant
+    over the episode (``(history * d + 8,)``): the hand's mass, stiffness and damping, the
+    device's mass, link stiffness and link damping, each ``log`` of its ratio to the nominal
+    hand's or the calibrated PHANToM's, the wall's ``log(K / 4000 N/m)`` and its ``B`` [N s/m]
+    (:data:`haptic_gym.task.INFORMED_FEATURES`). Off by default; an informed agent is not a
+    blind controller (the score protocol refuses the option): it measures what inferring the
+    hand costs. The episodes, rewards and info are the same with it or without it.
+
     ## Rewards
     Minus the weighted sum (:class:`haptic_gym.task.RewardWeights`) of: the active energy
     generated over the step, the rise of the deficit ``d = max(0, S + D - E_obsv)``,
@@ -143,7 +151,8 @@ class HapticEnv(gym.Env):
     ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``, ``pc-limited``: the
     zero PC with its damping capped at ``F_max dT / q``; the successors ``energy-bounding``,
     ``energy-tank``, ``virtual-coupling``, ``pspm``: :mod:`haptic_gym.passivity`), ``weights``
-    (:class:`RewardWeights` or a dict), ``privileged``, ``history`` (frames), ``alpha_max``
+    (:class:`RewardWeights` or a dict), ``privileged``, ``informed``, ``history`` (frames),
+    ``alpha_max``
     [N s/m], ``action_repeat`` (servo ticks per step, default 1), ``action_type``
     (``damping``, default; ``force``; ``newtons``: see Action Space), ``computation_delay``
     (the loop's delay ``tau`` [s], any value ``>= 0``, fractions of a sample exact under the
@@ -167,7 +176,8 @@ class HapticEnv(gym.Env):
     * v0: initial release; ``action_repeat`` added later with a default (1) that leaves every
       trajectory as it was; ``action_type`` added later with a default (``damping``) that
       leaves every trajectory as it was; ``computation_delay`` added later, its default
-      (``None``, the scenario's own delay) leaving every trajectory as it was.
+      (``None``, the scenario's own delay) leaving every trajectory as it was; ``informed``
+      added later, off by default.
 
     Raises:
         ValueError: on an unknown or out-of-range argument (:class:`EnvConfig`) or
@@ -183,6 +193,7 @@ class HapticEnv(gym.Env):
     def __init__(self, scenario: str = "wall-contact", split: str = "train",
                  randomize_hand: bool = False, pc: str = "none",
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
+                 informed: bool = False,
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
                  device: str = "phantom", observer: str = "commanded",
                  action_repeat: int = 1, action_type: str = "damping",
@@ -194,7 +205,8 @@ class HapticEnv(gym.Env):
                              f"got {render_mode!r}")
         self.env_config = config = EnvConfig(
             scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
-            weights=weights, privileged=privileged, history=history, alpha_max=alpha_max,
+            weights=weights, privileged=privileged, informed=informed, history=history,
+            alpha_max=alpha_max,
             device=device, observer=observer, action_repeat=action_repeat,
             action_type=action_type, computation_delay=computation_delay)
         self.weights, self.alpha_max = config.weights, config.alpha_max
@@ -234,7 +246,7 @@ class HapticEnv(gym.Env):
             self._renderer = ScopeRenderer(
                 self.servo_dt, title=f"{self.scenario.name}, {self.scope_label}",
                 wall_position=None if wall is None else float(np.ravel(wall)[0]))
-        return self.core.observation[0].copy(), {}
+        return self.core.observed(0), {}
 
     def step(self, action):
         if self._episode_over:
@@ -245,7 +257,7 @@ class HapticEnv(gym.Env):
         self._episode_over = terminated or truncated
         if self._renderer is not None:
             self._push_scope()
-        return core.observation[0].copy(), reward, terminated, truncated, info
+        return core.observed(0), reward, terminated, truncated, info
 
     def _push_scope(self) -> None:
         """Every servo tick of the last step into the scope, as ``info`` reports a tick."""

@@ -53,6 +53,7 @@ class HapticVectorEnv(VectorEnv):
     def __init__(self, num_envs: int = 1, scenario: str = "wall-contact", split: str = "train",
                  randomize_hand: bool = False, pc: str = "none",
                  weights: RewardWeights | dict | None = None, privileged: bool = False,
+                 informed: bool = False,
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX, device: str = "phantom",
                  observer: str = "commanded", action_repeat: int = 1,
                  action_type: str = "damping", computation_delay: float | None = None,
@@ -74,7 +75,8 @@ class HapticVectorEnv(VectorEnv):
         self.autoreset_mode = mode
         self.env_config = config = EnvConfig(
             scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
-            weights=weights, privileged=privileged, history=history, alpha_max=alpha_max,
+            weights=weights, privileged=privileged, informed=informed, history=history,
+            alpha_max=alpha_max,
             device=device, observer=observer, action_repeat=action_repeat,
             action_type=action_type, computation_delay=computation_delay)
         self.weights, self.alpha_max = config.weights, config.alpha_max
@@ -121,7 +123,7 @@ class HapticVectorEnv(VectorEnv):
         index = np.nonzero(mask)[0]
         self.core.reset_envs(index, [self._rngs[i] for i in index])
         self._needs_reset[index] = False
-        return self.core.observation.copy(), {}
+        return self.core.observed(), {}
 
     def step(self, actions):
         if self._rngs is None:
@@ -156,7 +158,7 @@ class HapticVectorEnv(VectorEnv):
             for key, value in outputs.info.items():
                 infos[key] = value
                 infos["_" + key] = reporting
-        obs = core.observation.copy()
+        obs = core.observed()
         if mode == AutoresetMode.NEXT_STEP:
             self._needs_reset = done.copy()
         elif mode == AutoresetMode.DISABLED:
@@ -176,5 +178,5 @@ class HapticVectorEnv(VectorEnv):
             infos["final_info"] = final_info
             infos["_final_info"] = done.copy()
             core.reset_envs(index, [self._rngs[i] for i in index])
-            obs = core.observation.copy()
+            obs = core.observed()
         return obs, rewards, terminated.copy(), truncated, infos
