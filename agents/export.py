@@ -49,7 +49,7 @@ def export_agent(agent) -> NumpyPolicy:
         layers = _linear_stack(policy.mlp_extractor.policy_net)
         layers += _linear_stack([policy.action_net])
         squash = "clip"
-    elif algo == "sac":
+    elif algo in ("sac", "tqc"):  # TQC's actor is SAC's
         layers = _linear_stack(policy.actor.latent_pi)
         layers += _linear_stack([policy.actor.mu])
         squash = "tanh"
@@ -58,7 +58,8 @@ def export_agent(agent) -> NumpyPolicy:
         layers = _linear_stack(mu[:-1], final_activation="tanh")
         squash = "clip"
     else:
-        raise ValueError(f"cannot export algorithm {algo!r}")
+        # A recurrent policy carries its LSTM state: it runs through SB3 (SavedAgent).
+        raise ValueError(f"cannot export algorithm {algo!r} to the NumPy MLP")
     return NumpyPolicy(layers, squash, agent.obs_mean, agent.obs_var, agent.clip_obs,
                        agent.epsilon)
 

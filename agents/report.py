@@ -121,6 +121,10 @@ def _evaluate_job(job: tuple[str, str, str, list[int]]) -> list[dict[str, Any]]:
     return records
 
 
+#: Algorithms whose policy the NumPy export does not express (an LSTM's state).
+NOT_EXPORTABLE = ("ppo_lstm",)
+
+
 def load_run_policy(run: Path) -> tuple[dict[str, Any], Any]:
     """``(agent.json, NumPy policy)`` of a run: its ``policy_numpy.npz`` if shipped
     (``agents.select --ship``), else the export of its ``model.zip``.
@@ -133,6 +137,8 @@ def load_run_policy(run: Path) -> tuple[dict[str, Any], Any]:
     meta = json.loads((run / "agent.json").read_text())
     if (run / "policy_numpy.npz").is_file() and not (run / "model.zip").is_file():
         return meta, NumpyPolicy.load(run / "policy_numpy.npz")
+    if meta.get("algo") in NOT_EXPORTABLE:
+        return meta, load_agent(run)  # its recurrent state needs SB3
     return meta, export_agent(load_agent(run))
 
 

@@ -406,7 +406,8 @@ def scoring_times(specs: Sequence[str] = SCORING_POLICIES, rounds: int = 1) -> d
 
     from haptic_gym import score as scoring
 
-    protocol = scoring.get_protocol(scoring.PROTOCOL)
+    # v1, the protocol these measurements were first made under (its 100 episodes in all).
+    protocol = scoring.get_protocol("v1")
     scoring.score_many([scoring.resolve("random")], protocol)  # references, compiled kernels
     out = {}
     for spec in specs:

@@ -19,7 +19,9 @@ import numpy as np
 
 __all__ = ["ALGOS", "AgentLoadError", "SavedAgent", "load_agent", "save_normalization"]
 
-ALGOS = ("ppo", "sac", "td3")
+#: The algorithms a run may be trained with: stable-baselines3's PPO, SAC and TD3, and
+#: sb3-contrib's recurrent PPO (``ppo_lstm``, rl-zoo3's name) and TQC.
+ALGOS = ("ppo", "sac", "td3", "ppo_lstm", "tqc")
 
 
 class AgentLoadError(ValueError):
@@ -33,10 +35,16 @@ def _algo_class(name: str):
         raise AgentLoadError("loading an SB3 model needs stable-baselines3: pip install "
                              "'haptic-gym[train]'") from exc
 
-    classes = {"ppo": PPO, "sac": SAC, "td3": TD3}
-    if name not in classes:
+    if name not in ALGOS:
         raise ValueError(f"unknown algorithm {name!r}; choose one of {', '.join(ALGOS)}")
-    return classes[name]
+    if name in ("ppo_lstm", "tqc"):
+        try:
+            from sb3_contrib import TQC, RecurrentPPO
+        except ImportError as exc:
+            raise AgentLoadError(f"{name} needs sb3-contrib: pip install "
+                                 f"'haptic-gym[train]'") from exc
+        return {"ppo_lstm": RecurrentPPO, "tqc": TQC}[name]
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}[name]
 
 
 def save_normalization(path: Path, mean: np.ndarray, var: np.ndarray, clip: float,

@@ -1,7 +1,7 @@
 """Score any controller under a fixed, versioned protocol: one command, one card.
 
     python -m haptic_gym.score POLICY [--env-kwargs JSON] [--name NAME] [--out DIR]
-                               [--protocol v1] [--workers 2] [--no-progress]
+                               [--protocol v2] [--workers 2] [--no-progress]
     python -m haptic_gym.score --compare CARD.json CARD.json [...]
 
 POLICY is one of:
@@ -36,8 +36,10 @@ single env plays for its seed, to the bit.
 ``alpha_max``, ``action_repeat``, ``action_type``); the options that define the task
 (scenario, split, hands, reward weights, device, observer) are the protocol's and are refused.
 
-The protocol (:data:`PROTOCOLS`, ``v1`` the current one) fixes the env ids, the held-out
-``test`` split and its seeds, the statistics and the references; a card
+The protocol (:data:`PROTOCOLS`: ``v2`` the current one, ``v1`` kept scoreable) fixes the env
+ids (a literal, :data:`PROTOCOL_ENV_IDS`: a new registration changes no protocol), the held-out
+``test`` split and its seeds (v1: 20 per id; v2: 100, v1's among them), the statistics and the
+references; a card
 (``card.json``, ``card.md``) records the protocol, the package version and a fingerprint of
 every episode, and two cards compare (:func:`compare`) only when all three agree.
 
@@ -50,6 +52,16 @@ not (on the active scenarios holding no damping *is* the tuned constant, which w
 scale 0/0); and the tuned constant is the first bar a learned dissipator has to clear (a score
 above 100 beats it). The overall score is the mean of the scenarios' scores. The references'
 raw mean returns are in the card, so anyone can recompute every number.
+
+**The headroom closed** (v2), per scenario ``(R - R_tuned) / (R_ceiling - R_tuned)``: 0 is the
+tuned constant, 1 the hindsight planner's ceiling (:mod:`haptic_gym.headroom`: per episode the
+best damping schedule a CMA-ES search found with the simulator after the fact, warm-started at
+the episode's hindsight constant; a lower bound of the true ceiling, read from the shipped file
+of the protocol, whose episodes fingerprint it must match). The card also carries the
+hindsight constant (each episode's best constant of the grid, chosen after seeing it) and every
+reference's IQM. Both hindsight references are read after the fact and choose nothing. A
+scenario where the ceiling is not above the tuned constant has no headroom to close and no
+fraction. Options that show a controller what it could not know (``informed``) are refused.
 """
 
 from __future__ import annotations
@@ -94,7 +106,7 @@ __all__ = ["CARD_SCHEMA", "CONTROLLER_ENV_KWARGS", "PROTOCOL", "PROTOCOLS", "Con
            "resolve", "score", "score_many", "validate_card", "write_card"]
 
 #: The current protocol's name.
-PROTOCOL = "v1"
+PROTOCOL = "v2"
 #: The card format (bumped when a field changes meaning).
 CARD_FORMAT = "haptic-gym-card/1"
 #: The env options a controller may set: how it acts and what it observes.
@@ -266,7 +278,9 @@ def _sb3_algo(path: Path) -> str:
     with zipfile.ZipFile(path) as archive:
         data = json.loads(archive.read("data"))
     module = str(data.get("policy_class", {}).get("__module__", ""))
-    for algo in ("sac", "td3", "ddpg", "dqn"):
+    if "sb3_contrib.ppo_recurrent" in module:
+        return "ppo_lstm"
+    for algo in ("tqc", "sac", "td3", "ddpg", "dqn"):
         if f".{algo}." in module:
             return algo
     return "ppo" if "clip_range" in data else "a2c"
@@ -282,13 +296,15 @@ def _load_sb3(path: Path):
     if not zipfile.is_zipfile(path):
         raise ValueError(f"{path} is not an SB3 model archive")
     try:
-        import stable_baselines3 as sb3
+        import stable_baselines3  # noqa: F401 (the archive is loaded through it)
     except ImportError as exc:
         raise ValueError("scoring an SB3 archive needs stable-baselines3: pip install "
                          "'haptic-gym[train]'") from exc
     algo = _sb3_algo(path)
     try:
-        model = getattr(sb3, algo.upper()).load(path, device="cpu")
+        from haptic_gym.saved_agent import _algo_class
+
+        model = _algo_class(algo).load(path, device="cpu")
     except Exception as exc:  # SB3 raises many types for a damaged archive
         raise AgentLoadError(f"could not load {path} as {algo.upper()}: {exc}") from exc
     agent = SavedAgent(model=model, meta={"algo": algo})

@@ -31,15 +31,22 @@ EXTRA = {
            "  policy_kwargs: \"dict(net_arch=[16])\"",
     "td3": "learning_starts: 100\n  batch_size: 32\n  buffer_size: 1000\n  noise_type: 'normal'\n"
            "  noise_std: 0.1\n  policy_kwargs: \"dict(net_arch=[16])\"",
+    "tqc": "learning_starts: 100\n  batch_size: 32\n  buffer_size: 1000\n"
+           "  policy_kwargs: \"dict(net_arch=[16], n_quantiles=5)\"",
+    "ppo_lstm": "n_steps: 64\n  batch_size: 64\n  n_epochs: 1\n"
+                "  policy_kwargs: \"dict(net_arch=[16], lstm_hidden_size=8)\"",
 }
+#: The policy class each algorithm's tiny run names.
+POLICY = {"ppo_lstm": "MlpLstmPolicy"}
 
 
-@pytest.fixture(scope="module", params=["ppo", "sac", "td3"])
+@pytest.fixture(scope="module", params=["ppo", "sac", "td3", "tqc", "ppo_lstm"])
 def trained(request, tmp_path_factory) -> tuple[str, Path]:
     algo = request.param
     tmp = tmp_path_factory.mktemp(algo)
     conf = tmp / f"{algo}.yml"
-    conf.write_text(TINY_CONF.replace("{extra}", EXTRA[algo]))
+    conf.write_text(TINY_CONF.replace("{extra}", EXTRA[algo])
+                    .replace("'MlpPolicy'", f"'{POLICY.get(algo, 'MlpPolicy')}'"))
     run = train(algo, ENV_ID, timesteps=300, seed=1, out=tmp / "runs", eval_freq=10**9,
                 eval_episodes=1, progress_bar=False, conf=conf)
     return algo, run
@@ -66,8 +73,12 @@ def test_reloaded_agent_reproduces_its_evaluation_exactly(trained) -> None:
 
 
 def test_numpy_export_matches_sb3_actions(trained) -> None:
-    _, run = trained
+    algo, run = trained
     agent = load_agent(run)
+    if algo == "ppo_lstm":  # an LSTM's state is not an MLP's: it runs through SB3
+        with pytest.raises(ValueError, match="cannot export"):
+            export_agent(agent)
+        return
     policy = export_agent(agent)
     path = run / "policy_numpy.npz"
     policy.save(path)

@@ -1,0 +1,20 @@
+# Recurrent PPO (sb3-contrib's RecurrentPPO, an LSTM in the actor and the critic): the tuned
+# PPO's entry (ppo_tuned.yml, Optuna study 'haptic-ppo') with the MLP's first layer replaced by
+# an LSTM of 64 units, not swept of its own. Memory is the LSTM's: train it with history:1
+# (python -m agents.train --algo ppo_lstm --conf agents/hyperparams/ppo_lstm.yml
+#  --env-kwargs action_repeat:10 history:1).
+HapticGym/Randomized-v0:
+  n_envs: 8
+  n_timesteps: 500000.0
+  policy: MlpLstmPolicy
+  normalize: '{''norm_obs'': True, ''norm_reward'': True, ''gamma'': 0.995}'
+  n_steps: 1024
+  batch_size: 1024
+  n_epochs: 3
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: 0.0004263740306096587
+  clip_range: 0.1
+  ent_coef: 4.2436013233332594e-08
+  max_grad_norm: 0.5
+  policy_kwargs: dict(net_arch=dict(pi=[64], vf=[64]), lstm_hidden_size=64, log_std_init=-1.3633)
