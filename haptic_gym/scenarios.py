@@ -25,6 +25,7 @@ scenarios through the one compiled servo tick (:func:`haptic_gym.batch.rollout_b
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -368,7 +369,10 @@ def make_scenario(name: str, **overrides: float) -> Scenario:
 
 
 def _log_uniform(rng: np.random.Generator, low: float, high: float) -> float:
-    return float(np.exp(rng.uniform(np.log(low), np.log(high))))
+    """A log-uniform draw in [low, high]. The logarithm and the exponential are the C library's
+    (``math``), not NumPy's: NumPy's AVX-512 ``exp``/``log`` differ from libm in the last bit,
+    which would make an episode, and its fingerprint, depend on the CPU that drew it."""
+    return math.exp(rng.uniform(math.log(low), math.log(high)))
 
 
 def randomize(scenario: Scenario, rng: np.random.Generator,

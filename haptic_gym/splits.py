@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
-from haptic_gym.scenarios import DEVICE_RANGES, Scenario, make_scenario, randomize
+from haptic_gym.scenarios import DEVICE_RANGES, Scenario, _log_uniform, make_scenario, randomize
 from haptic_gym.virtual_env import SpringDamperWall
 
 __all__ = [
@@ -131,8 +131,7 @@ class RandomizedWallSampler:
         r = RANDOMIZED_RANGES
 
         def log_uniform(key: str) -> float:
-            lo, hi = r[key]
-            return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+            return _log_uniform(rng, *r[key])
 
         base = make_scenario("wall-contact", approach_speed=log_uniform("approach_speed"),
                              push_depth=log_uniform("push_depth"))
