@@ -169,8 +169,9 @@ def _fmt(value: Sequence[float]) -> str:
     return f"{point:.4g} [{low:.4g}, {high:.4g}]"
 
 
-def markdown(record: dict[str, Any], summary: dict[str, Any]) -> str:
-    """The headroom table, the per-band gaps and the targets' check."""
+def markdown(record: dict[str, Any], summary: dict[str, Any],
+             env_ids: Sequence[str] | None = None, bands: bool = True) -> str:
+    """The headroom table of ``env_ids`` (all), then the per-band gaps (``bands``)."""
     from haptic_gym.params import HAND_RANGES
 
     kinds = record["kinds"]
@@ -180,6 +181,8 @@ def markdown(record: dict[str, Any], summary: dict[str, Any]) -> str:
              f"hindsight constant and the ceiling are read after the fact: references, not "
              f"controllers.", ""]
     for env_id, entry in summary["scenarios"].items():
+        if env_ids is not None and env_id not in env_ids:
+            continue
         n = len(record["seeds"][env_id])
         lines += [f"**{env_id}** ({n} episode{'s' if n > 1 else ''})", "",
                   "| row | kind | mean return [95% CI] | IQM return [95% CI] | IQM gap closed |",
@@ -190,12 +193,19 @@ def markdown(record: dict[str, Any], summary: dict[str, Any]) -> str:
                          f"{_fmt(entry['iqm'][name])} | "
                          f"{'-' if closed is None else f'{100 * closed:.0f}%'} |")
         lines.append("")
+    if not bands:
+        return "\n".join(lines)
     lo, hi = HAND_RANGES["mass"]
     edges = np.exp(np.linspace(np.log(lo), np.log(hi), MASS_BANDS + 1))
     heads = [f"{edges[b]:.2g}-{edges[b + 1]:.2g} kg ({c})"
              for b, c in enumerate(summary["band_counts"])]
+    tuned_gaps = summary["bands"].get("tuned-constant") or []
+    worst = (max(range(len(tuned_gaps)), key=lambda b: -np.inf if tuned_gaps[b] is None
+                 else tuned_gaps[b]) if tuned_gaps else None)
+    where = ("" if worst is None else
+             f"; the tuned constant is furthest from the ceiling on {heads[worst].split(' (')[0]}")
     lines += [f"Mean gap to the ceiling on {RANDOMIZED}, per band of the hand's mass (episodes "
-              f"in brackets; light hands are the hard case):", "",
+              f"in brackets{where}):", "",
               "| row | " + " | ".join(heads) + " |", "|---|" + "---|" * MASS_BANDS]
     for name, gaps in summary["bands"].items():
         lines.append(f"| `{name}` | " + " | ".join("-" if g is None else f"{g:.4g}"
@@ -227,6 +237,18 @@ def targets(record: dict[str, Any], summary: dict[str, Any]) -> list[str]:
     out.append(f"{best} closes half the tuned-to-hindsight IQM gap: "
                f"{'met' if closed is not None and closed >= 0.5 else 'not met'} "
                f"({'-' if closed is None else f'{100 * closed:.0f}%'}; tuned {tuned[0]:.4g})")
+    rows = record["rows"]
+    below = int(np.sum(np.array(rows["ceiling"][RANDOMIZED][0])
+                       < np.array(rows["hindsight-constant"][RANDOMIZED][0])))
+    out.append(f"ceiling at or above the hindsight constant on every episode: "
+               f"{'met' if below == 0 else f'not met ({below} below)'}")
+    informed = [n for n, k in record["kinds"].items() if k == "informed"]
+    if informed:
+        smart = max(informed, key=lambda n: entry["iqm"][n][0])
+        for stat in ("mean", "iqm"):
+            ceiling, mine, blind = (entry[stat][n][0] for n in ("ceiling", smart, best))
+            out.append(f"{stat} gaps: ceiling - {smart} (optimisation) {ceiling - mine:.4g}; "
+                       f"{smart} - {best} (inference) {mine - blind:.4g}")
     return out
 
 
@@ -302,6 +324,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         from baselines.reporting import replace_block
 
         replace_block(args.readme, "headroom", text.rstrip("\n"))
+        replace_block(args.readme, "headroom-top", markdown(
+            record, summary, env_ids=(RANDOMIZED,), bands=False).rstrip("\n"))
     print(f"headroom table in {record['seconds']} s", file=sys.stderr)
     return 0
 

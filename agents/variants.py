@@ -1,0 +1,166 @@
+"""The learned variants compared at one budget, on the validation split alone.
+
+    python -m agents.variants [--budget 500000] [--root agents/variants] [--readme README.md]
+                              [--split-episodes 64]
+
+Each variant is a folder of ``agents/variants/`` holding one shipped run per training seed
+(``agents.select --ship``: each run's ``agent.json`` and validation log ``evaluations.npz``).
+Every run evaluated its checkpoints on the same 32 validation episodes as it trained; a
+variant's score at the budget is, per seed, the best of its evaluations at or before
+``budget`` agent steps (what a run of that budget would have selected: a constant learning
+rate and clip range make a longer run's first ``budget`` steps that shorter run), then the
+mean and the spread over seeds. The CPU time per run is its training's wall time on one thread.
+The held-out test split plays no part: it is the headroom table's (``agents.headroom``).
+
+Then each shipped run's selected checkpoint (its NumPy export) plays ``--split-episodes`` fresh
+episodes of the *training* split and as many fresh *validation* episodes (seeds from
+:data:`SPLIT_SEED`, neither the training env's nor the selection's): the difference says how
+much of a variant's validation return is lost to hands it did not train on (the splits are
+regions of the hand's parameters, :mod:`haptic_gym.splits`), which is what separates "the
+input does not help" from "the input helps on the hands it has seen and misleads elsewhere".
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Where the variants' shipped runs live, a folder per variant.
+ROOT = Path("agents/variants")
+#: First seed of the fresh train- and validation-split episodes of the split diagnostic.
+SPLIT_SEED = 70_000
+#: The randomised id, on which every variant trained.
+RANDOMIZED = "HapticGym/Randomized-v0"
+#: What each variant is, for the table.
+DESCRIPTIONS = {
+    "ppo-history4": "PPO, MLP, the last 4 frames (the shipped reference's configuration)",
+    "ppo-history16": "PPO, MLP, the last 16 frames (80 ms of the contact)",
+    "ppo-informed": "PPO, MLP, 4 frames and the episode's parameters (not blind)",
+    "tqc-history4": "TQC (sb3-contrib), MLP, the last 4 frames",
+    "ppo-lstm": "recurrent PPO (sb3-contrib), an LSTM over the frames",
+}
+
+
+def variant_scores(folder: Path, budget: int) -> dict[str, Any]:
+    """One variant's per-seed best validation return within ``budget`` and its runs' CPU
+    time.
+
+    Raises:
+        ValueError: on a folder without runs, or a run with no evaluation within the budget.
+    """
+    runs = sorted(p for p in folder.iterdir() if (p / "agent.json").is_file())
+    if not runs:
+        raise ValueError(f"{folder} holds no shipped run (no */agent.json)")
+    seeds, best, hours, steps, trained = [], [], [], [], []
+    for run in runs:
+        meta = json.loads((run / "agent.json").read_text())
+        with np.load(run / "evaluations.npz") as log:
+            at, returns = log["timesteps"], log["results"].mean(axis=1)
+        within = at <= budget
+        if not within.any():
+            raise ValueError(f"{run}: no validation evaluation within {budget} steps")
+        pick = int(np.argmax(np.where(within, returns, -np.inf)))
+        seeds.append(int(meta["seed"]))
+        best.append(float(returns[pick]))
+        steps.append(int(at[pick]))
+        hours.append(float(meta["wall_time_s"]) / 3600.0)
+        trained.append(int(meta["timesteps"]))
+    return {"seeds": seeds, "best": best, "steps": steps, "cpu_hours": hours,
+            "timesteps": trained, "algo": meta["algo"], "env_kwargs": meta["env_kwargs"]}
+
+
+def split_returns(run: Path, split: str, episodes: int) -> np.ndarray:
+    """A shipped run's returns on ``episodes`` fresh episodes of ``split`` of the randomised
+    id (seeds from :data:`SPLIT_SEED`), with its own env options (``informed`` included)."""
+    from agents.report import load_run_policy
+    from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
+
+    meta, policy = load_run_policy(run)
+    env_kwargs = env_kwargs_for(RANDOMIZED, split, **meta.get("env_kwargs", {}))
+    seeds = range(SPLIT_SEED, SPLIT_SEED + episodes)
+    records = evaluate_policy(run.name, env_kwargs, lambda venv: policy, seeds, RANDOMIZED)
+    return np.array([r["return"] for r in records])
+
+
+def split_gaps(folder: Path, episodes: int) -> dict[str, list[float]]:
+    """Per run of a variant, its mean return on fresh train- and validation-split episodes."""
+    runs = sorted(p for p in folder.iterdir() if (p / "agent.json").is_file())
+    return {split: [float(split_returns(run, split, episodes).mean()) for run in runs]
+            for split in ("train", "validation")}
+
+
+def table(root: Path, budget: int, split_episodes: int = 0) -> tuple[str, dict[str, Any]]:
+    """The comparison's Markdown and record (with the split diagnostic when
+    ``split_episodes`` > 0)."""
+    variants = {p.name: variant_scores(p, budget) for p in sorted(root.iterdir()) if p.is_dir()}
+    if split_episodes:
+        for name, v in variants.items():
+            v["split_means"] = split_gaps(root / name, split_episodes)
+    lines = [f"Learned variants on `HapticGym/Randomized-v0`, each at its best validation "
+             f"checkpoint within {budget:,} agent steps (32 validation episodes, the same for "
+             f"every run; mean over training seeds, each seed's in brackets); CPU hours per "
+             f"run of its whole training (`python -m agents.variants --readme README.md`):", "",
+             "| variant | what | seeds | best validation return | per seed | CPU h per run "
+             "(steps trained) |", "|---|---|---|---|---|---|"]
+    ranked = sorted(variants.items(), key=lambda kv: -np.mean(kv[1]["best"]))
+    for name, v in ranked:
+        per_seed = ", ".join(f"{b:.1f}" for b in v["best"])
+        lines.append(f"| `{name}` | {DESCRIPTIONS.get(name, v['algo'])} | {len(v['seeds'])} | "
+                     f"{np.mean(v['best']):.1f} | {per_seed} | {np.mean(v['cpu_hours']):.2f} "
+                     f"({v['timesteps'][0]:,}) |")
+    best = ranked[0][0]
+    lines += ["", f"Best on validation at this budget: `{best}`."]
+    if split_episodes:
+        lines += ["", f"Where each variant's return is lost: the selected checkpoints on "
+                  f"{split_episodes} fresh episodes of the training split and of the validation "
+                  f"split (seeds from {SPLIT_SEED}; mean over runs, each run's in brackets):", "",
+                  "| variant | train split | validation split | validation - train |",
+                  "|---|---|---|---|"]
+        for name, v in ranked:
+            train, val = v["split_means"]["train"], v["split_means"]["validation"]
+            cells = [f"{np.mean(m):.1f} ({', '.join(f'{t:.1f}' for t in m)})" for m in (train, val)]
+            lines.append(f"| `{name}` | {cells[0]} | {cells[1]} | "
+                         f"{np.mean(val) - np.mean(train):.1f} |")
+    return "\n".join(lines), {"budget": budget, "split_episodes": split_episodes,
+                              "variants": variants, "best": best}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.variants", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--budget", type=int, default=500_000)
+    parser.add_argument("--root", type=Path, default=ROOT)
+    parser.add_argument("--readme", type=Path)
+    parser.add_argument("--json", type=Path, default=Path("baselines/results/variants.json"))
+    parser.add_argument("--split-episodes", type=int, default=64,
+                        help="fresh train/validation episodes per run (0: skip)")
+    args = parser.parse_args(argv)
+    try:
+        if args.budget < 1:
+            raise ValueError(f"--budget must be positive, got {args.budget}")
+        if not args.root.is_dir():
+            raise ValueError(f"no variants folder {args.root}")
+        if args.split_episodes < 0:
+            raise ValueError(f"--split-episodes must be >= 0, got {args.split_episodes}")
+        text, record = table(args.root, args.budget, args.split_episodes)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(text)
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    if args.readme is not None:
+        from baselines.reporting import replace_block
+
+        replace_block(args.readme, "variants", text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
