@@ -191,6 +191,15 @@ def test_the_protocols_ids_are_a_literal_a_registration_does_not_change() -> Non
 
 
 def test_a_shipped_v1_card_still_compares() -> None:
-    card = scoring.load_card(ROOT / "baselines/results/cards/reference/card.json")
-    assert card["protocol"] == json.loads(json.dumps(PROTOCOLS["v1"].as_dict()))
-    assert card["episodes_fingerprint"] == episodes_fingerprint(PROTOCOLS["v1"])
+    """Two cards written under v1 before v2 existed (frozen in ``tests/data``): still valid,
+    still v1's episodes, still ranked together, and refused beside a v2 card."""
+    cards = [scoring.load_card(ROOT / f"tests/data/card-v1-{name}.json")
+             for name in ("reference", "tuned-constant")]
+    for card in cards:
+        assert card["protocol"] == json.loads(json.dumps(PROTOCOLS["v1"].as_dict()))
+        assert card["episodes_fingerprint"] == episodes_fingerprint(PROTOCOLS["v1"])
+    ranked = scoring.compare(cards)
+    assert [c["controller"]["name"] for c in ranked] == ["reference", "tuned-constant"]
+    v2_card = {**cards[1], "protocol": json.loads(json.dumps(PROTOCOLS["v2"].as_dict()))}
+    with pytest.raises(ValueError, match="not comparable"):
+        scoring.compare([cards[0], v2_card])
