@@ -132,8 +132,7 @@ def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, l
         hand = env.scenario.hand
         hands.append({"mass": hand.mass, "stiffness": hand.stiffness, "damping": hand.damping})
     return {"protocol": protocol.name, "rows": rows, "kinds": kinds, "hands": hands,
-            "seeds": {env_id: protocol.seeds(env_id) for env_id in protocol.env_ids},
-            "seconds": round(time.perf_counter() - started, 1)}
+            "seeds": {env_id: protocol.seeds(env_id) for env_id in protocol.env_ids}}
 
 
 def summarise(record: dict[str, Any], reps: int = 2000) -> dict[str, Any]:
@@ -297,6 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--figure", type=Path, default=Path("agents/figures/headroom.png"))
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
+    started = time.perf_counter()
     from haptic_gym.score import _portable, get_protocol
 
     try:
@@ -326,7 +326,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         replace_block(args.readme, "headroom", text.rstrip("\n"))
         replace_block(args.readme, "headroom-top", markdown(
             record, summary, env_ids=(RANDOMIZED,), bands=False).rstrip("\n"))
-    print(f"headroom table in {record['seconds']} s", file=sys.stderr)
+    # The time goes to stderr, not the record: the main job must leave tracked files as they are.
+    print(f"headroom table in {time.perf_counter() - started:.1f} s", file=sys.stderr)
     return 0
 
 

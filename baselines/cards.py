@@ -55,7 +55,7 @@ def shipped_contestants() -> list:
     # "none" has no damping form of its own: adding no damping is the law itself.
     contestants += [resolve(f"damping-form:{law}") for law in pc_names()
                     if law not in PLUG_LAWS and law != "none"]
-    contestants += [resolve("random"), resolve("tuned-constant")]
+    contestants += [resolve("random"), resolve("tuned-constant"), resolve("identify-then-damp")]
     contestants.append(resolve("agents/reference", name="reference"))
     contestants += [resolve(f"agents/runs/{run.name}", name=run.name)
                     for run in sorted((ROOT / "agents" / "runs").iterdir()) if run.is_dir()]
