@@ -78,6 +78,19 @@ def _run_returns(run: Path, env_id: str, protocol: Any, informed: bool) -> np.nd
     return np.array([r["return"] for r in records])
 
 
+def _known_hand_returns(env_id: str, protocol: Any) -> np.ndarray:
+    """Identify-then-damp with the episode's true parameters in place of its sensed signature
+    (:class:`haptic_gym.adaptive.KnownHandThenDamp`): a reference, since it reads the hand."""
+    from haptic_gym.adaptive import known_hand
+    from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
+
+    policy = known_hand()
+    records = evaluate_policy("known-hand-then-damp",
+                              env_kwargs_for(env_id, protocol.split, informed=True),
+                              lambda venv: policy, protocol.seeds(env_id), env_id)
+    return np.array([r["return"] for r in records])
+
+
 def _contestant_returns(spec: str, env_id: str, protocol: Any) -> tuple[np.ndarray, bool]:
     """A named contestant's returns (:func:`haptic_gym.score.resolve`) and whether every
     episode ended stable."""
@@ -114,6 +127,9 @@ def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, l
             rows.setdefault(name, {})[env_id] = [returns.tolist()]
             stable.setdefault(name, {})[env_id] = ok
             kinds[name] = kind
+        rows.setdefault("known-hand-then-damp", {})[env_id] = [
+            _known_hand_returns(env_id, protocol).tolist()]
+        kinds["known-hand-then-damp"] = "reference"
         for group, kind, flag in ((learned, "learned", False), (informed, "informed", True)):
             for name, runs in group.items():
                 rows.setdefault(name, {})[env_id] = [
@@ -177,8 +193,9 @@ def markdown(record: dict[str, Any], summary: dict[str, Any],
     lines = [f"Protocol {record['protocol']}, its held-out test episodes (the same for every "
              f"row); mean and IQM of the return, 95% stratified-bootstrap intervals; "
              f"\"IQM gap closed\" is (IQM - IQM_tuned) / (IQM_hindsight - IQM_tuned). The "
-             f"hindsight constant and the ceiling are read after the fact: references, not "
-             f"controllers.", ""]
+             f"hindsight constant and the ceiling are read after the fact, and "
+             f"`known-hand-then-damp` (identify-then-damp told the episode's parameters) reads "
+             f"the hand: references, not controllers.", ""]
     for env_id, entry in summary["scenarios"].items():
         if env_ids is not None and env_id not in env_ids:
             continue

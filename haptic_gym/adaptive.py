@@ -32,8 +32,8 @@ import numpy as np
 
 from haptic_gym.task import FEATURES
 
-__all__ = ["SHIPPED_TABLE", "SIGNATURE", "IdentifyThenDamp", "SignatureTable",
-           "fit_identify_then_damp", "shipped"]
+__all__ = ["SHIPPED_TABLE", "SIGNATURE", "IdentifyThenDamp", "KnownHandThenDamp",
+           "SignatureTable", "fit_identify_then_damp", "known_hand", "shipped"]
 
 _INDEX = {name: i for i, (name, _, _) in enumerate(FEATURES)}
 
@@ -162,6 +162,10 @@ class IdentifyThenDamp:
         self.chosen = np.full(rows, np.nan)
         self.signatures = np.full((rows, len(SIGNATURE)), np.nan)
 
+    def _choose(self, observation: np.ndarray, signature: np.ndarray) -> float:
+        """The damping held after the window: the table's, from the sensed signature."""
+        return self.table.choose(signature)
+
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, None]:
@@ -194,11 +198,66 @@ class IdentifyThenDamp:
                                               self.energy[row])
                 self.signatures[row] = signature
                 self.chosen[row] = (self.forced[row] if self.forced is not None
-                                    else self.table.choose(signature))
+                                    else self._choose(obs[row], signature))
         self.elapsed[self.elapsed >= 0] += 1
         action = np.where(np.isnan(self.chosen), self.table.identification_action, self.chosen)
         action = action.astype(np.float32)
         return (action if single else action[:, None]), None
+
+
+class KnownHandThenDamp(IdentifyThenDamp):
+    """Identify-then-damp told the episode's parameters: not a controller, a reference.
+
+    Everything is :class:`IdentifyThenDamp`'s (the identification damping and window, the
+    training episodes and their returns, the neighbours averaged) but the query: the nearest
+    training episodes are found by the episode's true parameters
+    (:data:`haptic_gym.task.INFORMED_FEATURES`, read from the observation of an env made with
+    ``informed=True``) instead of the sensed signature. The difference between the two is what
+    the sensing costs the classical baseline (its inference); what remains to the hindsight
+    constant is the table's own coarseness.
+
+    Args:
+        table: the fitted :class:`SignatureTable`.
+        features: ``(episodes, len(INFORMED_FEATURES))``, the table's training episodes' true
+            parameters, in the table's order (:func:`known_hand`).
+    """
+
+    def __init__(self, table: SignatureTable, features: np.ndarray) -> None:
+        from haptic_gym.task import INFORMED_FEATURES
+
+        super().__init__(table)
+        features = np.asarray(features, dtype=np.float64)
+        if features.shape != (len(table.signatures), len(INFORMED_FEATURES)):
+            raise ValueError(f"features must be ({len(table.signatures)}, "
+                             f"{len(INFORMED_FEATURES)}), got {features.shape}")
+        self.features = features
+        self._mean = features.mean(axis=0)
+        self._std = np.where(features.std(axis=0) > 0.0, features.std(axis=0), 1.0)
+
+    def _choose(self, observation: np.ndarray, signature: np.ndarray) -> float:
+        from haptic_gym.task import INFORMED_FEATURES
+
+        truth = observation[-len(INFORMED_FEATURES):]
+        distance = ((((self.features - truth) / self._std)) ** 2).sum(axis=1)
+        nearest = np.argsort(distance, kind="stable")[:self.table.neighbours]
+        return float(self.table.grid[int(np.argmax(
+            self.table.returns[nearest].mean(axis=0)))])
+
+
+def known_hand(table: SignatureTable | None = None) -> KnownHandThenDamp:
+    """:class:`KnownHandThenDamp` on ``table`` (the shipped one), its training episodes'
+    parameters drawn again from their seeds (run it in an env made with ``informed=True``)."""
+    from haptic_gym.envs.haptic_env import HapticEnv
+    from haptic_gym.evaluation import env_kwargs_for
+    from haptic_gym.task import informed_features
+
+    table = table if table is not None else shipped().table
+    env = HapticEnv(**env_kwargs_for(table.env_id, table.split))
+    rows = []
+    for seed in table.seeds:
+        env.reset(seed=seed)
+        rows.append(informed_features(env.scenario))
+    return KnownHandThenDamp(table, np.array(rows))
 
 
 def fit_identify_then_damp(env_kwargs: dict[str, Any], seeds: Sequence[int],

@@ -12,6 +12,7 @@ from haptic_gym.adaptive import (
     SHIPPED_TABLE,
     SIGNATURE,
     IdentifyThenDamp,
+    KnownHandThenDamp,
     SignatureTable,
     contact_signature,
     fit_identify_then_damp,
@@ -19,7 +20,7 @@ from haptic_gym.adaptive import (
 )
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import env_kwargs_for, run_episode, run_episodes
-from haptic_gym.task import FEATURES
+from haptic_gym.task import FEATURES, INFORMED_FEATURES
 
 TEST = env_kwargs_for("HapticGym/Randomized-v0", "test")
 CONTACT = [name for name, _, _ in FEATURES].index("in_contact")
@@ -117,3 +118,19 @@ def test_bad_tables_are_refused() -> None:
         SignatureTable(0.0, 10, 1, (0.0,), np.zeros((2, 3)), np.zeros((2, 1)))
     with pytest.raises(ValueError, match="neighbours"):
         SignatureTable(0.0, 10, 5, (0.0,), np.zeros((2, 5)), np.zeros((2, 1)))
+
+
+def test_the_known_hand_reference_queries_by_the_true_parameters() -> None:
+    """Told a training episode's own parameters, it holds that episode's best damping (one
+    neighbour), whatever the sensed signature; a features array of the wrong shape is refused."""
+    table = SignatureTable(identification_action=-0.2, window=5, neighbours=1,
+                           grid=(-1.0, 0.0, 0.3), signatures=np.zeros((3, len(SIGNATURE))),
+                           returns=np.array([[-1.0, -5.0, -9.0], [-9.0, -1.0, -5.0],
+                                             [-5.0, -9.0, -1.0]]))
+    features = np.arange(3 * len(INFORMED_FEATURES), dtype=float).reshape(3, -1)
+    policy = KnownHandThenDamp(table, features)
+    for episode, best in enumerate(table.grid):
+        observation = np.concatenate([np.zeros(len(FEATURES)), features[episode]])
+        assert policy._choose(observation, np.zeros(len(SIGNATURE))) == best
+    with pytest.raises(ValueError, match="features must be"):
+        KnownHandThenDamp(table, features[:2])
