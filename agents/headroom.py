@@ -32,8 +32,9 @@ import numpy as np
 
 #: The learned blind method shipped as the reference agent.
 REFERENCE_AGENT = Path("agents/reference")
-#: The informed agent's shipped run (trained with ``informed=True``), if present.
-INFORMED_AGENT = Path("agents/informed")
+#: The learned variants' shipped runs, a folder per variant (``agents.variants``): each is a
+#: row, blind or informed as its runs were trained.
+VARIANTS = Path("agents/variants")
 #: Where the headroom record is written.
 RECORD = Path("baselines/results/headroom.json")
 #: Bands of log hand mass the randomised id's gaps are split into.
@@ -61,8 +62,37 @@ def _named(items: Sequence[str] | None) -> dict[str, list[Path]]:
     return out
 
 
-def _run_returns(run: Path, env_id: str, protocol: Any, informed: bool) -> np.ndarray:
-    """A run's returns on the protocol's episodes of ``env_id``, its own env options."""
+def shipped_variants(root: Path = VARIANTS) -> tuple[dict[str, list[Path]],
+                                                    dict[str, list[Path]]]:
+    """The shipped variants' runs as ``(blind, informed)`` rows, by what their runs trained
+    with (``env_kwargs["informed"]``).
+
+    Raises:
+        ValueError: on a variant whose runs mix blind and informed ones.
+    """
+    blind: dict[str, list[Path]] = {}
+    informed: dict[str, list[Path]] = {}
+    for folder in sorted(p for p in root.glob("*") if p.is_dir()):
+        runs = sorted(p for p in folder.iterdir() if (p / "agent.json").is_file())
+        flags = {bool(json.loads((r / "agent.json").read_text()).get("env_kwargs", {})
+                      .get("informed", False)) for r in runs}
+        if len(flags) > 1:
+            raise ValueError(f"{folder} mixes blind and informed runs")
+        if runs:
+            (informed if flags.pop() else blind)[folder.name] = runs
+    return blind, informed
+
+
+def _returns(records: list[dict[str, Any]]) -> tuple[list[float], int]:
+    """The episodes' returns and how many ended ``unstable``."""
+    return ([float(r["return"]) for r in records],
+            sum(r["stability"] == "unstable" for r in records))
+
+
+def _run_returns(run: Path, env_id: str, protocol: Any, informed: bool
+                 ) -> tuple[list[float], int]:
+    """A run's returns on the protocol's episodes of ``env_id``, its own env options, and its
+    unstable episodes."""
     from agents.report import load_run_policy
     from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
     from haptic_gym.score import CONTROLLER_ENV_KWARGS
@@ -73,68 +103,64 @@ def _run_returns(run: Path, env_id: str, protocol: Any, informed: bool) -> np.nd
     if bool(own.get("informed", False)) != informed:
         raise ValueError(f"{run}: informed={own.get('informed', False)} but listed as "
                          f"{'informed' if informed else 'blind'}")
-    records = evaluate_policy(run.name, env_kwargs_for(env_id, protocol.split, **own),
-                              lambda venv: policy, protocol.seeds(env_id), env_id)
-    return np.array([r["return"] for r in records])
+    return _returns(evaluate_policy(run.name, env_kwargs_for(env_id, protocol.split, **own),
+                                    lambda venv: policy, protocol.seeds(env_id), env_id))
 
 
-def _known_hand_returns(env_id: str, protocol: Any) -> np.ndarray:
+def _known_hand_returns(env_id: str, protocol: Any) -> tuple[list[float], int]:
     """Identify-then-damp with the episode's true parameters in place of its sensed signature
     (:class:`haptic_gym.adaptive.KnownHandThenDamp`): a reference, since it reads the hand."""
     from haptic_gym.adaptive import known_hand
     from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
 
     policy = known_hand()
-    records = evaluate_policy("known-hand-then-damp",
-                              env_kwargs_for(env_id, protocol.split, informed=True),
-                              lambda venv: policy, protocol.seeds(env_id), env_id)
-    return np.array([r["return"] for r in records])
+    return _returns(evaluate_policy("known-hand-then-damp",
+                                    env_kwargs_for(env_id, protocol.split, informed=True),
+                                    lambda venv: policy, protocol.seeds(env_id), env_id))
 
 
-def _contestant_returns(spec: str, env_id: str, protocol: Any) -> tuple[np.ndarray, bool]:
-    """A named contestant's returns (:func:`haptic_gym.score.resolve`) and whether every
-    episode ended stable."""
+def _contestant_returns(spec: str, env_id: str, protocol: Any) -> tuple[list[float], int]:
+    """A named contestant's returns (:func:`haptic_gym.score.resolve`) and its unstable
+    episodes."""
     from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
     from haptic_gym.score import resolve
 
     contestant = resolve(spec)
-    records = evaluate_policy(contestant.name,
-                              env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
-                              lambda venv: contestant.make_policy(venv, env_id, protocol),
-                              protocol.seeds(env_id), env_id)
-    return (np.array([r["return"] for r in records]),
-            all(not r["terminated_unstable"] for r in records))
+    return _returns(evaluate_policy(
+        contestant.name, env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
+        lambda venv: contestant.make_policy(venv, env_id, protocol), protocol.seeds(env_id),
+        env_id))
 
 
 def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, list[Path]],
             show_progress: bool = True) -> dict[str, Any]:
-    """Every row's per-episode returns (``(runs, episodes)`` per row and id), the kinds of
-    the rows and the hands of the randomised id's episodes."""
+    """Every row's per-episode returns (``(runs, episodes)`` per row and id) and unstable
+    episodes (summed over runs), the kinds of the rows and the hands of the randomised id's
+    episodes."""
     from haptic_gym.envs.haptic_env import HapticEnv
     from haptic_gym.evaluation import env_kwargs_for
     from haptic_gym.score import headroom_references
 
     references = headroom_references(protocol)
     rows: dict[str, dict[str, list[list[float]]]] = {}
+    unstable: dict[str, dict[str, int]] = {}
     kinds: dict[str, str] = {}
-    stable: dict[str, dict[str, bool]] = {}
     started = time.perf_counter()
+
+    def add(name: str, kind: str, env_id: str, played: list[tuple[list[float], int]]) -> None:
+        rows.setdefault(name, {})[env_id] = [returns for returns, _ in played]
+        unstable.setdefault(name, {})[env_id] = sum(count for _, count in played)
+        kinds[name] = kind
+
     for env_id in protocol.env_ids:
         seeds = protocol.seeds(env_id)
-        for name, spec, kind in (("tuned-constant", "tuned-constant", "trivial"),
-                                 ("identify-then-damp", "identify-then-damp", "classical")):
-            returns, ok = _contestant_returns(spec, env_id, protocol)
-            rows.setdefault(name, {})[env_id] = [returns.tolist()]
-            stable.setdefault(name, {})[env_id] = ok
-            kinds[name] = kind
-        rows.setdefault("known-hand-then-damp", {})[env_id] = [
-            _known_hand_returns(env_id, protocol).tolist()]
-        kinds["known-hand-then-damp"] = "reference"
+        for name, kind in (("tuned-constant", "trivial"), ("identify-then-damp", "classical")):
+            add(name, kind, env_id, [_contestant_returns(name, env_id, protocol)])
+        add("known-hand-then-damp", "reference", env_id, [_known_hand_returns(env_id, protocol)])
         for group, kind, flag in ((learned, "learned", False), (informed, "informed", True)):
             for name, runs in group.items():
-                rows.setdefault(name, {})[env_id] = [
-                    _run_returns(run, env_id, protocol, flag).tolist() for run in runs]
-                kinds[name] = kind
+                add(name, kind, env_id,
+                    [_run_returns(run, env_id, protocol, flag) for run in runs])
         for name in ("hindsight-constant", "ceiling"):
             rows.setdefault(name, {})[env_id] = [[references[name][env_id][s] for s in seeds]]
             kinds[name] = "reference"
@@ -147,7 +173,8 @@ def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, l
         env.reset(seed=seed)
         hand = env.scenario.hand
         hands.append({"mass": hand.mass, "stiffness": hand.stiffness, "damping": hand.damping})
-    return {"protocol": protocol.name, "rows": rows, "kinds": kinds, "hands": hands,
+    return {"protocol": protocol.name, "rows": rows, "unstable": unstable, "kinds": kinds,
+            "hands": hands,
             "seeds": {env_id: protocol.seeds(env_id) for env_id in protocol.env_ids}}
 
 
@@ -230,41 +257,47 @@ def markdown(record: dict[str, Any], summary: dict[str, Any],
 
 
 def targets(record: dict[str, Any], summary: dict[str, Any]) -> list[str]:
-    """The headroom targets on the randomised id, each stated as met or not with its numbers:
-    the best learned blind row above the tuned constant with non-overlapping intervals (mean
-    and IQM), above the adaptive baseline, and closing half the tuned-to-hindsight gap in
-    IQM."""
+    """The headroom targets on the randomised id, each stated as met or not with its numbers,
+    for every learned blind row (none is picked on these test episodes): above the tuned
+    constant with non-overlapping intervals (mean and IQM), above the adaptive baseline, and
+    closing half the tuned-to-hindsight gap in IQM; then the ceiling against the hindsight
+    constant, and per informed row its gap to the ceiling (optimisation) and to each blind row
+    (inference)."""
     entry = summary["scenarios"][RANDOMIZED]
     learned = [n for n, k in record["kinds"].items() if k == "learned"]
     if not learned:
         return ["no learned blind row"]
-    best = max(learned, key=lambda n: entry["iqm"][n][0])
     tuned, adaptive = entry["iqm"]["tuned-constant"], entry["iqm"]["identify-then-damp"]
     out = []
-    for stat in ("mean", "iqm"):
-        mine, theirs = entry[stat][best], entry[stat]["tuned-constant"]
-        out.append(f"{best} above the tuned constant in {stat} with separate intervals: "
-                   f"{'met' if mine[1] > theirs[2] else 'not met'} ({_fmt(mine)} vs "
-                   f"{_fmt(theirs)})")
-    out.append(f"{best} above identify-then-damp in IQM: "
-               f"{'met' if entry['iqm'][best][0] > adaptive[0] else 'not met'} "
-               f"({entry['iqm'][best][0]:.4g} vs {adaptive[0]:.4g})")
-    closed = entry["iqm_gap_closed"][best]
-    out.append(f"{best} closes half the tuned-to-hindsight IQM gap: "
-               f"{'met' if closed is not None and closed >= 0.5 else 'not met'} "
-               f"({'-' if closed is None else f'{100 * closed:.0f}%'}; tuned {tuned[0]:.4g})")
+    for name in learned:
+        for stat in ("mean", "iqm"):
+            mine, theirs = entry[stat][name], entry[stat]["tuned-constant"]
+            out.append(f"{name} above the tuned constant in {stat} with separate intervals: "
+                       f"{'met' if mine[1] > theirs[2] else 'not met'} ({_fmt(mine)} vs "
+                       f"{_fmt(theirs)})")
+        out.append(f"{name} above identify-then-damp in IQM: "
+                   f"{'met' if entry['iqm'][name][0] > adaptive[0] else 'not met'} "
+                   f"({entry['iqm'][name][0]:.4g} vs {adaptive[0]:.4g})")
+        closed = entry["iqm_gap_closed"][name]
+        out.append(f"{name} closes half the tuned-to-hindsight IQM gap: "
+                   f"{'met' if closed is not None and closed >= 0.5 else 'not met'} "
+                   f"({'-' if closed is None else f'{100 * closed:.0f}%'}; tuned {tuned[0]:.4g})")
+        if "unstable" in record:
+            count = sum(record["unstable"][name].values())
+            out.append(f"{name} stable on every episode of every id: "
+                       f"{'met' if count == 0 else f'not met ({count} unstable)'}")
     rows = record["rows"]
     below = int(np.sum(np.array(rows["ceiling"][RANDOMIZED][0])
                        < np.array(rows["hindsight-constant"][RANDOMIZED][0])))
     out.append(f"ceiling at or above the hindsight constant on every episode: "
                f"{'met' if below == 0 else f'not met ({below} below)'}")
-    informed = [n for n, k in record["kinds"].items() if k == "informed"]
-    if informed:
-        smart = max(informed, key=lambda n: entry["iqm"][n][0])
+    for smart in (n for n, k in record["kinds"].items() if k == "informed"):
         for stat in ("mean", "iqm"):
-            ceiling, mine, blind = (entry[stat][n][0] for n in ("ceiling", smart, best))
+            ceiling, mine = entry[stat]["ceiling"][0], entry[stat][smart][0]
+            gaps = "; ".join(f"{smart} - {name} {mine - entry[stat][name][0]:.4g}"
+                             for name in learned)
             out.append(f"{stat} gaps: ceiling - {smart} (optimisation) {ceiling - mine:.4g}; "
-                       f"{smart} - {best} (inference) {mine - blind:.4g}")
+                       f"inference: {gaps}")
     return out
 
 
@@ -305,9 +338,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--protocol", default="v2")
     parser.add_argument("--learned", nargs="*", metavar="NAME=RUN[,RUN...]",
-                        help=f"learned blind methods (default: reference={REFERENCE_AGENT})")
+                        help=f"learned blind methods (default: reference={REFERENCE_AGENT} "
+                             f"and the blind variants shipped in {VARIANTS})")
     parser.add_argument("--informed", nargs="*", metavar="NAME=RUN[,RUN...]",
-                        help=f"informed agents (default: informed={INFORMED_AGENT}, if shipped)")
+                        help=f"informed agents (default: the informed variants in {VARIANTS})")
     parser.add_argument("--out", type=Path, default=RECORD)
     parser.add_argument("--readme", type=Path, help="write the headroom blocks here")
     parser.add_argument("--figure", type=Path, default=Path("agents/figures/headroom.png"))
@@ -320,11 +354,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         protocol = get_protocol(args.protocol)
         if not protocol.headroom:
             raise ValueError(f"protocol {protocol.name!r} has no headroom references")
-        learned = _named(args.learned if args.learned is not None
-                         else [f"reference={REFERENCE_AGENT}"])
-        default_informed = ([f"informed={INFORMED_AGENT}"]
-                            if (INFORMED_AGENT / "agent.json").is_file() else [])
-        informed = _named(args.informed if args.informed is not None else default_informed)
+        blind, smart = shipped_variants()
+        learned = ({"reference": [REFERENCE_AGENT], **blind} if args.learned is None
+                   else _named(args.learned))
+        informed = smart if args.informed is None else _named(args.informed)
         record = collect(protocol, learned, informed, show_progress=not args.no_progress)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -167,7 +167,7 @@ def steps() -> tuple[Step, ...]:
         Step("headroom", ("agents.headroom", "--readme", "README.md"),
              ("headroom", "headroom-top"),
              ("baselines/results/headroom.json", "agents/figures/headroom.png"),
-             inputs=("agents/reference/*", "agents/informed/*",
+             inputs=("agents/reference/*", "agents/variants/*/*/*",
                      "haptic_gym/references/*.json"), cost="a few minutes"),
         Step("variants", ("agents.variants", "--readme", "README.md"), ("variants",),
              ("baselines/results/variants.json",), inputs=("agents/variants/*/*/*",),
