@@ -1,6 +1,6 @@
 """The learned variants compared at one budget, on the validation split alone.
 
-    python -m agents.variants [--budget 500000] [--root agents/variants] [--readme README.md]
+    python -m agents.variants [--budget 1007616] [--root agents/variants] [--readme README.md]
                               [--split-episodes 64]
 
 Each variant is a folder of ``agents/variants/`` holding one shipped run per training seed
@@ -14,10 +14,12 @@ The held-out test split plays no part: it is the headroom table's (``agents.head
 
 Then each shipped run's selected checkpoint (its NumPy export) plays ``--split-episodes`` fresh
 episodes of the *training* split and as many fresh *validation* episodes (seeds from
-:data:`SPLIT_SEED`, neither the training env's nor the selection's): the difference says how
-much of a variant's validation return is lost to hands it did not train on (the splits are
-regions of the hand's parameters, :mod:`haptic_gym.splits`), which is what separates "the
-input does not help" from "the input helps on the hands it has seen and misleads elsewhere".
+:data:`SPLIT_SEED`, neither the training env's nor the selection's), mean and IQM. Compare
+variants within a split, not a split with the other: the splits are regions of the hand's
+parameters (:mod:`haptic_gym.splits`) and the training split holds the extreme grip
+stiffnesses, the hardest hands. Within the training split, an input that helps should help on
+the very hands a run trained on: an informed variant below the blind one there is not
+misled by unseen hands, it failed to use what it was told.
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ import numpy as np
 
 #: Where the variants' shipped runs live, a folder per variant.
 ROOT = Path("agents/variants")
+#: The comparison's budget in agent steps: 1M, where PPO's runs (rollouts of 8 envs x 1024
+#: steps) end their last rollout, at 123 x 8192.
+BUDGET = 1_007_616
 #: First seed of the fresh train- and validation-split episodes of the split diagnostic.
 SPLIT_SEED = 70_000
 #: The randomised id, on which every variant trained.
@@ -88,11 +93,17 @@ def split_returns(run: Path, split: str, episodes: int) -> np.ndarray:
     return np.array([r["return"] for r in records])
 
 
-def split_gaps(folder: Path, episodes: int) -> dict[str, list[float]]:
-    """Per run of a variant, its mean return on fresh train- and validation-split episodes."""
+def split_gaps(folder: Path, episodes: int) -> dict[str, dict[str, list[float]]]:
+    """Per split, per run of a variant, its mean and IQM return on fresh episodes."""
+    from haptic_gym.statistics import iqm
+
     runs = sorted(p for p in folder.iterdir() if (p / "agent.json").is_file())
-    return {split: [float(split_returns(run, split, episodes).mean()) for run in runs]
-            for split in ("train", "validation")}
+    out: dict[str, dict[str, list[float]]] = {}
+    for split in ("train", "validation"):
+        returns = [split_returns(run, split, episodes) for run in runs]
+        out[split] = {"mean": [float(r.mean()) for r in returns],
+                      "iqm": [float(iqm(r)[0]) for r in returns]}
+    return out
 
 
 def table(root: Path, budget: int, split_episodes: int = 0) -> tuple[str, dict[str, Any]]:
@@ -117,16 +128,16 @@ def table(root: Path, budget: int, split_episodes: int = 0) -> tuple[str, dict[s
     best = ranked[0][0]
     lines += ["", f"Best on validation at this budget: `{best}`."]
     if split_episodes:
-        lines += ["", f"Where each variant's return is lost: the selected checkpoints on "
-                  f"{split_episodes} fresh episodes of the training split and of the validation "
-                  f"split (seeds from {SPLIT_SEED}; mean over runs, each run's in brackets):", "",
-                  "| variant | train split | validation split | validation - train |",
-                  "|---|---|---|---|"]
+        lines += ["", f"Each variant's selected checkpoints on {split_episodes} fresh episodes "
+                  f"of the training split and of the validation split (seeds from "
+                  f"{SPLIT_SEED}; mean over runs of each run's mean or IQM return). Compare "
+                  f"variants within a split: the training split holds the hardest hands.", "",
+                  "| variant | train: mean | train: IQM | validation: mean | validation: IQM |",
+                  "|---|---|---|---|---|"]
         for name, v in ranked:
-            train, val = v["split_means"]["train"], v["split_means"]["validation"]
-            cells = [f"{np.mean(m):.1f} ({', '.join(f'{t:.1f}' for t in m)})" for m in (train, val)]
-            lines.append(f"| `{name}` | {cells[0]} | {cells[1]} | "
-                         f"{np.mean(val) - np.mean(train):.1f} |")
+            cells = [f"{np.mean(v['split_means'][split][stat]):.1f}"
+                     for split in ("train", "validation") for stat in ("mean", "iqm")]
+            lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
     return "\n".join(lines), {"budget": budget, "split_episodes": split_episodes,
                               "variants": variants, "best": best}
 
@@ -134,7 +145,7 @@ def table(root: Path, budget: int, split_episodes: int = 0) -> tuple[str, dict[s
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.variants", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--budget", type=int, default=500_000)
+    parser.add_argument("--budget", type=int, default=BUDGET)
     parser.add_argument("--root", type=Path, default=ROOT)
     parser.add_argument("--readme", type=Path)
     parser.add_argument("--json", type=Path, default=Path("baselines/results/variants.json"))
