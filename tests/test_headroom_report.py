@@ -80,3 +80,19 @@ def test_a_variant_s_score_is_its_best_checkpoint_within_the_budget(tmp_path: Pa
     assert record["best"] == "slow" and "`slow`" in text
     with pytest.raises(ValueError, match="within 50 steps"):
         variants.table(tmp_path, budget=50)
+
+
+def test_shipped_variants_are_rows_blind_or_informed_by_their_runs(tmp_path: Path) -> None:
+    for variant, informed in (("plain", False), ("told", True)):
+        for seed in (0, 1):
+            run = tmp_path / variant / f"ppo-seed{seed}"
+            run.mkdir(parents=True)
+            (run / "agent.json").write_text(json.dumps(
+                {"seed": seed, "env_kwargs": {"history": 4, "informed": informed}}))
+    blind, told = report.shipped_variants(tmp_path)
+    assert list(blind) == ["plain"] and list(told) == ["told"]
+    assert [p.name for p in told["told"]] == ["ppo-seed0", "ppo-seed1"]
+    (tmp_path / "plain" / "ppo-seed1" / "agent.json").write_text(json.dumps(
+        {"seed": 1, "env_kwargs": {"informed": True}}))
+    with pytest.raises(ValueError, match="mixes blind and informed"):
+        report.shipped_variants(tmp_path)
