@@ -95,7 +95,14 @@ class SignatureTable:
     def choose(self, signature: np.ndarray) -> float:
         """The grid action with the best mean return over the nearest training episodes."""
         mean, std = self.scale
-        distance = (((self.signatures - mean) / std - (signature - mean) / std) ** 2).sum(axis=1)
+        return self.best_near((self.signatures - mean) / std, (signature - mean) / std, 1.0)
+
+    def best_near(self, keys: np.ndarray, query: np.ndarray, scale: np.ndarray | float
+                  ) -> float:
+        """The grid action with the best mean return over the :attr:`neighbours` training
+        episodes whose ``keys`` (one row per episode, in the table's order) are nearest
+        ``query`` in Euclidean distance after dividing by ``scale``."""
+        distance = (((keys - query) / scale) ** 2).sum(axis=1)
         nearest = np.argsort(distance, kind="stable")[:self.neighbours]
         return float(self.grid[int(np.argmax(self.returns[nearest].mean(axis=0)))])
 
@@ -231,17 +238,13 @@ class KnownHandThenDamp(IdentifyThenDamp):
             raise ValueError(f"features must be ({len(table.signatures)}, "
                              f"{len(INFORMED_FEATURES)}), got {features.shape}")
         self.features = features
-        self._mean = features.mean(axis=0)
-        self._std = np.where(features.std(axis=0) > 0.0, features.std(axis=0), 1.0)
+        std = features.std(axis=0)
+        self._scale = np.where(std > 0.0, std, 1.0)
+        self._width = len(INFORMED_FEATURES)
 
     def _choose(self, observation: np.ndarray, signature: np.ndarray) -> float:
-        from haptic_gym.task import INFORMED_FEATURES
-
-        truth = observation[-len(INFORMED_FEATURES):]
-        distance = ((((self.features - truth) / self._std)) ** 2).sum(axis=1)
-        nearest = np.argsort(distance, kind="stable")[:self.table.neighbours]
-        return float(self.table.grid[int(np.argmax(
-            self.table.returns[nearest].mean(axis=0)))])
+        # The informed block is the observation's tail (``history=1``, ``informed=True``).
+        return self.table.best_near(self.features, observation[-self._width:], self._scale)
 
 
 def known_hand(table: SignatureTable | None = None) -> KnownHandThenDamp:
