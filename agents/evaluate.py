@@ -38,8 +38,8 @@ from haptic_gym.evaluation import (
     hindsight_constants,
     tune_constant,
 )
-from haptic_gym.laws import pc_names
 from haptic_gym.policies import ConstantPolicy, RandomPolicy, RowConstants, law_policy
+from haptic_gym.sim.laws import pc_names
 from haptic_gym.splits import SPLITS
 
 #: (record key, column label, scale) of the agent table: the score, then the baseline table's

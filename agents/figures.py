@@ -36,7 +36,7 @@ import numpy as np
 from agents.policy import AgentLoadError, load_agent
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.policies import law_policy
-from haptic_gym.servo import delivered_pc_force
+from haptic_gym.sim.tick import delivered_pc_force
 
 BAR_METRICS = (("return", "return (score)"), ("pc_impulse", "PC impulse [N s]"),
                ("pc_peak_force", "PC peak [N]"), ("oscillation_amplitude", "osc. amp. [m]"),

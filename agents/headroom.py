@@ -214,7 +214,7 @@ def _fmt(value: Sequence[float]) -> str:
 def markdown(record: dict[str, Any], summary: dict[str, Any],
              env_ids: Sequence[str] | None = None, bands: bool = True) -> str:
     """The headroom table of ``env_ids`` (all), then the per-band gaps (``bands``)."""
-    from haptic_gym.params import HAND_RANGES
+    from haptic_gym.sim.params import HAND_RANGES
 
     kinds = record["kinds"]
     lines = [f"Protocol {record['protocol']}, its held-out test episodes (the same for every "
@@ -348,7 +348,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     started = time.perf_counter()
-    from haptic_gym.score import _portable, get_protocol
+    from haptic_gym.score import get_protocol, portable
 
     try:
         protocol = get_protocol(args.protocol)
@@ -365,7 +365,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary = summarise(record)
     table, checks = markdown(record, summary), targets(record, summary)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(_portable({**record, "summary": summary, "targets": checks}),
+    args.out.write_text(json.dumps(portable({**record, "summary": summary, "targets": checks}),
                                    indent=1, sort_keys=True) + "\n")
     plot(record, summary, args.figure)
     text = table + "\nTargets on " + RANDOMIZED + ":\n\n" + "".join(f"- {c}\n" for c in checks)

@@ -58,8 +58,8 @@ from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
 from haptic_gym.evaluation import episode_seeds, evaluate_policy
-from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES
+from haptic_gym.sim.laws import pc_names
 from haptic_gym.statistics import (
     BOOTSTRAP_REPS,
     BOOTSTRAP_SEED,

@@ -26,8 +26,8 @@ from agents.evaluate import env_kwargs_for
 from agents.policy import AgentLoadError, load_agent
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import Policy
-from haptic_gym.laws import pc_names
 from haptic_gym.policies import BaselinePolicy, env_pc_for
+from haptic_gym.sim.laws import pc_names
 
 __all__ = ["record_episode"]
 

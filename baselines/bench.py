@@ -158,7 +158,7 @@ def fractional_delay(seconds: float, rounds: int,
     """The tick with a fractional delay against the calibrated whole-sample one, side by side
     in alternating rounds: one env and ``vector_sizes`` envs, at ``a = -1`` and at ``a = 0``
     (frequent stick-slip events)."""
-    from haptic_gym.params import PHANTOM_TIMING
+    from haptic_gym.sim.params import PHANTOM_TIMING
 
     tau = FRACTIONAL_DELAY_SAMPLES * PHANTOM_TIMING.servo_dt
     result: dict = {"delay_samples": FRACTIONAL_DELAY_SAMPLES, "rows": []}
@@ -418,11 +418,11 @@ def scoring_times(specs: Sequence[str] = SCORING_POLICIES, rounds: int = 1) -> d
         cards = {}
         for _ in range(rounds):
             for mode in ("single", "batched"):
-                patch = (mock.patch.object(scoring, "evaluate_policy", _single_env_evaluate)
+                patch = (mock.patch.object(scoring.running, "evaluate_policy", _single_env_evaluate)
                          if mode == "single" else contextlib.nullcontext())
                 with patch:
                     started = time.perf_counter()
-                    scoring._run(jobs, protocol, 1, False)
+                    scoring.running._run(jobs, protocol, 1, False)
                     times[mode]["episodes"].append(time.perf_counter() - started)
                     started = time.perf_counter()
                     cards[mode] = scoring.score(contestant, protocol)

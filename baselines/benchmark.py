@@ -27,12 +27,12 @@ from baselines.evaluate import (
 )
 from baselines.figures import make_figures
 from baselines.reporting import replace_block
-from haptic_gym.batch import rollout
 from haptic_gym.claims import RIGID_PHANTOM, check_claims_and_parts
-from haptic_gym.laws import pc_names
 from haptic_gym.metrics import energy_after_bounces
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario
-from haptic_gym.servo import OBSERVER_PORTS
+from haptic_gym.sim.laws import pc_names
+from haptic_gym.sim.tick import OBSERVER_PORTS
 
 
 def bounce_report() -> str:

@@ -35,7 +35,7 @@ ports, with nothing tuned: how much of what the claims show rides on the delay c
 
 Writes a JSON record (parameters found, bounds, objective terms, the calibration fractions,
 search settings); ``baselines/results/calibration.json`` is the one the ``PHANTOM`` preset in
-:mod:`haptic_gym.params` is taken from (a test checks that they agree).
+:mod:`haptic_gym.sim.params` is taken from (a test checks that they agree).
 """
 
 from __future__ import annotations
@@ -52,12 +52,12 @@ import scipy.optimize
 
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
-from haptic_gym.batch import rollout
 from haptic_gym.claims import randomized_batch, settled
 from haptic_gym.metrics import episode_metrics, fast_motion, stability_class
-from haptic_gym.params import NOMINAL_HAND, PHANTOM, DeviceParams
-from haptic_gym.physics import internal_mode_frequency
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import Scenario
+from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM, DeviceParams
+from haptic_gym.sim.plant import internal_mode_frequency
 
 #: Calibration seeds: disjoint from the evaluation seeds 0..19 of every table.
 CALIBRATION_SEEDS = tuple(range(1000, 1012))
@@ -363,7 +363,7 @@ def identification_predictions(whole_record: Path, continuous_record: Path,
     device and that device's rigid counterpart, the observer at the network's port and at the
     delivered force: nothing tuned, the fractions of seeds on which each claim holds."""
     from haptic_gym.claims import check_claims
-    from haptic_gym.params import rigid_counterpart
+    from haptic_gym.sim.params import rigid_counterpart
 
     rows = []
     for name, device, delay, objective in identifications(whole_record, continuous_record):

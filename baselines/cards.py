@@ -30,7 +30,6 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from baselines.reporting import replace_block
-from haptic_gym.laws import pc_names
 from haptic_gym.policies import PLUG_LAWS
 from haptic_gym.score import (
     PROTOCOL,
@@ -41,6 +40,7 @@ from haptic_gym.score import (
     score_many,
     write_card,
 )
+from haptic_gym.sim.laws import pc_names
 
 ROOT = Path(__file__).resolve().parents[1]
 #: How many of the leaderboard's lines the README shows.

@@ -21,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from haptic_gym._progress import progress
-from haptic_gym.batch import rollout
 from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
-from haptic_gym.laws import pc_names
 from haptic_gym.metrics import STABILITY_CLASSES, TABLE_METRICS, episode_metrics
-from haptic_gym.params import DeviceParams
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import SCENARIO_NAMES
+from haptic_gym.sim.laws import pc_names
+from haptic_gym.sim.params import DeviceParams
 
 
 def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequence[int],
@@ -35,7 +35,7 @@ def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequen
     """Roll out every controller on every scenario for every seed (one batch per pair).
 
     ``device`` replaces the preset device before randomisation (e.g. the rigid control);
-    ``observer`` is the port the PO watches (:mod:`haptic_gym.servo`).
+    ``observer`` is the port the PO watches (:mod:`haptic_gym.sim.tick`).
     """
     for name in scenarios:
         if name not in SCENARIO_NAMES:

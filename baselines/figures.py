@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from haptic_gym.batch import rollout
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import Scenario, make_scenario
-from haptic_gym.servo import delivered_pc_force
+from haptic_gym.sim.tick import delivered_pc_force
 
 #: (file stem, scenario, controller, title) of each trajectory figure.
 TRAJECTORY_FIGURES = (

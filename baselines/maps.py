@@ -15,7 +15,7 @@ randomised hands, the evaluation seeds 0..N-1):
 - **Actuator mass fraction against delay**: the share of the tip mass on the actuator side of
   the cable (the internal mode's shape) against the computation delay ``tau`` in samples, half
   a sample apart (the fractional delays exact under the zero-order hold,
-  :class:`haptic_gym.params.TimingParams`).
+  :class:`haptic_gym.sim.params.TimingParams`).
 - **Z-width** (Colgate & Brown, IEEE ICRA 1994): the wall's stiffness ``K`` (log-spaced) against
   its damping ``B``, without a PC, for the preset and four one-change variants of it (the rigid
   counterpart, no computation delay, a 1 kHz loop, the actuator's damping raised to the
@@ -43,12 +43,12 @@ import numpy as np
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
 from haptic_gym._progress import progress
-from haptic_gym.batch import rollout
 from haptic_gym.claims import WALL_CONTROLLERS, randomized_batch, settled, wall_contact_claims
-from haptic_gym.laws import pc_names
 from haptic_gym.metrics import episode_metrics
-from haptic_gym.params import PHANTOM, PHANTOM_TIMING, TimingParams, rigid_counterpart
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import make_scenario
+from haptic_gym.sim.laws import pc_names
+from haptic_gym.sim.params import PHANTOM, PHANTOM_TIMING, TimingParams, rigid_counterpart
 
 #: The claims drawn on the maps (the wall-contact ones).
 MAP_CLAIMS = ("C1", "C2", "C3", "C4")

@@ -89,15 +89,13 @@ class Step:
 
 
 def _law_blocks() -> tuple[str, ...]:
-    from haptic_gym.laws import pc_names
+    from haptic_gym.sim.laws import pc_names
 
     return tuple(f"rows-{law}" for law in pc_names())
 
 
-_SIMULATOR = ("haptic_gym/physics.py", "haptic_gym/friction.py", "haptic_gym/params.py",
-              "haptic_gym/virtual_env.py", "haptic_gym/passivity.py", "haptic_gym/laws.py",
-              "haptic_gym/servo.py", "haptic_gym/kernel.py", "haptic_gym/scenarios.py",
-              "haptic_gym/splits.py", "haptic_gym/batch.py", "haptic_gym/claims.py",
+_SIMULATOR = ("haptic_gym/sim/*.py", "haptic_gym/sim/laws/*.py", "haptic_gym/scenarios.py",
+              "haptic_gym/splits.py", "haptic_gym/rollout.py", "haptic_gym/claims.py",
               "haptic_gym/metrics.py")
 _ENV = (*_SIMULATOR, "haptic_gym/task.py", "haptic_gym/envs/core.py",
         "haptic_gym/envs/config.py", "haptic_gym/envs/haptic_env.py",
@@ -190,7 +188,7 @@ def steps() -> tuple[Step, ...]:
              ("delay-bench",), (), code=("baselines/bench.py", *_SIMULATOR),
              group="reference", cost="a few minutes, machine-specific"),
         Step("scoring-bench", ("baselines.bench", "--scoring", "--readme", "README.md"),
-             ("scoring-bench",), (), code=("baselines/bench.py", "haptic_gym/score.py",
+             ("scoring-bench",), (), code=("baselines/bench.py", "haptic_gym/score/*.py",
                                            "haptic_gym/evaluation.py", *_ENV),
              group="reference", cost="about 5 min, machine-specific"),
         Step("latency", ("agents.export", "agents/reference", "--bench", "--readme",

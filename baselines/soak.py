@@ -29,7 +29,7 @@ import gymnasium as gym
 import numpy as np
 
 import haptic_gym
-from haptic_gym.laws import pc_names
+from haptic_gym.sim.laws import pc_names
 
 
 def resident_bytes() -> int:

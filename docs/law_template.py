@@ -20,8 +20,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from haptic_gym.laws import LawParameter, ObservedSignals, PCLaw, register_pc_law
-from haptic_gym.passivity import equivalent_damping, pc_zero_threshold
+from haptic_gym.sim.laws import LawParameter, ObservedSignals, PCLaw, register_pc_law
+from haptic_gym.sim.passivity import equivalent_damping, pc_zero_threshold
 
 #: The energy the law lets through [J]: 0.1 mJ, about a tenth of what a 5000 N/m wall stores
 #: 0.6 mm in.

@@ -39,12 +39,12 @@ def _summary(module: str) -> str | None:
 def describe() -> str:
     """The listing ``python -m haptic_gym`` prints."""
     import haptic_gym
-    from haptic_gym.laws import pc_laws
+    from haptic_gym.sim.laws import pc_laws
 
     lines = [f"haptic-gym {haptic_gym.__version__}", "", "Env ids (gymnasium.make, make_vec):"]
     lines += [f"  {env_id:28s} scenario={kwargs['scenario']}"
               for env_id, kwargs in haptic_gym.ENV_IDS.items()]
-    lines += ["", "PC laws (pc=..., haptic_gym.laws; plugins by HAPTIC_GYM_PC_LAWS):"]
+    lines += ["", "PC laws (pc=..., haptic_gym.sim.laws; plugins by HAPTIC_GYM_PC_LAWS):"]
     lines += [f"  {law.name:18s} {law.summary}" for law in pc_laws()]
     lines += ["", "Commands (python -m <command> --help):"]
     lines += [f"  {module:22s} {_summary(module)}" for module in LIBRARY_TOOLS]

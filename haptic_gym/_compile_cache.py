@@ -4,7 +4,7 @@ numba checks a cached function against its own source file only: a law edited in
 ``passivity.py`` would leave the tick cached from ``servo.py`` running the old law. So this
 package's functions are cached in a directory named by a hash of the whole package's source,
 which cannot go stale, and of the source of the PC-law plugins named for this process
-(:mod:`haptic_gym.laws`: the tick is compiled with their laws); older such directories are
+(:mod:`haptic_gym.sim.laws`: the tick is compiled with their laws); older such directories are
 removed. The directory is chosen once, at
 import, in this order: inside ``NUMBA_CACHE_DIR`` when the user set one; the package's own
 ``__pycache__`` when it is writable; a user-wide cache (``$XDG_CACHE_HOME`` or ``~/.cache``,
@@ -44,7 +44,7 @@ PC_LAWS_ENTRY_POINTS = "haptic_gym.pc_laws"
 
 
 def plugin_law_modules() -> tuple[str, ...]:
-    """The modules that declare PC laws beyond the built-ins (:mod:`haptic_gym.laws`): those
+    """The modules that declare PC laws beyond the built-ins (:mod:`haptic_gym.sim.laws`): those
     named in ``HAPTIC_GYM_PC_LAWS``, then the ``haptic_gym.pc_laws`` entry points' modules, each
     once, in that order."""
     named = [name.strip() for name in os.environ.get(PC_LAWS_ENV, "").split(",")]

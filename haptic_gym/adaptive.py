@@ -325,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import time
 
     from haptic_gym.evaluation import env_kwargs_for
-    from haptic_gym.score import _portable
+    from haptic_gym.score.card import portable
 
     parser = argparse.ArgumentParser(prog="python -m haptic_gym.adaptive",
                                      description="Fit the identify-then-damp table on the "
@@ -350,7 +350,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     record = {**table.as_dict(), "seconds": round(time.perf_counter() - started, 1),
               "command": "python -m haptic_gym.adaptive"}
-    args.out.write_text(json.dumps(_portable(record), indent=1, sort_keys=True) + "\n")
+    args.out.write_text(json.dumps(portable(record), indent=1, sort_keys=True) + "\n")
     print(f"wrote {args.out} ({len(table.seeds)} training episodes) in "
           f"{record['seconds']} s", file=sys.stderr)
     return 0

@@ -13,18 +13,18 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from haptic_gym.batch import rollout
-from haptic_gym.laws import pc_names
 from haptic_gym.metrics import (
     energy_after_bounces,
     episode_metrics,
     fast_motion,
     stability_class,
 )
-from haptic_gym.params import RIGID_PHANTOM, DeviceParams
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import Scenario, make_scenario, randomize
-from haptic_gym.servo import delivered_pc_force
-from haptic_gym.virtual_env import SpringDamperWall
+from haptic_gym.sim.laws import pc_names
+from haptic_gym.sim.params import RIGID_PHANTOM, DeviceParams
+from haptic_gym.sim.tick import delivered_pc_force
+from haptic_gym.sim.virtual_env import SpringDamperWall
 
 __all__ = [
     "CLAIMS",
@@ -173,7 +173,7 @@ def check_claims(seeds: Sequence[int], device: DeviceParams | None = None,
 
     ``device`` replaces the preset device of the PHANToM scenarios and ``delay_samples`` their
     computation delay [servo periods] (C5's probe has neither); ``observer`` is the port the PO
-    watches (:mod:`haptic_gym.servo`).
+    watches (:mod:`haptic_gym.sim.tick`).
     """
     return check_claims_and_parts(seeds, device, observer, delay_samples)[0]
 

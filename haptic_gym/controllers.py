@@ -1,6 +1,6 @@
 """Controllers in plain Python: a PC law that is not built in, run through the env.
 
-A built-in law is compiled into the servo tick (:mod:`haptic_gym.laws`). A researcher with a
+A built-in law is compiled into the servo tick (:mod:`haptic_gym.sim.laws`). A researcher with a
 new stabiliser can instead write it as a Python class that sees what the compiled laws see, in
 SI units, and keeps its own state::
 
@@ -14,7 +14,8 @@ SI units, and keeps its own state::
             return 0.0
 
 :class:`ControllerPolicy` runs it: the env is made with ``action_type="newtons"``, and each
-sample the controller's force is the agent's force of the tick (:func:`haptic_gym.servo.act_env`),
+sample the controller's force is the agent's force of the tick
+(:func:`haptic_gym.sim.tick.act_env`),
 added to the VE's force, ``f_1 = f_2 + f_PC`` (paper Fig. 8, step 7), before the delay and the
 saturation, exactly where a built-in law's force goes; the PO counts it as it counts theirs. The
 force is not clipped (the built-in laws' are not: the device saturates ``f_1``); a non-finite
@@ -34,8 +35,8 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from haptic_gym.laws import pc_laws
-from haptic_gym.passivity import MIN_DISPLACEMENT
+from haptic_gym.sim.laws import pc_laws
+from haptic_gym.sim.passivity import MIN_DISPLACEMENT
 
 __all__ = ["Controller", "ControllerContext", "ControllerPolicy", "EnergyTankController",
            "Signals", "ZeroThresholdController", "is_controller"]
@@ -68,7 +69,7 @@ class ControllerContext:
 
 
 class Signals(NamedTuple):
-    """What the loop sensed at sample ``k`` (steps 1-3 of the tick, :mod:`haptic_gym.servo`).
+    """What the loop sensed at sample ``k`` (steps 1-3 of the tick, :mod:`haptic_gym.sim.tick`).
 
     Attributes:
         sample: ``k`` (0 at the episode's start).

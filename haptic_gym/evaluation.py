@@ -382,7 +382,7 @@ def _canonical(value: Any) -> Any:
     return value
 
 
-def _episode_fingerprint(env: HapticEnv, seed: int) -> str:
+def episode_fingerprint(env: HapticEnv, seed: int) -> str:
     """What makes an episode, hashed: the whole scenario, but for the kinematic probe (Fig. 7),
     whose motion is imposed, only its VE, intention and timing (a drawn hand and device play no
     part in it); the numbers themselves (:func:`_canonical`), not their repr."""
@@ -403,7 +403,7 @@ def episode_seeds(env_id: str, seeds: Sequence[int]) -> list[int]:
         ValueError: when some but not all seeds repeat an episode.
     """
     env = HapticEnv(**env_kwargs_for(env_id, "test", privileged=True))
-    prints = [_episode_fingerprint(env, s) for s in seeds]
+    prints = [episode_fingerprint(env, s) for s in seeds]
     if len(set(prints)) == len(prints):
         return list(seeds)
     if len(set(prints)) == 1:

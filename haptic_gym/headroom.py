@@ -160,7 +160,7 @@ def load_ceilings(protocol: Any) -> dict[str, dict[int, float]]:
             fingerprint is not the protocol's): regenerate it with ``python -m
             haptic_gym.headroom --protocol NAME``.
     """
-    from haptic_gym.score import episodes_fingerprint
+    from haptic_gym.score.protocol import episodes_fingerprint
 
     path = ceiling_path(protocol.name)
     if not path.is_file():
@@ -185,7 +185,7 @@ def compute_ceilings(protocol: Any, settings: PlannerSettings = PlannerSettings(
     import haptic_gym
     from haptic_gym.evaluation import constant_returns, env_kwargs_for
     from haptic_gym.policies import CONSTANT_GRID
-    from haptic_gym.score import episodes_fingerprint
+    from haptic_gym.score.protocol import episodes_fingerprint
 
     started = time.perf_counter()
     episodes: dict[str, list[dict[str, Any]]] = {}
@@ -232,7 +232,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, default in asdict(PlannerSettings()).items():
         parser.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
     args = parser.parse_args(argv)
-    from haptic_gym.score import get_protocol
+    from haptic_gym.score.protocol import get_protocol
 
     try:
         protocol = get_protocol(args.protocol)
@@ -243,9 +243,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     out = args.out or ceiling_path(protocol.name)
     out.parent.mkdir(parents=True, exist_ok=True)
-    from haptic_gym.score import _portable
+    from haptic_gym.score.card import portable
 
-    out.write_text(json.dumps(_portable(record), indent=1, sort_keys=True) + "\n")
+    out.write_text(json.dumps(portable(record), indent=1, sort_keys=True) + "\n")
     print(f"wrote {out} in {record['seconds']} s", file=sys.stderr)
     return 0
 

@@ -1,6 +1,6 @@
 """Episode metrics: one module used by every script, the tests and the Gymnasium env.
 
-All functions take a rollout (:func:`haptic_gym.batch.rollout`: arrays ``(T, num_envs)``)
+All functions take a rollout (:func:`haptic_gym.rollout.rollout`: arrays ``(T, num_envs)``)
 and the scenarios that produced it, and return one value per env. Units are SI and stated.
 """
 
@@ -10,10 +10,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from haptic_gym.physics import internal_mode_frequency
 from haptic_gym.scenarios import Scenario
-from haptic_gym.servo import delivered_pc_force
-from haptic_gym.virtual_env import (
+from haptic_gym.sim.plant import internal_mode_frequency
+from haptic_gym.sim.tick import delivered_pc_force
+from haptic_gym.sim.virtual_env import (
     GRAVITY,
     DampedFieldWall,
     HeldMass,
@@ -166,7 +166,7 @@ def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -
             counts; dissipation in between does not cancel it). The reward's active-energy
             term is its per-step share.
         pc_peak_force: max of abs(delivered PC force) [N]
-            (:func:`haptic_gym.servo.delivered_pc_force`).
+            (:func:`haptic_gym.sim.tick.delivered_pc_force`).
         pc_impulse: integral of abs(delivered PC force) dt [N s].
         pc_force_rate: max abs(change of delivered PC force) / dT [N/s].
         mode_excitation: mean elastic energy of the link deflection in :data:`MODE_BAND`

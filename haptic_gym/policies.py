@@ -3,7 +3,7 @@
 Each policy reads the observation of a :class:`~haptic_gym.envs.haptic_env.HapticEnv` and returns
 the action whose damping ``alpha = f_PC dT / dx^2 * dx`` reproduces its law's force on the current
 displacement, ``f_PC = alpha dx / dT``, using the same law functions as the env's ``pc=`` plug
-(:mod:`haptic_gym.passivity`). So a baseline can be driven by the same evaluation loop, on the
+(:mod:`haptic_gym.sim.passivity`). So a baseline can be driven by the same evaluation loop, on the
 same seeds, as a learned agent. Two differences with the plug are inherent and documented: the
 observation is float32 (the energy is known to about 1e-7 relative), and the damping is capped at
 the action space's ``alpha_max``.
@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.laws import ObservedSignals, law, plug_laws
+from haptic_gym.sim.laws import ObservedSignals, law, plug_laws
 from haptic_gym.task import (
     DEFAULT_ALPHA_MAX,
     FEATURES,
@@ -37,7 +37,7 @@ __all__ = ["CONSTANT_GRID", "NO_DAMPING", "PLUG_LAWS", "BaselinePolicy", "Consta
            "RandomPolicy", "RowConstants", "env_pc_for", "law_policy"]
 
 #: Laws an agent's damping cannot express, or that read an energy store the observation lacks:
-#: they run as the env's ``pc=`` plug (the registry's :func:`haptic_gym.laws.plug_laws`).
+#: they run as the env's ``pc=`` plug (the registry's :func:`haptic_gym.sim.laws.plug_laws`).
 PLUG_LAWS = plug_laws()
 
 
@@ -51,10 +51,10 @@ _INDEX = {name: i for i, (name, _, _) in enumerate(FEATURES + PRIVILEGED_FEATURE
 
 class BaselinePolicy:
     """A PC baseline acting through the env's action space: the law's policy form
-    (:attr:`haptic_gym.laws.PCLaw.policy_damping`), or no damping for a plug law.
+    (:attr:`haptic_gym.sim.laws.PCLaw.policy_damping`), or no damping for a plug law.
 
     Args:
-        pc: one of :func:`haptic_gym.laws.pc_names`.
+        pc: one of :func:`haptic_gym.sim.laws.pc_names`.
         env: the env it will act in (read once for the servo period, ``alpha_max``, whether the
             observation is privileged and, for ``coupling``, the nominal VE's design damping).
 

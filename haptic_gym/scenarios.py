@@ -19,7 +19,7 @@ intention trajectory and the duration. The presets follow the paper:
 ==================  =====================================================================
 
 :func:`randomize` draws hands and devices from documented ranges; :func:`rollout` runs a batch of
-scenarios through the one compiled servo tick (:func:`haptic_gym.batch.rollout_batch`).
+scenarios through the one compiled servo tick (:func:`haptic_gym.sim.loop.rollout_batch`).
 """
 
 from __future__ import annotations
@@ -32,8 +32,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from haptic_gym._moved import moved_names
-from haptic_gym.params import (
+from haptic_gym.sim.params import (
     HAND_RANGES,
     PHANTOM,
     PHANTOM_TIMING,
@@ -41,8 +40,8 @@ from haptic_gym.params import (
     HandParams,
     TimingParams,
 )
-from haptic_gym.physics import continuous_matrices
-from haptic_gym.virtual_env import (
+from haptic_gym.sim.plant import continuous_matrices
+from haptic_gym.sim.virtual_env import (
     DampedFieldWall,
     HeldMass,
     HuntCrossleyWall,
@@ -402,7 +401,5 @@ def randomize(scenario: Scenario, rng: np.random.Generator,
     return dataclasses.replace(scenario, hand=hand, device=device)
 
 
-#: Names that moved to :mod:`haptic_gym.batch` (the batch builders, beside the tick's batch
+#: Names that moved to :mod:`haptic_gym.sim.loop` (the batch builders, beside the tick's batch
 #: loops); importing them from here still works, with a DeprecationWarning.
-__getattr__ = moved_names(__name__, dict.fromkeys(("batch_config", "check_batch", "rollout"),
-                                                  "haptic_gym.batch"))

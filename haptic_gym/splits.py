@@ -13,9 +13,9 @@ import math
 
 import numpy as np
 
-from haptic_gym.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
 from haptic_gym.scenarios import DEVICE_RANGES, Scenario, _log_uniform, make_scenario, randomize
-from haptic_gym.virtual_env import SpringDamperWall
+from haptic_gym.sim.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
+from haptic_gym.sim.virtual_env import SpringDamperWall
 
 __all__ = [
     "RANDOMIZED_RANGES",

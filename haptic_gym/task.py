@@ -1,7 +1,7 @@
 """The task role: which episode to run, what the agent sees, what it is paid, when it ends.
 
-Nothing here integrates the plant (that is :mod:`haptic_gym.physics` and
-:mod:`haptic_gym.servo`). The observation (:func:`observation_frame`), the reward terms
+Nothing here integrates the plant (that is :mod:`haptic_gym.sim.plant` and
+:mod:`haptic_gym.sim.tick`). The observation (:func:`observation_frame`), the reward terms
 (:func:`reward_terms`) and the termination (:func:`episode_end`) are compiled functions over
 what the servo tick sensed and a per-episode record (:data:`EPISODE_DTYPE`); the env core
 (:mod:`haptic_gym.envs.core`) calls them once per env per tick, and the Gymnasium envs only wire a
@@ -19,10 +19,6 @@ import numba
 import numpy as np
 
 from haptic_gym import checks
-from haptic_gym._moved import moved_names
-from haptic_gym.params import NOMINAL_HAND, PHANTOM
-from haptic_gym.passivity import predicted_energy
-from haptic_gym.physics import clip_symmetric, mode_kinetic_energy
 from haptic_gym.scenarios import (
     MAX_WAYPOINTS,
     PiecewiseLinearIntent,
@@ -30,7 +26,10 @@ from haptic_gym.scenarios import (
     piecewise_linear_position,
     sinusoid_position,
 )
-from haptic_gym.servo import delivered_pc_force
+from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM
+from haptic_gym.sim.passivity import predicted_energy
+from haptic_gym.sim.plant import clip_symmetric, mode_kinetic_energy
+from haptic_gym.sim.tick import delivered_pc_force
 
 __all__ = [
     "ACTION_RANGE_RATIO",
@@ -556,7 +555,3 @@ def decode_outputs(outputs: Any) -> StepOutputs:
 
 #: Names that moved to :mod:`haptic_gym.splits` (the hand splits and the episode samplers);
 #: importing them from here still works, with a DeprecationWarning.
-__getattr__ = moved_names(__name__, dict.fromkeys(
-    ("FixedSampler", "RANDOMIZED_RANGES", "SPLITS", "SPLIT_CELLS", "STIFFNESS_BANDS",
-     "VALIDATION_BANDS", "RandomizedWallSampler", "check_split", "split_of"),
-    "haptic_gym.splits"))

@@ -87,7 +87,7 @@ def test_the_damping_is_held_for_the_whole_block() -> None:
         env.step(np.array([action], np.float32))
     recorded = env.logged_rollout()
     assert recorded["position"].shape[0] == 30
-    from haptic_gym.passivity import damping_force
+    from haptic_gym.sim.passivity import damping_force
     from haptic_gym.task import action_to_damping
 
     alpha = np.repeat(action_to_damping(np.array([-0.2, 0.3, -1.0]), env.alpha_max), 10)

@@ -20,7 +20,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from haptic_gym.laws import LawParameter, PCLaw, law, pc_code, pc_laws, pc_names, register_pc_law
+from haptic_gym.sim.laws import (
+    LawParameter,
+    PCLaw,
+    law,
+    pc_code,
+    pc_laws,
+    pc_names,
+    register_pc_law,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 TEMPLATE = REPO / "docs" / "law_template.py"
@@ -32,12 +40,12 @@ _SCRIPT = textwrap.dedent("""
     from gymnasium.utils.env_checker import check_env
 
     import haptic_gym
-    from haptic_gym.laws import LawParameter, PCLaw, law, pc_code, pc_names, register_pc_law
-    from haptic_gym.passivity import pc_zero_threshold
+    from haptic_gym.sim.laws import LawParameter, PCLaw, law, pc_code, pc_names, register_pc_law
+    from haptic_gym.sim.passivity import pc_zero_threshold
     from haptic_gym.policies import BaselinePolicy, env_pc_for
     from haptic_gym.scenarios import make_scenario
-    from haptic_gym.batch import rollout
-    from haptic_gym.kernel import params_dtype
+    from haptic_gym.rollout import rollout
+    from haptic_gym.sim.records import params_dtype
 
     out = {"names": list(pc_names()), "code": pc_code("threshold"),
            "field": "threshold_energy" in params_dtype(4).names}

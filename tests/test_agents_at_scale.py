@@ -241,7 +241,7 @@ def test_report_never_counts_repeated_identical_episodes(monkeypatch) -> None:
 
 def test_some_repeated_episodes_are_an_error(monkeypatch) -> None:
     prints = iter(["a", "b", "a"])
-    monkeypatch.setattr(evaluation, "_episode_fingerprint", lambda env, seed: next(prints))
+    monkeypatch.setattr(evaluation, "episode_fingerprint", lambda env, seed: next(prints))
     with pytest.raises(ValueError, match="3 seeds draw only 2 distinct episodes"):
         report.episode_seeds("HapticGym/Resetting-v0", [0, 1, 2])
 

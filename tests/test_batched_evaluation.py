@@ -20,9 +20,9 @@ from haptic_gym.evaluation import (
     run_episode,
     run_episodes,
 )
-from haptic_gym.laws import pc_names
 from haptic_gym.policies import PLUG_LAWS, ConstantPolicy, RandomPolicy, RowConstants
 from haptic_gym.score import PROTOCOL, get_protocol, resolve
+from haptic_gym.sim.laws import pc_names
 
 # Randomized-v0's episodes last from about 4.8k to 5.6k ticks: rows end at different ticks,
 # and with an action repeat of 10 inside a repeat.

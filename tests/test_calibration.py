@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from baselines.calibrate import BOUNDS, TERMS, device_from, evaluate_devices
-from haptic_gym.params import NOMINAL_HAND, PHANTOM, PHANTOM_TIMING
-from haptic_gym.physics import internal_mode_frequency
 from haptic_gym.scenarios import make_scenario
+from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM, PHANTOM_TIMING
+from haptic_gym.sim.plant import internal_mode_frequency
 
 RECORD = Path(__file__).resolve().parents[1] / "baselines" / "results" / "calibration.json"
 
@@ -77,7 +77,7 @@ def test_the_delay_searches_never_overwrite_the_preset_s_record(flag: str, capsy
 
 def test_the_identifications_are_the_records_and_the_preset_is_the_one_at_delay_1() -> None:
     from baselines.calibrate import identifications
-    from haptic_gym.params import RIGID_PHANTOM, rigid_counterpart
+    from haptic_gym.sim.params import RIGID_PHANTOM, rigid_counterpart
 
     found = identifications(RECORD, RECORD.parent / "calibration_delay.json")
     assert [delay for _, _, delay, _ in found] == sorted(delay for _, _, delay, _ in found)

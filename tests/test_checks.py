@@ -10,10 +10,10 @@ import pytest
 
 from haptic_gym import checks
 from haptic_gym.envs.config import EnvConfig
-from haptic_gym.params import TimingParams
-from haptic_gym.physics import kinematic_probe
-from haptic_gym.servo import ServoConfig
-from haptic_gym.virtual_env import SpringDamperWall
+from haptic_gym.sim.params import TimingParams
+from haptic_gym.sim.plant import kinematic_probe
+from haptic_gym.sim.tick import ServoConfig
+from haptic_gym.sim.virtual_env import SpringDamperWall
 
 
 def test_each_rule_accepts_its_range_and_names_what_it_refuses():

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from haptic_gym.batch import rollout
 from haptic_gym.claims import RIGID_PHANTOM, check_claims, randomized_batch, run_batch, settled
 from haptic_gym.metrics import energy_after_bounces
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import make_scenario
 
 SEEDS = range(20)

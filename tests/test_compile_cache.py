@@ -25,7 +25,7 @@ _STEP = textwrap.dedent("""
     import numpy as np
     import haptic_gym
     from haptic_gym.envs.haptic_env import HapticEnv
-    from haptic_gym.passivity import pc_zero_threshold
+    from haptic_gym.sim.passivity import pc_zero_threshold
     env = HapticEnv(scenario="wall-contact", pc="zero")
     env.reset(seed=0)
     total, done = 0.0, False
@@ -43,7 +43,7 @@ _LAW = textwrap.dedent("""
     import logging, sys
     logging.basicConfig(level=logging.INFO, stream=sys.stdout, format="%(message)s")
     import haptic_gym
-    from haptic_gym.passivity import pc_zero_threshold
+    from haptic_gym.sim.passivity import pc_zero_threshold
     print("force", float(pc_zero_threshold(-1e-3, 0.0, 1e-4)))
     print("package", haptic_gym.__file__)
 """)
@@ -105,14 +105,14 @@ def test_an_edited_law_never_runs_from_a_stale_cache(tmp_path) -> None:
     # Warm from the installed package's cache where it has one: only the edit compiles.
     root = _copy_package(tmp_path, with_cache=True)
     first = _ok(_run(root))
-    law = root / "haptic_gym" / "passivity.py"
+    law = root / "haptic_gym" / "sim" / "passivity.py"
     text = law.read_text()
     edited = text.replace("    numerator = -deficit if act else 0.0",
                           "    numerator = -2.0 * deficit if act else 0.0")
     assert edited != text
     law.write_text(edited)
     second = _ok(_run(root))
-    # The law itself and the tick compiled in servo.py (which inlines it) both see the edit.
+    # The law itself and the tick compiled in sim/tick.py (which inlines it) both see the edit.
     assert _value(second, "force") == pytest.approx(2.0 * _value(first, "force"))
     assert _value(first, "force") == pytest.approx(10.0)
     assert _value(second, "tick") != _value(first, "tick")

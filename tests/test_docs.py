@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from haptic_gym.laws import pc_names
+from haptic_gym.sim.laws import pc_names
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"

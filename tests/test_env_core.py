@@ -3,7 +3,7 @@
 ``tests/test_metrics.py`` recomputes every reward term of a one-env core from its info and state;
 these tests hold a batch, row by row, to one-env cores' bits, across partial resets, episodes of
 different lengths, runaway termination and a non-finite env, and the core's servo records to
-:func:`haptic_gym.batch.rollout`. They are cheap enough for the mutation-testing subset
+:func:`haptic_gym.rollout.rollout`. They are cheap enough for the mutation-testing subset
 (``[tool.mutmut]`` in ``pyproject.toml``), which the slow whole-episode tests in
 ``tests/test_envs.py`` are not.
 """
@@ -220,9 +220,9 @@ def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str
                                                               num_envs: int) -> None:
     # The env core builds its loop configuration itself (per-env parameters, limits,
     # friction tables, the PC and observer options, the intention from waypoints); with no agent
-    # damping it must give the very trajectory haptic_gym.batch.rollout gives for the
+    # damping it must give the very trajectory haptic_gym.rollout.rollout gives for the
     # scenarios it drew.
-    from haptic_gym.batch import rollout
+    from haptic_gym.rollout import rollout
     from haptic_gym.splits import FixedSampler
 
     base = make_scenario(name)
@@ -254,8 +254,8 @@ class _Alternating:
 
 @pytest.mark.parametrize("change", ["timing", "ve", "chain", "encoder"])
 def test_a_sampler_drawing_an_incompatible_scenario_is_a_value_error(change: str) -> None:
-    from haptic_gym.params import TimingParams
-    from haptic_gym.virtual_env import HuntCrossleyWall
+    from haptic_gym.sim.params import TimingParams
+    from haptic_gym.sim.virtual_env import HuntCrossleyWall
 
     base = make_scenario("wall-contact")
     device = base.device
@@ -285,7 +285,7 @@ def test_friction_drawn_into_a_batch_built_without_it_is_a_value_error() -> None
 
 @pytest.mark.parametrize("num_envs", [1, 2])
 def test_a_device_without_an_internal_mode_pays_no_mode_vibration(num_envs: int) -> None:
-    from haptic_gym.params import RIGID_PHANTOM
+    from haptic_gym.sim.params import RIGID_PHANTOM
     from haptic_gym.splits import FixedSampler
 
     rigid = dataclasses.replace(make_scenario("wall-contact"), device=RIGID_PHANTOM,
@@ -305,9 +305,9 @@ def test_a_device_without_an_internal_mode_pays_no_mode_vibration(num_envs: int)
 @pytest.mark.parametrize("num_envs", [1, 2])
 def test_the_agent_damping_acts_as_a_series_pc(num_envs: int) -> None:
     # With no baseline PC the commanded PC force is the agent's damper alone,
-    # f_PC = alpha dx / dT, on every step (haptic_gym.passivity.damping_force), with alpha the
+    # f_PC = alpha dx / dT, on every step (haptic_gym.sim.passivity.damping_force), with alpha the
     # action's damping (reported in info).
-    from haptic_gym.passivity import damping_force
+    from haptic_gym.sim.passivity import damping_force
 
     sampler = ShortEpisodes(RandomizedWallSampler("train"), (0.3,))
     n = num_envs

@@ -15,9 +15,9 @@ from gymnasium.vector import AutoresetMode
 
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.params import HandParams
 from haptic_gym.policies import BaselinePolicy
 from haptic_gym.scenarios import make_scenario
+from haptic_gym.sim.params import HandParams
 from haptic_gym.splits import FixedSampler, RandomizedWallSampler, split_of
 from haptic_gym.task import REWARD_TERMS, action_to_damping, damping_to_action
 
@@ -351,8 +351,8 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
     ``agents.evaluate`` checks every controller's pairs, the trivial and learned ones too, on
     all 20 seeds: the learning page's reward-validity line.)"""
     from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
-    from haptic_gym.laws import pc_names
     from haptic_gym.policies import env_pc_for
+    from haptic_gym.sim.laws import pc_names
 
     kwargs = dict(haptic_gym.ENV_IDS["HapticGym/Randomized-v0"], privileged=True, split="test")
     records = []

@@ -20,13 +20,14 @@ import pytest
 import scipy.linalg
 
 import haptic_gym  # noqa: F401  (registers the ids)
-from haptic_gym.batch import initial_state, rollout, step
-from haptic_gym.friction import FRICTION_LEVELS, friction_tables, step_env_switched
-from haptic_gym.params import DELAY_SUBDIVISIONS, DeviceParams, HandParams, TimingParams
-from haptic_gym.physics import flexible_plant, split_transition_step
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import make_scenario
-from haptic_gym.servo import ServoConfig
-from haptic_gym.virtual_env import SpringDamperWall
+from haptic_gym.sim.friction import FRICTION_LEVELS, friction_tables, step_env_switched
+from haptic_gym.sim.loop import initial_state, step
+from haptic_gym.sim.params import DELAY_SUBDIVISIONS, DeviceParams, HandParams, TimingParams
+from haptic_gym.sim.plant import flexible_plant, split_transition_step
+from haptic_gym.sim.tick import ServoConfig
+from haptic_gym.sim.virtual_env import SpringDamperWall
 
 T = 1e-3  # servo period [s]
 MASS = 0.1  # [kg]

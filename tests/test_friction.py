@@ -1,4 +1,4 @@
-"""Exact stick-slip Coulomb friction on the actuator mass (haptic_gym.friction).
+"""Exact stick-slip Coulomb friction on the actuator mass (haptic_gym.sim.friction).
 
 The references here are written from Newton's equations in the test, not from the project's
 matrices: a block under a held force in closed form, and an event-located fine ODE solution of
@@ -15,7 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from haptic_gym.friction import (
+from haptic_gym.sim.friction import (
     FRICTION_LEVELS,
     _stuck_step,
     clamped_tables,
@@ -23,8 +23,8 @@ from haptic_gym.friction import (
     friction_tables,
     stuck_part,
 )
-from haptic_gym.params import FIRM_HAND, LIGHT_HAND, PHANTOM, DeviceParams, HandParams
-from haptic_gym.physics import (
+from haptic_gym.sim.params import FIRM_HAND, LIGHT_HAND, PHANTOM, DeviceParams, HandParams
+from haptic_gym.sim.plant import (
     continuous_matrices,
     flexible_plant,
     mechanical_energy,

@@ -97,7 +97,7 @@ def tiny_ceiling(tmp_path_factory) -> Path:
 def test_a_headroom_card_carries_the_references_and_the_fraction_closed(
         tiny_ceiling, monkeypatch) -> None:
     monkeypatch.setattr(headroom, "CEILING_FOLDER", tiny_ceiling)
-    monkeypatch.setattr(scoring, "_HEADROOM", {})
+    monkeypatch.setattr(scoring.running, "_HEADROOM", {})
     record = json.loads((tiny_ceiling / "ceiling-tiny-headroom.json").read_text())
     episodes = record["episodes"]["HapticGym/WallContact-v0"]
     for episode in episodes:
@@ -151,11 +151,11 @@ def _importers_of(module: str) -> set[str]:
 def test_the_ceiling_is_read_by_no_code_that_selects_or_tunes() -> None:
     # Only reporting reads it: the score card's references and the headroom report.
     assert _importers_of("haptic_gym.headroom") <= {
-        "haptic_gym/headroom.py", "haptic_gym/score.py", "agents/headroom.py",
+        "haptic_gym/headroom.py", "haptic_gym/score/running.py", "agents/headroom.py",
         "baselines/pipeline.py"}
     tuning = ast.get_source_segment(
-        (ROOT / "haptic_gym/score.py").read_text(),
-        next(n for n in ast.parse((ROOT / "haptic_gym/score.py").read_text()).body
+        (ROOT / "haptic_gym/score/contestants.py").read_text(),
+        next(n for n in ast.parse((ROOT / "haptic_gym/score/contestants.py").read_text()).body
              if isinstance(n, ast.FunctionDef) and n.name == "_tuned_action"))
     assert "headroom" not in tuning and "ceiling" not in tuning
 
@@ -182,7 +182,7 @@ def test_the_shipped_v2_ceiling_is_v2_s_episodes_and_never_below_the_hindsight_c
 
 
 def test_the_protocols_ids_are_a_literal_a_registration_does_not_change() -> None:
-    tree = ast.parse((ROOT / "haptic_gym/score.py").read_text())
+    tree = ast.parse((ROOT / "haptic_gym/score/protocol.py").read_text())
     literal = next(n.value for n in tree.body if isinstance(n, ast.Assign)
                    and any(getattr(t, "id", "") == "PROTOCOL_ENV_IDS" for t in n.targets))
     assert isinstance(literal, ast.Tuple)

@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from haptic_gym import score as scoring
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.envs.vector import HapticVectorEnv
-from haptic_gym.params import NOMINAL_HAND, PHANTOM
+from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM
 from haptic_gym.task import INFORMED_FEATURES, informed_features
 
 KWARGS = {"scenario": "randomized", "split": "test", "history": 2, "action_repeat": 10}

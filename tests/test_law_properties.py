@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.kernel import records, state_dtype
+from haptic_gym.sim.records import records, state_dtype
 from haptic_gym.task import (
     FEATURES,
     OBS_BOUND,
@@ -32,7 +32,7 @@ def test_a_spring_wall_is_the_same_wall_wherever_it_stands(position, wall, veloc
                                                            stiffness, damping) -> None:
     # Moving the wall and the probe together changes nothing: f = K (x - x_w) + B v inside,
     # S = K (x - x_w)^2 / 2, the same contact, whether the wall is at x_w or at 0.
-    from haptic_gym.virtual_env import SpringDamperWall
+    from haptic_gym.sim.virtual_env import SpringDamperWall
 
     moved = SpringDamperWall(stiffness=stiffness, damping=damping, wall_position=wall)
     at_zero = SpringDamperWall(stiffness=stiffness, damping=damping)
@@ -56,7 +56,7 @@ def test_a_spring_wall_is_the_same_wall_wherever_it_stands(position, wall, veloc
 def test_the_tank_scales_the_ve_force_down_and_never_turns_it_round(tank, ve_force, dx) -> None:
     # A tank drawn below zero (a hand that sped up within a sample) lets no force through; it
     # never pays a negative share, which would push the hand the other way.
-    from haptic_gym.passivity import pc_energy_tank
+    from haptic_gym.sim.passivity import pc_energy_tank
 
     port = ve_force + float(pc_energy_tank(ve_force, tank, dx))
     assert port * ve_force >= 0.0
@@ -120,7 +120,7 @@ def test_each_observation_feature_is_its_documented_transform(
 def test_the_held_mass_steps_as_semi_implicit_euler_from_any_state(x, v, y, w, mass, stiffness,
                                                                    damping) -> None:
     # f = k_c (x - y) + b_c (v - y'), y'_next = y' + dT (f / m - g), y_next = y + dT y'_next.
-    from haptic_gym.virtual_env import GRAVITY, HeldMass
+    from haptic_gym.sim.virtual_env import GRAVITY, HeldMass
 
     ve = HeldMass(mass=mass, coupling_stiffness=stiffness, coupling_damping=damping)
     state = {"mass_position": np.array([y]), "mass_velocity": np.array([w]),
@@ -138,8 +138,8 @@ def test_a_three_mass_chain_held_by_a_hand_follows_newtons_equations() -> None:
     # The hand's spring and damper act on the last mass of any chain: here three masses.
     from scipy.integrate import solve_ivp
 
-    from haptic_gym.params import DeviceParams, HandParams
-    from haptic_gym.physics import flexible_plant
+    from haptic_gym.sim.params import DeviceParams, HandParams
+    from haptic_gym.sim.plant import flexible_plant
 
     masses, k, b, c = (0.03, 0.02, 0.025), (4e4, 3e4), (3.0, 2.0), (0.05, 0.02, 0.01)
     device = DeviceParams(masses=masses, link_stiffnesses=k, link_dampings=b,
@@ -173,15 +173,15 @@ def test_a_three_mass_chain_held_by_a_hand_follows_newtons_equations() -> None:
 def test_an_empty_batch_of_plants_is_a_value_error() -> None:
     import pytest
 
-    from haptic_gym.physics import flexible_plant
+    from haptic_gym.sim.plant import flexible_plant
 
     with pytest.raises(ValueError, match="at least one env"):
         flexible_plant([], [], DT)
 
 
 def _rigid_block_with(hand) -> tuple:
-    from haptic_gym.friction import friction_step, friction_tables
-    from haptic_gym.params import DeviceParams
+    from haptic_gym.sim.friction import friction_step, friction_tables
+    from haptic_gym.sim.params import DeviceParams
 
     block = DeviceParams(masses=(0.07,), link_stiffnesses=(), link_dampings=(),
                          ground_dampings=(0.0,), coulomb_friction=0.04)
@@ -199,7 +199,7 @@ def _rigid_block_with(hand) -> tuple:
 def test_a_rigid_device_and_the_hand_it_carries_slide_once_the_force_beats_friction() -> None:
     # One body (a rigid device with the hand's mass on it, no arm spring): m x'' = F - f_c
     # from rest for any F above f_c, whatever the hand's mass adds to m.
-    from haptic_gym.params import HandParams
+    from haptic_gym.sim.params import HandParams
 
     hand = HandParams(mass=0.5, stiffness=0.0, damping=0.0)
     block, run = _rigid_block_with(hand)
@@ -215,7 +215,7 @@ def test_a_rigid_device_and_the_hand_it_carries_slide_once_the_force_beats_frict
 def test_a_rigid_device_is_held_by_friction_exactly_while_the_hands_drag_is_below_it() -> None:
     # The hand's damper dragged along at v_h pulls with b_h v_h on a device at rest: static
     # friction holds it while b_h v_h <= f_c, and it slides once b_h v_h > f_c.
-    from haptic_gym.params import HandParams
+    from haptic_gym.sim.params import HandParams
 
     hand = HandParams(mass=0.0, stiffness=0.0, damping=1.0)
     _, run = _rigid_block_with(hand)

@@ -16,10 +16,10 @@ from haptic_gym.metrics import (
     fast_motion,
     stability_class,
 )
-from haptic_gym.physics import internal_mode_frequency
 from haptic_gym.scenarios import Scenario, make_scenario
+from haptic_gym.sim.plant import internal_mode_frequency
+from haptic_gym.sim.virtual_env import GRAVITY
 from haptic_gym.task import energy_scale, force_scale
-from haptic_gym.virtual_env import GRAVITY
 
 DT = 5e-4
 Q = 3e-5  # the preset's encoder quantum [m]

@@ -15,8 +15,9 @@ from hypothesis import strategies as st
 
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import _episode_fingerprint, env_kwargs_for
-from haptic_gym.score import ScoreProtocol, _overall_interval, score
+from haptic_gym.evaluation import env_kwargs_for, episode_fingerprint
+from haptic_gym.score import ScoreProtocol, score
+from haptic_gym.score.running import _overall_interval
 
 DT = 5e-4
 #: A card keeps 12 significant digits (``haptic_gym.score.CARD_DIGITS``): what a number
@@ -34,8 +35,8 @@ def test_the_coupling_proxy_moves_against_a_damped_wall_by_its_own_velocity(
     # v = (y - y_prev) / dT: K_c (x - y) = K y + B (y - y_prev) / dT, so
     # y = (K_c x + B y_prev / dT) / (K + K_c + B / dT). (Reading the velocity from the
     # device's step, x - y_prev, gives another proxy; only a damped wall tells them apart.)
-    from haptic_gym.passivity import virtual_coupling_force
-    from haptic_gym.virtual_env import SpringDamperWall
+    from haptic_gym.sim.passivity import virtual_coupling_force
+    from haptic_gym.sim.virtual_env import SpringDamperWall
 
     wall = SpringDamperWall(stiffness=stiffness, damping=damping)
     force, proxy = virtual_coupling_force(wall.KIND, wall.packed(1)[0], np.zeros(3), position,
@@ -46,8 +47,8 @@ def test_the_coupling_proxy_moves_against_a_damped_wall_by_its_own_velocity(
 
 
 def test_the_issue_s_example_of_the_coupling_on_a_damped_wall() -> None:
-    from haptic_gym.passivity import virtual_coupling_force
-    from haptic_gym.virtual_env import SpringDamperWall
+    from haptic_gym.sim.passivity import virtual_coupling_force
+    from haptic_gym.sim.virtual_env import SpringDamperWall
 
     wall = SpringDamperWall(stiffness=5000.0, damping=5.0)
     force, _ = virtual_coupling_force(wall.KIND, wall.packed(1)[0], np.zeros(3), -0.004,
@@ -132,8 +133,8 @@ def test_the_kinematic_probe_s_fingerprint_tells_its_timings_apart() -> None:
         env = HapticEnv(**kwargs)
         env.reset(seed=0)
         assert env.scenario.kinematic
-        prints[delay] = _episode_fingerprint(env, 0)
+        prints[delay] = episode_fingerprint(env, 0)
         # The same episode twice, the same fingerprint; another hand, the same too (the probe
         # imposes its motion, so a drawn hand plays no part).
-        assert _episode_fingerprint(env, 0) == prints[delay] == _episode_fingerprint(env, 5)
+        assert episode_fingerprint(env, 0) == prints[delay] == episode_fingerprint(env, 5)
     assert len(set(prints.values())) == 3

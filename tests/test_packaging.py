@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 import haptic_gym
-from haptic_gym.laws import pc_names
+from haptic_gym.sim.laws import pc_names
 
 REPO = Path(__file__).resolve().parents[1]
 

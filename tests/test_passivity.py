@@ -7,8 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.batch import initial_state, rollout, step
-from haptic_gym.passivity import (
+from haptic_gym.rollout import rollout
+from haptic_gym.scenarios import SinusoidalIntent, make_scenario
+from haptic_gym.sim.loop import initial_state, step
+from haptic_gym.sim.passivity import (
     MIN_DISPLACEMENT,
     colgate_schenkel_damping,
     damping_force,
@@ -20,10 +22,9 @@ from haptic_gym.passivity import (
     pc_reference_following,
     pc_zero_threshold,
 )
-from haptic_gym.physics import kinematic_probe
-from haptic_gym.scenarios import SinusoidalIntent, make_scenario
-from haptic_gym.servo import ServoConfig
-from haptic_gym.virtual_env import HeldMass, HuntCrossleyWall, SpringDamperWall
+from haptic_gym.sim.plant import kinematic_probe
+from haptic_gym.sim.tick import ServoConfig
+from haptic_gym.sim.virtual_env import HeldMass, HuntCrossleyWall, SpringDamperWall
 
 energies = st.floats(-10.0, 10.0, allow_nan=False)
 forces = st.floats(-50.0, 50.0, allow_nan=False)

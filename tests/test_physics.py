@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from haptic_gym.params import (
+from haptic_gym.sim.params import (
     FIRM_HAND,
     LIGHT_HAND,
     NOMINAL_HAND,
@@ -18,7 +18,7 @@ from haptic_gym.params import (
     HandParams,
     TimingParams,
 )
-from haptic_gym.physics import (
+from haptic_gym.sim.plant import (
     continuous_matrices,
     flexible_plant,
     internal_mode_frequency,

@@ -75,7 +75,7 @@ def test_a_main_step_s_code_is_every_repository_module_it_imports() -> None:
     cards = next(s for s in pipeline.steps() if s.name == "cards")
     inputs = pipeline.step_inputs(cards)
     # baselines.cards -> haptic_gym.score -> haptic_gym.evaluation -> haptic_gym.envs.vector
-    for module in ("baselines/cards.py", "haptic_gym/score.py", "haptic_gym/evaluation.py",
+    for module in ("baselines/cards.py", "haptic_gym/score/__init__.py", "haptic_gym/evaluation.py",
                    "haptic_gym/envs/vector.py", "haptic_gym/envs/__init__.py",
                    "haptic_gym/__init__.py"):
         assert module in inputs, module

@@ -17,13 +17,13 @@ from hypothesis import strategies as st
 from scipy.integrate import quad
 
 from haptic_gym.metrics import energy_after_bounces
+from haptic_gym.sim.virtual_env import DampedFieldWall, HuntCrossleyWall, SpringDamperWall
 from haptic_gym.task import (
     action_to_damping,
     damping_to_action,
     signed_log,
     signed_log_inverse,
 )
-from haptic_gym.virtual_env import DampedFieldWall, HuntCrossleyWall, SpringDamperWall
 
 DEPTHS = st.floats(1e-6, 0.02)
 MAX_FORCES = st.floats(0.5, 20.0)

@@ -16,9 +16,11 @@ from haptic_gym import score as scoring
 from haptic_gym.score import (
     ScoreProtocol,
     compare,
+    contestants,
     leaderboard,
     load_card,
     resolve,
+    running,
     score,
     validate_card,
     write_card,
@@ -129,7 +131,7 @@ def test_a_bare_sb3_archive_scores_with_its_algorithm_read_from_the_archive(tmp_
     card = score(str(tmp_path / "agent.zip"), TINY,
                  env_kwargs={"history": 4, "action_repeat": 10})
     assert card["controller"]["kind"] == "sb3"
-    assert scoring._sb3_algo(tmp_path / "agent.zip") == "ppo"
+    assert contestants._sb3_algo(tmp_path / "agent.zip") == "ppo"
 
 
 def test_a_predict_object_and_the_same_callable_score_alike(user_module: str) -> None:
@@ -156,7 +158,7 @@ def test_the_guide_s_controller_example_scores(tmp_path, monkeypatch) -> None:
 
 def test_two_workers_give_the_card_one_worker_gives() -> None:
     one = score("constant:-0.2", TINY)
-    scoring._REFERENCES.clear()  # the references are played again, on the workers
+    running._REFERENCES.clear()  # the references are played again, on the workers
     two = score("constant:-0.2", TINY, workers=2)
     assert json.dumps(one, sort_keys=True) == json.dumps(two, sort_keys=True)
 

@@ -8,12 +8,13 @@ import itertools
 import numpy as np
 import pytest
 
-from haptic_gym.batch import initial_state, rollout, step
-from haptic_gym.params import PHANTOM, HandParams
-from haptic_gym.physics import flexible_plant, kinematic_probe
+from haptic_gym.rollout import rollout
 from haptic_gym.scenarios import make_scenario, randomize
-from haptic_gym.servo import ServoConfig, saturate
-from haptic_gym.virtual_env import SpringDamperWall
+from haptic_gym.sim.loop import initial_state, step
+from haptic_gym.sim.params import PHANTOM, HandParams
+from haptic_gym.sim.plant import flexible_plant, kinematic_probe
+from haptic_gym.sim.tick import ServoConfig, saturate
+from haptic_gym.sim.virtual_env import SpringDamperWall
 
 
 def _probe_config(delay_steps: int = 0, max_force: float = np.inf, pc: str = "none") -> ServoConfig:
@@ -124,7 +125,7 @@ def test_coupling_pc_uses_the_documented_margin_over_colgate_schenkel() -> None:
                          ve=SpringDamperWall(stiffness=1000.0, damping=-2.0))
     assert config.law_parameter("colgate_schenkel_damping") == pytest.approx(
         1.5 * (1000.0 * 1e-3 / 2 + 2.0))
-    wider = dataclasses.replace(config, colgate_schenkel_margin=3.0)
+    wider = dataclasses.replace(config, law_options={"colgate_schenkel_margin": 3.0})
     assert wider.law_parameter("colgate_schenkel_damping") == pytest.approx(
         3.0 * (1000.0 * 1e-3 / 2 + 2.0))
 
@@ -135,7 +136,7 @@ def test_reference_following_baselines_follow_their_own_reference(pc: str, refer
                                                                   ) -> None:
     # Each law's commanded force is Eqn. 5 against its own reference, sample by sample; the
     # two references differ on this rollout, so feeding one law the other's would show.
-    from haptic_gym.passivity import pc_reference_following
+    from haptic_gym.sim.passivity import pc_reference_following
 
     out = rollout(make_scenario("wall-contact"), pc)
     expected = pc_reference_following(out["observed_energy"][:, 0], out[reference][:, 0],
@@ -152,7 +153,7 @@ def test_reference_following_baselines_follow_their_own_reference(pc: str, refer
 def test_zero_threshold_plugs_use_the_eqn3_prediction(pc: str) -> None:
     # The zero PC's force is -E_pred / dx with E_pred = E_obsv(k) + f_2(k) dx(k) (Eqn. 3), sample
     # by sample; without the f_2 dx term the forces differ on this rollout.
-    from haptic_gym.passivity import pc_damping_limited, pc_zero_threshold
+    from haptic_gym.sim.passivity import pc_damping_limited, pc_zero_threshold
 
     scenario = make_scenario("wall-contact")
     out = rollout(scenario, pc)

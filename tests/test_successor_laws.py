@@ -14,14 +14,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import haptic_gym  # noqa: F401
-from haptic_gym.batch import batch_config, rollout
-from haptic_gym.passivity import (
+from haptic_gym.policies import BaselinePolicy, env_pc_for
+from haptic_gym.rollout import batch_config, rollout
+from haptic_gym.scenarios import make_scenario
+from haptic_gym.sim.passivity import (
     energy_bounding_force_limit,
     energy_bounding_reservoir_step,
     pc_energy_bounding,
 )
-from haptic_gym.policies import BaselinePolicy, env_pc_for
-from haptic_gym.scenarios import make_scenario
 
 DT = 5e-4
 
@@ -130,7 +130,7 @@ tanks = st.floats(-1e-3, 1e-2)
 @settings(max_examples=2000, deadline=None)
 @given(tank=tanks, ve_force=forces, dx=displacements)
 def test_the_tank_pays_for_no_more_than_it_holds_and_only_absorbs(tank, ve_force, dx) -> None:
-    from haptic_gym.passivity import pc_energy_tank
+    from haptic_gym.sim.passivity import pc_energy_tank
 
     f_pc = float(pc_energy_tank(ve_force, tank, dx))
     port = ve_force + f_pc
@@ -144,7 +144,7 @@ def test_the_tank_pays_for_no_more_than_it_holds_and_only_absorbs(tank, ve_force
 
 @given(tank=tanks, force=forces, dx=displacements, capacity=st.floats(1e-4, 1e-2))
 def test_the_tank_never_holds_more_than_its_capacity(tank, force, dx, capacity) -> None:
-    from haptic_gym.passivity import energy_tank_step
+    from haptic_gym.sim.passivity import energy_tank_step
 
     got = float(energy_tank_step(min(tank, capacity), force, dx, capacity))
     assert got <= capacity
@@ -158,8 +158,8 @@ def test_the_tanks_capacity_is_the_wall_loaded_to_the_actuators_force() -> None:
 
 
 def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_wall() -> None:
-    from haptic_gym.batch import initial_state, step
     from haptic_gym.metrics import episode_metrics
+    from haptic_gym.sim.loop import initial_state, step
 
     scenario = make_scenario("resetting")
     config = batch_config([scenario], pc="energy-tank")
@@ -178,7 +178,7 @@ def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_
 
 # The virtual coupling (Colgate, Stanley & Brown, IROS 1995; Adams & Hannaford, IEEE T-RA 1999).
 def test_the_coupling_follows_the_design_rule_with_its_margin() -> None:
-    from haptic_gym.passivity import virtual_coupling_stiffness
+    from haptic_gym.sim.passivity import virtual_coupling_stiffness
 
     b = 0.067
     k_c = float(virtual_coupling_stiffness(b, DT, 1.5))
@@ -199,8 +199,8 @@ def test_at_rest_the_coupling_renders_the_wall_and_spring_in_series(position, st
                                                                    k_c) -> None:
     # Closed form: a device held at x against a spring wall K through a coupling spring K_c,
     # the proxy at rest (at its balance): f_1 = K K_c / (K + K_c) min(x, 0).
-    from haptic_gym.passivity import virtual_coupling_force
-    from haptic_gym.virtual_env import SpringDamperWall
+    from haptic_gym.sim.passivity import virtual_coupling_force
+    from haptic_gym.sim.virtual_env import SpringDamperWall
 
     wall = SpringDamperWall(stiffness=stiffness)
     balance = k_c * min(position, 0.0) / (stiffness + k_c) if position < 0 else position
@@ -229,7 +229,7 @@ def test_in_the_loop_the_coupled_wall_is_soft_and_the_held_mass_is_rendered_as_i
 @given(reservoir=st.floats(-1e-3, 1.0), stiffness=st.floats(100.0, 2e4), ve_force=forces)
 def test_the_set_position_spring_holds_no_more_energy_than_the_port_took_in(
         reservoir, stiffness, ve_force) -> None:
-    from haptic_gym.passivity import pc_pspm
+    from haptic_gym.sim.passivity import pc_pspm
 
     port = ve_force + float(pc_pspm(ve_force, reservoir, stiffness))
     rounding = 4 * np.finfo(float).eps * abs(ve_force)
@@ -254,7 +254,7 @@ def test_pspms_port_reservoir_runs_dry_in_contact_and_the_force_falls_away() -> 
     # The baselines page on the pspm rows: the sampled 5000 N/m spring generates energy the
     # PHANToM's damping does not pay for, so the reservoir kept at the port empties in contact
     # and the wall's force is gone at the deepest point.
-    from haptic_gym.batch import initial_state, step
+    from haptic_gym.sim.loop import initial_state, step
 
     scenario = make_scenario("wall-contact")
     config = batch_config([scenario], pc="pspm")

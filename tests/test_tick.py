@@ -16,7 +16,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.batch import ServoState, initial_state, step
 from haptic_gym.envs.config import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.scenarios import (
@@ -25,6 +24,7 @@ from haptic_gym.scenarios import (
     make_scenario,
     piecewise_linear_position,
 )
+from haptic_gym.sim.loop import ServoState, initial_state, step
 from haptic_gym.splits import FixedSampler
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,7 +35,7 @@ _RUN = textwrap.dedent("""
     import gymnasium as gym
     import haptic_gym
     from haptic_gym.scenarios import make_scenario
-    from haptic_gym.batch import rollout
+    from haptic_gym.rollout import rollout
     # Through the impact (at about 0.12 s) and the zero PC's first acts after it.
     short = dataclasses.replace(make_scenario("wall-contact"), duration=0.25)
     out = rollout([short], pc="zero")
@@ -111,7 +111,7 @@ def test_an_envs_memory_does_not_grow_with_its_episode(name: str) -> None:
 
 
 def test_step_leaves_its_input_state_alone_and_names_a_missing_field() -> None:
-    from haptic_gym.batch import batch_config
+    from haptic_gym.rollout import batch_config
 
     scenario = make_scenario("wall-contact")
     config = batch_config([scenario], pc="zero")

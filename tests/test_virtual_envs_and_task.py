@@ -12,12 +12,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.params import HAND_RANGES, NOMINAL_HAND, PHANTOM, HandParams
-from haptic_gym.physics import internal_mode_frequency, mechanical_energy
 from haptic_gym.scenarios import make_scenario
+from haptic_gym.sim.params import HAND_RANGES, NOMINAL_HAND, PHANTOM, HandParams
+from haptic_gym.sim.plant import internal_mode_frequency, mechanical_energy
+from haptic_gym.sim.virtual_env import DampedFieldWall
 from haptic_gym.splits import SPLIT_CELLS, FixedSampler, RandomizedWallSampler, split_of
 from haptic_gym.task import RewardWeights
-from haptic_gym.virtual_env import DampedFieldWall
 
 DT = 5e-4
 FIELD = DampedFieldWall(stiffness=5000.0, damping=2.0, field_damping=15.0, field_start=0.02,
@@ -220,7 +220,7 @@ def test_a_rigid_device_has_no_internal_mode() -> None:
 
 
 def test_hunt_crossley_force_energy_and_dissipation_by_hand() -> None:
-    from haptic_gym.virtual_env import HuntCrossleyWall
+    from haptic_gym.sim.virtual_env import HuntCrossleyWall
 
     k, n, lam = 1.58e5, 1.5, 0.2
     wall = HuntCrossleyWall(stiffness=k, exponent=n, damping_ratio=lam)
@@ -247,14 +247,14 @@ def test_hunt_crossley_force_energy_and_dissipation_by_hand() -> None:
     ("HeldMass", {"coupling_damping": math.nan}, "coupling_damping"),
 ])
 def test_ve_parameters_are_checked_naming_the_field(cls: str, kwargs: dict, field: str) -> None:
-    import haptic_gym.virtual_env as ve
+    import haptic_gym.sim.virtual_env as ve
 
     with pytest.raises(ValueError, match=rf"{cls}\.{field} must be"):
         getattr(ve, cls)(**kwargs)
 
 
 def test_held_mass_energy_and_dissipation_by_hand() -> None:
-    from haptic_gym.virtual_env import GRAVITY, HeldMass
+    from haptic_gym.sim.virtual_env import GRAVITY, HeldMass
 
     held = HeldMass(mass=0.4, coupling_stiffness=800.0, coupling_damping=2.0)
     x0 = np.array([0.1])
@@ -278,7 +278,7 @@ def test_held_mass_energy_and_dissipation_by_hand() -> None:
 
 
 def test_spring_damper_wall_surface_is_outside() -> None:
-    from haptic_gym.virtual_env import SpringDamperWall
+    from haptic_gym.sim.virtual_env import SpringDamperWall
 
     wall = SpringDamperWall(stiffness=5000.0, damping=2.0)
     assert _evaluate(wall, 0.0, -0.3) == (0.0, 0.0, 0.0, False)
@@ -288,7 +288,7 @@ def test_spring_damper_wall_surface_is_outside() -> None:
 
 
 def test_a_zero_period_is_refused_when_discretising() -> None:
-    from haptic_gym.physics import flexible_plant
+    from haptic_gym.sim.plant import flexible_plant
 
     for period in (0.0, -1e-3, math.nan):
         with pytest.raises(ValueError, match=r"servo_dt must be finite and > 0 \[s\]"):
@@ -296,7 +296,8 @@ def test_a_zero_period_is_refused_when_discretising() -> None:
 
 
 def test_the_loop_accepts_zero_agent_damping_and_refuses_negative() -> None:
-    from haptic_gym.batch import batch_config, initial_state, step
+    from haptic_gym.rollout import batch_config
+    from haptic_gym.sim.loop import initial_state, step
 
     scenario = make_scenario("wall-contact")
     config = batch_config([scenario])
@@ -319,9 +320,9 @@ def test_reward_units_are_the_actuator_limit_and_the_walls_energy_at_it() -> Non
 
 
 def test_loop_option_errors_name_the_option_and_its_choices() -> None:
-    from haptic_gym.physics import kinematic_probe
-    from haptic_gym.servo import ServoConfig
-    from haptic_gym.virtual_env import SpringDamperWall
+    from haptic_gym.sim.plant import kinematic_probe
+    from haptic_gym.sim.tick import ServoConfig
+    from haptic_gym.sim.virtual_env import SpringDamperWall
 
     def config(**kwargs) -> ServoConfig:
         return ServoConfig(plant=kinematic_probe(1e-3), ve=SpringDamperWall(), servo_dt=1e-3,

@@ -10,10 +10,10 @@ import numpy as np
 from gymnasium import spaces
 
 from haptic_gym import checks
-from haptic_gym.laws import law
-from haptic_gym.params import DEVICES
 from haptic_gym.scenarios import SCENARIO_NAMES, Scenario, make_scenario
-from haptic_gym.servo import OBSERVER_PORTS
+from haptic_gym.sim.laws import law
+from haptic_gym.sim.params import DEVICES
+from haptic_gym.sim.tick import OBSERVER_PORTS
 from haptic_gym.splits import FixedSampler, RandomizedWallSampler, check_split
 from haptic_gym.task import (
     ACTION_TYPES,
@@ -39,7 +39,7 @@ class Sampler(Protocol):
 
 class DelayedSampler:
     """Another sampler's episodes with their computation delay set to ``computation_delay``
-    [s] (:class:`haptic_gym.params.TimingParams`); the same scenario drawn again is the same
+    [s] (:class:`haptic_gym.sim.params.TimingParams`); the same scenario drawn again is the same
     object again, so a preset is packed once."""
 
     def __init__(self, inner: Sampler, computation_delay: float) -> None:
@@ -61,7 +61,7 @@ class DelayedSampler:
 def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = False,
                  device: str = "phantom", computation_delay: float | None = None) -> Sampler:
     """The episode sampler for a scenario name, or ``"randomized"`` for the training mix, on the
-    device preset named ``device`` (:data:`haptic_gym.params.DEVICES`), with the scenario's
+    device preset named ``device`` (:data:`haptic_gym.sim.params.DEVICES`), with the scenario's
     own computation delay or ``computation_delay`` [s].
 
     Raises:
@@ -91,7 +91,7 @@ class EnvConfig:
         split: the hand split (:data:`haptic_gym.splits.SPLITS`) of the randomised mix, and of
             the presets' hands when ``randomize_hand``.
         randomize_hand: draw a hand and device each episode (presets).
-        pc: the baseline PC run inside the loop (:func:`haptic_gym.laws.pc_names`).
+        pc: the baseline PC run inside the loop (:func:`haptic_gym.sim.laws.pc_names`).
         weights: reward weights (a dict is turned into :class:`RewardWeights`).
         privileged: append the model-based reference to the observation.
         informed: append the episode's physical parameters (hand, device, wall:
@@ -99,8 +99,8 @@ class EnvConfig:
             controller's observation, refused by the score protocol.
         history: observation frames stacked, most recent first.
         alpha_max: upper end of the agent's damping [N s/m].
-        device: device preset (:data:`haptic_gym.params.DEVICES`).
-        observer: the port the PO watches (:data:`haptic_gym.servo.OBSERVER_PORTS`).
+        device: device preset (:data:`haptic_gym.sim.params.DEVICES`).
+        observer: the port the PO watches (:data:`haptic_gym.sim.tick.OBSERVER_PORTS`).
         action_repeat: servo ticks each action is held for (the decision period is
             ``action_repeat`` servo periods); the reward is summed over them.
         action_type: what an action is (:data:`haptic_gym.task.ACTION_TYPES`): a damping

@@ -1,10 +1,11 @@
 """The batched core behind the single and the vector env: one compiled step for both.
 
 :class:`HapticCore` holds ``num_envs`` episodes side by side as records (one element per env):
-the servo loop's parameters and state (:mod:`haptic_gym.servo`) and the task's episode record
+the servo loop's parameters and state (:mod:`haptic_gym.sim.tick`) and the task's episode record
 (:data:`haptic_gym.task.EPISODE_DTYPE`). ``reset_envs`` draws new episodes into the rows it is
 given; ``step`` advances every row by one servo tick with :func:`step_envs`, a compiled loop over
-envs of the servo tick (:func:`~haptic_gym.servo.act_env`, :func:`~haptic_gym.servo.sense_env`)
+envs of the servo tick (:func:`~haptic_gym.sim.tick.act_env`,
+:func:`~haptic_gym.sim.tick.sense_env`)
 and the task's reward, termination and observation. The single env is the core with one env: the
 same function on the same numbers, so single and vector envs give the same bits by construction.
 """
@@ -15,10 +16,11 @@ import numba
 import numpy as np
 
 from haptic_gym import checks
-from haptic_gym.batch import batch_config, check_batch
 from haptic_gym.envs.config import EnvConfig, Sampler
 from haptic_gym.envs.threads import chunk_bounds, run_chunks, thread_count
-from haptic_gym.kernel import (
+from haptic_gym.rollout import batch_config, check_batch
+from haptic_gym.scenarios import Scenario
+from haptic_gym.sim.records import (
     compiled_entry_point,
     fill,
     record_dtype,
@@ -26,8 +28,7 @@ from haptic_gym.kernel import (
     row_records,
     state_dtype,
 )
-from haptic_gym.scenarios import Scenario
-from haptic_gym.servo import start_env, tick_env
+from haptic_gym.sim.tick import start_env, tick_env
 from haptic_gym.task import (
     EPISODE_DTYPE,
     INFO_KEYS,
@@ -131,7 +132,7 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
     ends within them) with the agent's actions, and the task's outputs.
 
     Args:
-        loop, task: the batch's shared records (:data:`haptic_gym.kernel.LOOP_DTYPE`,
+        loop, task: the batch's shared records (:data:`haptic_gym.sim.records.LOOP_DTYPE`,
             :data:`TASK_DTYPE`), ``(1,)``.
         params, state, episodes: per-env records, ``(num_envs,)``; state and episodes advance.
         actions: ``a`` per env, finite (checked by the env), read as the task's action type
@@ -178,7 +179,7 @@ class HapticCore:
         observation: ``(num_envs, history * frame_dim)`` float32, the latest frame first.
         outputs: the last step's ``(len(OUTPUT_KEYS), num_envs)`` outputs, a row per key;
             ``rewards``, ``terminated``, ``truncated`` and ``info`` read them.
-        records: the last step's servo records (:func:`haptic_gym.kernel.record_dtype`),
+        records: the last step's servo records (:func:`haptic_gym.sim.records.record_dtype`),
             ``(action_repeat, num_envs)``: tick ``r`` of env ``i`` in ``records[r, i]``, for
             ``r < ticks[i]``.
         ticks: the servo ticks each env took on the last step (``action_repeat``, or fewer

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import warnings
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -12,7 +11,7 @@ import numpy as np
 from haptic_gym.envs.config import EnvConfig, make_sampler
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.envs.render import ScopeRenderer
-from haptic_gym.servo import delivered_pc_force
+from haptic_gym.sim.tick import delivered_pc_force
 from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, decode_outputs
 
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
@@ -65,10 +64,10 @@ class HapticEnv(gym.Env):
     ## Physics
     Device and hand are integrated exactly over each servo period (zero-order-hold force, held
     intention velocity, ``expm`` of the augmented system), with exact stick-slip Coulomb friction
-    on the actuator mass (:mod:`haptic_gym.friction`); the encoder quantises (0.03 mm), the
+    on the actuator mass (:mod:`haptic_gym.sim.friction`); the encoder quantises (0.03 mm), the
     force reaches the actuator one sample late (the calibrated delay) and saturates (8.5 N); the
     passivity observer watches the network's output ``f_1`` (``observer``); see
-    :mod:`haptic_gym.physics` and :mod:`haptic_gym.servo`. Sign
+    :mod:`haptic_gym.sim.plant` and :mod:`haptic_gym.sim.tick`. Sign
     convention: power into the VE port is positive; forces are port forces (the force on the
     device is their negative). This env runs the compiled tick on one env
     (:func:`haptic_gym.envs.core.step_envs`); the vector env runs the same function over many,
@@ -150,7 +149,7 @@ class HapticEnv(gym.Env):
     randomised mix's, and the presets' with ``randomize_hand``), ``randomize_hand``,
     ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``, ``pc-limited``: the
     zero PC with its damping capped at ``F_max dT / q``; the successors ``energy-bounding``,
-    ``energy-tank``, ``virtual-coupling``, ``pspm``: :mod:`haptic_gym.passivity`), ``weights``
+    ``energy-tank``, ``virtual-coupling``, ``pspm``: :mod:`haptic_gym.sim.passivity`), ``weights``
     (:class:`RewardWeights` or a dict), ``privileged``, ``informed``, ``history`` (frames),
     ``alpha_max``
     [N s/m], ``action_repeat`` (servo ticks per step, default 1), ``action_type``
@@ -284,18 +283,6 @@ class HapticEnv(gym.Env):
             RuntimeError: when nothing was logged.
         """
         return self.core.logged_rollout()
-
-    def record(self, enabled: bool = True) -> None:
-        """Deprecated name of :meth:`log_ticks`."""
-        warnings.warn("HapticEnv.record() is deprecated: use log_ticks()", DeprecationWarning,
-                      stacklevel=2)
-        self.log_ticks(enabled)
-
-    def recording(self) -> dict[str, np.ndarray]:
-        """Deprecated name of :meth:`logged_rollout`."""
-        warnings.warn("HapticEnv.recording() is deprecated: use logged_rollout()",
-                      DeprecationWarning, stacklevel=2)
-        return self.logged_rollout()
 
     def render(self):
         """The labelled scope (:class:`~haptic_gym.envs.render.ScopeRenderer`) of the last

@@ -1,7 +1,7 @@
 """Exact Coulomb friction with stick and slip on the actuator mass, one servo period at a time.
 
 The PHANToM's backdrive friction acts where its motors are, on the actuator mass ``m_0``
-(:mod:`haptic_gym.physics`). Within a servo period the actuator force ``f_a`` and the intention
+(:mod:`haptic_gym.sim.plant`). Within a servo period the actuator force ``f_a`` and the intention
 velocity ``v_h`` are held, so between two *friction events* the plant is linear:
 
 - **slip** in direction ``s = sign(v_0)``: ``z' = A z + B [f_a - s f_c, v_h]`` (kinetic friction
@@ -31,7 +31,7 @@ loop passes ``-sat(f_1)``); friction always opposes the actuator's motion.
 The kernel is compiled with numba (:func:`step_env`, one env; the servo tick calls it per env, so
 single and vector envs run the same code); ``NUMBA_DISABLE_JIT=1`` runs it as plain Python for
 debugging. Level 0 of the slip table is the plant's own one-period ``[A_d | B_d]``, stepped by the
-same :func:`haptic_gym.physics.transition_step`: without friction an env gets its bits exactly.
+same :func:`haptic_gym.sim.plant.transition_step`: without friction an env gets its bits exactly.
 """
 
 from __future__ import annotations
@@ -42,9 +42,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from haptic_gym.kernel import copy_into
-from haptic_gym.params import DELAY_SUBDIVISIONS
-from haptic_gym.physics import (
+from haptic_gym.sim.params import DELAY_SUBDIVISIONS
+from haptic_gym.sim.plant import (
     INPUT_INTENT_VELOCITY,
     chain_length,
     continuous_matrices,
@@ -52,12 +51,14 @@ from haptic_gym.physics import (
     transition_step,
     zoh_discretize,
 )
+from haptic_gym.sim.records import copy_into
 
 __all__ = ["FRICTION_LEVELS", "FrictionTables", "clamped_tables", "friction_step",
            "friction_tables", "step_env", "step_env_switched", "stuck_part"]
 
 #: Binary subdivision levels of the servo period: an event is located to ``dT / 2^(levels-1)``,
-#: the grid a fractional delay's switch lies on too (:data:`haptic_gym.params.DELAY_SUBDIVISIONS`
+#: the grid a fractional delay's switch lies on too
+#: (:data:`haptic_gym.sim.params.DELAY_SUBDIVISIONS`
 #: ``= 2^23``: 24 levels).
 FRICTION_LEVELS = DELAY_SUBDIVISIONS.bit_length()
 #: Friction events handled within one period before the rest of it is stepped without event
@@ -83,7 +84,7 @@ class FrictionTables:
             (``tests/test_friction.py`` checks it against the full table).
         holding_row: ``(num_envs, m + 2)``: ``m_0 [A | B]`` of the actuator's acceleration row
             (``m_0`` the body the actuator force accelerates,
-            :func:`haptic_gym.physics.moving_masses`):
+            :func:`haptic_gym.sim.plant.moving_masses`):
             ``holding_row . [z, f_a, v_h]`` is the force static friction must supply to keep the
             actuator at rest [N].
         velocity_index: state column of the actuator velocity ``v_0``.
@@ -156,8 +157,8 @@ def friction_tables(devices: list, hands: list, servo_dt: float,
     """Tabulate the exact slip and stick transitions of each env's device-hand plant.
 
     Args:
-        devices: one :class:`~haptic_gym.params.DeviceParams` per env.
-        hands: one :class:`~haptic_gym.params.HandParams` (or ``None``) per env.
+        devices: one :class:`~haptic_gym.sim.params.DeviceParams` per env.
+        hands: one :class:`~haptic_gym.sim.params.HandParams` (or ``None``) per env.
         servo_dt: servo period [s].
         levels: binary subdivision levels (:data:`FRICTION_LEVELS`).
         delay_fraction: ``phi`` of a fractional delay, in ``[0, 1)``, for the two parts' tables
@@ -229,7 +230,7 @@ def _stuck_step(stick: np.ndarray, z: np.ndarray, intent_velocity: float, vi: in
                 out: np.ndarray) -> None:
     """One exact segment with the actuator stuck: ``x_0`` and ``v_0 = 0`` hold, every other
     state is its row of the stuck table (:attr:`FrictionTables.stick`), summed left to right
-    in the full table's order (:func:`~haptic_gym.physics.transition_step`)."""
+    in the full table's order (:func:`~haptic_gym.sim.plant.transition_step`)."""
     m = z.shape[0]
     row = 0
     for i in range(m):
@@ -277,7 +278,7 @@ def step_env_switched(slip: np.ndarray, stick: np.ndarray, part_slip: np.ndarray
                       friction: float, vi: int, pi: int, trial: np.ndarray) -> float:
     """:func:`step_env` with the actuator force switching within the period: ``force_before``
     over the first ``switch`` of its ``2^(levels - 1)`` finest units, ``force`` over the rest
-    (a fractional computation delay, :mod:`haptic_gym.servo`). The switch is a boundary of the
+    (a fractional computation delay, :mod:`haptic_gym.sim.tick`). The switch is a boundary of the
     exact segments like any other, so the friction events are still located within each part.
     Each part is first tried whole, with its own exact table (``part_slip``, ``part_stick``:
     :attr:`FrictionTables.part_slip`); only a part with an event in it is bisected on the

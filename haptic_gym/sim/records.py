@@ -1,7 +1,7 @@
-"""The compiler's plumbing: the records the compiled code reads, their layouts, plain-loop array
-helpers, and the entry point from Python into machine code.
+"""The records the compiled code reads, their layouts, plain-loop array helpers, and the entry
+point from Python into machine code.
 
-Everything the compiled tick (:mod:`haptic_gym.servo`) and the env core
+Everything the compiled tick (:mod:`haptic_gym.sim.tick`) and the env core
 (:mod:`haptic_gym.envs.core`) exchange is a structured array, one record per env: the **loop**
 record holds what every env of a batch shares (:data:`LOOP_DTYPE`), the **parameter** records
 what is fixed during an episode (:func:`params_dtype`: the plant's transition, the limits, the
@@ -10,9 +10,9 @@ its stick-slip tables), the **state** records the loop after sensing sample ``k`
 (:func:`state_dtype`), and a tick's **record** what it did (:func:`record_dtype`). numba's
 on-disk cache for all of it is the package's own (:mod:`haptic_gym._compile_cache`).
 
-The law modules (:mod:`haptic_gym.passivity`, :mod:`haptic_gym.virtual_env`,
-:mod:`haptic_gym.physics`, :mod:`haptic_gym.friction`, :mod:`haptic_gym.servo`'s tick) hold
-laws; the batch-level loops over the tick are :mod:`haptic_gym.batch`'s.
+The modules of :mod:`haptic_gym.sim` hold the laws (the PC laws, the VEs, the plant, the
+stick-slip friction, the tick); the batch-level loops over the tick are
+:mod:`haptic_gym.sim.loop`'s.
 """
 
 from __future__ import annotations
@@ -23,14 +23,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from haptic_gym.laws import pc_laws
-from haptic_gym.virtual_env import (
-    VE_PARAM_DIM,
-    VE_STATE_FIELDS,
-    ve_evaluate,
-    ve_initial_state,
-    ve_rendered_energy,
-)
+from haptic_gym.sim.laws import pc_laws
+from haptic_gym.sim.virtual_env import VE_PARAM_DIM, VE_STATE_FIELDS
 
 __all__ = [
     "LOOP_DTYPE",
@@ -44,9 +38,6 @@ __all__ = [
     "records",
     "row_records",
     "state_dtype",
-    "ve_evaluate_batch",
-    "ve_initial_state_batch",
-    "ve_rendered_batch",
 ]
 
 
@@ -61,7 +52,7 @@ LOOP_DTYPE = np.dtype([
     ("servo_dt", "f8"),            # dT [s]
     ("encoder_resolution", "f8"),  # q [m], 0: ideal
     ("ve_kind", "i8"),             # VirtualEnvironment.KIND
-    ("pc_law", "i8"),              # the law's code (haptic_gym.laws.pc_code)
+    ("pc_law", "i8"),              # the law's code (haptic_gym.sim.laws.pc_code)
     ("observer", "i8"),            # position in OBSERVER_PORTS
     ("velocity_index", "i8"),      # state column of the actuator velocity (stick-slip)
     ("delay_switch", "i8"),        # where the held force switches in a period [dT / 2^23]
@@ -74,7 +65,7 @@ def params_dtype(state_dim: int, friction_levels: int = 0, friction_parts: int =
     """One env's parameters, fixed during an episode, for a plant of ``state_dim`` states, with
     stick-slip tables of ``friction_levels`` levels (0 for a batch without friction) and of
     ``friction_parts`` parts of a period (2 with a fractional delay, else 0;
-    :class:`haptic_gym.friction.FrictionTables` explains them)."""
+    :class:`haptic_gym.sim.friction.FrictionTables` explains them)."""
     transition = (state_dim, state_dim + 2)
     return np.dtype([
         ("transition", "f8", transition),  # [A_d | B_d] ([A_d | Gamma_new | B_v]: split)
@@ -83,7 +74,7 @@ def params_dtype(state_dim: int, friction_levels: int = 0, friction_parts: int =
         ("coulomb_friction", "f8"),   # f_c [N]
         ("ve", "f8", (VE_PARAM_DIM,)),  # the VE's packed parameters
         ("physical_damping", "f8"),   # the device's own damping b [N s/m]
-        # Every registered law's parameters, by their fields (haptic_gym.laws).
+        # Every registered law's parameters, by their fields (haptic_gym.sim.laws).
         *[(parameter.field, "f8") for pc_law in pc_laws() for parameter in pc_law.parameters],
         ("slip", "f8", (friction_levels, *transition)),   # [A_d | B_d] over dT / 2^j, slipping
         # The stuck actuator's part of the same (FrictionTables.stick).
@@ -123,7 +114,7 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
     ], align=True)
 
 
-#: The record of one tick (:func:`step`, :func:`haptic_gym.batch.rollout`).
+#: The record of one tick (:func:`step`, :func:`haptic_gym.rollout.rollout`).
 RECORD_KEYS = ("position", "displacement", "velocity", "ve_force", "pc_force", "port_force",
                "applied_force", "observed_energy", "model_reference", "model_free_reference",
                "predicted_energy", "in_contact", "plant")
@@ -181,30 +172,3 @@ def fill(target: np.ndarray, value: float) -> None:
     """``target[:] = value`` for a 1-D array, as a plain loop (see :func:`copy_into`)."""
     for i in range(target.shape[0]):
         target[i] = value
-
-
-@numba.njit(cache=True)
-def ve_initial_state_batch(kind: int, params: np.ndarray, position: np.ndarray,
-                         state: np.ndarray) -> None:
-    for env in range(position.shape[0]):
-        ve_initial_state(kind, params[env], position[env], state[env])
-
-
-@numba.njit(cache=True)
-def ve_evaluate_batch(kind: int, params: np.ndarray, position: np.ndarray, velocity: np.ndarray,
-                    displacement: np.ndarray, state: np.ndarray, servo_dt: float,
-                    out: np.ndarray, contact: np.ndarray) -> None:
-    for env in range(position.shape[0]):
-        out[0, env], out[1, env], out[2, env], contact[env] = ve_evaluate(
-            kind, params[env], position[env], velocity[env], displacement[env], state[env],
-            servo_dt)
-
-
-@numba.njit(cache=True)
-def ve_rendered_batch(kind: int, params: np.ndarray, position: np.ndarray, force: np.ndarray,
-                    stored: np.ndarray, dissipation: np.ndarray, max_force: np.ndarray,
-                    out: np.ndarray) -> None:
-    for env in range(position.shape[0]):
-        out[0, env], out[1, env] = ve_rendered_energy(
-            kind, params[env], position[env], force[env], stored[env], dissipation[env],
-            max_force[env])

@@ -27,7 +27,8 @@ from typing import Any, ClassVar, NamedTuple
 
 import numba
 import numpy as np
-from numba import literal_unroll
+
+from haptic_gym.sim.switch import compiled_switch
 
 __all__ = [
     "VE_PARAM_DIM",
@@ -41,7 +42,10 @@ __all__ = [
     "parameter_index",
     "register_ve",
     "ve_evaluate",
+    "ve_evaluate_batch",
     "ve_initial_state",
+    "ve_initial_state_batch",
+    "ve_rendered_batch",
     "ve_rendered_energy",
 ]
 
@@ -109,8 +113,7 @@ class VirtualEnvironment:
         one."""
         x = np.atleast_1d(np.asarray(position, dtype=float))
         state = np.zeros((x.size, len(VE_STATE_FIELDS)))
-        from haptic_gym import kernel  # imports this module: not at the top
-        kernel.ve_initial_state_batch(self.KIND, self.packed(x.size), x, state)
+        ve_initial_state_batch(self.KIND, self.packed(x.size), x, state)
         return self._state_dict(state)
 
     def _state_dict(self, state: np.ndarray) -> dict[str, np.ndarray]:
@@ -144,16 +147,15 @@ class VirtualEnvironment:
                 ve_state[:, j] = state[name]
         out = np.empty((3, n))
         contact = np.empty(n, dtype=np.bool_)
-        from haptic_gym import kernel  # imports this module: not at the top
-        kernel.ve_evaluate_batch(self.KIND, self.packed(n), x, v, dx, ve_state, float(servo_dt),
-                                 out, contact)
+        ve_evaluate_batch(self.KIND, self.packed(n), x, v, dx, ve_state, float(servo_dt), out,
+                          contact)
         return VEOutput(out[0], out[1], out[2], contact), self._state_dict(ve_state)
 
     def rendered_energy(self, position: Any, velocity: Any, displacement: Any, out: VEOutput,
                         max_force: Any) -> tuple[Any, Any]:
         """``S(k)`` and ``D(k) - D(k-1)`` of the VE *as rendered* through an actuator that
         saturates at ``max_force`` [J] (:func:`ve_rendered_energy` over a batch): the reference
-        for an observer that watches the delivered force (:mod:`haptic_gym.servo`,
+        for an observer that watches the delivered force (:mod:`haptic_gym.sim.tick`,
         ``observer="delivered"``)."""
         x = np.atleast_1d(np.asarray(position, dtype=float))
         n = x.size
@@ -162,10 +164,9 @@ class VirtualEnvironment:
             return np.ascontiguousarray(np.broadcast_to(value, (n,)), dtype=float)
 
         result = np.empty((2, n))
-        from haptic_gym import kernel  # imports this module: not at the top
-        kernel.ve_rendered_batch(self.KIND, self.packed(n), x, row(out.force),
-                                 row(out.stored_energy), row(out.dissipation_increment),
-                                 row(max_force), result)
+        ve_rendered_batch(self.KIND, self.packed(n), x, row(out.force),
+                          row(out.stored_energy), row(out.dissipation_increment),
+                          row(max_force), result)
         return result[0], result[1]
 
 
@@ -503,8 +504,24 @@ register_ve(HeldMass, _held_mass, _model_energies, _held_mass_initial_state)
 #: The dispatch codes of the VE classes (their ``KIND``), as the tick and the laws name them.
 SPRING_DAMPER_WALL, DAMPED_FIELD_WALL = SpringDamperWall.KIND, DampedFieldWall.KIND
 HUNT_CROSSLEY_WALL, HELD_MASS = HuntCrossleyWall.KIND, HeldMass.KIND
-#: The registry as the compiled dispatch unrolls it: per class, its code and its functions.
+#: The registry as the compiled dispatch reads it: per class, its code and its functions.
 _VE_TABLE = tuple(_VE_FUNCTIONS)
+
+
+_initial_state_of_kind = compiled_switch(
+    "initial_state_of_kind", ("kind", "params", "position", "state"), "kind",
+    [(entry[0], entry[3]) for entry in _VE_TABLE], "None",
+    passed=("params", "position", "state"))
+_evaluate_kind = compiled_switch(
+    "evaluate_kind", ("kind", "params", "position", "velocity", "displacement", "state",
+                      "servo_dt"), "kind",
+    [(entry[0], entry[1]) for entry in _VE_TABLE], "(0.0, 0.0, 0.0, False)",
+    passed=("params", "position", "velocity", "displacement", "state", "servo_dt"))
+_rendered_energy_of_kind = compiled_switch(
+    "rendered_energy_of_kind", ("kind", "params", "position", "force", "stored", "dissipation",
+                                "max_force"), "kind",
+    [(entry[0], entry[2]) for entry in _VE_TABLE], "(stored, dissipation)",
+    passed=("params", "position", "force", "stored", "dissipation", "max_force"))
 
 
 @numba.njit(cache=True)
@@ -513,9 +530,7 @@ def ve_initial_state(kind: int, params: np.ndarray, position: float, state: np.n
     (:data:`VE_STATE_FIELDS`; zeros for a VE without one)."""
     for j in range(state.shape[0]):
         state[j] = 0.0
-    for entry in literal_unroll(_VE_TABLE):
-        if kind == entry[0]:
-            entry[3](params, position, state)
+    _initial_state_of_kind(kind, params, position, state)
 
 
 @numba.njit(cache=True)
@@ -532,11 +547,7 @@ def ve_evaluate(kind: int, params: np.ndarray, position: float, velocity: float,
         state: the VE's state, advanced in place to after sample ``k``.
         servo_dt: servo period [s].
     """
-    out = (0.0, 0.0, 0.0, False)
-    for entry in literal_unroll(_VE_TABLE):
-        if kind == entry[0]:
-            out = entry[1](params, position, velocity, displacement, state, servo_dt)
-    return out
+    return _evaluate_kind(kind, params, position, velocity, displacement, state, servo_dt)
 
 
 @numba.njit(cache=True)
@@ -545,8 +556,39 @@ def ve_rendered_energy(kind: int, params: np.ndarray, position: float, force: fl
                        max_force: float) -> tuple[float, float]:
     """``S(k)`` and ``D(k) - D(k-1)`` of the VE *as rendered* through an actuator saturating
     at ``max_force`` [J] (each class's docstring gives its closed form)."""
-    out = (stored, dissipation)
-    for entry in literal_unroll(_VE_TABLE):
-        if kind == entry[0]:
-            out = entry[2](params, position, force, stored, dissipation, max_force)
-    return out
+    return _rendered_energy_of_kind(kind, params, position, force, stored, dissipation,
+                                    max_force)
+
+
+# The batch forms the VE classes' methods call (one env per row).
+
+
+@numba.njit(cache=True)
+def ve_initial_state_batch(kind: int, params: np.ndarray, position: np.ndarray,
+                           state: np.ndarray) -> None:
+    """:func:`ve_initial_state` for every row."""
+    for env in range(position.shape[0]):
+        ve_initial_state(kind, params[env], position[env], state[env])
+
+
+@numba.njit(cache=True)
+def ve_evaluate_batch(kind: int, params: np.ndarray, position: np.ndarray, velocity: np.ndarray,
+                      displacement: np.ndarray, state: np.ndarray, servo_dt: float,
+                      out: np.ndarray, contact: np.ndarray) -> None:
+    """:func:`ve_evaluate` for every row: ``out`` ``(3, n)`` receives the force and the two
+    energies, ``contact`` ``(n,)`` the flags."""
+    for env in range(position.shape[0]):
+        out[0, env], out[1, env], out[2, env], contact[env] = ve_evaluate(
+            kind, params[env], position[env], velocity[env], displacement[env], state[env],
+            servo_dt)
+
+
+@numba.njit(cache=True)
+def ve_rendered_batch(kind: int, params: np.ndarray, position: np.ndarray, force: np.ndarray,
+                      stored: np.ndarray, dissipation: np.ndarray, max_force: np.ndarray,
+                      out: np.ndarray) -> None:
+    """:func:`ve_rendered_energy` for every row: ``out`` ``(2, n)``."""
+    for env in range(position.shape[0]):
+        out[0, env], out[1, env] = ve_rendered_energy(
+            kind, params[env], position[env], force[env], stored[env], dissipation[env],
+            max_force[env])

@@ -1,33 +1,28 @@
 """Passivity observers, reference energies and passivity controllers: one implementation each.
 
 Sign convention (paper Sec. II): power *into* the VE port is positive. Forces are port forces
-(:mod:`haptic_gym.virtual_env`): ``f_1`` is the force the device actually exerted on the VE port
+(:mod:`haptic_gym.sim.virtual_env`): ``f_1`` is the force the device actually exerted on the VE port
 over an interval (the VE force plus the PC force, after saturation and delay), ``dx(k) = x(k) -
 x(k-1)`` the encoder displacement over it. Each law is compiled once (numba) as a NumPy ufunc:
 element-wise over ``(num_envs,)`` arrays from Python, and called per env, on floats, inside the
-compiled servo tick (:mod:`haptic_gym.servo`). Every PC law here is a **series PC with
+compiled servo tick (:mod:`haptic_gym.sim.tick`). Every PC law here is a **series PC with
 impedance causality** (paper Fig. 8): it adds a force ``f_PC`` to the VE force,
 ``f_1 = f_2 + f_PC``, with ``f_PC * dx >= 0`` (it only absorbs).
 
 The env's built-in ``pc=`` plug, the baseline policies and the metrics all call these functions.
-Each law is declared once for the registry (:mod:`haptic_gym.laws`), at the end of this module:
-its name, its parameters with their units, the compiled force the tick runs and its store.
+Each law is declared once for the registry in :mod:`haptic_gym.sim.laws.builtin`: its name, its
+parameters and options with their units, the compiled force the tick runs and its store.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
-from haptic_gym.laws import LawParameter, ObservedSignals, PCLaw, register_pc_law
-from haptic_gym.physics import clip_symmetric
-from haptic_gym.virtual_env import HELD_MASS, ve_evaluate
-
-if TYPE_CHECKING:
-    from haptic_gym.servo import ServoConfig
+from haptic_gym.sim.plant import clip_symmetric
+from haptic_gym.sim.virtual_env import ve_evaluate
 
 __all__ = [
     "MIN_DISPLACEMENT",
@@ -356,225 +351,3 @@ def virtual_coupling_force(kind: int, params: np.ndarray, ve_state: np.ndarray, 
             high = middle
     proxy = 0.5 * (low + high)
     return stiffness * (position - proxy), proxy
-
-
-# --- The laws as the servo tick runs them (haptic_gym.laws): one declaration each, in code
-# order. The compiled forces read the state sensed at sample k (haptic_gym.kernel.state_dtype).
-
-
-def _scalar_or_array(value: np.ndarray | float) -> np.ndarray | float:
-    return float(value) if np.ndim(value) == 0 else value
-
-
-@numba.njit(cache=True)
-def _no_force(loop, params, state) -> float:
-    return 0.0
-
-
-register_pc_law(PCLaw(
-    name="none", summary="no passivity controller", force=_no_force,
-    policy_damping=lambda signals: np.zeros_like(signals.displacement)))
-
-
-@numba.njit(cache=True)
-def _zero_threshold_force(loop, params, state) -> float:
-    return pc_zero_threshold(state.observed_energy, state.reference_force, state.displacement)
-
-
-def _zero_threshold_damping(signals: ObservedSignals) -> np.ndarray:
-    # pc_zero_threshold takes E_obsv and f_2 separately; with f_2 = 0 and E_obsv equal to the
-    # predicted energy it computes exactly -E_pred / dx.
-    dx = signals.displacement
-    f_pc = pc_zero_threshold(signals.predicted_energy, np.zeros_like(dx), dx)
-    return equivalent_damping(f_pc, dx, signals.servo_dt)
-
-
-register_pc_law(PCLaw(
-    name="zero", summary="zero-threshold PC with one-step prediction (Eqn. 3)",
-    force=_zero_threshold_force, policy_damping=_zero_threshold_damping))
-
-
-@numba.njit(cache=True)
-def _model_reference_force(loop, params, state) -> float:
-    return pc_reference_following(state.observed_energy, state.model_reference,
-                                  state.displacement)
-
-
-def _deficit_damping(deficit: np.ndarray, signals: ObservedSignals) -> np.ndarray:
-    """The damping of Eqn. 5's force on ``W = deficit`` (``E_obsv`` minus a reference)."""
-    dx = signals.displacement
-    f_pc = pc_reference_following(deficit, np.zeros_like(dx), dx)
-    return equivalent_damping(f_pc, dx, signals.servo_dt)
-
-
-register_pc_law(PCLaw(
-    name="model", summary="reference-following PC, model reference S + D (Eqns. 4-5)",
-    force=_model_reference_force, privileged=True,
-    policy_damping=lambda signals: _deficit_damping(signals.model_deficit, signals)))
-
-
-@numba.njit(cache=True)
-def _model_free_reference_force(loop, params, state) -> float:
-    return pc_reference_following(state.observed_energy, state.model_free_reference,
-                                  state.displacement)
-
-
-register_pc_law(PCLaw(
-    name="model-free", summary="reference-following PC, model-free reference (Eqns. 5-6)",
-    force=_model_free_reference_force,
-    policy_damping=lambda signals: _deficit_damping(signals.deficit, signals)))
-
-
-@numba.njit(cache=True)
-def _colgate_schenkel_force(loop, params, state) -> float:
-    return damping_force(params.colgate_schenkel_damping, state.displacement, loop.servo_dt)
-
-
-def _colgate_schenkel_value(config: ServoConfig) -> np.ndarray | float:
-    return _scalar_or_array(colgate_schenkel_damping(
-        config.ve.design_stiffness(), config.ve.design_damping(), config.servo_dt,
-        config.colgate_schenkel_margin))
-
-
-register_pc_law(PCLaw(
-    name="coupling", summary="fixed damper from Colgate & Schenkel's b > K T / 2 + |B|",
-    force=_colgate_schenkel_force,
-    parameters=(LawParameter(
-        "colgate_schenkel_damping", "N s/m",
-        "the fixed damper, colgate_schenkel_margin times K T / 2 + |B|",
-        _colgate_schenkel_value),),
-    policy_damping=lambda signals: np.full(
-        len(signals.displacement), signals.parameters["colgate_schenkel_damping"])))
-
-
-@numba.njit(cache=True)
-def _damping_limited_force(loop, params, state) -> float:
-    dx = state.displacement
-    return pc_damping_limited(pc_zero_threshold(state.observed_energy, state.reference_force, dx),
-                              dx, loop.servo_dt, params.pc_damping_limit)
-
-
-def _damping_limit_value(config: ServoConfig) -> np.ndarray | float:
-    # F_max dT / q: the damping at which a one-count move already asks the actuator's whole
-    # force (any PC force beyond it on the smallest measurable motion is saturated away).
-    # Without an encoder (the kinematic probe) there is no such bound.
-    if config.encoder_resolution <= 0:
-        return NO_CAP
-    return _scalar_or_array(np.minimum(np.asarray(config.max_force, dtype=float)
-                                       * config.servo_dt / config.encoder_resolution, NO_CAP))
-
-
-def _damping_limited_damping(signals: ObservedSignals) -> np.ndarray:
-    dx = signals.displacement
-    f_pc = pc_zero_threshold(signals.predicted_energy, np.zeros_like(dx), dx)
-    f_pc = pc_damping_limited(f_pc, dx, signals.servo_dt, signals.parameters["pc_damping_limit"])
-    return equivalent_damping(f_pc, dx, signals.servo_dt)
-
-
-register_pc_law(PCLaw(
-    name="pc-limited", summary="zero-threshold PC with its damping capped (Ryu et al. 2005)",
-    force=_damping_limited_force,
-    parameters=(LawParameter(
-        "pc_damping_limit", "N s/m",
-        "the cap alpha_lim = F_max dT / q (the largest float without an encoder)",
-        _damping_limit_value),),
-    policy_damping=_damping_limited_damping))
-
-
-@numba.njit(cache=True)
-def _bounding_reservoir_observe(loop, params, state, displacement: float) -> None:
-    state.pc_energy = energy_bounding_reservoir_step(
-        state.pc_energy, state.applied_force, displacement,
-        params.physical_damping, loop.encoder_resolution, loop.servo_dt)
-
-
-@numba.njit(cache=True)
-def _energy_bounding_force(loop, params, state) -> float:
-    return pc_energy_bounding(state.ve_force, state.pc_energy, params.physical_damping,
-                              loop.servo_dt)
-
-
-register_pc_law(PCLaw(
-    name="energy-bounding", summary="Energy Bounding Algorithm (Kim & Ryu 2004, 2010)",
-    force=_energy_bounding_force, observe=_bounding_reservoir_observe, store="pc_energy",
-    damper=False))
-
-
-@numba.njit(cache=True)
-def _tank_observe(loop, params, state, displacement: float) -> None:
-    state.pc_energy = energy_tank_step(state.pc_energy,
-                                       state.applied_force,
-                                       displacement, params.tank_capacity)
-
-
-@numba.njit(cache=True)
-def _energy_tank_force(loop, params, state) -> float:
-    return pc_energy_tank(state.ve_force, state.pc_energy, state.displacement)
-
-
-def _tank_capacity_value(config: ServoConfig) -> np.ndarray | float:
-    # F_max^2 / (2 K): the energy the VE stores at the actuator's full force (7.2 mJ for the
-    # PHANToM at a 5000 N/m wall), enough to give back a fully loaded wall and no more.
-    value = (np.asarray(config.max_force, dtype=float) ** 2
-             / (2.0 * np.asarray(config.ve.design_stiffness(), dtype=float)))
-    return _scalar_or_array(np.minimum(value, NO_CAP))
-
-
-register_pc_law(PCLaw(
-    name="energy-tank", summary="two-layer energy tank (Franken et al. 2011)",
-    force=_energy_tank_force, observe=_tank_observe, store="pc_energy",
-    parameters=(LawParameter(
-        "tank_capacity", "J", "the tank's capacity H_max = F_max^2 / (2 K)",
-        _tank_capacity_value),)))
-
-
-@numba.njit(cache=True)
-def _virtual_coupling_port_force(loop, params, state) -> float:
-    if loop.ve_kind == HELD_MASS:
-        return 0.0  # the held mass is itself a mass behind a virtual coupling: rendered as is
-    force, state.pc_proxy = virtual_coupling_force(
-        loop.ve_kind, params.ve, state.ve_state, state.position, state.pc_proxy,
-        params.virtual_coupling_stiffness, loop.servo_dt)
-    return force - state.ve_force
-
-
-def _virtual_coupling_value(config: ServoConfig) -> np.ndarray | float:
-    return _scalar_or_array(virtual_coupling_stiffness(
-        config.physical_damping, config.servo_dt, config.virtual_coupling_margin))
-
-
-register_pc_law(PCLaw(
-    name="virtual-coupling", summary="virtual coupling (Colgate, Stanley & Brown 1995)",
-    force=_virtual_coupling_port_force, store="pc_proxy", damper=False,
-    parameters=(LawParameter(
-        "virtual_coupling_stiffness", "N/m",
-        "the coupling's spring K_c = 2 b / (margin T) (virtual_coupling_stiffness)",
-        _virtual_coupling_value),)))
-
-
-@numba.njit(cache=True)
-def _pspm_force(loop, params, state) -> float:
-    return pc_pspm(state.ve_force, state.pc_energy, params.pspm_stiffness)
-
-
-register_pc_law(PCLaw(
-    name="pspm", summary="Passive Set-Position Modulation (Lee & Huang 2010)",
-    force=_pspm_force, observe=_bounding_reservoir_observe, store="pc_energy", damper=False,
-    parameters=(LawParameter(
-        "pspm_stiffness", "N/m", "the set-position spring K, the VE's design stiffness",
-        lambda config: config.ve.design_stiffness()),)))
-
-
-def __getattr__(name: str) -> tuple[str, ...]:
-    # Deprecated alias of haptic_gym.laws.pc_names() (the registry's names, plugins included),
-    # kept for code written against the constant this module had; read when first asked for,
-    # which freezes the registry.
-    if name == "PC_NAMES":
-        import warnings
-
-        from haptic_gym.laws import pc_names
-
-        warnings.warn("haptic_gym.passivity.PC_NAMES is deprecated: use "
-                      "haptic_gym.laws.pc_names()", DeprecationWarning, stacklevel=2)
-        return pc_names()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

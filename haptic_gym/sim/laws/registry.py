@@ -3,13 +3,15 @@
 A law is a :class:`PCLaw`: its name (the env's ``pc=``), its compiled force ``f_PC(k)``, the
 parameters it reads from the loop's parameter record (each with its unit and how it follows
 from the loop's configuration), and the store it keeps if any. The compiled tick
-(:mod:`haptic_gym.servo`) dispatches on the law's code, its position in the registry, never a
-number written by hand; the parameter record (:func:`haptic_gym.kernel.params_dtype`) holds every
+(:mod:`haptic_gym.sim.tick`) dispatches on the law's code, its position in the registry, never a
+number written by hand; the parameter record (:func:`haptic_gym.sim.records.params_dtype`)
+holds every
 registered law's parameters by name; the env's ``pc=`` choices, the baseline policies
 (:mod:`haptic_gym.policies`) and the tables (:mod:`baselines.benchmark`,
 :mod:`baselines.evaluate`) list :func:`pc_names`.
 
-The built-in laws are declared in :mod:`haptic_gym.passivity`, beside their equations. A law of
+The built-in laws are declared in :mod:`haptic_gym.sim.laws.builtin`, their equations are
+:mod:`haptic_gym.sim.passivity`'s. A law of
 your own lives in a module of your own (the guide is ``docs/adding_a_law.md``; the template
 ``docs/law_template.py`` in the repository), named before the package compiles its tick, by either
 
@@ -17,7 +19,7 @@ your own lives in a module of your own (the guide is ``docs/adding_a_law.md``; t
 - an entry point of the group ``haptic_gym.pc_laws`` in the distribution that ships it.
 
 The registry is frozen the first time the tick or the law names are needed (importing
-:mod:`haptic_gym.servo`): the compiled dispatch is built from it, and numba's cache for the
+:mod:`haptic_gym.sim.tick`): the compiled dispatch is built from it, and numba's cache for the
 package is keyed by the plugin modules' source as well as the package's
 (:mod:`haptic_gym._compile_cache`), so a cached tick never runs without a law it should have.
 
@@ -42,21 +44,21 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from haptic_gym._compile_cache import plugin_law_modules
 
-if TYPE_CHECKING:
-    from haptic_gym.servo import ServoConfig
-
 __all__ = [
     "STORES",
+    "LawOption",
     "LawParameter",
+    "LoopConfiguration",
     "ObservedSignals",
     "PCLaw",
     "law",
+    "law_options",
     "pc_code",
     "pc_laws",
     "pc_names",
@@ -73,6 +75,69 @@ _RESERVED_FIELDS = frozenset({"transition", "max_force", "coulomb_friction", "ve
                               "stick", "holding", "physical_damping"})
 
 
+class LoopConfiguration(Protocol):
+    """What a law's parameter reads of the loop's configuration
+    (:class:`haptic_gym.sim.tick.ServoConfig` is one): the VE, the period, the device's limits,
+    and the law's own options."""
+
+    servo_dt: float
+    encoder_resolution: float
+    max_force: np.ndarray | float
+    physical_damping: np.ndarray | float
+    ve: Any
+
+    def law_option(self, name: str) -> float: ...
+
+
+@dataclass(frozen=True)
+class LawOption:
+    """A setting of one law that a user may choose (``law_options={name: value}`` of the
+    loop's configuration, the env's and :func:`haptic_gym.rollout.rollout`'s), read by the
+    law's parameters through ``config.law_option(name)``.
+
+    Attributes:
+        name: its name; unique among all registered laws' options.
+        default: its value when none is given.
+        unit: its unit (``"1"`` for a ratio).
+        doc: what it is and the rule it sets.
+        minimum: the smallest value allowed.
+        inclusive: whether ``minimum`` itself is allowed (``False``: the value must exceed it).
+
+    Raises:
+        ValueError: on an empty name or a default outside its own range.
+    """
+
+    name: str
+    default: float
+    unit: str
+    doc: str
+    minimum: float = -np.inf
+    inclusive: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.name, str) and self.name):
+            raise ValueError(f"a law option's name must be a non-empty string, got {self.name!r}")
+        self.check(self.default)
+
+    def check(self, value: object) -> float:
+        """``value`` as a float.
+
+        Raises:
+            ValueError: on a value that is not a finite number in the option's range, naming
+                the option.
+        """
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating,
+                                                              np.integer)):
+            raise ValueError(f"law option {self.name!r} must be a number, got {value!r}")
+        number = float(value)
+        within = number >= self.minimum if self.inclusive else number > self.minimum
+        if not (np.isfinite(number) and within):
+            bound = ">=" if self.inclusive else ">"
+            raise ValueError(f"law option {self.name!r} must be finite and {bound} "
+                             f"{self.minimum:g}, got {value!r}")
+        return number
+
+
 @dataclass(frozen=True)
 class LawParameter:
     """A parameter of a law, one float per env, fixed during an episode.
@@ -83,13 +148,13 @@ class LawParameter:
         unit: its SI unit, as written in the tables (``"N s/m"``, ``"J"``, ``"N/m"``).
         doc: what it is and the equation it comes from.
         value: its value from the loop's configuration, a float or ``(num_envs,)``
-            (``value(config)``, a :class:`haptic_gym.servo.ServoConfig`).
+            (``value(config)``, a :class:`LoopConfiguration`).
     """
 
     field: str
     unit: str
     doc: str
-    value: Callable[[ServoConfig], np.ndarray | float]
+    value: Callable[[LoopConfiguration], np.ndarray | float]
 
 
 @dataclass(frozen=True)
@@ -125,6 +190,7 @@ class PCLaw:
         summary: one line for the tables and the guide: the law and its source.
         force: the compiled force ``f_PC(k)`` (the module docstring gives the signature).
         parameters: the law's own parameters.
+        options: the law's own settings (its parameters read them).
         observe: the compiled update of its store at step 2, or ``None``.
         store: the store of :data:`STORES` it keeps, or ``None``.
         damper: whether its force always opposes the motion (``f_PC dx >= 0`` with the motion,
@@ -145,6 +211,7 @@ class PCLaw:
     summary: str
     force: Any
     parameters: tuple[LawParameter, ...] = ()
+    options: tuple[LawOption, ...] = ()
     observe: Any = None
     store: str | None = None
     damper: bool = True
@@ -162,6 +229,9 @@ class PCLaw:
             if name in _RESERVED_FIELDS or fields.count(name) > 1:
                 raise ValueError(f"law {self.name!r}: parameter field {name!r} is the device's "
                                  f"or repeated")
+        names = [option.name for option in self.options]
+        if len(set(names)) < len(names):
+            raise ValueError(f"law {self.name!r}: an option name is repeated")
         if self.policy_damping is not None and (self.store is not None or not self.damper):
             raise ValueError(f"law {self.name!r}: a law with a store, or one that is not a "
                              f"damper, runs as the env's plug and has no policy form")
@@ -201,6 +271,10 @@ def register_pc_law(pc_law: PCLaw) -> PCLaw:
         if parameter.field in taken:
             raise ValueError(f"law {pc_law.name!r}: parameter field {parameter.field!r} is "
                              f"another law's")
+    options = {o.name for known in _REGISTRY.laws.values() for o in known.options}
+    for option in pc_law.options:
+        if option.name in options:
+            raise ValueError(f"law {pc_law.name!r}: option {option.name!r} is another law's")
     _REGISTRY.laws[pc_law.name] = pc_law
     return pc_law
 
@@ -208,7 +282,8 @@ def register_pc_law(pc_law: PCLaw) -> PCLaw:
 def _freeze() -> None:
     if _REGISTRY.frozen:
         return
-    importlib.import_module("haptic_gym.passivity")  # the built-in laws
+    # The built-in laws registered when haptic_gym.sim.laws was imported (its __init__ imports
+    # them after this module); the plugins now.
     for module in plugin_law_modules():
         try:
             importlib.import_module(module)
@@ -233,6 +308,11 @@ def pc_names() -> tuple[str, ...]:
 def plug_laws() -> tuple[str, ...]:
     """The laws an agent's damping cannot express: they run as the env's ``pc=`` plug."""
     return tuple(pc_law.name for pc_law in pc_laws() if pc_law.plug_only)
+
+
+def law_options() -> dict[str, LawOption]:
+    """Every registered law's options, by name."""
+    return {option.name: option for pc_law in pc_laws() for option in pc_law.options}
 
 
 def law(name: str) -> PCLaw:

@@ -1,7 +1,7 @@
 """Physical and timing parameters, as frozen dataclasses in SI units.
 
 Every field carries its unit in its docstring. Derived quantities (mode frequencies, discrete
-matrices) are computed from these by :mod:`haptic_gym.physics`, never stored here. Variants come
+matrices) are computed from these by :mod:`haptic_gym.sim.plant`, never stored here. Variants come
 from :func:`dataclasses.replace`, which re-runs the validation.
 
 The :data:`PHANTOM` preset models a PHANToM Premium 1.5 as the two-mass flexible system of the
@@ -85,7 +85,7 @@ class DeviceParams:
         encoder_resolution: position quantum of the encoder [m]; 0 means an ideal encoder.
         coulomb_friction: Coulomb backdrive friction on the actuator mass [N] (static and
             kinetic alike); 0 disables it. Stepped exactly, with stick and slip
-            (:mod:`haptic_gym.friction`).
+            (:mod:`haptic_gym.sim.friction`).
 
     Raises:
         ValueError: naming the field that is not positive, not finite, or of the wrong
@@ -183,7 +183,7 @@ class TimingParams:
         computation_delay: the same delay ``tau`` in seconds, any value ``>= 0`` (``None``:
             ``delay_steps`` samples). The force computed at ``t_k`` reaches the actuator at
             ``t_k + tau``; within each period the held force switches from the previous output
-            to the new one at ``tau mod T`` (:mod:`haptic_gym.servo`), located on the grid of
+            to the new one at ``tau mod T`` (:mod:`haptic_gym.sim.tick`), located on the grid of
             :data:`DELAY_SUBDIVISIONS` per period (the friction events' grid). Give one of the
             two: a ``computation_delay`` with ``delay_steps`` other than 0 is refused.
 

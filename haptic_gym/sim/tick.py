@@ -22,15 +22,15 @@ Per servo tick ``k``, per env:
    ``dT / 2^23``);
 6. the plant is stepped exactly over ``[t_k, t_k+1)`` with the held actuator force ``-sat(f_1)``
    (or the two, each over its part: one product with the modified z-transform's two force
-   columns, :func:`haptic_gym.physics.split_transition_step`) and the held intention velocity;
+   columns, :func:`haptic_gym.sim.plant.split_transition_step`) and the held intention velocity;
    Coulomb friction on the actuator mass, if any, is exact stick-slip
-   (:mod:`haptic_gym.friction`), the switch a segment boundary like its events. The observer
+   (:mod:`haptic_gym.sim.friction`), the switch a segment boundary like its events. The observer
    and the reservoirs then see the interval's force as its time mean,
    ``phi f_prev + (1 - phi) f_new`` (``sat`` of each for the delivered force).
 
 Steps 1-3 are :func:`sense_env`, steps 4-6 :func:`act_env`; both are compiled (numba) and take
 one env's records, so the single env, the vector env (a loop over envs), :func:`step` and
-:func:`haptic_gym.batch.rollout` run the same machine code on the same numbers, and an env's
+:func:`haptic_gym.rollout.rollout` run the same machine code on the same numbers, and an env's
 trajectory does not depend on the batch it is in. ``NUMBA_DISABLE_JIT=1`` runs the same source as
 plain Python, for a debugger.
 
@@ -42,46 +42,46 @@ Observer port (``ServoConfig.observer``):
   same port, the network's.
 - ``"delivered"``: the PO integrates the force after saturation, ``sat(f_1)``, and every
   reference is the energy of the VE *as rendered*
-  (:func:`haptic_gym.virtual_env.ve_rendered_energy`; for the spring ``integral of sat(K x)
+  (:func:`haptic_gym.sim.virtual_env.ve_rendered_energy`; for the spring ``integral of sat(K x)
   dx``; Eqn. 6 integrates ``sat(f_2)``), so again both watch
   one port, the device's. Mixing the two (a delivered PO against an unsaturated reference) makes
   ``W = E_obsv - S`` go negative for a reason the VE never caused.
 
-Data: a batch is structured arrays, one record per env (:mod:`haptic_gym.kernel` defines
+Data: a batch is structured arrays, one record per env (:mod:`haptic_gym.sim.records` defines
 them: the loop, the parameters, the state after sensing sample ``k``, a tick's record); the
-batch-level loops over this tick and the Python stepping are :mod:`haptic_gym.batch`'s.
+batch-level loops over this tick and the Python stepping are :mod:`haptic_gym.sim.loop`'s.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import literal_unroll
 
 from haptic_gym import checks
-from haptic_gym._moved import moved_names
-from haptic_gym.friction import FrictionTables, step_env, step_env_switched
-from haptic_gym.kernel import LOOP_DTYPE, PackedLoop, copy_into, fill, params_dtype, records
-from haptic_gym.laws import law, pc_code, pc_laws
-from haptic_gym.params import DELAY_SUBDIVISIONS
-from haptic_gym.passivity import (
+from haptic_gym.sim.friction import FrictionTables, step_env, step_env_switched
+from haptic_gym.sim.laws import law, law_options, pc_code, pc_laws
+from haptic_gym.sim.params import DELAY_SUBDIVISIONS
+from haptic_gym.sim.passivity import (
     damping_force,
     model_free_reference_step,
     observed_energy_step,
     predicted_energy,
 )
-from haptic_gym.physics import (
+from haptic_gym.sim.plant import (
     LinearPlant,
     clip_symmetric,
     quantize,
     split_transition_step,
     transition_step,
 )
-from haptic_gym.virtual_env import (
+from haptic_gym.sim.records import LOOP_DTYPE, PackedLoop, copy_into, fill, params_dtype, records
+from haptic_gym.sim.switch import compiled_switch
+from haptic_gym.sim.virtual_env import (
     VirtualEnvironment,
     ve_evaluate,
     ve_initial_state,
@@ -113,14 +113,18 @@ def _no_store(loop, params, state, displacement: float) -> None:
 
 
 #: The registry as the compiled tick dispatches on it: per law, its code (its position in
-#: :func:`haptic_gym.laws.pc_laws`), its force and the update of its store (a no-op without
+#: :func:`haptic_gym.sim.laws.pc_laws`), its force and the update of its store (a no-op without
 #: one). Built once, when this module is imported; the registry is frozen from then on.
 _LAW_TABLE = tuple((code, pc_law.force, pc_law.observe if pc_law.observe is not None
                     else _no_store) for code, pc_law in enumerate(pc_laws()))
-# Typing the unrolled loop over the table, numba first tries to unify the laws' dispatcher
-# types and warns, once per compilation, that first-class function types are experimental. The
-# loop is unrolled and each law is a direct, inlined call (the tick holds no function pointer);
-# the warning is left to show rather than silenced by a filter installed at import.
+# The dispatch on the loop's law code, written out as one branch per law
+# (haptic_gym.sim.switch): each law's force and store update is a direct call.
+_law_force = compiled_switch("law_force", ("loop", "params", "state"), "loop.pc_law",
+                             [(code, force) for code, force, _ in _LAW_TABLE], "0.0")
+_law_observe = compiled_switch("law_observe", ("loop", "params", "state", "displacement"),
+                               "loop.pc_law",
+                               [(code, observe) for code, _, observe in _LAW_TABLE], "None")
+
 
 @numba.vectorize(cache=True)
 def saturate(force: float, max_force: float) -> float:
@@ -148,24 +152,22 @@ class ServoConfig:
         servo_dt: servo period [s].
         delay_steps: computation delay, its whole samples.
         delay_switch: its fraction of a sample ``phi``, in units of ``dT / 2^23``
-            (:data:`haptic_gym.params.DELAY_SUBDIVISIONS`), ``0 <= delay_switch < 2^23``;
+            (:data:`haptic_gym.sim.params.DELAY_SUBDIVISIONS`), ``0 <= delay_switch < 2^23``;
             the plant must then be discretised with ``delay_fraction = phi``
-            (:func:`haptic_gym.physics.flexible_plant`).
+            (:func:`haptic_gym.sim.plant.flexible_plant`).
         max_force: actuator saturation [N], scalar or ``(num_envs,)``.
         encoder_resolution: encoder quantum [m], scalar (0: ideal).
         coulomb_friction: actuator Coulomb friction [N], scalar or ``(num_envs,)``.
         pc: the baseline PC law run inside the loop, one of
-            :func:`haptic_gym.laws.pc_names`.
-        colgate_schenkel_margin: margin over Colgate & Schenkel's bound ``K T / 2 + |B|`` of
-            ``pc="coupling"``'s fixed damper, > 0.
-        virtual_coupling_margin: margin over Colgate, Stanley & Brown's ``b > K_c T / 2`` of
-            ``pc="virtual-coupling"``'s spring, >= 1 (below 1 the rule would not hold).
-        coupling_margin: deprecated, both margins at once (the one margin the two laws used to
-            share); ``None`` to use the two above.
+            :func:`haptic_gym.sim.laws.pc_names`.
+        law_options: the registered laws' own settings by name
+            (:func:`haptic_gym.sim.laws.law_options`; e.g. ``colgate_schenkel_margin``, the
+            margin of ``pc="coupling"``'s damper over Colgate & Schenkel's bound); each one not
+            given takes its default.
         observer: the port the PO and the references watch, one of :data:`OBSERVER_PORTS`
             (``"commanded"``, the paper's, by default).
         friction_plant: the stick-slip tables of the plant
-            (:func:`haptic_gym.friction.friction_tables`), needed when any env has Coulomb
+            (:func:`haptic_gym.sim.friction.friction_tables`), needed when any env has Coulomb
             friction; built from ``plant``'s continuous model by the caller.
         physical_damping: the device's own damping the energy-bounding PC credits, ``b``
             [N s/m], scalar or ``(num_envs,)``: the nominal device's actuator damping to ground.
@@ -173,7 +175,8 @@ class ServoConfig:
     Raises:
         ValueError: on an unknown ``pc`` or ``observer``, a non-positive ``servo_dt``, a
             negative or fractional ``delay_steps``, a negative or non-finite friction or
-            physical damping, a margin out of its range, or friction without its tables (the
+            physical damping, an unknown law option or one out of its range, or friction
+            without its tables (the
             rules of :mod:`haptic_gym.checks`, the same the env's configuration applies).
     """
 
@@ -185,24 +188,26 @@ class ServoConfig:
     encoder_resolution: float = 0.0
     coulomb_friction: np.ndarray | float = 0.0
     pc: str = "none"
-    colgate_schenkel_margin: float = 1.5
     observer: str = "commanded"
     friction_plant: FrictionTables | None = None
     physical_damping: np.ndarray | float = 0.0
-    virtual_coupling_margin: float = 1.5
-    coupling_margin: float | None = None
     delay_switch: int = 0
+    law_options: Mapping[str, float] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.coupling_margin is not None:
-            warnings.warn("ServoConfig(coupling_margin=...) is deprecated: give "
-                          "colgate_schenkel_margin and virtual_coupling_margin", DeprecationWarning,
-                          stacklevel=3)
-            object.__setattr__(self, "colgate_schenkel_margin", self.coupling_margin)
-            # The shared margin was held at 1 or more for the virtual coupling.
-            object.__setattr__(self, "virtual_coupling_margin", max(self.coupling_margin, 1.0))
-            object.__setattr__(self, "coupling_margin", None)
         law(self.pc)  # raises on an unknown name
+        known = law_options()
+        if not isinstance(self.law_options, Mapping):
+            raise ValueError(f"law_options must be a mapping of option names to values, got "
+                             f"{self.law_options!r}")
+        for name in self.law_options:
+            if name not in known:
+                raise ValueError(f"unknown law option {name!r}; the registered laws' options "
+                                 f"are {', '.join(known) or 'none'}")
+        # Every option's value, checked, the defaults filled in (a copy of its own).
+        object.__setattr__(self, "law_options", dict({
+            name: option.check(self.law_options.get(name, option.default))
+            for name, option in known.items()}))
         checks.choice("observer", self.observer, OBSERVER_PORTS)
         checks.positive("servo_dt", self.servo_dt, "s")
         checks.whole("delay_steps", self.delay_steps, 0)
@@ -219,7 +224,7 @@ class ServoConfig:
         checks.nonnegative("physical_damping", self.physical_damping, "N s/m")
         if self.has_friction and self.friction_plant is None:
             raise ValueError("Coulomb friction needs the plant's stick-slip tables: pass "
-                             "friction_plant=haptic_gym.friction.friction_tables(...)")
+                             "friction_plant=haptic_gym.sim.friction.friction_tables(...)")
         if (self.has_friction and self.delay_switch
                 and self.friction_plant.delay_fraction != self.delay_fraction):
             raise ValueError(f"a fractional delay (phi = {self.delay_fraction}) needs the "
@@ -230,11 +235,22 @@ class ServoConfig:
     @functools.cached_property
     def law_parameters(self) -> dict[str, np.ndarray | float]:
         """Every registered law's parameters for this loop, by field (each its
-        :class:`haptic_gym.laws.LawParameter`'s value: a float or ``(num_envs,)``), computed
+        :class:`haptic_gym.sim.laws.LawParameter`'s value: a float or ``(num_envs,)``), computed
         once: the parameter record holds them all, whichever law runs (the baseline policies
         read a damper's parameters from an env without its plug)."""
         return {parameter.field: parameter.value(self) for pc_law in pc_laws()
                 for parameter in pc_law.parameters}
+
+    def law_option(self, name: str) -> float:
+        """The value of the registered law option ``name`` for this loop (its default when
+        none was given).
+
+        Raises:
+            ValueError: on a name no registered law declares.
+        """
+        if name not in self.law_options:
+            raise ValueError(f"no registered PC law has an option {name!r}")
+        return self.law_options[name]
 
     def law_parameter(self, field: str) -> np.ndarray | float:
         """The value of a registered law's parameter ``field`` for this loop.
@@ -289,8 +305,8 @@ class ServoConfig:
         params["coulomb_friction"] = self.coulomb_friction
         params["ve"] = self.ve.packed(num_envs)
         params["physical_damping"] = self.physical_damping
-        for field, value in self.law_parameters.items():
-            params[field] = value
+        for name, value in self.law_parameters.items():
+            params[name] = value
         if tables is not None:
             if tables.slip.shape[0] != num_envs:
                 raise ValueError(f"friction tables for {tables.slip.shape[0]} envs, the batch "
@@ -317,9 +333,7 @@ def sense_env(loop, params, state) -> None:
     observed_force = state.applied_force if delivered_port else state.port_force
     state.observed_energy = observed_energy_step(state.observed_energy, observed_force, dx)
     # A law with a store updates it (the reservoirs watch the force the device applied).
-    for entry in literal_unroll(_LAW_TABLE):
-        if loop.pc_law == entry[0]:
-            entry[2](loop, params, state, dx)
+    _law_observe(loop, params, state, dx)
     force, stored, dissipation, in_contact = ve_evaluate(loop.ve_kind, params.ve, x, v, dx,
                                                          state.ve_state, dt)
     reference_force = force
@@ -343,11 +357,7 @@ def sense_env(loop, params, state) -> None:
 def baseline_pc_force(loop, params, state) -> float:
     """The force ``f_PC(k)`` of the loop's baseline PC law at sample ``k`` [N], the registered
     law's compiled force (a law with a proxy, ``virtual-coupling``, moves it in ``state``)."""
-    force = 0.0
-    for entry in literal_unroll(_LAW_TABLE):
-        if loop.pc_law == entry[0]:
-            force = entry[1](loop, params, state)
-    return force
+    return _law_force(loop, params, state)
 
 
 @numba.njit(cache=True)
@@ -483,11 +493,6 @@ def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: floa
     sense_env(loop, params, state)
 
 
-#: Names that moved: the records and their layouts to :mod:`haptic_gym.kernel`, the batch-level
-#: loops and the Python stepping to :mod:`haptic_gym.batch`. Importing them from here still
+#: Names that moved: the records and their layouts to :mod:`haptic_gym.sim.records`, the batch-level
+#: loops and the Python stepping to :mod:`haptic_gym.sim.loop`. Importing them from here still
 #: works, with a DeprecationWarning.
-__getattr__ = moved_names(__name__, {
-    **dict.fromkeys(("LOOP_DTYPE", "RECORD_KEYS", "PackedLoop", "params_dtype", "record_dtype",
-                     "records", "state_dtype"), "haptic_gym.kernel"),
-    **dict.fromkeys(("ServoState", "initial_state", "step", "tick_batch", "rollout_batch"),
-                    "haptic_gym.batch")})

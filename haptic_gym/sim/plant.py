@@ -20,7 +20,7 @@ intention positions at the two samples). The one-period step is therefore exact:
 
 with state ``z = [x_0..x_n-1, x_0'..x_n-1', x_h]``. No Euler sub-stepping anywhere.
 
-The servo tick (:mod:`haptic_gym.servo`) steps one env at a time with the compiled
+The servo tick (:mod:`haptic_gym.sim.tick`) steps one env at a time with the compiled
 :func:`transition_step`, the batch being a loop over envs: a batch of N and N batches of one run
 the same function on the same numbers and give the same bits. The product is a fixed-order sum
 (a BLAS matrix product would not promise that).
@@ -35,8 +35,7 @@ import numpy as np
 import scipy.linalg
 
 from haptic_gym import checks
-from haptic_gym._moved import moved_names
-from haptic_gym.params import DeviceParams, HandParams
+from haptic_gym.sim.params import DeviceParams, HandParams
 
 __all__ = [
     "LinearPlant",
@@ -422,6 +421,5 @@ def kinematic_probe(servo_dt: float) -> LinearPlant:
                        num_masses=0)
 
 
-# copy_into and fill moved to haptic_gym.kernel (the compiler's plumbing); the old names still
+# copy_into and fill moved to haptic_gym.sim.records (the compiler's plumbing); the old names still
 # resolve, with a DeprecationWarning.
-__getattr__ = moved_names(__name__, dict.fromkeys(("copy_into", "fill"), "haptic_gym.kernel"))

@@ -1,0 +1,244 @@
+"""The score card: its schema, its markdown, writing and loading it, comparing cards and the
+leaderboard."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from haptic_gym.metrics import STABILITY_CLASSES
+from haptic_gym.score.protocol import CARD_FORMAT
+from haptic_gym.statistics import METRICS
+
+#: What a card keeps of each episode's record.
+EPISODE_KEYS = ("seed", "return", "steps", "stability",
+                *(key for key, _, _ in METRICS if key != "return"))
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    return float(value)
+
+
+# ---------------------------------------------------------------------------- cards
+_TRIPLE = {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+#: The JSON Schema of a card (``validate_card``).
+CARD_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "type": "object",
+    "required": ["format", "protocol", "package_version", "episodes_fingerprint", "controller",
+                 "scenarios", "normalized_score", "episodes"],
+    "properties": {
+        "format": {"const": CARD_FORMAT},
+        "protocol": {"type": "object", "required": ["name", "env_ids", "episodes", "split"]},
+        "package_version": {"type": "string"},
+        "episodes_fingerprint": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
+        "controller": {"type": "object", "required": ["name", "kind", "source", "env_kwargs"],
+                       "properties": {"name": {"type": "string"}, "kind": {"type": "string"},
+                                      "source": {"type": "string"},
+                                      "env_kwargs": {"type": "object"}}},
+        "normalized_score": _TRIPLE,
+        "scenarios": {"type": "object", "additionalProperties": {
+            "type": "object",
+            "required": ["episodes", "seeds", "normalized_score", "mean_return", "iqm",
+                         "classes", "references"],
+            "properties": {
+                "episodes": {"type": "integer", "minimum": 1},
+                "seeds": {"type": "array", "items": {"type": "integer"}},
+                "normalized_score": _TRIPLE, "mean_return": _TRIPLE,
+                "iqm": {"type": "object", "required": [k for k, _, _ in METRICS],
+                        "additionalProperties": _TRIPLE},
+                "classes": {"type": "object", "required": list(STABILITY_CLASSES),
+                            "additionalProperties": _TRIPLE},
+                "references": {"type": "object", "additionalProperties": {"type": "number"}},
+                "references_iqm": {"type": "object",
+                                   "additionalProperties": {"type": "number"}},
+                "headroom_closed": _TRIPLE,
+            }}},
+        "headroom_closed": _TRIPLE,
+        "episodes": {"type": "array", "items": {
+            "type": "object", "required": ["env_id", *EPISODE_KEYS],
+            "properties": {"stability": {"enum": list(STABILITY_CLASSES)}}}},
+    },
+}
+
+
+def validate_card(card: dict[str, Any]) -> None:
+    """Check ``card`` against :data:`CARD_SCHEMA`.
+
+    Raises:
+        ValueError: naming the first field that does not conform.
+    """
+    try:
+        import jsonschema
+    except ImportError as exc:
+        raise ImportError("validating a card needs jsonschema: pip install "
+                          "'haptic-gym[report]'") from exc
+    try:
+        jsonschema.validate(card, CARD_SCHEMA)
+    except jsonschema.ValidationError as exc:
+        where = "/".join(str(p) for p in exc.absolute_path) or "(the card)"
+        raise ValueError(f"not a valid score card at {where}: {exc.message}") from None
+
+
+def _fmt(value: Sequence[float], digits: str = ".1f") -> str:
+    point, low, high = value
+    return f"{point:{digits}} [{low:{digits}}, {high:{digits}}]"
+
+
+def markdown_card(card: dict[str, Any]) -> str:
+    """The card as Markdown: the overall score, then a row per scenario."""
+    controller, protocol = card["controller"], card["protocol"]
+    kwargs = ", ".join(f"{k}={v!r}" for k, v in sorted(controller["env_kwargs"].items()))
+    lines = [f"# Score card: `{controller['name']}` (protocol {protocol['name']})", "",
+             f"- controller: {controller['kind']} `{controller['source']}`"
+             + (f", env options {kwargs}" if kwargs else ""),
+             f"- haptic-gym {card['package_version']}; episodes fingerprint "
+             f"`{card['episodes_fingerprint'][:16]}`",
+             f"- **normalised score {_fmt(card['normalized_score'])}** (0: "
+             f"`{protocol['lower_reference']}`, 100: `{protocol['upper_reference']}`; mean over "
+             f"scenarios, 95% CI)"]
+    headroom = "headroom_closed" in card
+    if headroom:
+        lines.append(f"- **headroom closed {_fmt([100 * v for v in card['headroom_closed']])}%** "
+                     f"(0: `{protocol['upper_reference']}`, 100: the hindsight planner's "
+                     f"ceiling; mean over the scenarios with headroom, 95% CI)")
+    lines += ["", "| scenario | episodes | normalised [95% CI] | mean return [95% CI] | "
+              "IQM return [95% CI] | " + " / ".join(STABILITY_CLASSES) + " | active E [mJ] "
+              "(IQM) | PC impulse [N s] (IQM) | "
+              + ("headroom closed [%] | " if headroom else "")
+              + "references (mean return" + ("; IQM" if headroom else "") + ") |",
+              "|---|---|---|---|---|---|---|---|---|" + ("---|" if headroom else "")]
+    for env_id, entry in card["scenarios"].items():
+        classes = " / ".join(f"{entry['classes'][c][0]:.2f}" for c in STABILITY_CLASSES)
+        iqm = entry.get("references_iqm", {})
+        refs = "; ".join(f"{k} {v:.4g}" + (f" ({iqm[k]:.4g})" if k in iqm else "")
+                         for k, v in entry["references"].items())
+        closed = ""
+        if headroom:
+            closed = (f"{_fmt([100 * v for v in entry['headroom_closed']])} | "
+                      if "headroom_closed" in entry else "none to close | ")
+        lines.append(f"| {env_id} | {entry['episodes']} | {_fmt(entry['normalized_score'])} | "
+                     f"{_fmt(entry['mean_return'], '.4g')} | "
+                     f"{_fmt(entry['iqm']['return'], '.4g')} | {classes} | "
+                     f"{entry['iqm']['active_energy'][0] * 1e3:.3g} | "
+                     f"{entry['iqm']['pc_impulse'][0]:.3g} | {closed}{refs} |")
+    return "\n".join(lines) + "\n"
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(handle, "w") as stream:
+        stream.write(text)
+    os.replace(temporary, path)
+
+
+#: Significant digits of a written card's floats: what the computation holds from one machine
+#: to another (another CPU changes the last one or two of a float's 17), so that the same card
+#: scored on another machine is the same file.
+CARD_DIGITS = 12
+
+
+def portable(value: Any) -> Any:
+    """``value`` with every float rounded to :data:`CARD_DIGITS` significant digits."""
+    if isinstance(value, float):
+        return float(f"{value:.{CARD_DIGITS}g}") if np.isfinite(value) else value
+    if isinstance(value, dict):
+        return {k: portable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [portable(v) for v in value]
+    return value
+
+
+def write_card(card: dict[str, Any], folder: Path) -> None:
+    """Write ``card.json`` (floats to :data:`CARD_DIGITS` significant digits) and ``card.md``
+    into ``folder`` (each replaced whole: a reader sees the old file or the new one, never half
+    of one)."""
+    validate_card(card)
+    folder.mkdir(parents=True, exist_ok=True)
+    _atomic_write(folder / "card.json",
+                  json.dumps(portable(card), indent=1, sort_keys=True) + "\n")
+    _atomic_write(folder / "card.md", markdown_card(card))
+
+
+def load_card(path: Path) -> dict[str, Any]:
+    """A card from ``card.json`` (or the folder holding it), validated.
+
+    Raises:
+        ValueError: on a missing file, invalid JSON or a card that does not conform.
+    """
+    path = Path(path)
+    path = path / "card.json" if path.is_dir() else path
+    if not path.is_file():
+        raise ValueError(f"no score card at {path}")
+    try:
+        card = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path} is not JSON: {exc}") from exc
+    validate_card(card)
+    return card
+
+
+def compare(cards: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The cards ranked by normalised score (highest first), after checking they are
+    comparable: one protocol, one package version, one episodes fingerprint.
+
+    Raises:
+        ValueError: when two cards differ in any of the three (saying which), or on an
+            invalid card.
+    """
+    if not cards:
+        raise ValueError("nothing to compare")
+    for card in cards:
+        validate_card(card)
+    first = cards[0]
+    for card in cards[1:]:
+        for key, what in (("protocol", "protocols"), ("package_version", "package versions"),
+                          ("episodes_fingerprint", "episodes")):
+            if card[key] != first[key]:
+                raise ValueError(f"cards `{first['controller']['name']}` and "
+                                 f"`{card['controller']['name']}` are not comparable: their "
+                                 f"{what} differ")
+    return sorted(cards, key=lambda c: (-c["normalized_score"][0], c["controller"]["name"]))
+
+
+def leaderboard(cards: Sequence[dict[str, Any]], top: int | None = None) -> str:
+    """The ranked list of comparable cards as Markdown (:func:`compare`); with ``top``, its
+    first ``top`` lines and a count of the rest."""
+    if top is not None and (isinstance(top, bool) or not isinstance(top, int) or top < 1):
+        raise ValueError(f"top must be a positive integer, got {top!r}")
+    ranked = compare(cards)
+    protocol = ranked[0]["protocol"]
+    env_ids = protocol["env_ids"]
+    short = [env_id.split("/")[-1].removesuffix("-v0") for env_id in env_ids]
+    lines = [f"Protocol {protocol['name']}, haptic-gym {ranked[0]['package_version']}; "
+             f"normalised score, 0 = `{protocol['lower_reference']}`, 100 = "
+             f"`{protocol['upper_reference']}` (mean return per scenario; overall the mean over "
+             f"scenarios, 95% CI); episodes fingerprint "
+             f"`{ranked[0]['episodes_fingerprint'][:16]}`.", "",
+             "| rank | controller | kind | score [95% CI] | "
+             + ("headroom closed [%] [95% CI] | " if "headroom_closed" in ranked[0] else "")
+             + " | ".join(short) + " |",
+             "|---|---|---|---|" + ("---|" if "headroom_closed" in ranked[0] else "")
+             + "---|" * len(short)]
+    for rank, card in enumerate(ranked[:top], 1):
+        cells = [f"{card['scenarios'][e]['normalized_score'][0]:.1f}" for e in env_ids]
+        closed = (f"{_fmt([100 * v for v in card['headroom_closed']])} | "
+                  if "headroom_closed" in card else "")
+        lines.append(f"| {rank} | `{card['controller']['name']}` | {card['controller']['kind']} "
+                     f"| {_fmt(card['normalized_score'])} | {closed}" + " | ".join(cells) + " |")
+    if top is not None and len(ranked) > top:
+        lines += ["", f"({len(ranked) - top} more below rank {top}.)"]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- command

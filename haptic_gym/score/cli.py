@@ -1,0 +1,58 @@
+"""``python -m haptic_gym.score``: the command line (the package docstring gives its usage)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from haptic_gym.score.card import leaderboard, load_card, markdown_card, write_card
+from haptic_gym.score.contestants import resolve
+from haptic_gym.score.protocol import PROTOCOL, get_protocol
+from haptic_gym.score.running import score
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m haptic_gym.score", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("policy", nargs="?", help="what to score (the kinds above)")
+    parser.add_argument("--env-kwargs", default="{}",
+                        help="the controller's env options as JSON, e.g. '{\"history\": 4}'")
+    parser.add_argument("--name", help="the controller's name on the card")
+    parser.add_argument("--protocol", default=PROTOCOL, help=f"default {PROTOCOL}")
+    parser.add_argument("--out", type=Path, help="write card.json and card.md here")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--compare", nargs="+", type=Path, metavar="CARD",
+                        help="rank these cards (refused unless comparable)")
+    args = parser.parse_args(argv)
+    try:
+        if args.compare:
+            print(leaderboard([load_card(p) for p in args.compare]))
+            return 0
+        if args.policy is None:
+            parser.error("give a POLICY to score, or --compare CARD ...")
+        if args.workers < 1:
+            raise ValueError(f"--workers must be at least 1, got {args.workers}")
+        try:
+            env_kwargs = json.loads(args.env_kwargs)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--env-kwargs is not JSON: {exc}") from exc
+        if not isinstance(env_kwargs, dict):
+            raise ValueError("--env-kwargs must be a JSON object")
+        protocol = get_protocol(args.protocol)
+        started = time.perf_counter()
+        card = score(resolve(args.policy, env_kwargs, args.name), protocol,
+                     workers=args.workers, show_progress=not args.no_progress)
+        if args.out is not None:
+            write_card(card, args.out)
+        print(markdown_card(card))
+        print(f"scored in {time.perf_counter() - started:.0f} s", file=sys.stderr)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+

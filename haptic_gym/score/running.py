@@ -1,0 +1,245 @@
+"""Playing the contestants and the references on the protocol's episodes, and summarising them
+into cards (:func:`score`, :func:`score_many`)."""
+
+from __future__ import annotations
+
+import functools
+import multiprocessing
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+import haptic_gym
+from haptic_gym._progress import progress
+from haptic_gym.evaluation import (
+    env_kwargs_for,
+    evaluate_policy,
+)
+from haptic_gym.metrics import STABILITY_CLASSES
+from haptic_gym.score.card import EPISODE_KEYS, _plain, portable, validate_card
+from haptic_gym.score.contestants import Contestant, _probe, resolve
+from haptic_gym.score.protocol import (
+    CARD_FORMAT,
+    PROTOCOL,
+    ScoreProtocol,
+    episodes_fingerprint,
+    get_protocol,
+)
+from haptic_gym.statistics import BOOTSTRAP_SEED, METRICS, aggregate
+
+
+def _play(contestant: Contestant, env_id: str, protocol: ScoreProtocol) -> list[dict[str, Any]]:
+    """The contestant's episodes on ``env_id``, every seed a row of one native vector env
+    (:func:`haptic_gym.evaluation.evaluate_policy`)."""
+    records = evaluate_policy(contestant.name,
+                              env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
+                              lambda env: contestant.make_policy(env, env_id, protocol),
+                              protocol.seeds(env_id), env_id)
+    return [{key: record[key] for key in ("scenario", "controller", *EPISODE_KEYS)}
+            for record in records]
+
+
+def _play_job(job: tuple[str, dict[str, Any], str | None, str, ScoreProtocol]
+              ) -> list[dict[str, Any]]:
+    spec, env_kwargs, name, env_id, protocol = job
+    return _play(resolve(spec, env_kwargs, name), env_id, protocol)
+
+
+def _run(jobs: list[tuple[Contestant, str]], protocol: ScoreProtocol, workers: int,
+         show_progress: bool) -> list[list[dict[str, Any]]]:
+    """Every (contestant, env id) job's records, in order; on ``workers`` fresh interpreters
+    when more than one (each resolves its contestant from its POLICY string again)."""
+    if workers <= 1:
+        return [_play(c, env_id, protocol)
+                for c, env_id in progress(jobs, "scoring", total=len(jobs),
+                                          enabled=show_progress)]
+    specs = [(c.source, {k: v for k, v in c.env_kwargs.items()}, c.name, env_id, protocol)
+             for c, env_id in jobs]
+    # Spawned, not forked: a forked child of a process whose numba threads ran would be killed.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        return list(progress(pool.map(_play_job, specs), "scoring", total=len(jobs),
+                             enabled=show_progress))
+
+
+@functools.cache
+def _triple(value: Sequence[float]) -> list[float]:
+    return [float(v) for v in value]
+
+
+def _normalise(value: float, lower: float, upper: float) -> float:
+    return 100.0 * (value - lower) / (upper - lower)
+
+
+def _overall_interval(samples: list[np.ndarray], reps: int) -> tuple[float, float]:
+    """95% percentile interval of the mean over scenarios of each scenario's mean, resampling
+    episodes within each scenario (a stratified bootstrap). Written out because a scenario
+    with one episode (the kinematic probe) is a fixed stratum, which ``scipy.stats.bootstrap``
+    refuses (it needs two observations per sample)."""
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    means = np.zeros(reps)
+    for sample in samples:
+        picks = rng.integers(0, sample.size, (reps, sample.size))
+        means += sample[picks].mean(axis=1)
+    means /= len(samples)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return float(low), float(high)
+
+
+#: The headroom references of a protocol with ``headroom``, per env id and seed: the hindsight
+#: constant's return and the planner's ceiling, from the shipped file (read once per process).
+_HEADROOM: dict[ScoreProtocol, dict[str, dict[str, dict[int, float]]]] = {}
+
+
+def headroom_references(protocol: ScoreProtocol) -> dict[str, dict[str, dict[int, float]]]:
+    """``{"hindsight-constant": {env_id: {seed: R}}, "ceiling": {...}}`` of a protocol with
+    ``headroom``, from its shipped ceiling file (:func:`haptic_gym.headroom.load_ceilings`).
+
+    Raises:
+        ValueError: when the protocol has no headroom references, or the file is missing or
+            was computed for other episodes.
+    """
+    if not protocol.headroom:
+        raise ValueError(f"protocol {protocol.name!r} has no headroom references")
+    if protocol not in _HEADROOM:
+        from haptic_gym.headroom import load_ceilings
+
+        _HEADROOM[protocol] = load_ceilings(protocol)
+    return _HEADROOM[protocol]
+
+
+def _iqm(values: Sequence[float]) -> float:
+    """The interquartile mean (rliable's: the mean of the middle 50%, scipy's trim_mean)."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(values, dtype=float), 0.25))
+
+
+def _closed(value: Any, tuned: float, ceiling: float) -> Any:
+    return (value - tuned) / (ceiling - tuned)
+
+
+def _summarise(played: dict[str, list[dict]],
+               references: dict[str, dict[str, list[dict]]],
+               protocol: ScoreProtocol) -> dict[str, Any]:
+    scenarios, normalised_samples, points = {}, [], []
+    closed_samples, closed_points = [], []
+    headroom = headroom_references(protocol) if protocol.headroom else None
+    for env_id in protocol.env_ids:
+        lower = references[protocol.lower_reference][env_id]
+        upper = references[protocol.upper_reference][env_id]
+        mine = [{**r, "controller": "_contestant", "run": "_contestant"}
+                for r in played[env_id]]
+        summary = aggregate(mine, protocol.bootstrap_reps)[env_id]
+        lower_mean = float(np.mean([r["return"] for r in lower]))
+        upper_mean = float(np.mean([r["return"] for r in upper]))
+        if not upper_mean > lower_mean:
+            raise ValueError(f"{env_id}: the upper reference ({protocol.upper_reference}, "
+                             f"{upper_mean:.6g}) does not score above the lower "
+                             f"({protocol.lower_reference}, {lower_mean:.6g}); no scale")
+        mean = summary["mean_return"]["_contestant"]
+        normalised = [_normalise(v, lower_mean, upper_mean) for v in mean]
+        returns = np.array([r["return"] for r in played[env_id]])
+        normalised_samples.append(_normalise(returns, lower_mean, upper_mean))
+        points.append(normalised[0])
+        scenarios[env_id] = {
+            "episodes": len(returns),
+            "seeds": [int(r["seed"]) for r in played[env_id]],
+            "normalized_score": normalised,
+            "mean_return": _triple(mean),
+            "iqm": {key: _triple(summary["iqm"][key]["_contestant"]) for key, _, _ in METRICS},
+            "classes": {cls: _triple(summary["classes"][cls]["_contestant"])
+                        for cls in STABILITY_CLASSES},
+            "references": {protocol.lower_reference: lower_mean,
+                           protocol.upper_reference: upper_mean},
+        }
+        if headroom is not None:
+            seeds = [int(r["seed"]) for r in played[env_id]]
+            per_seed = {name: [values[env_id][seed] for seed in seeds]
+                        for name, values in headroom.items()}
+            ceiling = float(np.mean(per_seed["ceiling"]))
+            entry = scenarios[env_id]
+            entry["references"].update({name: float(np.mean(v)) for name, v in per_seed.items()})
+            entry["references_iqm"] = {
+                protocol.lower_reference: _iqm([r["return"] for r in lower]),
+                protocol.upper_reference: _iqm([r["return"] for r in upper]),
+                **{name: _iqm(v) for name, v in per_seed.items()}}
+            if ceiling > upper_mean:  # a scenario with no headroom has no fraction to close
+                entry["headroom_closed"] = [_closed(v, upper_mean, ceiling) for v in mean]
+                closed_samples.append(_closed(returns, upper_mean, ceiling))
+                closed_points.append(entry["headroom_closed"][0])
+    low, high = _overall_interval(normalised_samples, protocol.bootstrap_reps)
+    out = {"scenarios": scenarios, "normalized_score": [float(np.mean(points)), low, high]}
+    if closed_samples:
+        low, high = _overall_interval(closed_samples, protocol.bootstrap_reps)
+        out["headroom_closed"] = [float(np.mean(closed_points)), low, high]
+    return out
+
+
+#: The references' records per protocol, computed once per process.
+_REFERENCES: dict[ScoreProtocol, dict[str, dict[str, list[dict]]]] = {}
+
+
+def score_many(contestants: Sequence[Contestant | str], protocol: ScoreProtocol | str = PROTOCOL,
+               workers: int = 1, show_progress: bool = False) -> list[dict[str, Any]]:
+    """The cards of several contestants (each a :class:`Contestant` or a POLICY string),
+    their episodes and the references' (once per process and protocol) played as one set of
+    jobs on ``workers`` processes.
+
+    Raises:
+        ValueError: on an unknown protocol, a POLICY that does not resolve, a policy whose
+            first action is not one finite number, or (while playing) a non-finite action.
+    """
+    protocol = get_protocol(protocol) if isinstance(protocol, str) else protocol
+    resolved = [resolve(c) if isinstance(c, str) else c for c in contestants]
+    for contestant in resolved:
+        _probe(contestant, protocol)
+    jobs = [(c, env_id) for c in resolved for env_id in protocol.env_ids]
+    references = [] if protocol in _REFERENCES else [
+        resolve(protocol.lower_reference), resolve(protocol.upper_reference)]
+    reference_jobs = [(c, env_id) for c in references for env_id in protocol.env_ids]
+    results = _run(jobs + reference_jobs, protocol, workers, show_progress)
+    if references:
+        played_references: dict[str, dict[str, list[dict]]] = {c.name: {} for c in references}
+        for (c, env_id), records in zip(reference_jobs, results[len(jobs):], strict=True):
+            played_references[c.name][env_id] = records
+        _REFERENCES[protocol] = played_references
+    cards = []
+    for i, contestant in enumerate(resolved):
+        mine = results[i * len(protocol.env_ids):(i + 1) * len(protocol.env_ids)]
+        played = dict(zip(protocol.env_ids, mine, strict=True))
+        card = {
+            "format": CARD_FORMAT,
+            "protocol": protocol.as_dict(),
+            "package_version": haptic_gym.__version__,
+            "episodes_fingerprint": episodes_fingerprint(protocol),
+            "controller": {"name": contestant.name, "kind": contestant.kind,
+                           "source": contestant.source, "env_kwargs": contestant.env_kwargs},
+            **_summarise(played, _REFERENCES[protocol], protocol),
+            "episodes": [{"env_id": env_id, **{k: _plain(r[k]) for k in EPISODE_KEYS}}
+                         for env_id in protocol.env_ids for r in played[env_id]],
+        }
+        card = portable(card)  # the record as written: what another machine writes too
+        validate_card(card)
+        cards.append(card)
+    return cards
+
+
+def score(contestant: Contestant | str, protocol: ScoreProtocol | str = PROTOCOL,
+          env_kwargs: dict[str, Any] | None = None, workers: int = 1,
+          show_progress: bool = False) -> dict[str, Any]:
+    """The card of ``contestant`` (a :class:`Contestant` or a POLICY string with its own
+    ``env_kwargs``) under ``protocol`` (:func:`score_many` of one).
+
+    Raises:
+        ValueError: as :func:`score_many`, and on ``env_kwargs`` given with a Contestant.
+    """
+    if isinstance(contestant, str):
+        contestant = resolve(contestant, env_kwargs)
+    elif env_kwargs:
+        raise ValueError("env_kwargs go with a POLICY string; a Contestant carries its own")
+    return score_many([contestant], protocol, workers, show_progress)[0]
+
+
