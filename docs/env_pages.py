@@ -53,10 +53,32 @@ def _page_name(env_id: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", "-", env_id.split("/")[1]).lower()
 
 
+#: A reST cross-reference role in a docstring (``:mod:`~haptic_gym.sim.plant```).
+_ROLE = re.compile(r":(mod|func|class|meth|data|attr|exc|obj):`(~?)([^`]+)`")
+
+
+def markdown_of_docstring(text: str) -> str:
+    """A docstring's reST inline markup as MyST Markdown: each cross-reference role a MyST
+    role that links (``{py:mod}`...```), each ``literal`` a Markdown literal, and a Google-style
+    ``Raises:`` section a heading with one item per exception."""
+    text = _ROLE.sub(lambda m: f"{{py:{m.group(1)}}}`{m.group(2)}{m.group(3)}`", text)
+    text = re.sub(r"``([^`]+)``", r"`\1`", text)
+    head, raises, tail = text.partition("\nRaises:\n")
+    if not raises:
+        return text
+    items: list[str] = []
+    for line in tail.splitlines():
+        entry = re.match(r"    ([A-Za-z_][A-Za-z0-9_.]*): (.*)", line)
+        if entry:
+            items.append(f"- `{entry.group(1)}`: {entry.group(2)}")
+        elif line.strip() and items:
+            items[-1] += " " + line.strip()
+    return head + "\n\n## Raises\n" + "\n".join(items) + "\n"
+
+
 def _docstring_sections() -> str:
     """The shared sections of ``HapticEnv``'s docstring (Markdown), its ``Raises`` included."""
-    text = inspect.cleandoc(HapticEnv.__doc__)
-    text = text.replace("Raises:\n", "## Raises\n")
+    text = markdown_of_docstring(inspect.cleandoc(HapticEnv.__doc__))
     return text.replace("## ", "### ")
 
 

@@ -6,11 +6,16 @@
 - Adapts docstrings for autodoc: a module docstring's indented ``python -m`` usage lines become a
   literal block, and the environments' Markdown docstrings (rendered on the environment pages)
   are replaced in the API reference by a pointer to those pages.
+- Documents the compiled functions (numba ``njit`` dispatchers and ``vectorize`` ufuncs), which
+  autodoc would otherwise skip as not being functions: each is documented as the Python
+  function it was compiled from.
 """
 
 from __future__ import annotations
 
+import inspect
 from pathlib import Path
+from typing import Any
 
 ENV_DIR = Path(__file__).resolve().parent / "environments"
 
@@ -20,6 +25,38 @@ def _usage_as_literal(lines: list[str]) -> None:
         if line.startswith("    python -m"):
             lines[i:i] = ["Usage::", ""]
             return
+
+
+def compiled_source(obj: Any) -> Any:
+    """The Python function a numba dispatcher or vectorised ufunc was compiled from, or
+    ``None`` for anything else."""
+    source = getattr(obj, "py_func", None)
+    if source is None and type(obj).__module__.startswith("numba"):
+        source = getattr(obj, "__wrapped__", None)
+    return source if inspect.isfunction(source) else None
+
+
+def _document_compiled_functions() -> None:
+    """Make autodoc (Sphinx 9) document a module's compiled functions as functions. It picks
+    an object's type by ``inspect.isroutine``, which a ``vectorize`` ufunc fails, and skips a
+    member whose ``__module__`` is not the module's, which for a ufunc is numba's."""
+    from sphinx.ext.autodoc._dynamic import _member_finder
+
+    original = _member_finder._best_object_type_for_member
+
+    def best_object_type(member, member_name, is_attr, *, parent_obj_type, parent_props):
+        source = compiled_source(member)
+        if parent_obj_type == "module" and source is not None:
+            if getattr(member, "__module__", None) != source.__module__:
+                try:
+                    member.__module__ = source.__module__
+                except (AttributeError, TypeError):
+                    pass
+            return "function"
+        return original(member, member_name, is_attr, parent_obj_type=parent_obj_type,
+                        parent_props=parent_props)
+
+    _member_finder._best_object_type_for_member = best_object_type
 
 
 def process_docstring(app, what, name, obj, options, lines) -> None:
@@ -38,4 +75,5 @@ def setup(app):
 
     app.connect("builder-inited", lambda app: write_env_pages(ENV_DIR))
     app.connect("autodoc-process-docstring", process_docstring)
+    _document_compiled_functions()
     return {"parallel_read_safe": True, "parallel_write_safe": True}

@@ -51,6 +51,19 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
                  "randomized-v0"):
         page = (out / "environments" / f"{name}.html").read_text()
         assert "Action space" in page and "Observation space" in page
+    # Every page renders what the code says: no reST role left as text, the env pages'
+    # Raises as a section, the compiled laws in the API reference with their signatures.
+    raw_role = re.compile(r":(?:mod|func|class|meth|data|attr|exc|obj):`")
+    for html in out.rglob("*.html"):
+        if "_modules" not in html.parts:
+            assert not raw_role.search(html.read_text()), html
+    wall = (out / "environments" / "wall-contact-v0.html").read_text()
+    assert 'id="raises"' in wall and "Raises:" not in wall
+    api = (out / "api.html").read_text()
+    for compiled in ("haptic_gym.sim.passivity.pc_zero_threshold",
+                     "haptic_gym.sim.passivity.pc_reference_following",
+                     "haptic_gym.sim.tick.tick_env", "haptic_gym.sim.virtual_env.ve_evaluate"):
+        assert f'id="{compiled}"' in api, compiled
     # The site opens without a network: every page's stylesheets and scripts are its own files.
     external_asset = re.compile(r'(?:href|src)="https?://[^"]+\.(?:css|js)[^"]*"')
     for html in out.rglob("*.html"):
@@ -185,3 +198,15 @@ def test_a_block_is_rewritten_in_whichever_page_holds_it(tmp_path: Path) -> None
     built.parent.mkdir()
     built.write_text("<!-- table:start -->\n<!-- table:end -->\n")
     assert replace_block(readme, "table", "again") == [page]
+
+
+def test_the_api_reference_holds_every_public_module() -> None:
+    import pkgutil
+
+    import haptic_gym
+
+    modules = ["haptic_gym", *(m.name for m in pkgutil.walk_packages(haptic_gym.__path__,
+                                                                      "haptic_gym."))]
+    public = [m for m in modules if not any(p.startswith("_") for p in m.split("."))]
+    documented = set(re.findall(r"\.\. automodule:: (\S+)", (DOCS / "api.md").read_text()))
+    assert [m for m in public if m not in documented] == []
