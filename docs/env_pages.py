@@ -18,6 +18,7 @@ import gymnasium as gym
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.splits import RANDOMIZED_RANGES
+from haptic_gym.task import REWARD_TABLE, TERMINATION_DOC, RewardWeights
 
 #: What each id is for, beyond its scenario's one-line description.
 PURPOSE = {
@@ -76,9 +77,25 @@ def markdown_of_docstring(text: str) -> str:
     return head + "\n\n## Raises\n" + "\n".join(items) + "\n"
 
 
+def reward_table() -> str:
+    """The reward's terms as a Markdown table, one row per :data:`haptic_gym.task.REWARD_TABLE`
+    row, then the termination penalty."""
+    rows = ["| term | default weight | per step | what it prices |", "|---|---|---|---|"]
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")  # a pipe in a cell, even in a literal, ends the cell
+
+    rows += [f"| `{t.name}` | {t.weight:g} | `{cell(t.formula)}` | {cell(t.doc)} |"
+             for t in REWARD_TABLE]
+    rows.append(f"| `termination` | {RewardWeights().termination:g} | once, at an unstable end "
+                f"| {TERMINATION_DOC} |")
+    return "\n".join(rows) + "\n"
+
+
 def _docstring_sections() -> str:
-    """The shared sections of ``HapticEnv``'s docstring (Markdown), its ``Raises`` included."""
+    """The shared sections of ``HapticEnv``'s docstring (Markdown), its ``Raises`` included,
+    with the reward table after the rewards' section."""
     text = markdown_of_docstring(inspect.cleandoc(HapticEnv.__doc__))
+    text = text.replace("\n## Starting State", "\n" + reward_table() + "\n## Starting State", 1)
     return text.replace("## ", "### ")
 
 

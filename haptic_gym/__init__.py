@@ -21,14 +21,9 @@ _compile_cache.install()
 
 __version__ = "0.1.0"
 
-#: Registered ids and the scenario each runs.
-ENV_IDS: dict[str, dict[str, object]] = {
-    "HapticGym/WallContact-v0": {"scenario": "wall-contact"},
-    "HapticGym/ActiveWall-v0": {"scenario": "active-wall"},
-    "HapticGym/Resetting-v0": {"scenario": "resetting"},
-    "HapticGym/ActiveDisplay-v0": {"scenario": "active-display"},
-    "HapticGym/Randomized-v0": {"scenario": "randomized"},
-}
+# The ids and the scenario each runs: registered with their tags beside the scenarios'
+# builders (haptic_gym.scenarios.SUITE).
+from haptic_gym.scenarios import ENV_IDS  # noqa: E402  (after the cache is installed)
 
 for _env_id, _kwargs in ENV_IDS.items():
     if _env_id not in registry:

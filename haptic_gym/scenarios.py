@@ -18,8 +18,16 @@ intention trajectory and the duration. The presets follow the paper:
                     energy the model-free reference (Eqn. 6) is for.
 ==================  =====================================================================
 
-:func:`randomize` draws hands and devices from documented ranges; :func:`rollout` runs a batch of
-scenarios through the one compiled servo tick (:func:`haptic_gym.sim.loop.rollout_batch`).
+Each builder is registered beside its definition (:func:`register_scenario`, as dm_control's
+suite tags its tasks) with its tags and the Gymnasium id that runs it, if any;
+:data:`SUITE` holds the registrations and :data:`ENV_IDS` (the ids ``import haptic_gym``
+registers) derives from it, the training mix ``randomized`` (its sampler is
+:func:`haptic_gym.envs.config.make_sampler`'s) among them. A protocol's ids are a literal of
+their own (:data:`haptic_gym.score.protocol.PROTOCOL_ENV_IDS`): a new registration changes
+no protocol.
+
+:func:`randomize` draws hands and devices from documented ranges; :func:`haptic_gym.rollout.rollout`
+runs a batch of scenarios through the one compiled servo tick.
 """
 
 from __future__ import annotations
@@ -51,15 +59,20 @@ from haptic_gym.sim.virtual_env import (
 
 __all__ = [
     "DEVICE_RANGES",
+    "ENV_IDS",
     "MAX_WAYPOINTS",
     "SCENARIO_NAMES",
+    "SUITE",
     "PiecewiseLinearIntent",
     "Scenario",
     "SinusoidalIntent",
+    "SuiteEntry",
     "make_scenario",
     "piecewise_linear_position",
     "randomize",
+    "register_scenario",
     "sinusoid_position",
+    "tagged",
 ]
 
 #: Most waypoints an intention may have (the env keeps them per episode, not a table per step).
@@ -246,6 +259,59 @@ class Scenario:
         return np.concatenate([x, np.zeros(n), [x0]])
 
 
+@dataclass(frozen=True)
+class SuiteEntry:
+    """A registered scenario choice.
+
+    Attributes:
+        name: the env's ``scenario=`` name.
+        tags: what it is for (``"paper"``: a figure or claim of the seed paper;
+            ``"extension"``: beyond the paper; ``"training"``: the randomised mix).
+        env_id: the Gymnasium id that runs it, or ``None``.
+        build: the builder of its scenario (``None`` for ``randomized``, whose episodes the
+            env's sampler draws).
+    """
+
+    name: str
+    tags: frozenset[str]
+    env_id: str | None
+    build: Callable[[dict[str, float]], Scenario] | None
+
+
+#: The registered scenario choices, in registration order (:func:`register_scenario`).
+SUITE: dict[str, SuiteEntry] = {}
+
+
+def register_scenario(name: str, *tags: str, env_id: str | None = None,
+                      sampled: bool = False) -> Callable:
+    """Register the scenario ``name`` with its ``tags`` and the id ``env_id`` that runs it:
+    as a decorator of its builder, or at once with ``sampled=True`` for a choice whose
+    episodes the env's sampler draws (no builder).
+
+    Raises:
+        ValueError: on a name or id registered already, or no tags.
+    """
+    if name in SUITE or (env_id is not None
+                         and any(e.env_id == env_id for e in SUITE.values())):
+        raise ValueError(f"scenario {name!r} or id {env_id!r} is registered already")
+    if not tags:
+        raise ValueError(f"scenario {name!r} needs at least one tag")
+
+    def add(builder: Callable[[dict[str, float]], Scenario] | None) -> Callable | None:
+        SUITE[name] = SuiteEntry(name, frozenset(tags), env_id, builder)
+        return builder
+
+    if sampled:
+        add(None)
+    return add
+
+
+def tagged(tag: str) -> tuple[str, ...]:
+    """The registered scenario names with ``tag``, in registration order."""
+    return tuple(name for name, entry in SUITE.items() if tag in entry.tags)
+
+
+@register_scenario("wall-contact", "paper", env_id="HapticGym/WallContact-v0")
 def _wall_contact(overrides: dict[str, float]) -> Scenario:
     start, hold = 0.02, 2.0
     speed = overrides.pop("approach_speed", 0.28)
@@ -262,6 +328,7 @@ def _wall_contact(overrides: dict[str, float]) -> Scenario:
     )
 
 
+@register_scenario("active-wall", "paper", env_id="HapticGym/ActiveWall-v0")
 def _active_wall(overrides: dict[str, float]) -> Scenario:
     ve = SpringDamperWall(stiffness=overrides.pop("wall_stiffness", 710.0),
                           damping=overrides.pop("wall_damping", -50.0))
@@ -274,6 +341,7 @@ def _active_wall(overrides: dict[str, float]) -> Scenario:
     )
 
 
+@register_scenario("resetting", "paper", env_id="HapticGym/Resetting-v0")
 def _resetting(overrides: dict[str, float]) -> Scenario:
     centre, stroke, stroke_period, strokes = 0.05, 0.02, 0.25, 4
     times, positions = [0.0], [centre]
@@ -301,6 +369,7 @@ def _resetting(overrides: dict[str, float]) -> Scenario:
     )
 
 
+@register_scenario("active-display", "paper", env_id="HapticGym/ActiveDisplay-v0")
 def _active_display(overrides: dict[str, float]) -> Scenario:
     drop, lower_time = 0.15, 1.0
     times = (0.0, 0.3, 0.3 + lower_time, 0.3 + lower_time + 1.0)
@@ -313,6 +382,7 @@ def _active_display(overrides: dict[str, float]) -> Scenario:
     )
 
 
+@register_scenario("nonlinear-wall", "extension")
 def _nonlinear_wall(overrides: dict[str, float]) -> Scenario:
     scenario = _wall_contact(overrides)
     ve = HuntCrossleyWall(stiffness=overrides.pop("contact_stiffness", 1.58e5))
@@ -322,14 +392,17 @@ def _nonlinear_wall(overrides: dict[str, float]) -> Scenario:
     )
 
 
+# The training mix: hands, devices, walls and approaches drawn per episode within a split (its
+# sampler is the env's, haptic_gym.envs.config.make_sampler).
+register_scenario("randomized", "training", env_id="HapticGym/Randomized-v0", sampled=True)
+
+#: The names with a builder (:func:`make_scenario`), in registration order.
+SCENARIO_NAMES = tuple(name for name, entry in SUITE.items() if entry.build is not None)
 _BUILDERS: dict[str, Callable[[dict[str, float]], Scenario]] = {
-    "wall-contact": _wall_contact,
-    "active-wall": _active_wall,
-    "resetting": _resetting,
-    "active-display": _active_display,
-    "nonlinear-wall": _nonlinear_wall,
-}
-SCENARIO_NAMES = tuple(_BUILDERS)
+    name: SUITE[name].build for name in SCENARIO_NAMES}  # type: ignore[misc]
+#: The Gymnasium ids and the scenario each runs, derived from :data:`SUITE`.
+ENV_IDS: dict[str, dict[str, object]] = {
+    entry.env_id: {"scenario": entry.name} for entry in SUITE.values() if entry.env_id}
 
 #: Documented ranges for device randomisation: multiplicative factors (low, high) on the preset.
 DEVICE_RANGES: dict[str, tuple[float, float]] = {

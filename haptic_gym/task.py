@@ -40,11 +40,14 @@ __all__ = [
     "INFORMED_FEATURES",
     "OUTPUT_KEYS",
     "PRIVILEGED_FEATURES",
+    "REWARD_TABLE",
     "REWARD_TERMS",
     "RUNAWAY_DISTANCE",
     "RUNAWAY_VELOCITY",
     "SUMMED_OUTPUTS",
     "TASK_DTYPE",
+    "TERMINATION_DOC",
+    "RewardTerm",
     "RewardWeights",
     "StepOutputs",
     "action_to_damping",
@@ -208,53 +211,93 @@ def energy_scale(scenario: Scenario) -> float:
 
 
 @dataclass(frozen=True)
-class RewardWeights:
-    """Weights of the per-step cost; the reward is minus the weighted sum.
-
-    Every term is dimensionless (computed by :func:`reward_terms` each step):
-    forces in units of the task's force scale ``F`` (the actuator limit), energies in
-    ``F^2 / (2 K)``.
+class RewardTerm:
+    """One term of the per-step cost, declared once (a row of :data:`REWARD_TABLE`): the
+    weights record (:class:`RewardWeights`), the term names (:data:`REWARD_TERMS`), one
+    step's cost at full scale (:attr:`RewardWeights.per_step_bound`) and the environment pages'
+    reward table all derive from the rows; :func:`reward_terms` computes the terms in row order.
 
     Attributes:
-        active_energy: active energy generated over the step, the rise of the deficit below the
-            model reference ``d = max(0, S + D - E_obsv)``: ``max(0, d(k+1) - d(k)) / E_unit``
-            (``info["cost"]``); its episode sum is the metric ``active_energy`` in units of
-            ``E_unit``.
-        pc_impulse: ``|f_PC| / F`` (its sum over an episode is the PC impulse per ``F dT``).
-        pc_magnitude: ``(f_PC / F)^2``, which weighs peaks.
-        pc_rate: ``((f_PC(k) - f_PC(k-1)) / F)^2``, the broadband content that rings the mode.
-        mode_vibration: kinetic energy of the internal mode, ``mu (v_0 - v_1)^2 / 2 / E_unit``.
-        transparency: ``((f_applied - f_2) / F)^2``, displayed minus the VE's ideal force.
-        termination: paid once when the episode ends unstable, in units of one step's cost at
-            full scale (the sum of the other weights) per step the episode was cut short by.
-            It deters ending early as long as the per-step cost stays below full scale; an
-            agent whose steps cost more than that could still gain by ending early, which the
-            evaluation reports (``terminated_unstable``).
-
-    Raises:
-        ValueError: naming the weight that is negative or not a finite number.
+        name: its name, in ``info`` and as a weight.
+        weight: its default weight.
+        full_scale: its value in a step at full scale (every term is dimensionless, forces in
+            the task's force scale ``F``, energies in ``E_unit = F^2 / (2 K)``).
+        formula: its value per step, as the docs print it.
+        doc: what it prices.
     """
 
-    active_energy: float = 1.0
-    pc_impulse: float = 1.0
-    pc_magnitude: float = 1.0
-    pc_rate: float = 1.0
-    mode_vibration: float = 1.0
-    transparency: float = 1.0
-    termination: float = 1.0
+    name: str
+    weight: float
+    full_scale: float
+    formula: str
+    doc: str
 
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ValueError(f"RewardWeights.{f.name} must be a finite number >= 0, "
-                                 f"got {value!r}")
 
-    @property
-    def per_step_bound(self) -> float:
-        """Sum of the weights of the per-step terms (the cost of one step at full scale)."""
-        return (self.active_energy + self.pc_impulse + self.pc_magnitude + self.pc_rate
-                + self.mode_vibration + self.transparency)
+#: The per-step cost's terms, in the order they are computed and summed.
+REWARD_TABLE: tuple[RewardTerm, ...] = (
+    RewardTerm("active_energy", 1.0, 1.0, "max(0, d(k+1) - d(k)) / E_unit",
+               "active energy generated over the step, the rise of the deficit below the model "
+               "reference d = max(0, S + D - E_obsv) (info['cost']); its episode sum is the "
+               "metric active_energy in units of E_unit"),
+    RewardTerm("pc_impulse", 1.0, 1.0, "|f_PC| / F",
+               "the PC's delivered force (its episode sum is the PC impulse per F dT)"),
+    RewardTerm("pc_magnitude", 1.0, 1.0, "(f_PC / F)^2", "the PC force's square, which weighs "
+               "peaks"),
+    RewardTerm("pc_rate", 1.0, 1.0, "((f_PC(k) - f_PC(k-1)) / F)^2",
+               "the PC force's change, the broadband content that rings the mode"),
+    RewardTerm("mode_vibration", 1.0, 1.0, "mu (v_0 - v_1)^2 / 2 / E_unit",
+               "the kinetic energy of the device's internal mode"),
+    RewardTerm("transparency", 1.0, 1.0, "((f_applied - f_2) / F)^2",
+               "the displayed force minus the VE's ideal force"),
+)
+
+#: The weight of the termination penalty: paid once when the episode ends unstable, in units
+#: of one step's cost at full scale per step the episode was cut short by.
+TERMINATION_DOC = (
+    "paid once when the episode ends unstable, in units of one step's cost at full scale (the "
+    "weighted sum of the terms' full scales) per step the episode was cut short by. It deters "
+    "ending early as long as the per-step cost stays below full scale; an agent whose steps "
+    "cost more than that could still gain by ending early, which the evaluation reports "
+    "(terminated_unstable)")
+
+
+def _check_weights(self: Any) -> None:
+    for f in dataclasses.fields(self):
+        value = getattr(self, f.name)
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ValueError(f"RewardWeights.{f.name} must be a finite number >= 0, "
+                             f"got {value!r}")
+
+
+def _per_step_bound(self: Any) -> float:
+    """The cost of one step at full scale: the weighted sum of the terms' full scales."""
+    bound = 0.0
+    for term in REWARD_TABLE:
+        bound += getattr(self, term.name) * term.full_scale
+    return bound
+
+
+def _reward_weights_class() -> type:
+    attributes = "\n".join(f"    {term.name}: ``{term.formula}``, {term.doc}."
+                            for term in REWARD_TABLE)
+    doc = (f"Weights of the per-step cost; the reward is minus the weighted sum. One field per "
+           f"row of :data:`REWARD_TABLE` (its default the row's weight), then ``termination``.\n\n"
+           f"Attributes:\n{attributes}\n    termination: {TERMINATION_DOC}.\n\nRaises:\n"
+           f"    ValueError: naming the weight that is negative or not a finite number.\n")
+    fields = [(term.name, float, dataclasses.field(default=term.weight))
+              for term in REWARD_TABLE]
+    fields.append(("termination", float, dataclasses.field(default=1.0)))
+    cls = dataclasses.make_dataclass(
+        "RewardWeights", fields, frozen=True,
+        namespace={"__post_init__": _check_weights,
+                   "per_step_bound": property(_per_step_bound)})
+    cls.__module__ = __name__  # pickled and documented as haptic_gym.task.RewardWeights
+    cls.__doc__ = doc
+    return cls
+
+
+#: The reward's weights, a frozen dataclass made from :data:`REWARD_TABLE`.
+RewardWeights = _reward_weights_class()
 
 
 #: Device further than this from where the hand's intention would hold it (its offset at the
@@ -263,8 +306,7 @@ RUNAWAY_DISTANCE = 0.05
 #: Actuator speed above this ends the episode as unstable [m/s].
 RUNAWAY_VELOCITY = 5.0
 #: Names of the reward terms (each reported in ``info``), in the order they are summed.
-REWARD_TERMS = ("active_energy", "pc_impulse", "pc_magnitude", "pc_rate", "mode_vibration",
-                "transparency")
+REWARD_TERMS = tuple(term.name for term in REWARD_TABLE)
 #: ``info`` of every step, in the order the compiled step writes them: the reward terms, then
 #: the diagnostics (``unstable`` is a flag, the rest floats).
 INFO_KEYS = (*REWARD_TERMS, "cost", "unstable", "pc_force", "applied_force", "observed_energy",
@@ -287,7 +329,6 @@ TASK_DTYPE = np.dtype([
     ("privileged", "?"),
     ("frame_dim", "i8"),
     ("num_masses", "i8"),        # device masses (the internal mode needs two)
-    ("action_repeat", "i8"),     # servo ticks an action is held for
     ("action_type", "i8"),       # the position of the action's meaning in ACTION_TYPES
 ], align=True)
 
@@ -392,8 +433,8 @@ def observation_frame(state, last_pc_force: float, force_unit: float,
 def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_force: float,
                  deficit_before: float, deficit_after: float, actuator_velocity: float,
                  gripper_velocity: float) -> tuple[float, ...]:
-    """The reward terms of one step (:data:`REWARD_TERMS` order, :class:`RewardWeights`
-    defines each), dimensionless.
+    """The reward terms of one step, dimensionless, in :data:`REWARD_TABLE`'s order (each
+    row gives its formula).
 
     Args:
         episode: the env's episode record (units, the last delivered PC force).
@@ -443,25 +484,24 @@ def episode_end(episode, position: float, velocity: float, intent_next: float,
 
 
 def task_record(weights: RewardWeights, alpha_max: float, privileged: bool, frame_dim: int,
-                num_masses: int, action_repeat: int,
-                action_type: str = "damping") -> np.recarray:
+                num_masses: int, action_type: str = "damping") -> np.recarray:
     """The batch's :data:`TASK_DTYPE` record ``(1,)``: the weights in :data:`REWARD_TERMS`
     order, the termination rate (``termination`` times one step's cost bound, paid per step an
-    unstable episode was cut short by), the action's range [N s/m], the observation's layout,
-    the action repeat and what an action is (:data:`ACTION_TYPES`).
+    unstable episode was cut short by), the action's range [N s/m], the observation's layout
+    and what an action is (:data:`ACTION_TYPES`). How many ticks an action is held for is the
+    env loop's (its record buffer's length, :mod:`haptic_gym.envs.core`).
 
     Raises:
         ValueError: on an unknown ``action_type``.
     """
     checks.choice("action_type", action_type, ACTION_TYPES)
     task = np.zeros(1, dtype=TASK_DTYPE).view(np.recarray)
-    task["weights"] = [getattr(weights, name) for name in REWARD_TERMS]
+    task["weights"] = [getattr(weights, term.name) for term in REWARD_TABLE]
     task["termination_rate"] = weights.termination * weights.per_step_bound
     task["alpha_max"] = alpha_max
     task["privileged"] = privileged
     task["frame_dim"] = frame_dim
     task["num_masses"] = num_masses
-    task["action_repeat"] = action_repeat
     task["action_type"] = ACTION_TYPES.index(action_type)
     return task
 

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from haptic_gym import checks
-from haptic_gym.scenarios import SCENARIO_NAMES, Scenario, make_scenario
+from haptic_gym.scenarios import SUITE, Scenario, make_scenario
 from haptic_gym.sim.laws import law
 from haptic_gym.sim.params import DEVICES
 from haptic_gym.sim.tick import OBSERVER_PORTS
@@ -28,7 +28,7 @@ from haptic_gym.task import (
 __all__ = ["SCENARIO_CHOICES", "DelayedSampler", "EnvConfig", "Sampler", "make_sampler"]
 
 #: The ``scenario=`` names of the envs: the presets and the randomised training mix.
-SCENARIO_CHOICES = (*SCENARIO_NAMES, "randomized")
+SCENARIO_CHOICES = tuple(SUITE)
 
 
 class Sampler(Protocol):

@@ -104,13 +104,14 @@ def _tick_task(settings, shared, params, state, episode, action: float,
 @numba.njit(cache=True, inline="always")
 def _step_env(settings, shared, params, state, episode, action: float, observation: np.ndarray,
               records, outputs: np.ndarray, env: int) -> int:
-    """One agent step of one env: the action held over ``action_repeat`` servo ticks (fewer
-    when the episode ends within them), each tick's record in ``records[tick, env]``; the
+    """One agent step of one env: the action held over ``action_repeat`` servo ticks (the
+    record buffer's length; fewer when the episode ends within them), each tick's record in
+    ``records[tick, env]``; the
     outputs (:data:`OUTPUT_KEYS`) written into ``outputs[:, env]``, the reward, its terms and
     the cost summed over the ticks in tick order, the rest the last tick's; then the frame.
     Returns the ticks taken."""
     ticks = 0
-    for tick in range(shared.action_repeat):
+    for tick in range(records.shape[0]):
         values = _tick_task(settings, shared, params, state, episode, action,
                             records[tick, env])
         ticks += 1
@@ -142,7 +143,8 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
             (:func:`row_records`), advanced in place.
         outputs: ``(len(OUTPUT_KEYS), num_envs)``: reward, truncation and ``info``, a row per
             key.
-        records: ``(action_repeat, num_envs)`` servo records of the samples just acted on.
+        records: ``(action_repeat, num_envs)`` servo records of the samples just acted on;
+            its length is the action repeat, the ticks one action is held for.
         ticks: ``(num_envs,)`` receives the servo ticks each env took.
     """
     for env in range(state.shape[0]):
@@ -207,8 +209,7 @@ class HapticCore:
 
         self.params = np.repeat(packed.params, num_envs, axis=0).view(np.recarray)
         self.task = task_record(config.weights, config.alpha_max, config.privileged,
-                                config.frame_dim, servo.plant.num_masses, config.action_repeat,
-                                config.action_type)
+                                config.frame_dim, servo.plant.num_masses, config.action_type)
         m = servo.plant.state_dim
         self.state = records(num_envs, state_dtype(m, servo.delay_queue_length))
         self.episodes = records(num_envs, EPISODE_DTYPE)

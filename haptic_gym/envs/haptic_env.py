@@ -120,11 +120,9 @@ class HapticEnv(gym.Env):
     hand costs. The episodes, rewards and info are the same with it or without it.
 
     ## Rewards
-    Minus the weighted sum (:class:`haptic_gym.task.RewardWeights`) of: the active energy
-    generated over the step, the rise of the deficit ``d = max(0, S + D - E_obsv)``,
-    ``max(0, d(k+1) - d(k)) / E_unit``, the PC impulse ``|f_PC| / F``, its square ``(f_PC / F)^2``,
-    its rate ``(df_PC / F)^2``, the internal mode's kinetic energy ``/ E_unit``, and the
-    transparency error ``((f_applied - f_2) / F)^2`` (``E_unit = F^2 / 2K``). Each term is in
+    Minus the weighted sum (:class:`haptic_gym.task.RewardWeights`) of the terms of
+    :data:`haptic_gym.task.REWARD_TABLE` (the table below: each row is one term, its weight
+    and its formula; ``F`` the actuator's force limit, ``E_unit = F^2 / 2K``). Each term is in
     ``info`` every step; ``info["cost"]`` is the active-energy term (Safety-Gymnasium's
     convention). An unstable end pays once the full-scale cost (the sum of the weights) of
     every step it cut short. With ``action_repeat=k`` the reward and each term in ``info`` are

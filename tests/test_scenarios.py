@@ -1,0 +1,42 @@
+"""The scenario suite: builders registered with their tags beside them, the ids derived from
+the registrations, and protocols that a new registration does not change."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+
+import haptic_gym
+from haptic_gym import scenarios
+from haptic_gym.scenarios import ENV_IDS, SCENARIO_NAMES, SUITE, register_scenario, tagged
+
+
+def test_the_ids_derive_from_the_suite_and_are_all_registered() -> None:
+    assert haptic_gym.ENV_IDS is ENV_IDS
+    assert ENV_IDS == {e.env_id: {"scenario": e.name} for e in SUITE.values() if e.env_id}
+    for env_id, kwargs in ENV_IDS.items():
+        assert gym.spec(env_id).kwargs == kwargs
+    assert set(SCENARIO_NAMES) == {n for n, e in SUITE.items() if e.build is not None}
+    assert tagged("paper") == ("wall-contact", "active-wall", "resetting", "active-display")
+    assert tagged("training") == ("randomized",)
+
+
+def test_a_new_registration_changes_no_protocol(monkeypatch) -> None:
+    from haptic_gym.score import PROTOCOLS
+
+    before = {name: p.env_ids for name, p in PROTOCOLS.items()}
+    monkeypatch.setattr(scenarios, "SUITE", dict(SUITE))
+    register_scenario("wall-contact-copy", "extension",
+                      env_id="HapticGym/WallContactCopy-v0")(SUITE["wall-contact"].build)
+    assert "wall-contact-copy" in scenarios.SUITE
+    assert {name: p.env_ids for name, p in PROTOCOLS.items()} == before
+
+
+@pytest.mark.parametrize(("name", "env_id", "tags"), [
+    ("wall-contact", None, ("paper",)),
+    ("fresh", "HapticGym/WallContact-v0", ("paper",)),
+    ("fresh", None, ()),
+])
+def test_a_bad_registration_is_refused(name, env_id, tags) -> None:
+    with pytest.raises(ValueError, match="registered already|at least one tag"):
+        register_scenario(name, *tags, env_id=env_id)
