@@ -157,7 +157,7 @@ ZWIDTH_EXPECTATIONS = (
      "Gil, Puerto, Diaz & Sanchez, IROS 2010: the vibration modes of the interface "
      "significantly limit the Z-width"),
     ("no delay", "renderable cells", "larger",
-     "the sampled-data bound b > K (T / 2 + tau) + B, tests/test_fractional_delay.py: a "
+     "the sampled-data bound b > K (T / 2 + tau) + B, tests/test_sim_tick_fractional_delay.py: a "
      "delay lowers the stiffness limit"),
     ("1 kHz", "stiffest renderable K", "smaller",
      "Brown 1995, Sec. 3.3, the experiments of Colgate & Brown 1994: higher update rates "

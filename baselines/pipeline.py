@@ -57,7 +57,7 @@ HAND_WRITTEN_BLOCKS = {
     "score-example": "the own-controller guide's example, run by tests/test_score.py",
     "name": "the reproducing guide's own mention of the block syntax",
 }
-_PACKAGES = ("haptic_gym", "baselines", "agents")
+_PACKAGES = ("haptic_gym", "baselines", "agents", "tools")
 
 
 @dataclass(frozen=True)
@@ -156,7 +156,7 @@ def steps() -> tuple[Step, ...]:
              ("curves",), ("agents/figures/learning_curves.png",
                            "agents/figures/policy_damping.png"),
              inputs=_CARDS_AND_AGENTS, cost="about a minute"),
-        Step("cards", ("baselines.cards", "--readme", "README.md"),
+        Step("cards", ("tools.cards", "--readme", "README.md"),
              ("leaderboard-top", "leaderboard"),
              ("LEADERBOARD.md", "baselines/results/cards/*/card.json",
               "baselines/results/cards/*/card.md"),
@@ -179,16 +179,16 @@ def steps() -> tuple[Step, ...]:
              ("haptic_gym/references/identify-then-damp.json",),
              code=("haptic_gym/adaptive.py", "haptic_gym/evaluation.py", *_ENV),
              group="reference", cost="about 10 min, its record's seconds"),
-        Step("bench", ("baselines.bench", "--json", "baselines/results/bench.json", "--readme",
+        Step("bench", ("tools.bench", "--json", "baselines/results/bench.json", "--readme",
                        "README.md"),
              ("bench",), ("baselines/results/bench.json",),
-             code=("baselines/bench.py", *_ENV), group="reference",
+             code=("tools/bench.py", *_ENV), group="reference",
              cost="several minutes, machine-specific"),
-        Step("delay-bench", ("baselines.bench", "--fractional-delay", "--readme", "README.md"),
-             ("delay-bench",), (), code=("baselines/bench.py", *_SIMULATOR),
+        Step("delay-bench", ("tools.bench", "--fractional-delay", "--readme", "README.md"),
+             ("delay-bench",), (), code=("tools/bench.py", *_SIMULATOR),
              group="reference", cost="a few minutes, machine-specific"),
-        Step("scoring-bench", ("baselines.bench", "--scoring", "--readme", "README.md"),
-             ("scoring-bench",), (), code=("baselines/bench.py", "haptic_gym/score/*.py",
+        Step("scoring-bench", ("tools.bench", "--scoring", "--readme", "README.md"),
+             ("scoring-bench",), (), code=("tools/bench.py", "haptic_gym/score/*.py",
                                            "haptic_gym/evaluation.py", *_ENV),
              group="reference", cost="about 5 min, machine-specific"),
         Step("latency", ("agents.export", "agents/reference", "--bench", "--readme",
@@ -202,12 +202,12 @@ def steps() -> tuple[Step, ...]:
              ("diagnosis",), ("agents/diagnosis/diagnosis.json", "agents/diagnosis/diagnosis.md"),
              code=("agents/diagnose.py", "agents/train.py", *_ENV), group="reference",
              cost="hours"),
-        Step("soak", ("baselines.soak", "--minutes", "10", "--readme", "README.md"),
-             ("soak",), (), code=("baselines/soak.py", *_ENV), group="reference",
+        Step("soak", ("tools.soak", "--minutes", "10", "--readme", "README.md"),
+             ("soak",), (), code=("tools/soak.py", *_ENV), group="reference",
              cost="10 min"),
-        Step("mutation", ("baselines.mutation", "report", "--session", "../mutation",
+        Step("mutation", ("tools.mutation", "report", "--session", "../mutation",
                           "--readme", "README.md"),
-             ("mutation",), (), code=("baselines/mutation.py", *_SIMULATOR, "haptic_gym/task.py"),
+             ("mutation",), (), code=("tools/mutation.py", *_SIMULATOR, "haptic_gym/task.py"),
              group="reference", manual=True,
              cost="about an hour on 2 workers: the reproducing guide's commands"),
     )
@@ -262,7 +262,7 @@ def step_inputs(step: Step) -> list[str]:
         code = {module, *local_imports(module)}
         files = sorted(str(p.relative_to(ROOT)) for p in code)
     else:
-        files = list(step.code)
+        files = _expand(step.code)  # a reference step's code, its patterns expanded
     outputs = set(_expand(step.outputs))
     return [f for f in dict.fromkeys([*files, *_expand(step.inputs)]) if f not in outputs]
 

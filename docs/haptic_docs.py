@@ -14,6 +14,7 @@
 from __future__ import annotations
 
 import inspect
+import re
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +60,36 @@ def _document_compiled_functions() -> None:
     _member_finder._best_object_type_for_member = best_object_type
 
 
+def _split_grouped_attributes(lines: list[str]) -> None:
+    """One ``:ivar:`` field per name where a docstring's Attributes section groups several
+    (``tuning_seed, tuning_episodes: ...``): Sphinx would read the first name as the second's
+    type. Each name gets the group's description."""
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        match = re.match(r":ivar ((?:\w+, )+\w+): ?(.*)", lines[i])
+        if not match:
+            out.append(lines[i])
+            i += 1
+            continue
+        j = i + 1
+        while j < len(lines) and lines[j].startswith(" "):
+            j += 1
+        for field in match.group(1).split(", "):
+            out += [f":ivar {field}: {match.group(2)}", *lines[i + 1:j]]
+        i = j
+    lines[:] = out
+
+
+def _protocol_signature(app, what, name, obj, options, signature, return_annotation):
+    # A typing.Protocol's constructor is typing's (*args, **kwargs), not the protocol's.
+    if what == "class" and getattr(obj, "_is_protocol", False):
+        return "", return_annotation
+    return None
+
+
 def process_docstring(app, what, name, obj, options, lines) -> None:
+    _split_grouped_attributes(lines)
     if what == "module":
         _usage_as_literal(lines)
     if what == "class" and any(line.strip() == "## Description" for line in lines):
@@ -75,5 +105,6 @@ def setup(app):
 
     app.connect("builder-inited", lambda app: write_env_pages(ENV_DIR))
     app.connect("autodoc-process-docstring", process_docstring)
+    app.connect("autodoc-process-signature", _protocol_signature)
     _document_compiled_functions()
     return {"parallel_read_safe": True, "parallel_write_safe": True}

@@ -107,9 +107,17 @@ class Signals(NamedTuple):
 class Controller(Protocol):
     """A PC law in Python: ``reset`` at each episode's start, ``force`` at each sample."""
 
-    def reset(self, context: ControllerContext) -> None: ...
+    def reset(self, context: ControllerContext) -> None:
+        """Start an episode: called once before its first sample, with what a controller may
+        know of the loop (:class:`ControllerContext`: the servo period, the encoder's
+        resolution, the actuator's limit)."""
+        ...
 
-    def force(self, signals: Signals) -> float: ...
+    def force(self, signals: Signals) -> float:
+        """The PC force ``f_PC(k)`` [N] at sample ``k`` from the loop's signals in SI units
+        (:class:`Signals`); added to the VE's force, ``f_1 = f_2 + f_PC`` (paper Fig. 8),
+        before the delay and the saturation."""
+        ...
 
 
 def is_controller(obj: Any) -> bool:

@@ -144,7 +144,7 @@ def run_episodes(env_kwargs: dict[str, Any], make_policy: Callable[[Any], Policy
     """One episode per seed, all of them rows of one native vector env
     (:class:`~haptic_gym.envs.vector.HapticVectorEnv`, row ``i`` from ``reset(seed=seeds[i])``),
     one ``predict`` call per step for every row: each row's result is what :func:`run_episode`
-    gives for that seed in a single env, to the bit (``tests/test_batched_evaluation.py``).
+    gives for that seed in a single env, to the bit (``tests/test_evaluation_batched.py``).
 
     ``make_policy(venv)`` builds the policy for the vector env; a policy that is not
     :func:`is_batch_invariant` runs row by row (:class:`RowwisePolicy`). A row whose episode has

@@ -214,7 +214,7 @@ class RandomPolicy:
     episodes start, row by row within a call, call after call) draws from
     ``numpy.random.default_rng([seed, j])``. So an episode's actions do not depend on how long
     the episodes before it lasted, and a batch with one episode per row draws what a single
-    env playing the same episodes one after another draws (``tests/test_batched_evaluation.py``).
+    env playing the same episodes one after another draws (``tests/test_evaluation_batched.py``).
 
     Args:
         seed: the seed of every episode's generator.

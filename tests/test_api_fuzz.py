@@ -189,7 +189,7 @@ TestVectorEnv.settings = SETTINGS
 
 
 def test_the_soak_counts_what_it_stepped_and_finds_nothing_non_finite() -> None:
-    from baselines.soak import memory_growth, report, soak
+    from tools.soak import memory_growth, report, soak
 
     result = soak(minutes=0.04, seed=3, round_seconds=0.5, sample_seconds=0.5,
                   show_progress=False, configurations=2)

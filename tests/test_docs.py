@@ -22,7 +22,7 @@ DOCS = ROOT / "docs"
 #: headline table, the leaderboard's top lines, links (issue: "at most about 200 lines").
 README_MAX_LINES = 200
 #: Where the project's commands live; other ``python -m`` commands (pytest, sphinx) are not ours.
-OUR_PACKAGES = ("haptic_gym", "baselines", "agents")
+OUR_PACKAGES = ("haptic_gym", "baselines", "agents", "tools")
 
 
 def pages() -> list[Path]:
@@ -60,6 +60,13 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
     wall = (out / "environments" / "wall-contact-v0.html").read_text()
     assert 'id="raises"' in wall and "Raises:" not in wall
     api = (out / "api.html").read_text()
+    assert 'id="haptic_gym.controllers.Controller.reset"' in api
+    assert 'id="haptic_gym.controllers.Controller.force"' in api
+    text = re.sub(r"<[^>]+>", "", api)
+    assert "Controller(*args" not in text
+    # A grouped attribute (``tuning_seed, tuning_episodes: ...``) is one field per name, not a
+    # name whose "type" is the other.
+    assert not re.search(r"\w+ \(\w+,\) –", text)
     for compiled in ("haptic_gym.sim.passivity.pc_zero_threshold",
                      "haptic_gym.sim.passivity.pc_reference_following",
                      "haptic_gym.sim.tick.tick_env", "haptic_gym.sim.virtual_env.ve_evaluate"):
@@ -84,13 +91,37 @@ def _module_files(code: str) -> tuple[str, str] | None:
     return (match.group(1), code) if match else None
 
 
+def examples(text: str) -> list[tuple[str, str | None]]:
+    """A page's Python examples, each with the output the page shows for it: the ``text``
+    block that follows it before any other example, or ``None``."""
+    blocks = re.findall(r"^```(\w*)\n(.*?)^```", text, flags=re.S | re.M)
+    out: list[tuple[str, str | None]] = []
+    for language, body in blocks:
+        if language == "python":
+            out.append((body, None))
+        elif language == "text" and out and out[-1][1] is None:
+            out[-1] = (out[-1][0], body)
+    return out
+
+
+def matches_output(printed: str, expected: str) -> bool:
+    """Whether ``printed`` is ``expected``, each ``...`` in it standing for any text on its
+    line."""
+    pattern = "\n".join(".*".join(re.escape(part) for part in line.split("..."))
+                        for line in expected.rstrip("\n").splitlines())
+    return re.fullmatch(pattern, printed.rstrip("\n")) is not None
+
+
 @pytest.mark.parametrize("page", [p for p in pages() if fenced(p.read_text(), "python")],
                          ids=lambda p: str(p.relative_to(ROOT)))
-def test_every_python_example_runs(page: Path, tmp_path: Path, monkeypatch) -> None:
-    blocks = fenced(page.read_text(), "python")
+def test_every_python_example_runs_and_prints_what_the_page_shows(page: Path, tmp_path: Path,
+                                                                   monkeypatch) -> None:
+    import contextlib
+    import io
+
     monkeypatch.chdir(tmp_path)
     monkeypatch.syspath_prepend(str(tmp_path))
-    for i, code in enumerate(blocks):
+    for i, (code, expected) in enumerate(examples(page.read_text())):
         module = _module_files(code)
         if module is not None:
             name, source = module
@@ -98,7 +129,21 @@ def test_every_python_example_runs(page: Path, tmp_path: Path, monkeypatch) -> N
             (tmp_path / f"{unique}.py").write_text(source)
             __import__(unique)  # the file a user saves imports and defines what it says
             continue
-        exec(compile(code, f"{page.name}[{i}]", "exec"), {"__name__": "__main__"})
+        printed = io.StringIO()
+        with contextlib.redirect_stdout(printed):
+            exec(compile(code, f"{page.name}[{i}]", "exec"), {"__name__": "__main__"})
+        if printed.getvalue():
+            assert expected is not None, f"{page.name}[{i}] prints but the page shows nothing"
+        if expected is not None:
+            assert matches_output(printed.getvalue(), expected), (printed.getvalue(), expected)
+
+
+def test_an_expected_output_s_ellipsis_stands_for_any_text_on_its_line() -> None:
+    assert matches_output("held-out return -167.3\n", "held-out return ...\n")
+    assert not matches_output("held-out return -167.3\nmore", "held-out return ...\n")
+    assert not matches_output("return -1.0", "return -2.0")
+    assert examples("```python\nprint(1)\n```\n```text\n1\n```\n```python\nx = 1\n```\n") == [
+        ("print(1)\n", "1\n"), ("x = 1\n", None)]
 
 
 def _commands() -> dict[str, set[str]]:
@@ -148,7 +193,8 @@ def test_every_command_on_the_pages_names_a_real_tool_and_real_options() -> None
 def _written_blocks() -> set[str]:
     """Every block name a script of the repository writes with ``replace_block``."""
     names = set()
-    for script in [*ROOT.glob("baselines/*.py"), *ROOT.glob("agents/*.py")]:
+    for script in [*ROOT.glob("baselines/*.py"), *ROOT.glob("agents/*.py"),
+                   *ROOT.glob("tools/*.py")]:
         for name in re.findall(r'replace_block\([^,]+,\s*f?"([\w{}-]+)"', script.read_text()):
             names.update({name.replace("{law}", law) for law in pc_names()}
                          if "{law}" in name else {name})

@@ -21,7 +21,7 @@ OLD_MODULES = ("batch", "friction", "kernel", "laws", "params", "passivity", "ph
 def test_the_repository_tools_are_not_in_the_library():
     for module in ("haptic_gym.bench", "haptic_gym.reporting"):
         assert importlib.util.find_spec(module) is None, module
-    assert importlib.util.find_spec("baselines.bench") is not None
+    assert importlib.util.find_spec("tools.bench") is not None
 
 
 @pytest.mark.parametrize("module", OLD_MODULES)

@@ -38,5 +38,5 @@ def test_a_new_registration_changes_no_protocol(monkeypatch) -> None:
     ("fresh", None, ()),
 ])
 def test_a_bad_registration_is_refused(name, env_id, tags) -> None:
-    with pytest.raises(ValueError, match="registered already|at least one tag"):
+    with pytest.raises(ValueError, match=r"registered already|at least one tag"):
         register_scenario(name, *tags, env_id=env_id)

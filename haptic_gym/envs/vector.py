@@ -23,7 +23,8 @@ class HapticVectorEnv(VectorEnv):
 
     Same arguments, observation, action, reward and info as the single env (see its docstring),
     plus ``num_envs`` and ``autoreset_mode``, each of Gymnasium's three, step for step what
-    ``SyncVectorEnv`` of the single env does in the same mode (``tests/test_autoreset.py``):
+    ``SyncVectorEnv`` of the single env does in the same mode
+    (``tests/test_envs_vector_autoreset.py``):
 
     - ``SAME_STEP`` (default; what SB3 needs): a finished env is reset inside the step that
       finished it; its last observation and info are in ``infos["final_obs"]`` and

@@ -81,7 +81,7 @@ class FrictionTables:
             column (it multiplies 0) and the ``f_a`` column (zero), so ``m - 1`` state columns
             in order, then ``v_h``: 15 numbers a level instead of 35 for the PHANToM's five
             states, and the same bits, since every product left out is an exact zero
-            (``tests/test_friction.py`` checks it against the full table).
+            (``tests/test_sim_friction.py`` checks it against the full table).
         holding_row: ``(num_envs, m + 2)``: ``m_0 [A | B]`` of the actuator's acceleration row
             (``m_0`` the body the actuator force accelerates,
             :func:`haptic_gym.sim.plant.moving_masses`):

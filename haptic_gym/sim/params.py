@@ -13,7 +13,7 @@ identification (``python -m baselines.calibrate``, record in
 ``baselines/results/calibration.json``) within physical bounds (apparent tip mass under the
 datasheet's 75 g, friction around its 0.04 N, peak force 8.5 N and encoder 0.03 mm from the
 datasheet), against the paper's observations without a PC and with the zero-threshold PC only
-(Figs. 2, 3, 4, 6). ``tests/test_calibration.py`` checks that the two agree.
+(Figs. 2, 3, 4, 6). ``tests/test_baselines_calibrate.py`` checks that the two agree.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def _check_nonnegative(obj: object, name: str, value: float) -> None:
 
 
 #: The calibration's result (``baselines/results/calibration.json``, ``chosen``), written out so
-#: the library needs no results file: ``tests/test_calibration.py`` checks they agree.
+#: the library needs no results file: ``tests/test_baselines_calibrate.py`` checks they agree.
 CALIBRATED_MASSES = (0.03884511707234227, 0.02961242566197589)  # [kg]
 CALIBRATED_LINK_STIFFNESSES = (55027.79416363353,)  # [N/m]
 CALIBRATED_LINK_DAMPINGS = (4.617501318274951,)  # [N s/m]

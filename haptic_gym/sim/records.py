@@ -149,7 +149,7 @@ def row_records(num_envs: int, width: int, dtype: type) -> np.ndarray:
 def compiled_entry_point(dispatcher, *arg_sets: tuple):
     """The machine code ``dispatcher`` compiled for the types of the argument tuples (all of
     one signature), callable without numba's per-call type dispatch (which costs a tenth of the
-    single env's step: ``python -m baselines.bench``). The dispatcher itself when JIT is
+    single env's step: ``python -m tools.bench``). The dispatcher itself when JIT is
     disabled (``NUMBA_DISABLE_JIT=1``) or the tuples' types differ."""
     overloads = getattr(dispatcher, "overloads", None)
     if not overloads:

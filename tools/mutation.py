@@ -1,10 +1,10 @@
 """Mutation testing of the compiled laws with cosmic-ray, on a seeded sample of its mutants.
 
-    python -m baselines.mutation init [--per-module 12] [--seed 0] [--session DIR] [--workers N]
-    python -m baselines.mutation worker --port PORT      # with --workers N: in each checkout
-    python -m baselines.mutation exec [--session DIR]
-    python -m baselines.mutation rerun [--session DIR]   # survivors and timeouts, then exec
-    python -m baselines.mutation report [--session DIR] [--json PATH] [--readme README.md]
+    python -m tools.mutation init [--per-module 12] [--seed 0] [--session DIR] [--workers N]
+    python -m tools.mutation worker --port PORT      # with --workers N: in each checkout
+    python -m tools.mutation exec [--session DIR]
+    python -m tools.mutation rerun [--session DIR]   # survivors and timeouts, then exec
+    python -m tools.mutation report [--session DIR] [--json PATH] [--readme README.md]
 
 cosmic-ray mutates inside decorated functions (mutmut 3 skips them, and every law here is a
 ``@numba.njit`` or ``@numba.vectorize``). ``init`` writes the configuration (:data:`MODULES`,
@@ -12,7 +12,7 @@ the fast tests of :data:`TESTS`) and cosmic-ray's session, then marks all but a 
 of ``--per-module`` mutants of each module as skipped: the whole (several thousand mutants,
 each recompiling the tick) is too slow on 2 cores, so the sample's kill rate is the estimate.
 ``exec`` runs them: for each, cosmic-ray edits the module on disk, runs ``python -m
-baselines.mutation test`` (the mutated module's tests, stopping at the first failure, with
+tools.mutation test`` (the mutated module's tests, stopping at the first failure, with
 the compiled code: a mutant recompiles, since the package's numba cache is keyed by its
 source) and restores it. Run it in a clean checkout or a worktree of its own: the sources are
 edited in place while it runs. ``rerun`` forgets the survivors' and the timed-out mutants'
@@ -38,25 +38,31 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: The law modules mutated.
-MODULES = ("physics", "friction", "passivity", "virtual_env", "servo", "task")
+#: The law modules mutated, by their paths in the package without ``.py``.
+MODULES = ("sim/plant", "sim/friction", "sim/passivity", "sim/laws/builtin", "sim/virtual_env",
+           "sim/tick", "task")
 
 #: The fast tests of each module, the most pointed first (a mutant is killed at the first
 #: failure). None start a subprocess: the mutated sources are this checkout's.
 TESTS: dict[str, tuple[str, ...]] = {
-    "physics": ("test_physics.py", "test_physics_reference.py", "test_law_properties.py",
-                "test_closed_forms.py", "test_friction.py", "test_env_core.py"),
-    "friction": ("test_friction.py", "test_law_properties.py", "test_closed_forms.py",
-                 "test_env_core.py"),
-    "passivity": ("test_law_properties.py", "test_passivity.py", "test_successor_laws.py",
-                  "test_servo.py", "test_env_core.py"),
-    "virtual_env": ("test_law_properties.py", "test_virtual_envs_and_task.py",
-                    "test_rendered_energy.py", "test_servo.py", "test_successor_laws.py"),
-    "servo": ("test_servo.py", "test_successor_laws.py", "test_rendered_energy.py",
-              "test_passivity.py", "test_env_core.py", "test_tick.py"),
-    "task": ("test_law_properties.py", "test_virtual_envs_and_task.py",
-             "test_rendered_energy.py", "test_env_core.py", "test_action_repeat.py",
-             "test_metrics.py"),
+    "sim/plant": ("test_sim_plant.py", "test_sim_plant_reference.py",
+                  "test_sim_laws_properties.py", "test_sim_loop_closed_forms.py",
+                  "test_sim_friction.py", "test_envs_core.py"),
+    "sim/friction": ("test_sim_friction.py", "test_sim_laws_properties.py",
+                     "test_sim_loop_closed_forms.py", "test_envs_core.py"),
+    "sim/passivity": ("test_sim_laws_properties.py", "test_sim_passivity.py",
+                      "test_sim_laws_builtin.py", "test_sim_loop.py", "test_envs_core.py"),
+    "sim/laws/builtin": ("test_sim_laws_properties.py", "test_sim_passivity.py",
+                         "test_sim_laws_builtin.py", "test_sim_loop.py", "test_envs_core.py"),
+    "sim/virtual_env": ("test_sim_laws_properties.py", "test_sim_virtual_env.py",
+                        "test_sim_virtual_env_rendered.py", "test_sim_loop.py",
+                        "test_sim_laws_builtin.py"),
+    "sim/tick": ("test_sim_loop.py", "test_sim_laws_builtin.py",
+                 "test_sim_virtual_env_rendered.py", "test_sim_passivity.py",
+                 "test_envs_core.py", "test_sim_tick.py"),
+    "task": ("test_sim_laws_properties.py", "test_sim_virtual_env.py", "test_task.py",
+             "test_sim_virtual_env_rendered.py", "test_envs_core.py",
+             "test_envs_action_repeat.py", "test_metrics.py"),
 }
 
 #: Seconds a mutant's tests may take before cosmic-ray counts it killed by timeout (a mutant
@@ -83,7 +89,7 @@ def config_text(workers: int = 1) -> str:
         raise ValueError(f"workers must be >= 1, got {workers}")
     paths = ", ".join(f'"haptic_gym/{m}.py"' for m in MODULES)
     text = (f'[cosmic-ray]\nmodule-path = [{paths}]\ntimeout = {TIMEOUT}\n'
-            f'excluded-modules = []\ntest-command = "{sys.executable} -m baselines.mutation '
+            f'excluded-modules = []\ntest-command = "{sys.executable} -m tools.mutation '
             f'test"\n\n[cosmic-ray.distributor]\n')
     if workers == 1:
         return text + 'name = "local"\n'
@@ -93,7 +99,8 @@ def config_text(workers: int = 1) -> str:
 
 
 def _module_of(path: str) -> str:
-    return Path(path).stem
+    """A mutated file's key in :data:`MODULES`: its path in the package without ``.py``."""
+    return Path(path).with_suffix("").as_posix().split("haptic_gym/", 1)[-1]
 
 
 def _source(module_path) -> str:
@@ -306,7 +313,7 @@ def markdown(result: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.mutation", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m tools.mutation", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("command", choices=("init", "exec", "rerun", "report", "test", "worker"))
     parser.add_argument("--session", type=Path, default=Path("runs/mutation"))

@@ -11,7 +11,7 @@ import pytest
 
 pytest.importorskip("cosmic_ray")
 
-from baselines import mutation
+from tools import mutation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,7 +21,7 @@ def test_the_configuration_is_cosmic_rays_and_names_every_law_module() -> None:
 
     config = deserialize_config(mutation.config_text())
     assert config["module-path"] == [f"haptic_gym/{m}.py" for m in mutation.MODULES]
-    assert config.test_command.endswith("-m baselines.mutation test")
+    assert config.test_command.endswith("-m tools.mutation test")
     assert config.distributor_name == "local" and config.timeout > 0
 
 
@@ -51,9 +51,9 @@ def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_pa
         pytest.skip("the cosmic-ray command is not on PATH")
     from cosmic_ray.work_db import WorkDB, use_db
 
-    monkeypatch.setattr(mutation, "MODULES", ("friction",))
+    monkeypatch.setattr(mutation, "MODULES", ("sim/friction",))
     kept = mutation.init(tmp_path, per_module=5, seed=3)
-    assert kept == {"friction": 5}
+    assert kept == {"sim/friction": 5}
     with use_db(str(tmp_path / "session.sqlite"), WorkDB.Mode.open) as db:
         outcomes = [r.worker_outcome for _, r in db.completed_work_items]
         assert db.num_work_items > 100 and len(outcomes) == db.num_work_items - 5
@@ -67,9 +67,9 @@ def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_pa
     mutation.init(again, per_module=5, seed=3)
     assert sampled(again) == sampled(tmp_path) and len(sampled(tmp_path)) == 5  # seeded
     # Mutants of the module's (postponed) annotations exist and are never sampled.
-    spans = mutation.annotation_spans((ROOT / "haptic_gym" / "friction.py").read_text())
+    spans = mutation.annotation_spans((ROOT / "haptic_gym" / "sim" / "friction.py").read_text())
     excluded = json.loads((tmp_path / "sample.json").read_text())["annotation_mutants"]
-    assert spans and excluded["friction"] > 0
+    assert spans and excluded["sim/friction"] > 0
     with use_db(str(tmp_path / "session.sqlite"), WorkDB.Mode.open) as db:
         for item in db.pending_work_items:
             m = item.mutations[0]
@@ -88,7 +88,7 @@ def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_pa
         survived = WorkResult(worker_outcome=WorkerOutcome.NORMAL,
                               test_outcome=TestOutcome.SURVIVED, output="", diff="")
         db.set_multiple_results([sampled_job, annotated_job], survived)
-    result = mutation.report(tmp_path)["modules"]["friction"]
+    result = mutation.report(tmp_path)["modules"]["sim/friction"]
     assert (result["survived"], result["equivalent"], result["kill_rate"]) == (2, 1, 0.0)
     assert mutation.rerun(tmp_path) == 1
     with use_db(str(tmp_path / "session.sqlite"), WorkDB.Mode.open) as db:
@@ -99,13 +99,13 @@ def test_the_sample_keeps_the_asked_mutants_per_module_and_skips_the_rest(tmp_pa
 def test_time_outs_are_shown_apart_and_left_out_of_the_decided_kill_rate() -> None:
     row = {"run": 10, "killed": 8, "survived": 2, "incompetent": 0, "killed_by_compiler": 1,
            "killed_by_timeout": 4, "kill_rate": 0.8, "kill_rate_decided": 4 / 6}
-    result = {"seed": 0, "per_module": 12, "sampled": {"physics": 12}, "pending": 2,
-              "mutants": {m: 100 for m in mutation.MODULES}, "modules": {"physics": row},
+    result = {"seed": 0, "per_module": 12, "sampled": {"sim/plant": 12}, "pending": 2,
+              "mutants": {m: 100 for m in mutation.MODULES}, "modules": {"sim/plant": row},
               "survivors": []}
     text = mutation.markdown(result)
     assert "2 of the sample not run yet" in text
-    assert "| `physics` | 100 | 12 | 10 | 4 (1) | 4 | 2 (0) | 0.80 | 0.67 |" in text
-    assert "| `friction` | 100 | 0 | 0 | 0 (0) | 0 | 0 (0) | nan | nan |" in text
+    assert "| `sim/plant` | 100 | 12 | 10 | 4 (1) | 4 | 2 (0) | 0.80 | 0.67 |" in text
+    assert "| `sim/friction` | 100 | 0 | 0 | 0 (0) | 0 | 0 (0) | nan | nan |" in text
 
 
 def test_a_mutant_inside_a_postponed_annotation_is_equivalent_and_no_other_is() -> None:

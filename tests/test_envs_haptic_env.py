@@ -421,7 +421,7 @@ def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options
 
 def test_bench_runs_and_reports_every_ratio() -> None:
     # A smoke test of the benchmark's plumbing (no timing is asserted: that is the bench's job).
-    from baselines.bench import report, run
+    from tools.bench import report, run
 
     result = run(0.05, vector_sizes=(2,), rounds=2)
     assert result["single"]["haptic"] > 0 and result["single"]["ratio_vs_Pendulum-v1"] > 0

@@ -1,7 +1,7 @@
 """Soak: randomised vector envs stepped with random actions for a while, watching for what a
 long training run would trip on.
 
-    python -m baselines.soak [--minutes 10] [--seed 0] [--configurations 16] [--json PATH]
+    python -m tools.soak [--minutes 10] [--seed 0] [--configurations 16] [--json PATH]
                              [--readme README.md]
 
 Round after round it builds a native vector env of a registered id with options (batch size,
@@ -164,7 +164,7 @@ def report(result: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.soak", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m tools.soak", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
@@ -192,7 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.readme:
         from baselines.reporting import replace_block
 
-        replace_block(args.readme, "soak", f"`python -m baselines.soak --minutes "
+        replace_block(args.readme, "soak", f"`python -m tools.soak --minutes "
                                             f"{args.minutes:g} --seed {args.seed}`: {text}")
     grew = result["warmup_s"] is not None and result["growth_mb_per_min"] > args.max_growth
     if grew:

@@ -3,7 +3,8 @@ the whole-sample special cases, the friction kernel's switch, single vs vector, 
 
 The reference is the modified z-transform of the sampled loop written here from Newton's
 equations (a rigid mass ``m`` with physical damping ``b``, held into a spring-damper wall by a
-weak hand spring, as in ``tests/test_closed_forms.py``): over each period the actuator holds
+weak hand spring, as in ``tests/test_sim_loop_closed_forms.py``): over each period the actuator
+holds
 the previous output over ``[t_k, t_k + phi T)`` and the new one over the rest. Its eigenvalues
 decide stability; the stability boundary extends Gil, Avello, Rubio & Florez's (IEEE TCST 12(4)
 2004) ``K < 2 (b + B) / (T + 2 tau)`` to fractional delays (the two whole-sample cases being

@@ -5,7 +5,7 @@ these tests hold a batch, row by row, to one-env cores' bits, across partial res
 different lengths, runaway termination and a non-finite env, and the core's servo records to
 :func:`haptic_gym.rollout.rollout`. They are cheap enough for the mutation-testing subset
 (``[tool.mutmut]`` in ``pyproject.toml``), which the slow whole-episode tests in
-``tests/test_envs.py`` are not.
+``tests/test_envs_haptic_env.py`` are not.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Throughput benchmark, side by side with Gymnasium's classic-control envs, in one run.
 
-    python -m baselines.bench [--json PATH] [--seconds S] [--scaling N ...] [--main-job]
-    python -m baselines.bench --fractional-delay [--json PATH] [--readme README.md]
-    python -m baselines.bench --scoring [--json PATH] [--readme README.md]
+    python -m tools.bench [--json PATH] [--seconds S] [--scaling N ...] [--main-job]
+    python -m tools.bench --fractional-delay [--json PATH] [--readme README.md]
+    python -m tools.bench --scoring [--json PATH] [--readme README.md]
 
 Measures single-env steps/s of ``HapticGym/WallContact-v0`` against ``Pendulum-v1`` and
 ``CartPole-v1``, and vector env-steps/s at 1, 64 and 1024 envs against Gymnasium's
@@ -218,7 +218,7 @@ _THREADS = textwrap.dedent("""
     import sys, json
     import numba
     import numpy as np
-    from baselines.bench import _interleaved, vector_env_stepper
+    from tools.bench import _interleaved, vector_env_stepper
     from haptic_gym.envs.core import _step_env
     from haptic_gym.envs.vector import HapticVectorEnv
 
@@ -440,7 +440,7 @@ def scoring_report(times: dict) -> str:
     """The ``scoring-bench`` block: per policy, single-env loop against batched evaluation."""
     lines = ["Scoring one policy under protocol v1 (100 held-out episodes, references "
              "played once beforehand), the single-env loop against the batched evaluation, "
-             "in one run (`python -m baselines.bench --scoring --readme README.md`; the same "
+             "in one run (`python -m tools.bench --scoring --readme README.md`; the same "
              "card both ways, checked):", "",
              "| policy | episodes: single loop [s] | episodes: batched [s] | ratio | "
              "card: single loop [s] | card: batched [s] | ratio |",
@@ -467,7 +467,7 @@ def _publish(args: argparse.Namespace, result: dict, text: str, block: str) -> N
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.bench", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--json", type=Path, help="write the measurements here")
     # Rounds of a second each, alternating: this machine's speed drifts over seconds.

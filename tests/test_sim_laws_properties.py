@@ -111,7 +111,7 @@ def test_each_observation_feature_is_its_documented_transform(
         assert math.isclose(value, _clip(expected[name]), rel_tol=1e-12, abs_tol=1e-12), name
 
 
-# What a sample of cosmic-ray's mutants showed untested (baselines.mutation; the reproducing guide's
+# What a sample of cosmic-ray's mutants showed untested (tools.mutation; the reproducing guide's
 # mutation section lists each survivor and why it lived).
 
 @settings(max_examples=200, deadline=None)
