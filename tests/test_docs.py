@@ -71,10 +71,43 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
                      "haptic_gym.sim.passivity.pc_reference_following",
                      "haptic_gym.sim.tick.tick_env", "haptic_gym.sim.virtual_env.ve_evaluate"):
         assert f'id="{compiled}"' in api, compiled
+    assert _undocumented_functions(api) == []
     # The site opens without a network: every page's stylesheets and scripts are its own files.
     external_asset = re.compile(r'(?:href|src)="https?://[^"]+\.(?:css|js)[^"]*"')
     for html in out.rglob("*.html"):
         assert not external_asset.search(html.read_text()), html
+
+
+def _undocumented_functions(api_html: str) -> list[str]:
+    """Every public function (in a documented module's ``__all__``, defined there, compiled or
+    not) that has no entry on the API page."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import haptic_gym
+
+    sys.path.insert(0, str(DOCS))
+    try:
+        from haptic_docs import compiled_source
+    finally:
+        sys.path.remove(str(DOCS))
+    api_md = (DOCS / "api.md").read_text()
+    without_members = set(re.findall(r"\.\. automodule:: (\S+)\n   :no-members:", api_md))
+    names = ["haptic_gym", *(m.name for m in pkgutil.walk_packages(haptic_gym.__path__,
+                                                                    "haptic_gym."))]
+    missing = []
+    for name in names:
+        if any(p.startswith("_") for p in name.split(".")) or name in without_members:
+            continue
+        module = importlib.import_module(name)
+        for attr in getattr(module, "__all__", ()):
+            obj = getattr(module, attr)
+            source = compiled_source(obj) or (obj if inspect.isfunction(obj) else None)
+            if source is not None and source.__module__ == name \
+                    and f'id="{name}.{attr}"' not in api_html:
+                missing.append(f"{name}.{attr}")
+    return missing
 
 
 def test_the_readme_and_pages_link_to_files_that_exist() -> None:
