@@ -17,10 +17,10 @@ from pathlib import Path
 LIBRARY_TOOLS = ("haptic_gym.score",)
 #: The repository's tools, by module, in the order a user meets them.
 TOOLS = ("baselines.benchmark", "baselines.evaluate", "baselines.figures", "baselines.maps",
-         "baselines.calibrate", "tools.soak", "tools.bench", "tools.mutation",
+         "baselines.calibrate", "baselines.pipeline",
          "agents.sweep", "agents.train", "agents.select", "agents.evaluate", "agents.report",
          "agents.diagnose", "agents.figures", "agents.video", "agents.export",
-         "tools.cards", "baselines.pipeline")
+         "tools.cards", "tools.bench", "tools.soak", "tools.mutation")
 
 
 def _summary(module: str) -> str | None:
