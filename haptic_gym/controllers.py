@@ -15,11 +15,10 @@ SI units, and keeps its own state::
 
 :class:`ControllerPolicy` runs it: the env is made with ``action_type="newtons"``, and each
 sample the controller's force is the agent's force of the tick
-(:func:`haptic_gym.sim.tick.act_env`),
-added to the VE's force, ``f_1 = f_2 + f_PC`` (paper Fig. 8, step 7), before the delay and the
-saturation, exactly where a built-in law's force goes; the PO counts it as it counts theirs. The
-force is not clipped (the built-in laws' are not: the device saturates ``f_1``); a non-finite
-force raises ``ValueError``.
+(:func:`haptic_gym.sim.tick.act_env`), added to the VE's force, ``f_1 = f_2 + f_PC`` (paper
+Fig. 8, step 7), before the delay and the saturation, exactly where a built-in law's force
+goes; the PO counts it as it counts theirs. The force is not clipped (the built-in laws' are
+not: the device saturates ``f_1``); a non-finite force raises ``ValueError``.
 
 The two laws below are the proof of the path: the zero-threshold PC (Eqn. 3) and the energy
 tank (Franken et al. 2011) written again here in plain Python arithmetic, whose episodes agree

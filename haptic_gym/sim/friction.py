@@ -58,8 +58,7 @@ __all__ = ["FRICTION_LEVELS", "FrictionTables", "clamped_tables", "friction_step
 
 #: Binary subdivision levels of the servo period: an event is located to ``dT / 2^(levels-1)``,
 #: the grid a fractional delay's switch lies on too
-#: (:data:`haptic_gym.sim.params.DELAY_SUBDIVISIONS`
-#: ``= 2^23``: 24 levels).
+#: (:data:`haptic_gym.sim.params.DELAY_SUBDIVISIONS` ``= 2^23``: 24 levels).
 FRICTION_LEVELS = DELAY_SUBDIVISIONS.bit_length()
 #: Friction events handled within one period before the rest of it is stepped without event
 #: checks (a guard against chatter at a knife edge; never reached in the scenarios).

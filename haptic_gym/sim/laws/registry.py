@@ -2,18 +2,17 @@
 
 A law is a :class:`PCLaw`: its name (the env's ``pc=``), its compiled force ``f_PC(k)``, the
 parameters it reads from the loop's parameter record (each with its unit and how it follows
-from the loop's configuration), and the store it keeps if any. The compiled tick
-(:mod:`haptic_gym.sim.tick`) dispatches on the law's code, its position in the registry, never a
-number written by hand; the parameter record (:func:`haptic_gym.sim.records.params_dtype`)
-holds every
-registered law's parameters by name; the env's ``pc=`` choices, the baseline policies
-(:mod:`haptic_gym.policies`) and the tables (:mod:`baselines.benchmark`,
-:mod:`baselines.evaluate`) list :func:`pc_names`.
+from the loop's configuration), the options a user may set (:class:`LawOption`) and the store
+it keeps if any. The compiled tick (:mod:`haptic_gym.sim.tick`) dispatches on the law's code,
+its position in the registry, never a number written by hand; the parameter record
+(:func:`haptic_gym.sim.records.params_dtype`) holds every registered law's parameters by name;
+the env's ``pc=`` choices, the baseline policies (:mod:`haptic_gym.policies`) and the tables
+(:mod:`baselines.benchmark`, :mod:`baselines.evaluate`) list :func:`pc_names`.
 
-The built-in laws are declared in :mod:`haptic_gym.sim.laws.builtin`, their equations are
-:mod:`haptic_gym.sim.passivity`'s. A law of
-your own lives in a module of your own (the guide is ``docs/adding_a_law.md``; the template
-``docs/law_template.py`` in the repository), named before the package compiles its tick, by either
+The built-in laws are declared in :mod:`haptic_gym.sim.laws.builtin`; their equations are
+:mod:`haptic_gym.sim.passivity`'s. A law of your own lives in a module of your own (the guide is
+``docs/adding_a_law.md``; the template ``docs/law_template.py`` in the repository), named before
+the package compiles its tick, by either
 
 - the environment variable ``HAPTIC_GYM_PC_LAWS`` (module names, comma-separated), or
 - an entry point of the group ``haptic_gym.pc_laws`` in the distribution that ships it.
