@@ -16,6 +16,8 @@ Its modules form layers, each importing only those below it (the import contract
 - :mod:`~haptic_gym.sim.plant`: the device and hand as a sampled linear plant, the encoder;
 - :mod:`~haptic_gym.sim.params`: the device's and hand's parameters and presets;
 - :mod:`~haptic_gym.sim.switch`: the compiled dispatch on a registry's code.
+- :mod:`~haptic_gym.sim.channel`: a teleoperator's communication channel (delay, jitter,
+  loss), its wave variables and the two-port TDPA's energy bookkeeping.
 
 Above it, :mod:`haptic_gym.scenarios` builds episodes, :mod:`haptic_gym.rollout` runs them with a
 baseline law, :mod:`haptic_gym.task` prices them and :mod:`haptic_gym.envs` serves them to agents.
