@@ -22,14 +22,21 @@ def test_the_ids_derive_from_the_suite_and_are_all_registered() -> None:
 
 
 def test_a_new_registration_changes_no_protocol(monkeypatch) -> None:
-    from haptic_gym.score import PROTOCOLS
+    """With a new id registered (and in ``ENV_IDS``), the protocols built again from their
+    module's source name the same ids: they would not if they were derived from the suite."""
+    import runpy
+
+    from haptic_gym.score import PROTOCOLS, protocol
 
     before = {name: p.env_ids for name, p in PROTOCOLS.items()}
     monkeypatch.setattr(scenarios, "SUITE", dict(SUITE))
     register_scenario("wall-contact-copy", "extension",
                       env_id="HapticGym/WallContactCopy-v0")(SUITE["wall-contact"].build)
-    assert "wall-contact-copy" in scenarios.SUITE
-    assert {name: p.env_ids for name, p in PROTOCOLS.items()} == before
+    grown = {**ENV_IDS, "HapticGym/WallContactCopy-v0": {"scenario": "wall-contact-copy"}}
+    monkeypatch.setattr(scenarios, "ENV_IDS", grown)
+    monkeypatch.setattr(haptic_gym, "ENV_IDS", grown)
+    rebuilt = runpy.run_path(protocol.__file__)["PROTOCOLS"]
+    assert {name: p.env_ids for name, p in rebuilt.items()} == before
 
 
 @pytest.mark.parametrize(("name", "env_id", "tags"), [

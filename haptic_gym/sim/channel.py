@@ -181,9 +181,6 @@ def tdpa_output_force(force: float, velocity: float, received_in: float, energy_
     A port taking energy in, or with no motion, is left as it is.
     """
     power = force * velocity
-    if power >= 0.0 or velocity == 0.0:
-        return force
-    budget = received_in - energy_out
-    if energy_out - servo_dt * power <= received_in:
-        return force
-    return -max(budget, 0.0) / (servo_dt * velocity)
+    if power >= 0.0 or energy_out - servo_dt * power <= received_in:
+        return force  # energy in, no motion, or an output within what came in
+    return -max(received_in - energy_out, 0.0) / (servo_dt * velocity)
