@@ -41,6 +41,8 @@ def _document_compiled_functions() -> None:
     """Make autodoc (Sphinx 9) document a module's compiled functions as functions. It picks
     an object's type by ``inspect.isroutine``, which a ``vectorize`` ufunc fails, and skips a
     member whose ``__module__`` is not the module's, which for a ufunc is numba's."""
+    # A private function of Sphinx 9's autodoc (the docs extra pins sphinx>=9,<10); the site
+    # test fails if the compiled laws ever drop out of the API page again.
     from sphinx.ext.autodoc._dynamic import _member_finder
 
     original = _member_finder._best_object_type_for_member
