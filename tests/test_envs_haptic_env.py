@@ -235,6 +235,35 @@ def test_rgb_array_render_is_a_labelled_scope_of_the_last_window() -> None:
                    (np.asarray(line.get_ydata()) for line in panel))
 
 
+def test_an_unrendered_rgb_array_env_draws_nothing_and_keeps_its_figure() -> None:
+    pytest.importorskip("matplotlib")
+    env = gym.make("HapticGym/WallContact-v0", render_mode="rgb_array", action_repeat=7)
+    plain = gym.make("HapticGym/WallContact-v0", action_repeat=7)
+    env.reset(seed=0)
+    plain.reset(seed=0)
+    scope = env.unwrapped._renderer
+    infos = []
+    for _ in range(120):  # 840 ticks: the ring (500) wraps, and a step straddles its end
+        step = env.step(np.array([0.2], dtype=np.float32))
+        infos.append(step[4])
+        assert step[1] == plain.step(np.array([0.2], dtype=np.float32))[1]  # same episode
+    assert scope.figure is None  # SB3's make_vec_env asks for rgb_array: nothing drawn
+    env.render()
+    figure = scope.figure
+    assert figure is not None and scope.time == pytest.approx(840 * env.unwrapped.servo_dt)
+    # The window's last tick is the last step's, as info reports it.
+    (position,), (applied, pc), _ = scope.lines
+    wall = env.unwrapped.scenario.ve.wall_position
+    assert position.get_ydata()[-1] == pytest.approx(1e3 * (infos[-1]["position"] - wall))
+    assert applied.get_ydata()[-1] == pytest.approx(infos[-1]["applied_force"])
+    assert pc.get_ydata()[-1] == pytest.approx(infos[-1]["pc_force"])
+    assert len(position.get_ydata()) == scope.samples
+    env.reset(seed=1)  # a new episode: the traces are forgotten, the figure kept
+    assert scope.time == 0.0 and len(scope.data()) == 0
+    env.render()
+    assert scope.figure is figure
+
+
 def test_record_video_writes_the_scope_to_a_video(tmp_path) -> None:
     pytest.importorskip("moviepy")
     from gymnasium.wrappers import RecordVideo

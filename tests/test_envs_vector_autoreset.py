@@ -167,24 +167,43 @@ def test_record_episode_statistics_with_autoreset_disabled() -> None:
     assert episodes >= 2 * NUM_ENVS
 
 
-def test_the_sb3_adapter_keeps_same_step() -> None:
+@pytest.mark.parametrize("env_id", [ENV_ID, TELEOP_ID])
+def test_the_sb3_adapter_keeps_same_step_and_builds_only_what_sb3_reads(env_id) -> None:
     pytest.importorskip("stable_baselines3")
     from haptic_gym.envs.sb3 import SB3VecEnv
 
     with pytest.raises(ValueError, match="SAME_STEP"):
         SB3VecEnv(HapticVectorEnv(num_envs=2, autoreset_mode=AutoresetMode.NEXT_STEP))
-    adapter = SB3VecEnv(HapticVectorEnv(num_envs=2, **haptic_gym.ENV_IDS[ENV_ID], **OPTIONS))
+    native, _ = _pair(AutoresetMode.SAME_STEP, env_id)
+    with pytest.raises(ValueError, match="not info keys"):
+        SB3VecEnv(native, info_keys=("costs",))
+    adapter = SB3VecEnv(native, info_keys=("cost",))
     adapter.seed(SEED)
-    adapter.reset()
-    single = gym.make(ENV_ID, **OPTIONS)
-    single.reset(seed=SEED)
-    action = np.full((2, 1), -0.3, dtype=np.float32)
+    first = adapter.reset()
+    singles = [gym.make(env_id, **OPTIONS) for _ in range(NUM_ENVS)]
+    starts = [env.reset(seed=SEED + i)[0] for i, env in enumerate(singles)]
+    np.testing.assert_array_equal(first, np.stack(starts))
+    rng = np.random.default_rng(0)
+    ended = 0
     for _ in range(STEPS):
-        adapter.step_async(action)
-        _, _, dones, infos = adapter.step_wait()
-        _, _, term, trunc, info = single.step(action[0])
-        assert infos[0]["position"] == info["position"]  # the finished step's own, at the end
-        if dones[0]:
-            assert term or trunc
-            return
-    pytest.fail("no episode ended")
+        actions = rng.uniform(-1, 1, (NUM_ENVS, *singles[0].action_space.shape)).astype(
+            np.float32)
+        adapter.step_async(actions)
+        obs, rewards, dones, infos = adapter.step_wait()
+        for i, env in enumerate(singles):
+            single_obs, reward, term, trunc, info = env.step(actions[i])
+            assert rewards[i] == np.float32(reward) and dones[i] == (term or trunc)
+            if not dones[i]:
+                # A running episode's dict carries the asked keys only.
+                assert infos[i] == {"cost": info["cost"]}
+                np.testing.assert_array_equal(obs[i], single_obs)
+                continue
+            ended += 1
+            # An ended one's: its last step's whole info, the terminal observation, and
+            # whether the time limit (not an instability) ended it, then the next episode.
+            assert {k: v for k, v in infos[i].items()
+                    if k not in ("terminal_observation", "TimeLimit.truncated")} == info
+            assert infos[i]["TimeLimit.truncated"] == (trunc and not term)
+            np.testing.assert_array_equal(infos[i]["terminal_observation"], single_obs)
+            np.testing.assert_array_equal(obs[i], env.reset()[0])
+    assert ended >= NUM_ENVS

@@ -10,7 +10,7 @@ import numpy as np
 
 from haptic_gym.envs.config import EnvConfig, make_sampler
 from haptic_gym.envs.core import HapticCore
-from haptic_gym.envs.render import ScopeRenderer
+from haptic_gym.envs.render import SCOPE_KEYS, ScopeRenderer
 from haptic_gym.sim.tick import delivered_pc_force
 from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, decode_outputs
 
@@ -238,11 +238,20 @@ class HapticEnv(gym.Env):
         if self.core.tick_log is not None:
             self.core.tick_log.clear()
         if self.render_mode == "rgb_array":
-            # A new scope each episode: the wall (if any) and the scenario may change.
+            # The wall (if any) and the scenario may change between episodes; the scope's
+            # figure is made at the first render() and kept.
             wall = getattr(self.scenario.ve, "wall_position", None)
-            self._renderer = ScopeRenderer(
-                self.servo_dt, title=f"{self.scenario.name}, {self.scope_label}",
-                wall_position=None if wall is None else float(np.ravel(wall)[0]))
+            wall = None if wall is None else float(np.ravel(wall)[0])
+            title = f"{self.scenario.name}, {self.scope_label}"
+            if self._renderer is None:
+                self._renderer = ScopeRenderer(self.servo_dt, title=title, wall_position=wall)
+                self._scope_ticks = np.zeros(
+                    (self._renderer.samples, self.core.records.dtype.itemsize), np.uint8)
+                # The core's record buffer (made once, with the core) as bytes, a tick a row.
+                self._record_bytes = np.asarray(self.core.records).view(np.uint8)
+            else:
+                self._renderer.clear(title, wall)
+            self._scope_pushed = self._scope_flushed = 0
         return self.core.observed(0), {}
 
     def step(self, action):
@@ -257,16 +266,42 @@ class HapticEnv(gym.Env):
         return core.observed(0), reward, terminated, truncated, info
 
     def _push_scope(self) -> None:
-        """Every servo tick of the last step into the scope, as ``info`` reports a tick."""
-        core = self.core
-        ticks = core.records[: core.ticks[0], 0]
+        """Every servo tick of the last step into the scope's ring of records, as bytes (one
+        slice copy, under a microsecond: nothing is converted or drawn until
+        :meth:`render`)."""
+        ticks_taken, ring = self._record_bytes, self._scope_ticks
+        n, size = int(self.core.ticks[0]), ring.shape[0]
+        start = self._scope_pushed % size
+        if n > size:  # only the newest window is kept
+            ring[:] = np.roll(ticks_taken[n - size : n], start, axis=0)
+        elif start + n <= size:
+            ring[start : start + n] = ticks_taken[:n]
+        else:
+            head = size - start
+            ring[start:] = ticks_taken[:head]
+            ring[: n - head] = ticks_taken[head:n]
+        self._scope_pushed += n
+
+    def _flush_scope(self) -> None:
+        """The ticks recorded since the last frame into the scope, as ``info`` reports a
+        tick."""
+        ring, renderer = self._scope_ticks, self._renderer
+        pending = min(self._scope_pushed - self._scope_flushed, ring.shape[0])
+        if pending <= 0:
+            return
+        rows = (self._scope_pushed - pending + np.arange(pending)) % ring.shape[0]
+        ticks = ring[rows].view(self.core.records.dtype).ravel()
         delivered = delivered_pc_force(ticks["ve_force"], ticks["pc_force"],
-                                       core.params["max_force"][0])
-        for tick, pc_force in zip(ticks, delivered, strict=True):
-            self._renderer.push({"position": tick["position"], "pc_force": pc_force,
-                                 "applied_force": tick["applied_force"],
-                                 "observed_energy": tick["observed_energy"],
-                                 "model_reference": tick["model_reference"]})
+                                       self.core.params["max_force"][0])
+        columns = {"position": ticks["position"], "pc_force": delivered,
+                   "applied_force": ticks["applied_force"],
+                   "observed_energy": ticks["observed_energy"],
+                   "model_reference": ticks["model_reference"]}
+        skipped = self._scope_pushed - self._scope_flushed - pending
+        if skipped:  # ticks that left the window unseen: only the clock needs them
+            renderer.push_block(np.zeros((skipped, len(SCOPE_KEYS))))
+        renderer.push_block(np.column_stack([columns[key] for key in SCOPE_KEYS]))
+        self._scope_flushed = self._scope_pushed
 
     def log_ticks(self, enabled: bool = True) -> None:
         """Start (or stop) keeping every servo tick's record of the episode, for
@@ -288,4 +323,5 @@ class HapticEnv(gym.Env):
         ``None`` otherwise."""
         if self._renderer is None:
             return None
+        self._flush_scope()
         return self._renderer.image()

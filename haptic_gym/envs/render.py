@@ -4,19 +4,24 @@ Three panels share a scrolling time axis (the last ``window`` seconds, the right
 now): the device position against the wall surface (or against where it started, for a VE
 without a wall) [mm]; the force the actuator delivers and the PC's share of it [N]; the
 energy the PO observes against the model reference [mJ]. The title names the scenario and the
-controller and gives the time. Drawn with matplotlib's Agg canvas (the ``plot`` extra); the
-axes are drawn once and only the traces each frame (blitting), so a frame costs a few
-milliseconds and Gymnasium's ``RecordVideo`` can write one per servo tick.
+controller and gives the time. Drawn with matplotlib's Agg canvas (the ``plot`` extra).
+
+Nothing is drawn until a frame is asked for: the scope keeps the last ``window`` seconds of
+samples in a preallocated ring buffer, which each step fills with one array copy, and builds
+its figure at the first :meth:`ScopeRenderer.image` (once per env, kept across episodes). An
+env made with ``render_mode="rgb_array"`` and never rendered (SB3's ``make_vec_env`` asks for
+that mode) thus costs a buffer copy a step. Once drawn, the axes are kept and only the traces
+redrawn each frame (blitting), so a frame costs a few milliseconds and Gymnasium's
+``RecordVideo`` can write one per step.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Any
 
 import numpy as np
 
-__all__ = ["ScopeRenderer"]
+__all__ = ["SCOPE_KEYS", "ScopeRenderer"]
 
 #: (info key, legend label, colour, scale to the panel's unit) per panel.
 _PANELS = (
@@ -27,6 +32,8 @@ _PANELS = (
      ("observed_energy", "observed E_obsv", "tab:green", 1e3)),
 )
 _YLABELS = ("position [mm]", "force [N]", "energy [mJ]")
+#: The columns of a block of samples (:meth:`ScopeRenderer.push_block`), in panel order.
+SCOPE_KEYS = tuple(key for panel in _PANELS for key, *_ in panel)
 
 
 class ScopeRenderer:
@@ -39,6 +46,11 @@ class ScopeRenderer:
         window: the time span shown [s].
         size: ``(width, height)`` of the image [px].
 
+    Attributes:
+        samples: the ticks the window holds.
+        figure, axes, lines, clock: matplotlib's objects, ``None`` until the first
+            :meth:`image`.
+
     Raises:
         ModuleNotFoundError: when matplotlib is missing, naming the extra to install.
         ValueError: on a non-positive period, window or size.
@@ -50,21 +62,76 @@ class ScopeRenderer:
             raise ValueError(f"servo_dt, window and size must be positive, got {servo_dt}, "
                              f"{window}, {size}")
         try:
-            from matplotlib.backends.backend_agg import FigureCanvasAgg
-            from matplotlib.figure import Figure
+            import matplotlib  # noqa: F401  (checked here; the figure is made when drawn)
         except ModuleNotFoundError as exc:
             raise ModuleNotFoundError(
                 "render_mode='rgb_array' draws with matplotlib: pip install "
                 "'haptic-gym[plot]'") from exc
-        self.servo_dt, self.window, self.wall_position = servo_dt, window, wall_position
+        self.servo_dt, self.window, self.size = servo_dt, window, size
         self.samples = max(2, round(window / servo_dt))
-        self.buffer: deque[tuple[float, ...]] = deque(maxlen=self.samples)
-        self.time = 0.0
+        # The ring: sample ``n`` (counting from the episode's first) in row ``n % samples``.
+        self._ring = np.zeros((self.samples, len(SCOPE_KEYS)))
+        self._pushed = 0
+        self.figure: Any = None
+        self.axes: Any = None
+        self.lines: list[list[Any]] = []
+        self.clock: Any = None
+        self.clear(title, wall_position)
+
+    def clear(self, title: str | None = None, wall_position: float | None = None) -> None:
+        """Forget the traces (new episode), with the new episode's title and wall surface.
+
+        The figure is kept; it is built again only when the wall appears or disappears."""
+        if self.figure is not None and (wall_position is None) != (self.wall_position is None):
+            self.figure = None
+        self.wall_position = wall_position
+        if title is not None:
+            self.title = title
+        self._pushed = 0
+        self.limits = [[-1.0, 1.0] for _ in _PANELS]
+        self._background = None
+
+    def push_block(self, values: np.ndarray) -> None:
+        """Record consecutive servo ticks, ``(n, len(SCOPE_KEYS))`` columns in
+        :data:`SCOPE_KEYS` order, positions absolute (the wall's is subtracted here)."""
+        values = np.asarray(values, dtype=float)
+        if values.shape[0] > self.samples:  # only the newest window can be shown
+            skipped = values.shape[0] - self.samples
+            self._pushed += skipped
+            values = values[skipped:]
+        n = values.shape[0]
+        rows = (self._pushed + np.arange(n)) % self.samples
+        self._ring[rows] = values
+        if self.wall_position is not None:
+            self._ring[rows, 0] -= self.wall_position
+        self._pushed += n
+
+    @property
+    def time(self) -> float:
+        """The time of the newest sample since the episode began [s]."""
+        return self._pushed * self.servo_dt
+
+    def push(self, info: dict[str, float]) -> None:
+        """Record one servo tick's ``info`` (positions relative to the wall surface)."""
+        self.push_block(np.array([[info[key] for key in SCOPE_KEYS]]))
+
+    def data(self) -> np.ndarray:
+        """The window's samples, oldest first, ``(min(pushed, samples), len(SCOPE_KEYS))``,
+        positions relative to the wall surface."""
+        if self._pushed <= self.samples:
+            return self._ring[: self._pushed].copy()
+        head = self._pushed % self.samples
+        return np.concatenate([self._ring[head:], self._ring[:head]])
+
+    def _build_figure(self) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
         dpi = 100
-        self.figure = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
+        self.figure = Figure(figsize=(self.size[0] / dpi, self.size[1] / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.figure)
         self.axes = self.figure.subplots(3, 1, sharex=True)
-        self.lines: list[list[Any]] = []
+        self.lines = []
         for ax, panel, ylabel in zip(self.axes, _PANELS, _YLABELS, strict=True):
             lines = [ax.plot([], [], color=colour, lw=1.2, label=label, animated=True)[0]
                      for _, label, colour, _ in panel]
@@ -72,35 +139,18 @@ class ScopeRenderer:
             ax.set_ylabel(ylabel, fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
-            ax.set_xlim(-window, 0.0)
+            ax.set_xlim(-self.window, 0.0)
         top = self.axes[0]
-        if wall_position is not None:
+        if self.wall_position is not None:
             top.axhline(0.0, color="k", lw=1.0, ls="--", label="wall surface x_w")
             top.set_ylabel("x - x_w [mm]", fontsize=8)
         for ax in self.axes:
             ax.legend(fontsize=6, loc="upper left", ncol=2)
         self.axes[-1].set_xlabel("time relative to now [s]", fontsize=8)
-        self.title = title
         self.clock = top.set_title("", fontsize=9, animated=True)
         self.figure.tight_layout()
         self.figure.subplots_adjust(top=0.93)  # room for the title, drawn each frame
-        self.limits = [[-1.0, 1.0] for _ in _PANELS]
         self._background = None
-
-    def clear(self) -> None:
-        """Forget the traces (new episode)."""
-        self.buffer.clear()
-        self.time = 0.0
-        self.limits = [[-1.0, 1.0] for _ in _PANELS]
-        self._background = None
-
-    def push(self, info: dict[str, float]) -> None:
-        """Record one servo tick's ``info`` (positions relative to the wall surface)."""
-        offset = 0.0 if self.wall_position is None else self.wall_position
-        values = [info[key] - (offset if key == "position" else 0.0)
-                  for panel in _PANELS for key, *_ in panel]
-        self.buffer.append(tuple(values))
-        self.time += self.servo_dt
 
     def _fit_limits(self, data: np.ndarray) -> bool:
         """Widen a panel's y range (by half again) when a trace leaves it; True if any did."""
@@ -124,7 +174,9 @@ class ScopeRenderer:
 
     def image(self) -> np.ndarray:
         """The scope as a ``(height, width, 3)`` uint8 image."""
-        data = np.array(self.buffer) if self.buffer else np.zeros((0, 5))
+        if self.figure is None:
+            self._build_figure()
+        data = self.data()
         if self._fit_limits(data) or self._background is None:
             for ax, limits in zip(self.axes, self.limits, strict=True):
                 ax.set_ylim(*limits)

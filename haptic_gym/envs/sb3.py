@@ -4,10 +4,19 @@ SB3 expects same-step autoreset: a finished env is reset inside ``step_wait``, i
 observation is ``infos[i]["terminal_observation"]`` and ``infos[i]["TimeLimit.truncated"]`` says
 whether the episode was cut by the time limit rather than ended by instability. The native
 vector env in ``SAME_STEP`` mode has exactly these semantics, so the adapter only re-packs.
+
+SB3 wants one ``dict`` per env per step, and building a dict of every ``info`` key for every
+env costs more than stepping the simulation. The adapter builds only what SB3 and its
+callbacks read: an empty dict for an env whose episode goes on, and, for an env whose episode
+ended, its last step's whole ``info`` (every key of the single env's, which ``VecMonitor``,
+``EvalCallback`` and the evaluation read) with ``terminal_observation`` and
+``TimeLimit.truncated``. ``info_keys`` names keys to copy into every step's dicts as well (a
+callback that logs ``cost`` each step, Safety-Gymnasium's convention).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -22,15 +31,28 @@ __all__ = ["SB3VecEnv", "make_sb3_vec_env"]
 class SB3VecEnv(VecEnv):
     """A :class:`HapticVectorEnv` (``SAME_STEP`` autoreset) seen as an SB3 ``VecEnv``.
 
+    Args:
+        venv: the native vector env.
+        info_keys: ``info`` keys to copy into every step's dicts (default none: an env's
+            dict is empty until its episode ends, then holds its last step's whole ``info``).
+
     Raises:
-        ValueError: when the vector env does not autoreset ``SAME_STEP``.
+        ValueError: when the vector env does not autoreset ``SAME_STEP``, or on an
+            ``info_keys`` entry that is not one of its info keys.
         RuntimeError: on ``step_wait`` without ``step_async``.
     """
 
-    def __init__(self, venv: HapticVectorEnv) -> None:
+    def __init__(self, venv: HapticVectorEnv, info_keys: Sequence[str] = ()) -> None:
         if venv.autoreset_mode != AutoresetMode.SAME_STEP:
             raise ValueError("SB3VecEnv needs a HapticVectorEnv with autoreset_mode SAME_STEP")
+        known = venv.info_keys
+        unknown = [key for key in info_keys if key not in known]
+        if unknown:
+            raise ValueError(f"info_keys {unknown} are not info keys of this env; choose from "
+                             f"{', '.join(known)}")
         self.venv = venv
+        #: The info keys every step's dicts carry (an ended episode's dict carries them all).
+        self.info_keys = tuple(info_keys)
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
         self._seed_next: int | list[int | None] | None = None
@@ -51,16 +73,24 @@ class SB3VecEnv(VecEnv):
         obs, rewards, terminated, truncated, infos = self.venv.step(self._actions)
         self._actions = None
         dones = terminated | truncated
-        out: list[dict[str, Any]] = []
-        for i in range(self.num_envs):
-            # A finished env's info is its last step's, which Gymnasium puts in final_info.
-            source = infos["final_info"] if dones[i] else infos
-            info = {k: v[i].item() for k, v in source.items()
-                    if not k.startswith(("_", "final"))}
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            if dones[i]:
+        out: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if self.info_keys:
+            # Each key's values over the batch as Python scalars in one call, not one .item()
+            # per env. A finished env's entry is its last step's, as the single env's is.
+            # (When every env ended, only the final info holds the step's values.)
+            source = infos if self.info_keys[0] in infos else infos["final_info"]
+            for key in self.info_keys:
+                for info, value in zip(out, source[key].tolist(), strict=True):
+                    info[key] = value
+        if dones.any():
+            final = {key: value.tolist() for key, value in infos["final_info"].items()
+                     if not key.startswith("_")}
+            for i in np.flatnonzero(dones).tolist():
+                info = out[i]
+                for key, values in final.items():
+                    info[key] = values[i]
+                info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 info["terminal_observation"] = infos["final_obs"][i]
-            out.append(info)
         return obs, rewards.astype(np.float32), dones, out
 
     def close(self) -> None:
@@ -83,15 +113,16 @@ class SB3VecEnv(VecEnv):
 
 
 def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = None,
-                     **env_kwargs: Any) -> SB3VecEnv:
-    """``gym.make_vec(env_id, num_envs)`` through the native vector env, as an SB3 ``VecEnv``."""
+                     info_keys: Sequence[str] = (), **env_kwargs: Any) -> SB3VecEnv:
+    """``gym.make_vec(env_id, num_envs)`` through the native vector env, as an SB3 ``VecEnv``
+    (``info_keys``: as :class:`SB3VecEnv`)."""
     import gymnasium as gym
 
     import haptic_gym  # noqa: F401  (registers the ids)
 
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
                         autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
-    vec = SB3VecEnv(venv.unwrapped if hasattr(venv, "unwrapped") else venv)
+    vec = SB3VecEnv(venv.unwrapped if hasattr(venv, "unwrapped") else venv, info_keys)
     if seed is not None:
         vec.seed(seed)
     return vec

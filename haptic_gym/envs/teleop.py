@@ -324,6 +324,7 @@ class TeleopVectorEnv(HapticVectorEnv):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [],
                                           "autoreset_mode": AutoresetMode.SAME_STEP}
+    info_keys: ClassVar[tuple[str, ...]] = TELEOP_INFO_KEYS
 
     def __init__(self, num_envs: int = 1, scenario: str = "wall-contact", split: str = "train",
                  architecture: str = "position-force", stabiliser: str = "none",

@@ -13,7 +13,7 @@ from haptic_gym import checks
 from haptic_gym.envs.config import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.envs.haptic_env import validate_action
-from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, decode_outputs
+from haptic_gym.task import DEFAULT_ALPHA_MAX, INFO_KEYS, RewardWeights, decode_outputs
 
 __all__ = ["HapticVectorEnv", "autoreset_mode_of"]
 
@@ -66,6 +66,8 @@ class HapticVectorEnv(VectorEnv):
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [],
                                           "autoreset_mode": AutoresetMode.SAME_STEP}
+    #: The keys of a step's ``info`` (each an array over the envs).
+    info_keys: ClassVar[tuple[str, ...]] = INFO_KEYS
 
     def __init__(self, num_envs: int = 1, scenario: str = "wall-contact", split: str = "train",
                  randomize_hand: bool = False, pc: str = "none",

@@ -35,6 +35,7 @@ import numpy as np
 import scipy.linalg
 
 from haptic_gym import checks
+from haptic_gym._blas import one_blas_thread
 from haptic_gym.sim.params import DeviceParams, HandParams
 
 __all__ = [
@@ -123,13 +124,18 @@ def zoh_discretize(a: np.ndarray, b: np.ndarray,
         servo_dt: the period [s], or an array of periods: then ``A_d`` ``(k, m, m)`` and
             ``B_d`` ``(k, m, p)``, one per period, from one stacked ``expm`` (each slice has
             the bits of its own call, many times faster than a loop of calls).
+
+    The exponential runs on one BLAS thread (:func:`haptic_gym._blas.one_blas_thread`):
+    matrices this small gain nothing from a thread pool, and on a loaded machine waking one
+    costs an episode start hundreds of milliseconds.
     """
     m, p = b.shape
     aug = np.zeros((m + p, m + p))
     aug[:m, :m] = a
     aug[:m, m:] = b
     periods = np.asarray(servo_dt, dtype=float)
-    phi = scipy.linalg.expm(aug * periods[..., None, None])
+    with one_blas_thread():
+        phi = scipy.linalg.expm(aug * periods[..., None, None])
     return phi[..., :m, :m].copy(), phi[..., :m, m:].copy()
 
 
