@@ -1,7 +1,7 @@
 """Hyperparameter sweeps on Optuna: any number of workers, on any number of machines, join one
 study through a shared storage.
 
-    python -m agents.sweep --algo {ppo,sac} --trials N --n-timesteps STEPS
+    python -m agents.sweep --algo {ppo,sac,ppo-large-batch} --trials N --n-timesteps STEPS
                            --storage PATH_OR_URL --study-name NAME
                            [--env HapticGym/Randomized-v0] [--evaluations 4]
                            [--eval-episodes 32] [--conf BASE.yml] [--summary FILE.json]
@@ -14,6 +14,8 @@ workers on several machines share. Start the same command once per worker. ``--t
 size of the whole study: the study ends with exactly that many finished (complete or pruned)
 trials, whoever ran them (a worker handed a trial beyond them records it as a surplus, never
 run, and stops). ``--env-kwargs`` sets env options for every trial (``action_repeat:10``).
+``--algo`` names a search space (:data:`SEARCH_SPACES`): an algorithm's, or
+``ppo-large-batch``, PPO's batch settings on 64 envs over the shipped agent's hyperparameters.
 
 Each trial trains for ``--n-timesteps`` env-steps on the training split with hyperparameters
 drawn from :data:`SEARCH_SPACES` (narrowed from rl-zoo3's for the budget of a 2-core machine),
@@ -49,7 +51,8 @@ from agents.train import (
     validation_callback,
 )
 
-__all__ = ["SEARCH_SPACES", "make_storage", "run_worker", "sample_ppo", "sample_sac",
+__all__ = ["SEARCH_SPACES", "SPACE_ALGOS", "make_storage", "run_worker", "sample_ppo",
+           "sample_ppo_large_batch", "sample_sac",
            "study_summary"]
 
 
@@ -99,10 +102,27 @@ def sample_sac(trial: Any) -> dict[str, Any]:
     }
 
 
-#: The search space of each algorithm: a function of an Optuna trial returning the
-#: hyperparameters that replace the base entry's.
-SEARCH_SPACES: dict[str, Callable[[Any], dict[str, Any]]] = {"ppo": sample_ppo,
-                                                               "sac": sample_sac}
+def sample_ppo_large_batch(trial: Any) -> dict[str, Any]:
+    """PPO on 64 envs: only what the batch's size changes (the rollout per env, the
+    minibatch, the epochs, the step size and the clip), the rest the base entry's (the
+    shipped agent's, ``--conf agents/hyperparams/ppo.yml``): a small sweep that asks whether a
+    batch eight times wider learns as well per decision."""
+    return {
+        "n_envs": 64,
+        "n_steps": trial.suggest_categorical("n_steps", [64, 128, 256]),
+        "batch_size": trial.suggest_categorical("batch_size", [2048, 4096, 8192]),
+        "n_epochs": trial.suggest_categorical("n_epochs", [3, 5, 10]),
+        "learning_rate": trial.suggest_float("learning_rate", 2e-4, 3e-3, log=True),
+        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+    }
+
+
+#: The search spaces: a function of an Optuna trial returning the hyperparameters that
+#: replace the base entry's, and the algorithm it trains.
+SEARCH_SPACES: dict[str, Callable[[Any], dict[str, Any]]] = {
+    "ppo": sample_ppo, "sac": sample_sac, "ppo-large-batch": sample_ppo_large_batch}
+#: The algorithm each search space trains.
+SPACE_ALGOS = {"ppo": "ppo", "sac": "sac", "ppo-large-batch": "ppo"}
 
 
 def make_storage(storage: str) -> Any:
@@ -144,9 +164,10 @@ def objective(trial: Any, algo: str, env_id: str, n_timesteps: int, evaluations:
     """
     import optuna
 
-    hyper = {**load_hyperparams(algo, env_id, conf), **SEARCH_SPACES[algo](trial)}
+    trained = SPACE_ALGOS[algo]
+    hyper = {**load_hyperparams(trained, env_id, conf), **SEARCH_SPACES[algo](trial)}
     n_envs = int(hyper.get("n_envs", 1))
-    model, venv, eval_venv = make_training(algo, env_id, hyper, seed, n_envs,
+    model, venv, eval_venv = make_training(trained, env_id, hyper, seed, n_envs,
                                            dict(env_kwargs or {}), eval_episodes, None)
     callback = validation_callback(eval_venv, None, max(1, n_timesteps // evaluations // n_envs),
                                    eval_episodes, EVAL_SEED, trial=trial,
@@ -269,14 +290,15 @@ def write_conf(path: Path, study: Any, algo: str, command: str,
     """An rl-zoo3 hyperparameter file: every env id's base entry with the best trial's
     parameters, headed by the study it came from."""
     entry = best_hyperparams(study, algo)
-    base = yaml.safe_load((conf or Path(__file__).parent / "hyperparams" / f"{algo}.yml")
+    base = yaml.safe_load((conf or Path(__file__).parent / "hyperparams"
+                           / f"{SPACE_ALGOS[algo]}.yml")
                           .read_text())
     table = {env_id: {**dict(values), **entry} for env_id, values in base.items()}
     for values in table.values():   # checks that the file will build a model
         _evaluate_string(values["policy_kwargs"])
-    header = (f"# {algo.upper()} hyperparameters from Optuna study {study.study_name!r}, best "
-              f"trial {study.best_trial.number}\n# (mean validation return "
-              f"{study.best_value:.4g}), written by:\n#   {command}\n")
+    header = (f"# {SPACE_ALGOS[algo].upper()} hyperparameters from Optuna study "
+              f"{study.study_name!r}, best trial {study.best_trial.number}\n# (mean "
+              f"validation return {study.best_value:.4g}), written by:\n#   {command}\n")
     env_kwargs = study.user_attrs.get("env_kwargs")
     if env_kwargs:
         items = " ".join(f"{k}:{v}" for k, v in env_kwargs.items())

@@ -5,10 +5,13 @@
                            [--env-kwargs action_repeat:10 ...]
 
 Hyperparameters come from ``agents/hyperparams/{algo}.yml`` (rl-zoo3's format; ``--timesteps``
-and ``--n-envs`` override it). Observations are normalised (VecNormalize, statistics saved with
-the model). Checkpoints are selected on the validation split (:func:`validation_env_kwargs`):
-the held-out test split is left to ``python -m agents.report``. ``--seeds 0 1 2 3 4`` trains one
-run per seed. TensorBoard logs, the selected and the last model and ``agent.json`` go under
+and ``--n-envs`` override it), env options from ``agents/hyperparams/env_kwargs.yml`` (each
+``--env-kwargs`` item replaces its key): with no options, ``--algo ppo`` trains the shipped
+reference agent's setup (``agents/reference/agent.json``). Observations are normalised
+(VecNormalize, statistics saved with the model). Checkpoints are selected on the validation
+split (:func:`validation_env_kwargs`): the held-out test split is left to ``python -m
+agents.report``. ``--seeds 0 1 2 3 4`` trains one run per seed. TensorBoard logs, the
+selected and the last model and ``agent.json`` go under
 ``runs/{env_id}__{algo}__{seed}__{timestamp}/`` (``tensorboard --logdir runs``).
 """
 
@@ -41,6 +44,13 @@ def load_hyperparams(algo: str, env_id: str, conf: Path | None = None) -> dict[s
     if env_id not in table:
         raise ValueError(f"{path} has no entry for {env_id}")
     return dict(table[env_id])
+
+
+def default_env_kwargs(env_id: str) -> dict[str, Any]:
+    """The env options ``env_id`` trains with unless told otherwise
+    (``agents/hyperparams/env_kwargs.yml``: the shipped agents')."""
+    table = yaml.safe_load((HYPERPARAMS / "env_kwargs.yml").read_text())
+    return dict(table.get(env_id) or {})
 
 
 def parse_env_kwargs(items: Sequence[str] | None) -> dict[str, Any]:
@@ -242,7 +252,7 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     timesteps = int(timesteps or float(hyper.get("n_timesteps", 1e5)))
     if n_envs < 1 or timesteps < 1 or eval_episodes < 1 or eval_freq < 1:
         raise ValueError("--n-envs, --timesteps, --eval-episodes and --eval-freq must be >= 1")
-    env_kwargs = dict(env_kwargs or {})
+    env_kwargs = {**default_env_kwargs(env_id), **(env_kwargs or {})}
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = out / f"{env_id.replace('/', '_')}__{algo}__{seed}__{stamp}"
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -263,8 +273,11 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
         if (chosen / name).is_file():
             shutil.copy2(chosen / name, run_dir / name)
     shutil.rmtree(run_dir / "best", ignore_errors=True)
+    # What was trained: an on-policy learner finishes its last rollout, so it may take more
+    # steps than asked (``timesteps_asked``).
     meta = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "seed": seed,
-            "timesteps": timesteps, "n_envs": n_envs, "wall_time_s": wall,
+            "timesteps": int(model.num_timesteps), "timesteps_asked": timesteps,
+            "n_envs": n_envs, "wall_time_s": wall,
             "servo_ticks_per_step": int(env_kwargs.get("action_repeat", _default_repeat(env_id))),
             "selected": {"split": "validation", "episodes": eval_episodes,
                          "eval_seed": EVAL_SEED, "step": callback.best_step,
@@ -294,7 +307,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs"))
     parser.add_argument("--conf", type=Path, help="hyperparameter file (rl-zoo3 format)")
     parser.add_argument("--env-kwargs", nargs="*", metavar="KEY:VALUE",
-                        help="env options, rl-zoo3's syntax (e.g. action_repeat:10)")
+                        help="env options, rl-zoo3's syntax (e.g. action_repeat:10), over "
+                             "agents/hyperparams/env_kwargs.yml's for the id")
     parser.add_argument("--eval-freq", type=int, default=100_000,
                         help="env-steps between validation evaluations")
     parser.add_argument("--eval-episodes", type=int, default=32,

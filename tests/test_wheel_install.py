@@ -1,8 +1,8 @@
 """The package as a user installs it: ``pip install .`` (not editable), outside the repository.
 
 The wheel carries ``haptic_gym`` alone (the repository's tools live in ``baselines/`` and
-``agents/``). In a fresh virtual environment (it sees the dependencies already installed, so
-nothing is downloaded but the build backend) the installed copy, not the repository's, is
+``agents/``). In a fresh virtual environment (it sees the dependencies the running interpreter
+sees, so nothing is downloaded but the build backend) the installed copy, not the repository's, is
 imported from a directory outside the repository; every registered id is made, single and
 vector, and run for one episode; a score card is made; and the package's numba cache is its own
 install's.
@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import site
 import subprocess
 import sys
 import textwrap
@@ -63,11 +64,28 @@ def test_a_non_editable_install_outside_the_repository_makes_and_runs_every_id(t
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy(REPO / name, source / name)
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
-                   check=True)
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
     python = venv / "bin" / "python"
+    # The dependencies are those the running interpreter sees: its own site directories
+    # (a virtual environment's, with its base's where it includes them), added after the new
+    # environment's own. ``--system-site-packages`` would give the base interpreter's, which
+    # inside a virtual environment are not the ones installed.
+    purelib = subprocess.run([str(python), "-c", "import sysconfig; "
+                              "print(sysconfig.get_paths()['purelib'])"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    seen = [*site.getsitepackages(), site.getusersitepackages()]
+    Path(purelib, "_running_interpreter.pth").write_text("".join(
+        f"import site; site.addsitedir({path!r})\n" for path in seen if Path(path).is_dir()))
+    # The wheel is built by the running interpreter's pip (its build backend in isolation, as
+    # a user's `pip install .` builds it), then installed into the new environment.
+    wheels = tmp_path / "wheels"
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet",
+                            "--wheel-dir", str(wheels), str(source)],
+                           capture_output=True, text=True, cwd=tmp_path)
+    assert build.returncode == 0, build.stderr[-3000:]
     install = subprocess.run([str(python), "-m", "pip", "install", "--no-deps", "--quiet",
-                              str(source)], capture_output=True, text=True, cwd=tmp_path)
+                              *map(str, wheels.glob("haptic_gym-*.whl"))],
+                             capture_output=True, text=True, cwd=tmp_path)
     assert install.returncode == 0, install.stderr[-3000:]
     shutil.rmtree(source)  # nothing may come from the copy it was built from
     outside = tmp_path / "elsewhere"

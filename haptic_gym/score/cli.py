@@ -12,7 +12,7 @@ from pathlib import Path
 from haptic_gym.score.card import leaderboard, load_card, markdown_card, write_card
 from haptic_gym.score.contestants import resolve
 from haptic_gym.score.protocol import PROTOCOL, get_protocol
-from haptic_gym.score.running import score
+from haptic_gym.score.running import compute_references, references_path, score
 from haptic_gym.score.teleop import (
     TELEOP_CARD_FORMAT,
     TELEOP_PROTOCOLS,
@@ -38,8 +38,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--compare", nargs="+", type=Path, metavar="CARD",
                         help="rank these cards (refused unless comparable)")
+    parser.add_argument("--write-references", action="store_true",
+                        help="play the protocol's references (random, the tuned constant) and "
+                             "write its shipped file, which every card then reads")
     args = parser.parse_args(argv)
     try:
+        if args.write_references:
+            if args.protocol in TELEOP_PROTOCOLS:
+                raise ValueError(f"--write-references is for the one-port protocols; "
+                                 f"{args.protocol} plays its references with each card")
+            protocol = get_protocol(args.protocol)
+            record = compute_references(protocol, show_progress=not args.no_progress)
+            path = references_path(protocol.name)
+            path.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+            print(f"wrote {path} in {record['seconds']} s", file=sys.stderr)
+            return 0
         if args.compare:
             raw = [json.loads((p / "card.json" if p.is_dir() else p).read_text())
                    for p in args.compare]

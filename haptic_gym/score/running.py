@@ -4,9 +4,12 @@ into cards (:func:`score`, :func:`score_many`)."""
 from __future__ import annotations
 
 import functools
+import json
 import multiprocessing
+import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -178,15 +181,87 @@ def _summarise(played: dict[str, list[dict]],
     return out
 
 
-#: The references' records per protocol, computed once per process.
+#: The references' records per protocol: read from the protocol's shipped file, or played
+#: once per process where it has none.
 _REFERENCES: dict[ScoreProtocol, dict[str, dict[str, list[dict]]]] = {}
+#: Where a protocol's shipped references live (beside its ceiling).
+REFERENCE_FOLDER = Path(__file__).resolve().parents[1] / "references"
+
+
+def references_path(protocol_name: str) -> Path:
+    """The shipped file of a protocol's lower and upper references' episodes."""
+    return REFERENCE_FOLDER / f"references-{protocol_name}.json"
+
+
+def _reference_records(protocol: ScoreProtocol, workers: int = 1,
+                       show_progress: bool = False) -> dict[str, dict[str, list[dict]]]:
+    """The lower and upper references' episode records on every id of ``protocol``, played
+    (the upper, the tuned constant, tuned first on the validation episodes)."""
+    references = [resolve(protocol.lower_reference), resolve(protocol.upper_reference)]
+    jobs = [(c, env_id) for c in references for env_id in protocol.env_ids]
+    played: dict[str, dict[str, list[dict]]] = {c.name: {} for c in references}
+    for (c, env_id), records in zip(jobs, _run(jobs, protocol, workers, show_progress),
+                                    strict=True):
+        played[c.name][env_id] = records
+    return played
+
+
+def compute_references(protocol: ScoreProtocol, show_progress: bool = False
+                       ) -> dict[str, Any]:
+    """The reference record of ``protocol`` that :func:`load_references` reads: the
+    references' episodes (every float as played, so a card made from it has the bits of one
+    made by playing them), the tuned constant's action per id, the episodes fingerprint."""
+    from haptic_gym.score.contestants import _tuned_action
+
+    started = time.perf_counter()
+    played = _reference_records(protocol, 1, show_progress)  # the tuning, cached here
+    tuned = {env_id: _tuned_action(env_id, protocol.tuning_seed, protocol.tuning_episodes)
+             for env_id in protocol.env_ids}
+    return {"protocol": protocol.name, "episodes_fingerprint": episodes_fingerprint(protocol),
+            "package_version": haptic_gym.__version__,
+            "command": f"python -m haptic_gym.score --write-references --protocol "
+                       f"{protocol.name}",
+            "seconds": round(time.perf_counter() - started, 1),
+            "tuned_actions": tuned,
+            "references": {name: {env_id: [{k: _plain(v) for k, v in r.items()}
+                                           for r in records]
+                                  for env_id, records in by_id.items()}
+                           for name, by_id in played.items()}}
+
+
+def load_references(protocol: ScoreProtocol) -> dict[str, dict[str, list[dict]]] | None:
+    """The shipped references' episodes of ``protocol``, or ``None`` when it ships none (they
+    are then played).
+
+    Raises:
+        ValueError: when the file was made for other episodes (its fingerprint is not the
+            protocol's) or other references: regenerate it with ``python -m
+            haptic_gym.score --write-references --protocol NAME``.
+    """
+    path = references_path(protocol.name)
+    if not path.is_file():
+        return None
+    record = json.loads(path.read_text())
+    again = (f"regenerate it: python -m haptic_gym.score --write-references --protocol "
+             f"{protocol.name}")
+    if record.get("episodes_fingerprint") != episodes_fingerprint(protocol):
+        raise ValueError(f"{path} was made for other episodes than protocol "
+                         f"{protocol.name!r} plays (fingerprints differ); {again}")
+    references = record["references"]
+    names = {protocol.lower_reference, protocol.upper_reference}
+    if set(references) != names or any(set(by_id) != set(protocol.env_ids)
+                                        for by_id in references.values()):
+        raise ValueError(f"{path} does not hold {sorted(names)} on every id of protocol "
+                         f"{protocol.name!r}; {again}")
+    return references
 
 
 def score_many(contestants: Sequence[Contestant | str], protocol: ScoreProtocol | str = PROTOCOL,
                workers: int = 1, show_progress: bool = False) -> list[dict[str, Any]]:
     """The cards of several contestants (each a :class:`Contestant` or a POLICY string),
-    their episodes and the references' (once per process and protocol) played as one set of
-    jobs on ``workers`` processes.
+    their episodes played as one set of jobs on ``workers`` processes. The references'
+    episodes come from the protocol's shipped file (:func:`load_references`); a protocol
+    without one plays them too, once per process.
 
     Raises:
         ValueError: on an unknown protocol, a POLICY that does not resolve, a policy whose
@@ -197,6 +272,8 @@ def score_many(contestants: Sequence[Contestant | str], protocol: ScoreProtocol 
     for contestant in resolved:
         _probe(contestant, protocol)
     jobs = [(c, env_id) for c in resolved for env_id in protocol.env_ids]
+    if protocol not in _REFERENCES and (shipped := load_references(protocol)) is not None:
+        _REFERENCES[protocol] = shipped  # a card plays only its contestants
     references = [] if protocol in _REFERENCES else [
         resolve(protocol.lower_reference), resolve(protocol.upper_reference)]
     reference_jobs = [(c, env_id) for c in references for env_id in protocol.env_ids]
