@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -58,6 +60,31 @@ def test_training_saves_a_loadable_agent(trained) -> None:
         assert (run / name).is_file()
     agent = load_agent(run)
     assert agent.meta["algo"] == algo and agent.env_id == ENV_ID
+    # What was trained is recorded: an on-policy run ends its last rollout (2 envs x 64).
+    with zipfile.ZipFile(run / "last" / "model.zip") as archive:
+        trained_steps = json.loads(archive.read("data"))["num_timesteps"]
+    assert agent.meta["timesteps"] == trained_steps >= 300
+    assert agent.meta["timesteps_asked"] == 300
+    if algo in ("ppo", "ppo_lstm"):
+        assert agent.meta["timesteps"] == 384
+    # The id's default env options (agents/hyperparams/env_kwargs.yml), as trained.
+    assert agent.meta["env_kwargs"] == {"action_repeat": 10, "history": 4}
+    assert agent.meta["servo_ticks_per_step"] == 10
+
+
+@pytest.mark.parametrize("folder", ["agents/reference", "agents/teleop/ppo-seed0"])
+def test_the_default_training_setup_is_the_shipped_agent_s(folder) -> None:
+    from agents.train import default_env_kwargs, load_hyperparams
+
+    meta = json.loads((Path(__file__).resolve().parents[1] / folder / "agent.json").read_text())
+    default = load_hyperparams(meta["algo"], meta["env_id"])
+    shipped = dict(meta["hyperparams"])
+    # The budget the agent was trained for (its command's --timesteps) is the default's.
+    assert float(default.pop("n_timesteps")) == meta["timesteps"]
+    shipped.pop("n_timesteps")
+    assert {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
+            for k, v in default.items()} == shipped
+    assert default_env_kwargs(meta["env_id"]) == meta["env_kwargs"]
 
 
 def test_reloaded_agent_reproduces_its_evaluation_exactly(trained) -> None:
@@ -83,12 +110,14 @@ def test_numpy_export_matches_sb3_actions(trained) -> None:
     path = run / "policy_numpy.npz"
     policy.save(path)
     loaded = NumpyPolicy.load(path)
-    env = HapticEnv(scenario="active-display")
+    env = HapticEnv(scenario="active-display", **agent.env_kwargs)
     obs, _ = env.reset(seed=0)
     for _ in range(500):
         expected, _ = agent.predict(obs, deterministic=True)
         np.testing.assert_allclose(loaded(obs), expected, atol=1e-5)
-        obs, *_ = env.step(expected)
+        obs, _, terminated, truncated, _ = env.step(expected)
+        if terminated or truncated:
+            break
 
 
 def test_the_shipped_reference_s_numpy_export_is_its_model_s() -> None:
