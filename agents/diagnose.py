@@ -4,14 +4,16 @@
                               [--evaluations 10] [--out agents/diagnosis] [--runs DIR]
                               [--workers 2]
 
-Each variant (:data:`VARIANTS`) is the shipped tuned configuration with one change (an env
-option or a hyperparameter), trained on the same budget of **servo ticks** (simulated
-interaction time: with ``action_repeat=k`` an agent step is k ticks) for each seed, and
-evaluated at the same tick counts on the same 32 validation episodes ``agents.train`` selects
-checkpoints on. The table gives, per variant, the validation return at the budget and at its
-peak (mean and spread over seeds) and the curve's shape; the constant damper tuned on those
-episodes and the hindsight best constant per episode are drawn as lines (the latter an oracle).
-``--out`` receives ``diagnosis.json`` (every curve), ``diagnosis.md`` and ``diagnosis.png``.
+Each variant (:data:`VARIANTS`) is the former tuned configuration (``agents/hyperparams/
+{algo}_diagnosis.yml``: the tuned files as they were when the diagnosis ran, before the study
+was rerun at a decision every 5 ms) with one change (an env option or a hyperparameter),
+trained on the same budget of **servo ticks** (simulated interaction time: with
+``action_repeat=k`` an agent step is k ticks) for each seed, and evaluated at the same tick
+counts on the same 32 validation episodes ``agents.train`` selects checkpoints on. The table
+gives, per variant, the validation return at the budget and at its peak (mean and spread over
+seeds) and the curve's shape; the constant damper tuned on those episodes and the hindsight
+best constant per episode are drawn as lines (the latter an oracle). ``--out`` receives
+``diagnosis.json`` (every curve), ``diagnosis.md`` and ``diagnosis.png``.
 The held-out test split is never touched.
 """
 
@@ -42,7 +44,7 @@ class Variant:
 
     Attributes:
         algo: ``ppo`` or ``sac``.
-        change: what differs from the shipped tuned configuration, in words.
+        change: what differs from the former tuned configuration, in words.
         overrides: hyperparameter entries replaced.
         env_kwargs: env options (``action_repeat``, ``history``).
     """
@@ -64,16 +66,16 @@ def _gamma(value: float) -> dict[str, Any]:
             "normalize": f"{{'norm_obs': True, 'norm_reward': True, 'gamma': {value}}}"}
 
 
-#: The experiments. ``ppo`` and ``sac`` are the shipped tuned files (``*_tuned.yml``): 2 kHz
+#: The experiments. ``ppo`` and ``sac`` are the former tuned files (``*_diagnosis.yml``): 2 kHz
 #: decisions, a discount of 0.99 (PPO: a horizon of 1 / (1 - 0.99) = 100 ticks, 50 ms) or
 #: 0.999 (SAC: 0.5 s). The rest change one thing each.
 VARIANTS: dict[str, Variant] = {
-    "ppo": Variant("ppo", "the shipped tuned PPO: a decision every tick, gamma 0.99 (50 ms)"),
+    "ppo": Variant("ppo", "the former tuned PPO: a decision every tick, gamma 0.99 (50 ms)"),
     "ppo-gamma-0.999": Variant("ppo", "gamma 0.999 per tick (0.5 s)", _gamma(0.999)),
     "ppo-repeat-10": Variant("ppo", "action_repeat 10 (a decision every 5 ms; gamma 0.99 per "
                              "decision: 0.5 s)", env_kwargs={"action_repeat": 10}),
     "ppo-repeat-10-gamma-0.9": Variant(
-        "ppo", "action_repeat 10 with gamma 0.9 per decision (the shipped 50 ms horizon)",
+        "ppo", "action_repeat 10 with gamma 0.9 per decision (the former 50 ms horizon)",
         _gamma(0.9), {"action_repeat": 10}),
     "ppo-repeat-10-gamma-0.995": Variant(
         "ppo", "action_repeat 10 with gamma 0.995 per decision (1 s)", _gamma(0.995),
@@ -93,7 +95,7 @@ VARIANTS: dict[str, Variant] = {
     "ppo-repeat-10-lr-linear": Variant(
         "ppo", "action_repeat 10 with the learning rate decayed linearly to 0",
         {"learning_rate": "lin_0.00013957246437983146"}, {"action_repeat": 10}),
-    "sac": Variant("sac", "the shipped tuned SAC: a decision every tick, gamma 0.999 (0.5 s)"),
+    "sac": Variant("sac", "the former tuned SAC: a decision every tick, gamma 0.999 (0.5 s)"),
     "sac-repeat-10": Variant("sac", "action_repeat 10 (gamma 0.999 per decision: 5 s)",
                              env_kwargs={"action_repeat": 10}),
     "sac-repeat-10-gamma-0.99": Variant(
@@ -118,7 +120,7 @@ def run_variant(job: tuple[str, int, int, int, str]) -> dict[str, Any]:
     run_dir = train(variant.algo, ENV_ID, steps, seed, out=Path(runs) / name,
                     env_kwargs=dict(variant.env_kwargs), eval_freq=max(1, steps // evaluations),
                     eval_episodes=32, progress_bar=False,
-                    conf=HYPERPARAMS / f"{variant.algo}_tuned.yml", overrides=variant.overrides)
+                    conf=HYPERPARAMS / f"{variant.algo}_diagnosis.yml", overrides=variant.overrides)
     with np.load(run_dir / "evaluations.npz") as log:
         ticks = (log["timesteps"] * repeat).tolist()
         returns = log["results"].mean(axis=1).tolist()

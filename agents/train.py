@@ -235,9 +235,10 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     The run folder's ``model.zip`` and ``obs_normalization.npz`` are the checkpoint with the
     best mean validation return (evaluated every ``eval_freq`` env-steps and at the end on the
     same ``eval_episodes`` episodes); ``last/`` holds the final model. ``agent.json`` says which.
-    ``overrides`` replace entries of the hyperparameter file (the diagnosis's one change). The
-    budget and ``eval_freq`` count agent steps; with ``action_repeat`` each is that many servo
-    ticks (``servo_ticks`` in ``agent.json``).
+    ``overrides`` replace entries of the hyperparameter file (the diagnosis's one change).
+    ``env_kwargs`` are the env options exactly; ``None`` (the default) takes the id's
+    (:func:`default_env_kwargs`). The budget and ``eval_freq`` count agent steps; with
+    ``action_repeat`` each is that many servo ticks (``servo_ticks`` in ``agent.json``).
 
     Raises:
         ValueError: on an unknown algorithm or env id, or a non-positive budget.
@@ -252,7 +253,7 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     timesteps = int(timesteps or float(hyper.get("n_timesteps", 1e5)))
     if n_envs < 1 or timesteps < 1 or eval_episodes < 1 or eval_freq < 1:
         raise ValueError("--n-envs, --timesteps, --eval-episodes and --eval-freq must be >= 1")
-    env_kwargs = {**default_env_kwargs(env_id), **(env_kwargs or {})}
+    env_kwargs = default_env_kwargs(env_id) if env_kwargs is None else dict(env_kwargs)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     run_dir = out / f"{env_id.replace('/', '_')}__{algo}__{seed}__{stamp}"
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -324,7 +325,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         torch.set_num_threads(args.threads)
     try:
-        env_kwargs = parse_env_kwargs(args.env_kwargs)
+        # The id's default options, each --env-kwargs item replacing its key.
+        env_kwargs = {**default_env_kwargs(args.env), **parse_env_kwargs(args.env_kwargs)}
         for seed in args.seeds or [args.seed]:
             run_dir = train(args.algo, args.env, args.timesteps, seed, args.n_envs, args.out,
                             env_kwargs=env_kwargs, eval_freq=args.eval_freq,

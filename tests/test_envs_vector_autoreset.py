@@ -103,6 +103,18 @@ def test_next_step_discards_the_step_after_an_episode_ends() -> None:
 def test_an_unknown_autoreset_mode_is_refused() -> None:
     with pytest.raises(ValueError, match="autoreset_mode"):
         HapticVectorEnv(num_envs=2, autoreset_mode="sometimes")
+    with pytest.raises(ValueError, match="autoreset_mode"):
+        HapticVectorEnv(num_envs=2, autoreset_mode=1)
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+def test_every_string_form_of_a_mode_names_it(mode) -> None:
+    # The enum's value ("NextStep"), its name ("NEXT_STEP", as Gymnasium's docs write it),
+    # lower case and with a hyphen: one mode, on both tasks' vector envs.
+    forms = (mode, mode.value, mode.name, mode.name.lower(), mode.name.lower().replace("_", "-"))
+    for form in forms:
+        assert HapticVectorEnv(num_envs=1, autoreset_mode=form).autoreset_mode is mode, form
+        assert TeleopVectorEnv(num_envs=1, autoreset_mode=form).autoreset_mode is mode, form
 
 
 def _wrapped(env: gym.vector.VectorEnv, mode: AutoresetMode) -> gym.vector.VectorEnv:

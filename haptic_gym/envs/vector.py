@@ -19,19 +19,22 @@ __all__ = ["HapticVectorEnv", "autoreset_mode_of"]
 
 
 def autoreset_mode_of(value: AutoresetMode | str) -> AutoresetMode:
-    """``value`` as one of Gymnasium's autoreset modes.
+    """``value`` as one of Gymnasium's autoreset modes: the enum, its value (``"NextStep"``)
+    or its name in any case, with ``_`` or ``-`` (``"NEXT_STEP"``, ``"next_step"``,
+    ``"next-step"``).
 
     Raises:
         ValueError: naming the modes, on anything else.
     """
-    try:
-        mode = AutoresetMode(value)
-    except ValueError:
-        mode = None
-    if not isinstance(mode, AutoresetMode):
-        raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]}, "
-                         f"got {value!r}")
-    return mode
+    if isinstance(value, AutoresetMode):
+        return value
+    if isinstance(value, str):
+        for mode in AutoresetMode:
+            if value in (mode.value, mode.name) or \
+                    value.upper().replace("-", "_") == mode.name:
+                return mode
+    raise ValueError(f"autoreset_mode must be one of {[m.value for m in AutoresetMode]} "
+                     f"(or their names, {[m.name for m in AutoresetMode]}), got {value!r}")
 
 
 class HapticVectorEnv(VectorEnv):
