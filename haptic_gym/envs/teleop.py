@@ -199,6 +199,10 @@ class TeleopEnv(gym.Env):
     the same bits.
 
     ## Action Space
+    **A step is one decision**: the action held for ``action_repeat`` servo samples of
+    0.5 ms (default 10: a decision every 5 ms). Training budgets and the episode's length in
+    steps count decisions; the reward and its terms in ``info`` sum the step's samples.
+
     ``Box(-1, 1, (2,), float32)``: ``[a_m, a_s]``, each mapped to a damping ``alpha =
     alpha_max (1e4^((a+1)/2) - 1) / (1e4 - 1)`` N s/m (the one-port env's map: 0 at -1,
     ``alpha_max`` at 1), held for ``action_repeat`` servo samples (default 10: 5 ms). Finite
