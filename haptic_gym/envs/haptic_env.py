@@ -74,11 +74,11 @@ class HapticEnv(gym.Env):
     and the two give the same bits.
 
     ## Action Space
-    **A step is one decision**: the action held for ``action_repeat`` servo ticks of
-    ``dT`` = 0.5 ms (one tick, the default; 10 ticks, 5 ms, for the shipped agents and
-    ``python -m agents.train``). Training budgets, ``agent.json``'s ``timesteps`` and the
-    episode's length in steps count decisions; the reward and the reward terms in ``info``
-    sum the step's ticks.
+    **A step is one decision**: the action held for ``action_repeat`` servo ticks of ``dT``
+    (0.5 ms at 2 kHz; 1 ms for the active-wall probe): one tick by default, 10 (5 ms) for the
+    shipped agents and ``python -m agents.train``. Training budgets, ``agent.json``'s
+    ``timesteps`` and the episode's length in steps count decisions; the reward and the reward
+    terms in ``info`` sum the step's ticks.
 
     ``Box(-1, 1, (1,), float32)``: ``alpha = alpha_max (1e4^((a+1)/2) - 1) / (1e4 - 1)`` N s/m,
     logarithmic over four decades, 0 at ``a = -1`` (no damping), ``alpha_max`` (default 1000) at
