@@ -2,6 +2,7 @@
 
     python -m tools.bench_training [--before REV] [--decisions N] [--load 2]
                                    [--json PATH] [--readme README.md]
+    python -m tools.bench_training --compare-runs LABEL=GLOB ... [--readme README.md]
 
 The peer is this repository at ``--before`` (default :data:`BEFORE`, the commit before the
 throughput work), checked out into a temporary worktree; the same measurements run on it and on
@@ -22,15 +23,22 @@ the case a shared workstation is in). Measured:
   the shipped agent's hyperparameters, 10 ticks a decision, 4 frames), the large batch of
   ``agents/hyperparams/ppo_large_batch.yml`` at 64 envs and at 256 (there with 64 steps a
   rollout per env, the same rollout of 16,384 decisions), and 8 envs through SB3's
-  ``make_vec_env`` and ``DummyVecEnv``.
+  ``make_vec_env`` and ``DummyVecEnv``; and sb3-contrib's RecurrentPPO
+  (``agents/hyperparams/ppo_lstm.yml``, one frame, 16,384 decisions) after only.
 
 A rate is of one run on a noisy machine: compare the ratios within a run.
+
+``--compare-runs`` reads training runs instead (``agents.train`` folders, a glob per label):
+their validation returns (the same 32 episodes at every evaluation) at equal decisions, mean
+and spread over seeds, the selected checkpoint's return and the wall time per run; it is how
+a setup is shown to learn as well per decision as another (the ``training-compare`` block).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import glob
 import json
 import os
 import subprocess
@@ -90,12 +98,12 @@ _TRAIN = textwrap.dedent("""
     import torch
     torch.set_num_threads(1)
     from agents.train import build_model, load_hyperparams, make_training
-    conf, overrides, n_envs, decisions, vec, env_kwargs = (
+    conf, overrides, n_envs, decisions, vec, env_kwargs, algo = (
         sys.argv[1], json.loads(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), sys.argv[5],
-        json.loads(sys.argv[6]))
-    hyper = {**load_hyperparams("ppo", "HapticGym/Randomized-v0", Path(conf)), **overrides}
+        json.loads(sys.argv[6]), sys.argv[7])
+    hyper = {**load_hyperparams(algo, "HapticGym/Randomized-v0", Path(conf)), **overrides}
     if vec == "native":
-        model, venv, _ = make_training("ppo", "HapticGym/Randomized-v0", hyper, 0, n_envs,
+        model, venv, _ = make_training(algo, "HapticGym/Randomized-v0", hyper, 0, n_envs,
                                        env_kwargs, 1, None)
         inner = model.env
         while not hasattr(inner, "core"):
@@ -153,6 +161,10 @@ def setups(decisions: int) -> list[dict]:
         {"label": "shipped, 8 envs, make_vec_env + DummyVecEnv",
          "conf": "agents/hyperparams/ppo_tuned.yml", "overrides": {}, "n_envs": 8,
          "vec": "dummy"},
+        {"label": "RecurrentPPO (LSTM 64), 8 envs, native", "algo": "ppo_lstm",
+         "conf": "agents/hyperparams/ppo_lstm.yml", "overrides": {}, "n_envs": 8,
+         "vec": "native", "after_only": True, "env_kwargs": {"action_repeat": 10, "history": 1},
+         "decisions": 16_384},
     ]
 
 
@@ -210,9 +222,12 @@ def measure(roots: dict[str, Path], decisions: int, load: int) -> dict:
                     conf = setup["conf"]
                     if name == "after" and conf.endswith("ppo_tuned.yml"):
                         conf = "agents/hyperparams/ppo.yml"  # the same values, now the default
-                    row[name] = _child(root, _TRAIN, conf, json.dumps(setup["overrides"]),
-                                       str(setup["n_envs"]), str(decisions), setup["vec"],
-                                       json.dumps(SHIPPED_ENV_KWARGS))
+                    row[name] = _child(
+                        root, _TRAIN, conf, json.dumps(setup["overrides"]),
+                        str(setup["n_envs"]), str(min(decisions, setup.get("decisions",
+                                                                            decisions))),
+                        setup["vec"], json.dumps(setup.get("env_kwargs", SHIPPED_ENV_KWARGS)),
+                        setup.get("algo", "ppo"))
                 rows["training"].append(row)
         result["conditions"][condition] = rows
     return result
@@ -254,6 +269,63 @@ def report(result: dict, before: str) -> str:
     return "\n".join(lines)
 
 
+def compare_runs(groups: dict[str, list[Path]]) -> dict:
+    """Per label: the runs' validation curves (decisions, mean return over the 32 episodes),
+    their selected returns and wall times."""
+    import numpy as np
+
+    out = {}
+    for label, runs in groups.items():
+        curves, selected, walls, decisions = [], [], [], None
+        for run in sorted(runs):
+            with np.load(run / "evaluations.npz") as log:
+                steps, returns = log["timesteps"], log["results"].mean(axis=1)
+            meta = json.loads((run / "agent.json").read_text())
+            # Evaluations every 100k decisions (a rollout may overshoot the mark), then one at
+            # the end of training (-1 here).
+            marks = np.round(steps / 1e5).astype(int) * 100_000
+            if len(marks) > 1 and marks[-1] == marks[-2]:
+                marks[-1] = -1
+            decisions = marks if decisions is None else decisions
+            if not np.array_equal(marks, decisions):
+                raise ValueError(f"{run}: evaluated at other decisions than the label's first")
+            curves.append(returns.tolist())
+            selected.append(float(meta["selected"]["mean_return"]))
+            walls.append(float(meta["wall_time_s"]))
+        out[label] = {"runs": [str(r) for r in sorted(runs)], "decisions": decisions.tolist(),
+                      "curves": curves, "selected": selected, "wall_time_s": walls,
+                      "n_envs": meta["n_envs"]}
+    return out
+
+
+def compare_report(result: dict, command: str) -> str:
+    """The ``training-compare`` block (``command``: the one that wrote it)."""
+    import numpy as np
+
+    labels = list(result)
+    lines = ["Validation return (the same 32 episodes at every evaluation) at equal decisions, "
+             f"mean ± std over seeds (`{command}`; each run's validation curve and "
+             "`agent.json` are shipped there, from `python -m agents.train --algo ppo --seeds "
+             "0 1 2 --threads 1`, and the same with `--conf "
+             "agents/hyperparams/ppo_large_batch.yml`):", "",
+             "| decisions | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
+    decisions = result[labels[0]]["decisions"]
+    for i, mark in enumerate(decisions):
+        cells = []
+        for label in labels:
+            values = np.array([c[i] for c in result[label]["curves"]])
+            cells.append(f"{values.mean():.1f} ± {values.std():.1f}")
+        lines.append(f"| {'end of training' if mark < 0 else f'{mark:,}'} | "
+                     + " | ".join(cells) + " |")
+    selected = [np.array(result[label]["selected"]) for label in labels]
+    lines.append("| selected (best evaluation) | " + " | ".join(
+        f"{v.mean():.1f} ± {v.std():.1f}" for v in selected) + " |")
+    lines.append("| wall time per run [s] | " + " | ".join(
+        f"{np.mean(result[label]['wall_time_s']):.0f} ({result[label]['n_envs']} envs)"
+        for label in labels) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.bench_training", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -262,8 +334,34 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="decisions each training setup learns for")
     parser.add_argument("--load", type=int, default=2, help="busy processes when loaded")
     parser.add_argument("--json", type=Path, help="write the measurements here")
-    parser.add_argument("--readme", type=Path, help="replace the training-bench block")
+    parser.add_argument("--readme", type=Path, help="replace the training-bench block (or, "
+                        "with --compare-runs, the training-compare block)")
+    parser.add_argument("--compare-runs", nargs="+", metavar="LABEL=GLOB",
+                        help="compare training runs' validation curves instead")
     args = parser.parse_args(argv)
+    if args.compare_runs:
+        groups = {}
+        for item in args.compare_runs:
+            label, sep, pattern = item.partition("=")
+            runs = [Path(p) for p in sorted(glob.glob(pattern)) if Path(p, "agent.json").is_file()]
+            if not sep or not runs:
+                print(f"error: {item!r} is not LABEL=GLOB naming run folders", file=sys.stderr)
+                return 2
+            groups[label] = runs
+        try:
+            compared = compare_runs(groups)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        command = "python -m tools.bench_training --compare-runs " + " ".join(
+            f"'{item}'" for item in args.compare_runs)
+        text = compare_report(compared, command)
+        print(text)
+        if args.json:
+            args.json.write_text(json.dumps(compared, indent=1) + "\n")
+        if args.readme:
+            replace_block(args.readme, "training-compare", text)
+        return 0
     if args.decisions < 16_384 or args.load < 1:
         print("error: --decisions must be >= 16384 (one large-batch rollout) and --load >= 1",
               file=sys.stderr)

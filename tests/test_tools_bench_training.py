@@ -1,0 +1,49 @@
+"""The training comparison reads runs as ``agents.train`` writes them: curves at equal
+decisions over seeds, the end of training apart, runs evaluated elsewhere refused."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tools import bench_training
+
+
+def _run(folder: Path, steps: list[int], returns: list[float], selected: float,
+         wall: float, n_envs: int) -> Path:
+    folder.mkdir(parents=True)
+    results = np.repeat(np.array(returns)[:, None], 32, axis=1)
+    results[:, 0] += 1.0  # the curve is the mean over the 32 episodes
+    results[:, 1] -= 1.0
+    np.savez(folder / "evaluations.npz", timesteps=np.array(steps), results=results)
+    (folder / "agent.json").write_text(json.dumps(
+        {"selected": {"mean_return": selected}, "wall_time_s": wall, "n_envs": n_envs}))
+    return folder
+
+
+def test_curves_are_compared_at_equal_decisions(tmp_path) -> None:
+    a = [_run(tmp_path / "a" / f"s{i}", [99_968, 199_936, 204_800], [-3.0 - i, -2.0, -1.0],
+              -1.0 - i, 10.0 * (i + 1), 64) for i in range(2)]
+    b = [_run(tmp_path / "b" / "s0", [100_000, 200_000, 204_800], [-5.0, -4.0, -4.5], -4.0,
+              50.0, 8)]
+    result = bench_training.compare_runs({"A": a, "B": b})
+    assert result["A"]["decisions"] == [100_000, 200_000, -1]  # the end of training apart
+    text = bench_training.compare_report(result, "the command")
+    rows = [line for line in text.splitlines() if line.startswith("| ")]
+    assert rows[1] == "| 100,000 | -3.5 ± 0.5 | -5.0 ± 0.0 |"
+    assert rows[3] == "| end of training | -1.0 ± 0.0 | -4.5 ± 0.0 |"
+    assert rows[4] == "| selected (best evaluation) | -1.5 ± 0.5 | -4.0 ± 0.0 |"
+    assert rows[5] == "| wall time per run [s] | 15 (64 envs) | 50 (8 envs) |"
+    assert "`the command`" in text
+
+
+def test_runs_evaluated_at_other_decisions_are_refused(tmp_path, capsys) -> None:
+    a = _run(tmp_path / "a" / "s0", [100_000, 200_000], [-2.0, -1.0], -1.0, 1.0, 8)
+    b = _run(tmp_path / "a" / "s1", [50_000, 100_000], [-2.0, -1.0], -1.0, 1.0, 8)
+    with pytest.raises(ValueError, match="other decisions"):
+        bench_training.compare_runs({"A": [a, b]})
+    assert bench_training.main(["--compare-runs", f"A={tmp_path}/nothing/*"]) == 2
+    assert "LABEL=GLOB" in capsys.readouterr().err
