@@ -448,17 +448,21 @@ def _single_env_evaluate(name: str, env_kwargs: dict, make_policy: Callable, see
 
 def scoring_times(specs: Sequence[str] = SCORING_POLICIES, rounds: int = 1) -> dict:
     """Seconds to score each policy under protocol v1 (its episodes, then the whole card) with
-    the batched evaluation and with the single-env loop, alternating, in one process; the
-    references are played first, once, as a scoring run plays them once. Each pair's cards
-    must be the same card (checked), so the two time the same work."""
+    the batched evaluation and with the single-env loop, alternating, in one process (the
+    references read from the protocol's shipped file, once). Each pair's cards must be the
+    same card (checked), so the two time the same work. Then, in fresh interpreters, the wall
+    time of the command a user runs, ``python -m haptic_gym.score agents/reference``, under
+    v1 and under v2 (imports, the compiled kernels' load and the episodes fingerprint
+    included)."""
     from unittest import mock
 
     from haptic_gym import score as scoring
 
-    # v1, the protocol these measurements were first made under (its 100 episodes in all).
+    # v1, the protocol these measurements were first made under.
     protocol = scoring.get_protocol("v1")
-    scoring.score_many([scoring.resolve("random")], protocol)  # references, compiled kernels
-    out = {}
+    scoring.score_many([scoring.resolve("constant:-1")], protocol)  # compiled kernels, refs
+    out: dict = {"episodes": sum(len(protocol.seeds(e)) for e in protocol.env_ids),
+                 "policies": {}}
     for spec in specs:
         contestant = scoring.resolve(spec)
         jobs = [(contestant, env_id) for env_id in protocol.env_ids]
@@ -480,28 +484,41 @@ def scoring_times(specs: Sequence[str] = SCORING_POLICIES, rounds: int = 1) -> d
                                                                           sort_keys=True)
         if not same:
             raise RuntimeError(f"{spec}: the batched card differs from the single loop's")
-        out[spec] = {mode: {part: float(np.median(v)) for part, v in parts.items()}
-                     for mode, parts in times.items()}
+        out["policies"][spec] = {mode: {part: float(np.median(v)) for part, v in parts.items()}
+                                 for mode, parts in times.items()}
+    out["command"] = {}
+    for name in ("v1", "v2"):
+        started = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "haptic_gym.score", "agents/reference",
+                        "--protocol", name, "--no-progress"], check=True, cwd=_REPO,
+                       capture_output=True)
+        out["command"][name] = time.perf_counter() - started
     return out
 
 
 def scoring_report(times: dict) -> str:
-    """The ``scoring-bench`` block: per policy, single-env loop against batched evaluation."""
-    lines = ["Scoring one policy under protocol v1 (100 held-out episodes, references "
-             "played once beforehand), the single-env loop against the batched evaluation, "
-             "in one run (`python -m tools.bench --scoring --readme README.md`; the same "
-             "card both ways, checked):", "",
+    """The ``scoring-bench`` block: per policy, single-env loop against batched evaluation,
+    and the scoring command's wall time."""
+    lines = [f"Scoring one policy under protocol v1 ({times['episodes']} held-out episodes; "
+             "the references read from the protocol's shipped file), the single-env loop "
+             "against the batched evaluation, in one run (`python -m tools.bench --scoring "
+             "--readme README.md`; the same card both ways, checked):", "",
              "| policy | episodes: single loop [s] | episodes: batched [s] | ratio | "
              "card: single loop [s] | card: batched [s] | ratio |",
              "|---|---|---|---|---|---|---|"]
-    for spec, modes in times.items():
+    for spec, modes in times["policies"].items():
         single, batched = modes["single"], modes["batched"]
         lines.append(f"| `{spec}` | {single['episodes']:.1f} | {batched['episodes']:.1f} | "
                      f"{single['episodes'] / batched['episodes']:.1f} | "
                      f"{single['card']:.1f} | {batched['card']:.1f} | "
                      f"{single['card'] / batched['card']:.1f} |")
     lines += ["", "A card's time beyond its episodes is the statistics (rliable's stratified "
-                  "bootstrap, 2000 replications of every interval), the same both ways."]
+                  "bootstrap, 2000 replications of every interval), the same both ways. The "
+                  "whole command, `python -m haptic_gym.score agents/reference`, in a fresh "
+                  "interpreter (imports, the compiled kernels' load and the episodes "
+                  "fingerprint included; only the agent's episodes played): "
+                  + "; ".join(f"{name} {seconds:.1f} s"
+                              for name, seconds in times["command"].items()) + "."]
     return "\n".join(lines)
 
 
