@@ -122,3 +122,12 @@ def test_a_mutant_inside_a_postponed_annotation_is_equivalent_and_no_other_is() 
     # Without postponed annotations, a def evaluates them: not equivalent.
     evaluated = source.split("\n", 1)[1]
     assert not mutation.in_annotation(evaluated, (1, 17), (1, 18))
+
+
+def test_a_session_of_some_modules_mutates_those_alone() -> None:
+    text = mutation.config_text(1, mutation.TELEOP_MODULES)
+    assert 'module-path = ["haptic_gym/sim/channel.py", "haptic_gym/sim/teleop.py", ' \
+           '"haptic_gym/teleop.py", "haptic_gym/envs/teleop.py"]' in text
+    assert set(mutation.TELEOP_MODULES) <= set(mutation.MODULES)
+    with pytest.raises(ValueError, match="modules must be some of"):
+        mutation.config_text(1, ["sim/moon"])

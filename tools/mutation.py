@@ -40,7 +40,10 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: The law modules mutated, by their paths in the package without ``.py``.
 MODULES = ("sim/plant", "sim/friction", "sim/passivity", "sim/laws/builtin", "sim/virtual_env",
-           "sim/tick", "task")
+           "sim/tick", "task", "sim/channel", "sim/teleop", "teleop", "envs/teleop")
+#: The two-port code (the teleoperation task's model, channel, task and env): a session of
+#: its own (``init --modules``), its report in the reproducing guide's ``mutation-teleop``.
+TELEOP_MODULES = ("sim/channel", "sim/teleop", "teleop", "envs/teleop")
 
 #: The fast tests of each module, the most pointed first (a mutant is killed at the first
 #: failure). None start a subprocess: the mutated sources are this checkout's.
@@ -63,6 +66,12 @@ TESTS: dict[str, tuple[str, ...]] = {
     "task": ("test_sim_laws_properties.py", "test_sim_virtual_env.py", "test_task.py",
              "test_sim_virtual_env_rendered.py", "test_envs_core.py",
              "test_envs_action_repeat.py", "test_metrics.py"),
+    "sim/channel": ("test_sim_channel.py", "test_sim_teleop_pinned.py", "test_sim_teleop.py"),
+    "sim/teleop": ("test_sim_teleop_pinned.py", "test_sim_teleop.py", "test_teleop_pinned.py",
+                   "test_envs_teleop.py"),
+    "teleop": ("test_teleop_pinned.py", "test_envs_teleop.py", "test_sim_teleop_pinned.py",
+               "test_score_teleop.py"),
+    "envs/teleop": ("test_teleop_pinned.py", "test_envs_teleop.py", "test_score_teleop.py"),
 }
 
 #: Seconds a mutant's tests may take before cosmic-ray counts it killed by timeout (a mutant
@@ -78,16 +87,21 @@ def worker_urls(workers: int) -> list[str]:
     return [f"http://localhost:{WORKER_PORT + i}" for i in range(workers)]
 
 
-def config_text(workers: int = 1) -> str:
-    """cosmic-ray's configuration (TOML): the local distributor for one worker, its HTTP
-    distributor over :func:`worker_urls` for more.
+def config_text(workers: int = 1, modules: Sequence[str] | None = None) -> str:
+    """cosmic-ray's configuration (TOML) over ``modules`` (default :data:`MODULES`): the
+    local distributor for one worker, its HTTP distributor over :func:`worker_urls` for
+    more.
 
     Raises:
-        ValueError: when ``workers`` is below 1.
+        ValueError: when ``workers`` is below 1, or on a module not in :data:`MODULES`.
     """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    paths = ", ".join(f'"haptic_gym/{m}.py"' for m in MODULES)
+    modules = MODULES if modules is None else tuple(modules)
+    unknown = [m for m in modules if m not in MODULES]
+    if unknown or not modules:
+        raise ValueError(f"modules must be some of {', '.join(MODULES)}, got {unknown}")
+    paths = ", ".join(f'"haptic_gym/{m}.py"' for m in modules)
     text = (f'[cosmic-ray]\nmodule-path = [{paths}]\ntimeout = {TIMEOUT}\n'
             f'excluded-modules = []\ntest-command = "{sys.executable} -m tools.mutation '
             f'test"\n\n[cosmic-ray.distributor]\n')
@@ -110,16 +124,17 @@ def _source(module_path) -> str:
     return (path if path.is_absolute() else ROOT / path).read_text()
 
 
-def init(session: Path, per_module: int, seed: int, workers: int = 1) -> dict[str, int]:
-    """Write the configuration (for ``workers`` workers) and the session, then keep a seeded
-    sample of each module's mutants (the others are marked skipped); returns the sampled count
-    per module."""
+def init(session: Path, per_module: int, seed: int, workers: int = 1,
+         modules: Sequence[str] | None = None) -> dict[str, int]:
+    """Write the configuration (for ``workers`` workers, over ``modules``) and the session,
+    then keep a seeded sample of each module's mutants (the others are marked skipped);
+    returns the sampled count per module."""
     from cosmic_ray.work_db import WorkDB, use_db
     from cosmic_ray.work_item import WorkerOutcome, WorkResult
 
     session.mkdir(parents=True, exist_ok=True)
     config, db = session / "cosmic-ray.toml", session / "session.sqlite"
-    config.write_text(config_text(workers))
+    config.write_text(config_text(workers, modules))
     db.unlink(missing_ok=True)
     subprocess.run(["cosmic-ray", "init", str(config), str(db)], check=True, cwd=ROOT)
     rng = random.Random(seed)
@@ -325,6 +340,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--json", type=Path)
     parser.add_argument("--readme", type=Path, help="with report: replace the README's "
                         "mutation block")
+    parser.add_argument("--modules", nargs="+",
+                        help="with init: the modules to mutate (default all; the two-port "
+                             "code: " + " ".join(TELEOP_MODULES) + ")")
+    parser.add_argument("--block", default="mutation", help="with report and --readme: the "
+                        "block to replace (mutation-teleop for the two-port session)")
     args = parser.parse_args(argv)
     if args.command == "test":
         return run_tests()
@@ -337,7 +357,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             if value < 1:
                 print(f"error: {option} must be >= 1", file=sys.stderr)
                 return 2
-        print(json.dumps(init(args.session, args.per_module, args.seed, args.workers)))
+        try:
+            kept = init(args.session, args.per_module, args.seed, args.workers, args.modules)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        print(json.dumps(kept))
         return 0
     if args.command == "rerun":
         print(f"{rerun(args.session)} mutants to test again: run exec")
@@ -353,7 +378,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.readme:
         from baselines.reporting import replace_block
 
-        replace_block(args.readme, "mutation", text)
+        replace_block(args.readme, args.block, text)
     return 0
 
 
