@@ -245,6 +245,13 @@ def steps() -> tuple[Step, ...]:
              ("mutation",), (), code=("tools/mutation.py", *_SIMULATOR, "haptic_gym/task.py"),
              group="reference", manual=True,
              cost="about an hour on 2 workers: the reproducing guide's commands"),
+        Step("mutation-teleop", ("tools.mutation", "report", "--session", "../mutation-teleop",
+                                 "--block", "mutation-teleop", "--readme", "README.md"),
+             ("mutation-teleop",), (),
+             code=("tools/mutation.py", "haptic_gym/sim/channel.py", "haptic_gym/sim/teleop.py",
+                   "haptic_gym/teleop.py", "haptic_gym/envs/teleop.py"),
+             group="reference", manual=True,
+             cost="about half an hour on one worker: the reproducing guide's commands"),
     )
 
 
