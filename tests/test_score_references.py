@@ -110,3 +110,30 @@ def test_the_shipped_v2_references_are_what_playing_them_gives() -> None:
     assert [r["return"] for r in random_records] == [
         r["return"] for r in record["references"]["random"]["HapticGym/WallContact-v0"]]
     assert np.isfinite([r["return"] for r in random_records]).all()
+
+
+#: The one-port cards whose first episodes are replayed: the seed paper's laws, a successor,
+#: a damping form, the classical adaptive controller and the shipped reference agent.
+ONE_PORT_CARDS = ("none", "zero", "model", "model-free", "energy-tank", "zero-damping-form",
+                  "identify-then-damp", "reference")
+
+
+@pytest.mark.parametrize("name", ONE_PORT_CARDS)
+def test_a_shipped_one_port_card_s_first_episodes_replay(name) -> None:
+    """Seed 0 of each id, played again as its card's controller, gives the card's return and
+    every metric (a card keeps 12 digits; CPUs of another kind differ in the last of them)."""
+    root = running.REFERENCE_FOLDER.parents[1]
+    card = json.loads((root / "baselines/results/cards" / name / "card.json").read_text())
+    protocol = PROTOCOLS[card["protocol"]["name"]]
+    controller = card["controller"]
+    contestant = resolve(controller["source"], controller["env_kwargs"], controller["name"])
+    for env_id in protocol.env_ids:
+        shipped = next(e for e in card["episodes"] if e["env_id"] == env_id)
+        replayed = evaluate_policy(
+            contestant.name, env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
+            lambda env, e=env_id: contestant.make_policy(env, e, protocol), [shipped["seed"]],
+            env_id)[0]
+        assert replayed["stability"] == shipped["stability"], env_id
+        for key, value in shipped.items():
+            if isinstance(value, float):
+                assert replayed[key] == pytest.approx(value, rel=1e-9, abs=1e-15), (env_id, key)
