@@ -143,3 +143,34 @@ def test_tdpn_leaves_its_observer_at_zero_wherever_it_cut_an_unsaturated_force()
         cut += int(acted.sum())
         np.testing.assert_allclose(records[acted, FIELD[port]], 0.0, atol=1e-15)
     assert cut > 20
+
+
+def test_the_slave_senses_the_kelvin_voigt_contact_force_of_its_true_state():
+    """``F_e = K (x_w - x_s) - B x_s'`` inside the wall (``x_s < x_w``), 0 outside, read at each
+    sample from the slave's true position and velocity (a damped wall, so the damper's sign
+    shows)."""
+    wall = RemoteWall(stiffness=4000.0, damping=3.0)
+    hand = HandParams()
+    steps = 800
+    batch = teleop.teleop_batch(1, steps, PHANTOM, hand, DT)
+    channel = ChannelParams(10, 0, 0.0)
+    teleop.start(batch, 0, architecture="position-force", stabiliser="none",
+                 gains=TeleopGains(), master=PHANTOM, hand=hand, slave=SLAVE_PHANTOM,
+                 wall=wall, forward_channel=channel, backward_channel=channel,
+                 intent_velocity=np.full(steps, -0.28), start_position=0.004, servo_dt=DT,
+                 rng=np.random.default_rng(0))
+    inside = 0
+    for _ in range(steps):
+        x, v = batch.slave[0, 0], batch.slave[0, 1]
+        record = batch.run(np.zeros((1, 2)), 1)[0, 0]
+        expected = wall.stiffness * (wall.wall_position - x) - wall.damping * v \
+            if x < wall.wall_position else 0.0
+        inside += x < wall.wall_position and abs(v) > 1e-3
+        assert record[FIELD["contact_force"]] == pytest.approx(expected, rel=1e-12, abs=1e-15)
+    assert inside > 20  # in the wall and moving: the damper's term is tested
+
+
+@pytest.mark.parametrize("rate", [False, True, "0.1", None, float("nan"), 1.0, -0.1])
+def test_a_loss_rate_that_is_not_a_probability_is_refused_by_name(rate):
+    with pytest.raises(ValueError, match="loss_rate"):
+        ChannelParams(0, 0, rate)

@@ -82,6 +82,12 @@ def test_each_observation_feature_is_the_last_sample_s_value_over_its_unit() -> 
         "last action a_s": action[1],
     }
     assert set(expected) == set(TELEOP_FEATURES)
+    # And the step's info, from the same sample.
+    info = env.step(np.array(action))[4]
+    last = env.logged_records()[-1]
+    assert info["drift"] == last[FIELD["master_position"]] - last[FIELD["slave_position"]]
+    assert info["slave_force"] == last[FIELD["slave_force"]]
+    assert info["network_energy"] == last[FIELD["network_energy"]]
     for i, name in enumerate(TELEOP_FEATURES):
         value = np.float32(np.clip(expected[name], -OBS_BOUND, OBS_BOUND))
         assert obs[i] == pytest.approx(value, rel=1e-6, abs=1e-7), name

@@ -303,7 +303,7 @@ def markdown(result: dict) -> str:
              "| module | mutants | sampled | run | killed (by numba refusing it) | timed out "
              "| survived (equivalent) | kill rate | kill rate without time-outs |",
              "|---|---|---|---|---|---|---|---|---|"]
-    for module in MODULES:
+    for module in [m for m in MODULES if m in result["mutants"]]:  # the session's modules
         row = result["modules"].get(module, {"run": 0, "killed": 0, "killed_by_compiler": 0,
                                              "killed_by_timeout": 0, "survived": 0,
                                              "equivalent": 0,
