@@ -522,7 +522,7 @@ def scoring_report(times: dict) -> str:
     return "\n".join(lines)
 
 
-def _publish(args: argparse.Namespace, result: dict, text: str, block: str) -> None:
+def publish(args: argparse.Namespace, result: dict, text: str, block: str) -> None:
     """Print a measurement's table; write its JSON (``--json``) and its block (``--readme``)."""
     print(text)
     if args.json:
@@ -568,15 +568,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     if args.scoring:
         times = scoring_times()
-        _publish(args, times, scoring_report(times), "scoring-bench")
+        publish(args, times, scoring_report(times), "scoring-bench")
         return 0
     if args.teleop:
         teleop = teleop_throughput(args.seconds, args.rounds)
-        _publish(args, teleop, teleop_report(teleop), "teleop-bench")
+        publish(args, teleop, teleop_report(teleop), "teleop-bench")
         return 0
     if args.fractional_delay:
         delay = fractional_delay(args.seconds, args.rounds)
-        _publish(args, delay, fractional_delay_report(delay), "delay-bench")
+        publish(args, delay, fractional_delay_report(delay), "delay-bench")
         return 0
     result = run(args.seconds, rounds=args.rounds)
     result["stepping"] = {"num_envs": 1024,
@@ -587,7 +587,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result["scaling"] = scaling(args.scaling, args.seconds)
     if args.main_job:
         result["main_job_baselines_seconds"] = main_job_time()
-    _publish(args, result, report(result), "bench")
+    publish(args, result, report(result), "bench")
     return 0
 
 

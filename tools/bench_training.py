@@ -48,7 +48,7 @@ import textwrap
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from baselines.reporting import replace_block
+from tools.bench import publish
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The commit before the throughput work: the peer.
@@ -355,12 +355,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         command = "python -m tools.bench_training --compare-runs " + " ".join(
             f"'{item}'" for item in args.compare_runs)
-        text = compare_report(compared, command)
-        print(text)
-        if args.json:
-            args.json.write_text(json.dumps(compared, indent=1) + "\n")
-        if args.readme:
-            replace_block(args.readme, "training-compare", text)
+        publish(args, compared, compare_report(compared, command), "training-compare")
         return 0
     if args.decisions < 16_384 or args.load < 1:
         print("error: --decisions must be >= 16384 (one large-batch rollout) and --load >= 1",
@@ -369,12 +364,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     with worktree(args.before) as old:
         result = measure({"before": old, "after": ROOT}, args.decisions, args.load)
     result["before"] = args.before
-    text = report(result, args.before)
-    print(text)
-    if args.json:
-        args.json.write_text(json.dumps(result, indent=1) + "\n")
-    if args.readme:
-        replace_block(args.readme, "training-bench", text)
+    publish(args, result, report(result, args.before), "training-bench")
     return 0
 
 
