@@ -34,6 +34,9 @@ _SCRIPT = textwrap.dedent("""
 
     out = {"file": haptic_gym.__file__, "cache": str(_compile_cache.cache_root()),
            "ids": {}}
+    # The shipped references travel with the package (the v2 card reads them).
+    from haptic_gym.score import get_protocol, running
+    out["references"] = running.load_references(get_protocol("v2")) is not None
     for env_id in haptic_gym.ENV_IDS:
         env = gym.make(env_id)
         obs, _ = env.reset(seed=0)
@@ -103,6 +106,7 @@ def test_a_non_editable_install_outside_the_repository_makes_and_runs_every_id(t
     assert venv.resolve() in Path(out["cache"]).resolve().parents
     assert set(out["ids"]) == set(haptic_gym.ENV_IDS)
     assert np.isfinite(out["score"])
+    assert out["references"]
     for env_id, result in out["ids"].items():
         assert result["steps"] > 0 and result["finite"], env_id
         assert result["vector_shape"][0] == 2, env_id
