@@ -258,6 +258,21 @@ def test_an_unrendered_rgb_array_env_draws_nothing_and_keeps_its_figure() -> Non
     assert applied.get_ydata()[-1] == pytest.approx(infos[-1]["applied_force"])
     assert pc.get_ydata()[-1] == pytest.approx(infos[-1]["pc_force"])
     assert len(position.get_ydata()) == scope.samples
+    # A step longer than the window (700 ticks against 500): the window is its newest ticks,
+    # oldest first, whatever row of the ring the step began on.
+    long = gym.make("HapticGym/WallContact-v0", render_mode="rgb_array", action_repeat=700)
+    long.unwrapped.log_ticks()
+    long.reset(seed=0)
+    long.step(np.array([-0.5], dtype=np.float32))
+    for _ in range(2):
+        long.step(np.array([-0.5], dtype=np.float32))
+        long.render()
+        shown = long.unwrapped._renderer
+        logged = long.unwrapped.logged_rollout()["position"][:, 0]
+        assert np.ptp(logged[-shown.samples:]) > 1e-3  # the device moves in the window
+        np.testing.assert_allclose(shown.data()[:, 0], logged[-shown.samples:] - wall,
+                                   rtol=0, atol=1e-15)
+        assert shown.time == pytest.approx(len(logged) * long.unwrapped.servo_dt)
     env.reset(seed=1)  # a new episode: the traces are forgotten, the figure kept
     assert scope.time == 0.0 and len(scope.data()) == 0
     env.render()

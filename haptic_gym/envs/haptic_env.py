@@ -278,8 +278,8 @@ class HapticEnv(gym.Env):
         ticks_taken, ring = self._record_bytes, self._scope_ticks
         n, size = int(self.core.ticks[0]), ring.shape[0]
         start = self._scope_pushed % size
-        if n > size:  # only the newest window is kept
-            ring[:] = np.roll(ticks_taken[n - size : n], start, axis=0)
+        if n > size:  # only the newest window is kept, its first tick in row (pushed + n)
+            ring[:] = np.roll(ticks_taken[n - size : n], (start + n) % size, axis=0)
         elif start + n <= size:
             ring[start : start + n] = ticks_taken[:n]
         else:
@@ -303,10 +303,8 @@ class HapticEnv(gym.Env):
                    "applied_force": ticks["applied_force"],
                    "observed_energy": ticks["observed_energy"],
                    "model_reference": ticks["model_reference"]}
-        skipped = self._scope_pushed - self._scope_flushed - pending
-        if skipped:  # ticks that left the window unseen: only the clock needs them
-            renderer.push_block(np.zeros((skipped, len(SCOPE_KEYS))))
-        renderer.push_block(np.column_stack([columns[key] for key in SCOPE_KEYS]))
+        renderer.push_block(np.column_stack([columns[key] for key in SCOPE_KEYS]),
+                            elapsed=self._scope_pushed - self._scope_flushed)
         self._scope_flushed = self._scope_pushed
 
     def log_ticks(self, enabled: bool = True) -> None:

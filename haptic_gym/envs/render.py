@@ -91,14 +91,19 @@ class ScopeRenderer:
         self.limits = [[-1.0, 1.0] for _ in _PANELS]
         self._background = None
 
-    def push_block(self, values: np.ndarray) -> None:
+    def push_block(self, values: np.ndarray, elapsed: int | None = None) -> None:
         """Record consecutive servo ticks, ``(n, len(SCOPE_KEYS))`` columns in
-        :data:`SCOPE_KEYS` order, positions absolute (the wall's is subtracted here)."""
+        :data:`SCOPE_KEYS` order, positions absolute (the wall's is subtracted here): the last
+        ``n`` of ``elapsed`` ticks (default ``n``), the earlier ones gone unseen (the clock
+        still counts them)."""
         values = np.asarray(values, dtype=float)
-        if values.shape[0] > self.samples:  # only the newest window can be shown
-            skipped = values.shape[0] - self.samples
-            self._pushed += skipped
-            values = values[skipped:]
+        elapsed = values.shape[0] if elapsed is None else elapsed
+        if elapsed < values.shape[0]:
+            raise ValueError(f"elapsed ({elapsed}) must cover the {values.shape[0]} ticks given")
+        # Only the newest window can be shown.
+        skipped = max(elapsed - self.samples, elapsed - values.shape[0])
+        self._pushed += skipped
+        values = values[values.shape[0] - (elapsed - skipped):]
         n = values.shape[0]
         rows = (self._pushed + np.arange(n)) % self.samples
         self._ring[rows] = values
