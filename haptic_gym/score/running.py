@@ -193,16 +193,18 @@ def references_path(protocol_name: str) -> Path:
     return REFERENCE_FOLDER / f"references-{protocol_name}.json"
 
 
-def _reference_records(protocol: ScoreProtocol, workers: int = 1,
-                       show_progress: bool = False) -> dict[str, dict[str, list[dict]]]:
-    """The lower and upper references' episode records on every id of ``protocol``, played
-    (the upper, the tuned constant, tuned first on the validation episodes)."""
+def _reference_jobs(protocol: ScoreProtocol) -> list[tuple[Contestant, str]]:
+    """The (reference, env id) jobs that play the protocol's lower and upper references."""
     references = [resolve(protocol.lower_reference), resolve(protocol.upper_reference)]
-    jobs = [(c, env_id) for c in references for env_id in protocol.env_ids]
-    played: dict[str, dict[str, list[dict]]] = {c.name: {} for c in references}
-    for (c, env_id), records in zip(jobs, _run(jobs, protocol, workers, show_progress),
-                                    strict=True):
-        played[c.name][env_id] = records
+    return [(c, env_id) for c in references for env_id in protocol.env_ids]
+
+
+def _by_reference(jobs: list[tuple[Contestant, str]],
+                  results: Sequence[list[dict]]) -> dict[str, dict[str, list[dict]]]:
+    """``{reference: {env_id: records}}`` of the played reference jobs."""
+    played: dict[str, dict[str, list[dict]]] = {}
+    for (c, env_id), records in zip(jobs, results, strict=True):
+        played.setdefault(c.name, {})[env_id] = records
     return played
 
 
@@ -214,7 +216,8 @@ def compute_references(protocol: ScoreProtocol, show_progress: bool = False
     from haptic_gym.score.contestants import _tuned_action
 
     started = time.perf_counter()
-    played = _reference_records(protocol, 1, show_progress)  # the tuning, cached here
+    jobs = _reference_jobs(protocol)
+    played = _by_reference(jobs, _run(jobs, protocol, 1, show_progress))  # tuned here, cached
     tuned = {env_id: _tuned_action(env_id, protocol.tuning_seed, protocol.tuning_episodes)
              for env_id in protocol.env_ids}
     return {"protocol": protocol.name, "episodes_fingerprint": episodes_fingerprint(protocol),
@@ -274,15 +277,10 @@ def score_many(contestants: Sequence[Contestant | str], protocol: ScoreProtocol 
     jobs = [(c, env_id) for c in resolved for env_id in protocol.env_ids]
     if protocol not in _REFERENCES and (shipped := load_references(protocol)) is not None:
         _REFERENCES[protocol] = shipped  # a card plays only its contestants
-    references = [] if protocol in _REFERENCES else [
-        resolve(protocol.lower_reference), resolve(protocol.upper_reference)]
-    reference_jobs = [(c, env_id) for c in references for env_id in protocol.env_ids]
+    reference_jobs = [] if protocol in _REFERENCES else _reference_jobs(protocol)
     results = _run(jobs + reference_jobs, protocol, workers, show_progress)
-    if references:
-        played_references: dict[str, dict[str, list[dict]]] = {c.name: {} for c in references}
-        for (c, env_id), records in zip(reference_jobs, results[len(jobs):], strict=True):
-            played_references[c.name][env_id] = records
-        _REFERENCES[protocol] = played_references
+    if reference_jobs:
+        _REFERENCES[protocol] = _by_reference(reference_jobs, results[len(jobs):])
     cards = []
     for i, contestant in enumerate(resolved):
         mine = results[i * len(protocol.env_ids):(i + 1) * len(protocol.env_ids)]
