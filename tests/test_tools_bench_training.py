@@ -24,6 +24,16 @@ def _run(folder: Path, steps: list[int], returns: list[float], selected: float,
     return folder
 
 
+REFERENCES = {"tuned-constant": [-4.0, -2.0, -3.0, -100.0], "tuned_action": -0.1,
+              "hindsight-constant": [-1.0, -1.0, -2.0, -50.0]}
+
+
+@pytest.fixture(autouse=True)
+def _no_simulation(monkeypatch):
+    # The trivial policies' episodes are the simulator's; here, worked numbers.
+    monkeypatch.setattr(bench_training, "_validation_references", lambda: REFERENCES)
+
+
 def test_curves_are_compared_at_equal_decisions(tmp_path) -> None:
     a = [_run(tmp_path / "a" / f"s{i}", [99_968, 199_936, 204_800], [-3.0 - i, -2.0, -1.0],
               -1.0 - i, 10.0 * (i + 1), 64) for i in range(2)]
@@ -36,8 +46,14 @@ def test_curves_are_compared_at_equal_decisions(tmp_path) -> None:
     assert rows[1] == "| 100,000 | -3.5 ± 0.5 | -5.0 ± 0.0 |"
     assert rows[3] == "| end of training | -1.0 ± 0.0 | -4.5 ± 0.0 |"
     assert rows[4] == "| selected (best evaluation) | -1.5 ± 0.5 | -4.0 ± 0.0 |"
-    assert rows[5] == "| wall time per run [s] | 15 (64 envs) | 50 (8 envs) |"
+    # Each seed's selected evaluation is its best (A: the last, -1; B: the second, -4): its 32
+    # episodes are that value, one of them 1 above and one 1 below, so their IQM is it.
+    assert rows[5] == "| selected, IQM of its 32 episodes (mean over seeds) | -1.0 | -4.0 |"
+    assert rows[6] == "| wall time per run [s] | 15 (64 envs) | 50 (8 envs) |"
     assert "`the command`" in text
+    # The trivial policies on the same episodes, by mean and IQM (of four: the middle two).
+    assert "(action -0.1, chosen on these very episodes) -27.2 (IQM -3.5)" in text
+    assert "an oracle, -13.5 (IQM -1.5)" in text
 
 
 def test_runs_evaluated_at_other_decisions_are_refused(tmp_path, capsys) -> None:

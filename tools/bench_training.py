@@ -274,9 +274,9 @@ def compare_runs(groups: dict[str, list[Path]]) -> dict:
     their selected returns and wall times."""
     import numpy as np
 
-    out = {}
+    out: dict = {"references": _validation_references()}
     for label, runs in groups.items():
-        curves, selected, walls, decisions = [], [], [], None
+        curves, selected, walls, episodes, decisions = [], [], [], [], None
         for run in sorted(runs):
             with np.load(run / "evaluations.npz") as log:
                 steps, returns = log["timesteps"], log["results"].mean(axis=1)
@@ -291,18 +291,53 @@ def compare_runs(groups: dict[str, list[Path]]) -> dict:
                 raise ValueError(f"{run}: evaluated at other decisions than the label's first")
             curves.append(returns.tolist())
             selected.append(float(meta["selected"]["mean_return"]))
+            # The selected evaluation's 32 episodes, for their IQM.
+            best = int(np.argmax(returns))
+            with np.load(run / "evaluations.npz") as log:
+                episodes.append(log["results"][best].tolist())
             walls.append(float(meta["wall_time_s"]))
         out[label] = {"runs": [str(r) for r in sorted(runs)], "decisions": decisions.tolist(),
                       "curves": curves, "selected": selected, "wall_time_s": walls,
+                      "selected_episodes": episodes,
                       "n_envs": meta["n_envs"]}
     return out
+
+
+def _validation_references() -> dict:
+    """The trivial policies on the 32 validation episodes every evaluation replays (seeds
+    ``EVAL_SEED ..``, the validation split; a constant's return does not depend on the action
+    repeat but for rounding): per episode, the constant of the grid best on their mean (the
+    tuned constant, chosen on these same episodes) and each episode's best constant in
+    hindsight (an oracle)."""
+    import numpy as np
+
+    from agents.train import EVAL_SEED, validation_env_kwargs
+    from haptic_gym.evaluation import constant_returns
+    from haptic_gym.policies import CONSTANT_GRID
+
+    kwargs = validation_env_kwargs(ENV_ID, {**haptic_gym_env_kwargs(ENV_ID),
+                                            **SHIPPED_ENV_KWARGS})
+    returns = constant_returns(kwargs, CONSTANT_GRID, range(EVAL_SEED, EVAL_SEED + 32))
+    tuned = int(np.argmax(returns.mean(axis=1)))
+    return {"tuned-constant": returns[tuned].tolist(), "tuned_action": CONSTANT_GRID[tuned],
+            "hindsight-constant": returns.max(axis=0).tolist()}
+
+
+def haptic_gym_env_kwargs(env_id: str) -> dict:
+    """The registered id's constructor kwargs."""
+    import haptic_gym
+
+    return dict(haptic_gym.ENV_IDS[env_id])
 
 
 def compare_report(result: dict, command: str) -> str:
     """The ``training-compare`` block (``command``: the one that wrote it)."""
     import numpy as np
 
-    labels = list(result)
+    from haptic_gym.statistics import iqm
+
+    references = result["references"]
+    labels = [label for label in result if label != "references"]
     lines = ["Validation return (the same 32 episodes at every evaluation) at equal decisions, "
              f"mean ± std over seeds (`{command}`; each run's validation curve and "
              "`agent.json` are shipped there, from `python -m agents.train --algo ppo --seeds "
@@ -320,9 +355,19 @@ def compare_report(result: dict, command: str) -> str:
     selected = [np.array(result[label]["selected"]) for label in labels]
     lines.append("| selected (best evaluation) | " + " | ".join(
         f"{v.mean():.1f} ± {v.std():.1f}" for v in selected) + " |")
+    lines.append("| selected, IQM of its 32 episodes (mean over seeds) | " + " | ".join(
+        f"{np.mean([iqm(np.array(e))[0] for e in result[label]['selected_episodes']]):.1f}"
+        for label in labels) + " |")
     lines.append("| wall time per run [s] | " + " | ".join(
         f"{np.mean(result[label]['wall_time_s']):.0f} ({result[label]['n_envs']} envs)"
         for label in labels) + " |")
+    tuned, hindsight = (np.array(references[k]) for k in ("tuned-constant",
+                                                           "hindsight-constant"))
+    lines += ["", f"On the same 32 episodes, the trivial policies: the constant damper best on "
+              f"their mean (action {references['tuned_action']:g}, chosen on these very "
+              f"episodes) {tuned.mean():.1f} (IQM {iqm(tuned)[0]:.1f}); each episode's best "
+              f"constant in hindsight, an oracle, {hindsight.mean():.1f} (IQM "
+              f"{iqm(hindsight)[0]:.1f})."]
     return "\n".join(lines)
 
 
