@@ -34,7 +34,8 @@ def test_the_force_action_env_passes_gymnasium_and_sb3_checkers(env_id: str) -> 
 def test_force_action_vector_env_is_bit_identical_to_single_envs() -> None:
     env_id, num_envs, seed, steps = "HapticGym/Randomized-v0", 3, 5, 5200
     actions = np.random.default_rng(2).uniform(-0.3, 0.6, (steps, num_envs, 1)).astype(np.float32)
-    venv = gym.make_vec(env_id, num_envs=num_envs, action_type="force")
+    venv = gym.make_vec(env_id, num_envs=num_envs, action_type="force",
+                        autoreset_mode="SameStep")
     v_obs, _ = venv.reset(seed=seed)
     history, rewards, ended = [v_obs], [], False
     for t in range(steps):

@@ -118,7 +118,8 @@ def test_an_episodes_return_does_not_depend_on_the_repeat_but_for_rounding() -> 
 def test_vector_env_with_repeat_is_bit_identical_to_single_envs(env_id: str) -> None:
     num_envs, seed, repeat, steps = 3, 11, 8, 700
     actions = np.random.default_rng(1).uniform(-1, 0.2, (steps, num_envs, 1)).astype(np.float32)
-    venv = gym.make_vec(env_id, num_envs=num_envs, action_repeat=repeat)
+    venv = gym.make_vec(env_id, num_envs=num_envs, action_repeat=repeat,
+                        autoreset_mode="SameStep")
     v_obs, _ = venv.reset(seed=seed)
     history, rewards, dones = [v_obs], [], []
     for t in range(steps):

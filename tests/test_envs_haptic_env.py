@@ -75,7 +75,8 @@ def test_vector_env_is_bit_identical_to_single_envs_across_autoreset(env_id: str
     num_envs, seed = 3, 11
     rng = np.random.default_rng(1)
     actions = rng.uniform(-1, 0.2, (steps, num_envs, 1)).astype(np.float32)
-    venv = gym.make_vec(env_id, num_envs=num_envs, pc=pc)
+    # Same-step autoreset: the single env below is reset on the step its episode ends.
+    venv = gym.make_vec(env_id, num_envs=num_envs, pc=pc, autoreset_mode="SameStep")
     v_obs, _ = venv.reset(seed=seed)
     v_obs_hist, v_rew, v_done = [v_obs], [], []
     for t in range(steps):
@@ -99,7 +100,7 @@ def test_vector_env_is_bit_identical_to_single_envs_across_autoreset(env_id: str
 def test_vector_env_same_step_autoreset_reports_final_observation() -> None:
     # final_obs must be the terminal observation: the one a single env with the same seed and
     # actions returns on its last step (and not the reset observation the vector env returns).
-    venv = gym.make_vec("HapticGym/ActiveDisplay-v0", num_envs=2)
+    venv = gym.make_vec("HapticGym/ActiveDisplay-v0", num_envs=2, autoreset_mode="SameStep")
     single = gym.make("HapticGym/ActiveDisplay-v0")
     venv.reset(seed=0)
     single.reset(seed=0)
@@ -434,8 +435,10 @@ def test_one_env_vector_env_matches_a_row_of_a_larger_one_including_info(options
     # env 0 agrees, info included (an autoreset must not overwrite the step's info values).
     steps = 5400
     actions = np.random.default_rng(0).uniform(-1, 0.3, (steps, 2, 1)).astype(np.float32)
-    one = gym.make_vec("HapticGym/Randomized-v0", num_envs=1, **options)
-    two = gym.make_vec("HapticGym/Randomized-v0", num_envs=2, **options)
+    one = gym.make_vec("HapticGym/Randomized-v0", num_envs=1, autoreset_mode="SameStep",
+                       **options)
+    two = gym.make_vec("HapticGym/Randomized-v0", num_envs=2, autoreset_mode="SameStep",
+                       **options)
     obs_1, _ = one.reset(seed=7)
     obs_2, _ = two.reset(seed=7)
     np.testing.assert_array_equal(obs_1[0], obs_2[0])

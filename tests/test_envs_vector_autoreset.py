@@ -154,6 +154,21 @@ def test_gymnasiums_vector_wrappers_run_on_it_as_on_sync_vector_env() -> None:
     assert episodes >= NUM_ENVS
 
 
+@pytest.mark.parametrize("env_id", [*haptic_gym.ENV_IDS, *haptic_gym.TELEOP_ENV_IDS])
+def test_the_first_loop_a_researcher_writes_runs_on_every_id_without_options(env_id) -> None:
+    # Gymnasium's default autoreset (NEXT_STEP) is the native vector env's default too, so its
+    # observation wrappers (which refuse any other mode) take every id as it comes.
+    envs = vector_wrappers.NormalizeObservation(vector_wrappers.RecordEpisodeStatistics(
+        gym.make_vec(env_id, 4, vectorization_mode="vector_entry_point")))
+    assert envs.unwrapped.autoreset_mode is AutoresetMode.NEXT_STEP
+    assert envs.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    obs, _ = envs.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = envs.step(envs.action_space.sample())
+    assert obs.shape == envs.observation_space.shape and np.isfinite(obs).all()
+    envs.close()
+
+
 def test_record_episode_statistics_with_autoreset_disabled() -> None:
     # Not compared with SyncVectorEnv here: its reset pops "reset_mask" from the options the
     # wrapper passes down, so the wrapper then zeroes every row's statistics (Gymnasium

@@ -217,7 +217,8 @@ def test_fractional_delay_vector_env_is_bit_identical_to_single_envs() -> None:
     env_id, num_envs, seed, steps = "HapticGym/Randomized-v0", 3, 7, 5200
     tau = 0.3 * 5e-4
     actions = np.random.default_rng(3).uniform(-1, 0.2, (steps, num_envs, 1)).astype(np.float32)
-    venv = gym.make_vec(env_id, num_envs=num_envs, computation_delay=tau)
+    venv = gym.make_vec(env_id, num_envs=num_envs, computation_delay=tau,
+                        autoreset_mode="SameStep")
     v_obs, _ = venv.reset(seed=seed)
     history, rewards, ended = [v_obs], [], False
     for t in range(steps):

@@ -46,10 +46,14 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.vector import AutoresetMode
 
 import haptic_gym  # noqa: F401  (registers the ids)
 from baselines.reporting import replace_block
 from haptic_gym.envs.teleop import DEFAULT_ACTION_REPEAT
+
+#: The native vector envs are timed with same-step autoreset, as SB3 drives them.
+SAME_STEP = AutoresetMode.SAME_STEP
 
 ENV_ID = "HapticGym/WallContact-v0"
 
@@ -129,9 +133,9 @@ def run(seconds: float, vector_sizes: Sequence[int] = (1, 64, 1024), rounds: int
     result["single"] = single
     for n in vector_sizes:
         envs = {
-            "haptic_native": gym.make_vec(ENV_ID, num_envs=n,
+            "haptic_native": gym.make_vec(ENV_ID, num_envs=n, autoreset_mode=SAME_STEP,
                                           vectorization_mode="vector_entry_point"),
-            "haptic_native_damped": gym.make_vec(ENV_ID, num_envs=n,
+            "haptic_native_damped": gym.make_vec(ENV_ID, num_envs=n, autoreset_mode=SAME_STEP,
                                                  vectorization_mode="vector_entry_point"),
             "CartPoleVectorEnv": gym.make_vec("CartPole-v1", num_envs=n,
                                               vectorization_mode="vector_entry_point"),
@@ -174,9 +178,10 @@ def fractional_delay(seconds: float, rounds: int,
                              seconds, rounds)
         result["rows"].append({"envs": 1, "action": label, **rates})
         for n in vector_sizes:
-            envs = {"whole": gym.make_vec(ENV_ID, num_envs=n,
+            envs = {"whole": gym.make_vec(ENV_ID, num_envs=n, autoreset_mode=SAME_STEP,
                                           vectorization_mode="vector_entry_point"),
                     "fractional": gym.make_vec(ENV_ID, num_envs=n, computation_delay=tau,
+                                               autoreset_mode=SAME_STEP,
                                                vectorization_mode="vector_entry_point")}
             rates = _interleaved({k: vector_env_stepper(e, action) for k, e in envs.items()},
                                  seconds, rounds)
@@ -208,7 +213,7 @@ def teleop_throughput(seconds: float, rounds: int,
     result["rows"].append({"envs": 1, **rates})
     for n in vector_sizes:
         envs = {i: gym.make_vec(i, num_envs=n, vectorization_mode="vector_entry_point",
-                                **kwargs) for i in actions}
+                                autoreset_mode=SAME_STEP, **kwargs) for i in actions}
         rates = _interleaved({i: vector_env_stepper(e, actions[i]) for i, e in envs.items()},
                              seconds, rounds)
         for e in envs.values():
@@ -280,8 +285,8 @@ _THREADS = textwrap.dedent("""
                                    env)
 
     n, seconds, rounds = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
-    threads = HapticVectorEnv(num_envs=n)
-    prange = HapticVectorEnv(num_envs=n)
+    threads = HapticVectorEnv(num_envs=n, autoreset_mode="SameStep")
+    prange = HapticVectorEnv(num_envs=n, autoreset_mode="SameStep")
     core = prange.core
     core._chunk_args = [(core.loop, core.task, core.params, core.state, core.episodes,
                          core.actions, core._observation_rows, core.outputs, core.records,
@@ -304,12 +309,13 @@ _SCALING = textwrap.dedent("""
             return int(f.read().split()[1]) * 4096
 
     n, seconds = int(sys.argv[1]), float(sys.argv[2])
-    warm = HapticVectorEnv(num_envs=256, scenario="randomized")  # compiled before measuring
+    # compiled before measuring
+    warm = HapticVectorEnv(num_envs=256, scenario="randomized", autoreset_mode="SameStep")
     warm.reset(seed=0)
     warm.step(np.zeros((256, 1), dtype=np.float32))
     del warm
     before = resident()
-    envs = HapticVectorEnv(num_envs=n, scenario="randomized")
+    envs = HapticVectorEnv(num_envs=n, scenario="randomized", autoreset_mode="SameStep")
     start = time.perf_counter()
     envs.reset(seed=0)
     reset = time.perf_counter() - start

@@ -69,7 +69,8 @@ def random_options(rng: np.random.Generator) -> tuple[str, dict]:
                "history": int(rng.integers(1, 4)),
                "action_repeat": int(rng.choice([1, 4, 10])),
                "device": str(rng.choice(["phantom", "rigid"])),
-               "privileged": bool(rng.integers(2))}
+               "privileged": bool(rng.integers(2)),
+               "autoreset_mode": "SameStep"}  # the soak's counts read same-step episodes
     if haptic_gym.ENV_IDS[env_id]["scenario"] != "randomized":
         options["randomize_hand"] = bool(rng.integers(2))
     return env_id, options

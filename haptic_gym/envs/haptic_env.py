@@ -180,7 +180,8 @@ class HapticEnv(gym.Env):
       trajectory as it was; ``action_type`` added later with a default (``damping``) that
       leaves every trajectory as it was; ``computation_delay`` added later, its default
       (``None``, the scenario's own delay) leaving every trajectory as it was; ``informed``
-      added later, off by default.
+      added later, off by default; the native vector env's default autoreset made
+      ``NEXT_STEP`` (Gymnasium's) later, every episode as it was.
 
     Raises:
         ValueError: on an unknown or out-of-range argument (:class:`EnvConfig`) or

@@ -245,7 +245,8 @@ class TeleopEnv(gym.Env):
     [m], ``master_damping``, ``slave_damping`` [N s/m].
 
     ## Version History
-    * v0: initial release.
+    * v0: initial release; the vector env's default autoreset made ``NEXT_STEP``
+      (Gymnasium's) later, every episode as it was.
 
     Raises:
         ValueError: on an unknown or out-of-range argument, a ``render_mode``, or a NaN or
@@ -327,7 +328,7 @@ class TeleopVectorEnv(HapticVectorEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [],
-                                          "autoreset_mode": AutoresetMode.SAME_STEP}
+                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
     info_keys: ClassVar[tuple[str, ...]] = TELEOP_INFO_KEYS
 
     def __init__(self, num_envs: int = 1, scenario: str = "wall-contact", split: str = "train",
@@ -335,7 +336,7 @@ class TeleopVectorEnv(HapticVectorEnv):
                  weights: TeleopRewardWeights | dict | None = None,
                  alpha_max: float = DEFAULT_ALPHA_MAX,
                  action_repeat: int = DEFAULT_ACTION_REPEAT,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  render_mode: str | None = None) -> None:
         checks.whole("num_envs", num_envs, 1)
         if render_mode is not None:

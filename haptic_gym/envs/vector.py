@@ -45,14 +45,15 @@ class HapticVectorEnv(VectorEnv):
     ``SyncVectorEnv`` of the single env does in the same mode
     (``tests/test_envs_vector_autoreset.py``):
 
-    - ``SAME_STEP`` (default; what SB3 needs): a finished env is reset inside the step that
-      finished it; its last observation and info are in ``infos["final_obs"]`` and
-      ``infos["final_info"]`` (masks ``_final_obs``, ``_final_info``), and its ``_key`` masks
-      at the top level are False (the values stay: they are the step's, as in ``final_info``).
-    - ``NEXT_STEP`` (Gymnasium's default; what its vector wrappers, e.g.
-      ``RecordEpisodeStatistics``, need): a finished env is reset on the next step, which
-      ignores its action and returns the new episode's first observation, reward 0, neither
-      flag and no info (its masks False).
+    - ``NEXT_STEP`` (default, Gymnasium's; what its vector wrappers, e.g.
+      ``RecordEpisodeStatistics`` and ``NormalizeObservation``, need): a finished env is reset
+      on the next step, which ignores its action and returns the new episode's first
+      observation, reward 0, neither flag and no info (its masks False).
+    - ``SAME_STEP`` (what SB3 needs; :mod:`haptic_gym.envs.sb3` asks for it): a finished env
+      is reset inside the step that finished it; its last observation and info are in
+      ``infos["final_obs"]`` and ``infos["final_info"]`` (masks ``_final_obs``,
+      ``_final_info``), and its ``_key`` masks at the top level are False (the values stay:
+      they are the step's, as in ``final_info``).
     - ``DISABLED``: call ``reset(options={"reset_mask": mask})`` yourself.
 
     Env ``i`` seeded with ``seed + i`` follows exactly the trajectory of a single env seeded
@@ -68,7 +69,7 @@ class HapticVectorEnv(VectorEnv):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": [],
-                                          "autoreset_mode": AutoresetMode.SAME_STEP}
+                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
     #: The keys of a step's ``info`` (each an array over the envs).
     info_keys: ClassVar[tuple[str, ...]] = INFO_KEYS
 
@@ -79,7 +80,7 @@ class HapticVectorEnv(VectorEnv):
                  history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX, device: str = "phantom",
                  observer: str = "commanded", action_repeat: int = 1,
                  action_type: str = "damping", computation_delay: float | None = None,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
                  render_mode: str | None = None) -> None:
         checks.whole("num_envs", num_envs, 1)
         if render_mode is not None:

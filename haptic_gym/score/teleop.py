@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode
 
 import haptic_gym
 from haptic_gym.envs.teleop import TeleopCore, TeleopVectorEnv
@@ -121,7 +122,9 @@ def play_teleop(make_policy: Callable[[int, str], Any], env_id: str, seeds: Sequ
     Raises:
         ValueError: on an argument the env refuses, or a non-finite action.
     """
-    envs = TeleopVectorEnv(num_envs=len(seeds), **_env_kwargs(env_id, split, env_kwargs or {}))
+    # Same-step autoreset: a row that ends is restarted inside the step, its log read first.
+    envs = TeleopVectorEnv(num_envs=len(seeds), autoreset_mode=AutoresetMode.SAME_STEP,
+                           **_env_kwargs(env_id, split, env_kwargs or {}))
     envs.log_ticks()
     policy = make_policy(len(seeds), env_id)
     obs, _ = envs.reset(seed=list(seeds))
