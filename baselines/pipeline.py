@@ -98,7 +98,7 @@ _SIMULATOR = ("haptic_gym/sim/*.py", "haptic_gym/sim/laws/*.py", "haptic_gym/sce
               "haptic_gym/splits.py", "haptic_gym/rollout.py", "haptic_gym/claims.py",
               "haptic_gym/metrics.py")
 _ENV = (*_SIMULATOR, "haptic_gym/task.py", "haptic_gym/envs/core.py",
-        "haptic_gym/envs/config.py", "haptic_gym/envs/haptic_env.py",
+        "haptic_gym/tasks/contact/options.py", "haptic_gym/envs/haptic_env.py",
         "haptic_gym/envs/vector.py", "haptic_gym/envs/sb3.py")
 _CARDS_AND_AGENTS = ("agents/reference/*", "agents/runs/*/*", "agents/runs/*/*/*")
 

@@ -1,19 +1,18 @@
 """haptic-gym: a benchmark of controllers that keep haptic interaction stable.
 
-Importing the package registers the Gymnasium ids (:data:`ENV_IDS`)::
+Importing the package registers every task's Gymnasium ids (:func:`haptic_gym.tasks.
+task_specs`; :data:`ENV_IDS` the contact task's, :data:`TELEOP_ENV_IDS` the teleoperation
+task's)::
 
     import gymnasium as gym
     import haptic_gym  # noqa: F401
 
     env = gym.make("HapticGym/WallContact-v0")
     envs = gym.make_vec("HapticGym/Randomized-v0", num_envs=64)
-
-and the teleoperation ids (:data:`TELEOP_ENV_IDS`), e.g. ``HapticGym/Teleop-Randomized-v0``.
+    teleop = gym.make("HapticGym/Teleop-Randomized-v0")
 """
 
 from __future__ import annotations
-
-from gymnasium.envs.registration import register, registry
 
 from haptic_gym import _compile_cache
 
@@ -23,24 +22,17 @@ _compile_cache.install()
 
 __version__ = "0.1.0"
 
-# The ids and the scenario each runs: registered with their tags beside the scenarios'
-# builders (haptic_gym.scenarios.SUITE).
-from haptic_gym.scenarios import ENV_IDS  # noqa: E402  (after the cache is installed)
+# The built-in tasks, each declared once by its package (after the cache is installed).
+from haptic_gym.tasks import register_task  # noqa: E402
+from haptic_gym.tasks.contact import SPEC as _CONTACT  # noqa: E402
+from haptic_gym.tasks.teleop import SPEC as _TELEOP  # noqa: E402
 
-# The teleoperation ids (haptic_gym.teleop.TELEOP_SCENARIOS): the two-port task's own envs.
-from haptic_gym.teleop import TELEOP_SCENARIOS  # noqa: E402
+for _spec in (_CONTACT, _TELEOP):
+    register_task(_spec)
 
-#: The teleoperation task's ids and the keyword arguments each passes to its env.
-TELEOP_ENV_IDS: dict[str, dict[str, str]] = {
-    env_id: {"scenario": name} for name, (_, env_id) in TELEOP_SCENARIOS.items()}
-
-for _ids, _single, _vector in (
-        (ENV_IDS, "haptic_gym.envs.haptic_env:HapticEnv", "haptic_gym.envs.vector:HapticVectorEnv"),
-        (TELEOP_ENV_IDS, "haptic_gym.envs.teleop:TeleopEnv",
-         "haptic_gym.envs.teleop:TeleopVectorEnv")):
-    for _env_id, _kwargs in _ids.items():
-        if _env_id not in registry:
-            register(id=_env_id, entry_point=_single, vector_entry_point=_vector,
-                     kwargs=dict(_kwargs))
+#: The contact task's ids and the options each registers with.
+ENV_IDS: dict[str, dict[str, object]] = _CONTACT.env_ids  # type: ignore[assignment]
+#: The teleoperation task's ids and the options each registers with.
+TELEOP_ENV_IDS: dict[str, dict[str, str]] = _TELEOP.env_ids  # type: ignore[assignment]
 
 __all__ = ["ENV_IDS", "TELEOP_ENV_IDS", "__version__"]

@@ -2,7 +2,7 @@
 with these, so a rule and its message cannot drift apart between layers.
 
 Each raises ``ValueError`` naming the argument, what it must be and what it got. The env's
-configuration (:class:`haptic_gym.envs.config.EnvConfig`) checks what the env takes; the lower
+configuration (:class:`haptic_gym.tasks.contact.options.EnvConfig`) checks what the env takes; the lower
 layers that are public entry points of their own (:class:`haptic_gym.sim.tick.ServoConfig`,
 :func:`haptic_gym.sim.plant.flexible_plant`, :class:`haptic_gym.sim.params.TimingParams`) check the
 same values with the same rules, and keep only the invariants a configuration cannot see (array

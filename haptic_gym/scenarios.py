@@ -22,7 +22,7 @@ Each builder is registered beside its definition (:func:`register_scenario`, as 
 suite tags its tasks) with its tags and the Gymnasium id that runs it, if any;
 :data:`SUITE` holds the registrations and :data:`ENV_IDS` (the ids ``import haptic_gym``
 registers) derives from it, the training mix ``randomized`` (its sampler is
-:func:`haptic_gym.envs.config.make_sampler`'s) among them. A protocol's ids are a literal of
+:func:`haptic_gym.tasks.contact.options.make_sampler`'s) among them. A protocol's ids are a literal of
 their own (:data:`haptic_gym.score.protocol.PROTOCOL_ENV_IDS`): a new registration changes
 no protocol.
 
@@ -393,7 +393,7 @@ def _nonlinear_wall(overrides: dict[str, float]) -> Scenario:
 
 
 # The training mix: hands, devices, walls and approaches drawn per episode within a split (its
-# sampler is the env's, haptic_gym.envs.config.make_sampler).
+# sampler is the env's, haptic_gym.tasks.contact.options.make_sampler).
 register_scenario("randomized", "training", env_id="HapticGym/Randomized-v0", sampled=True)
 
 #: The names with a builder (:func:`make_scenario`), in registration order.

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import Any
 
 import numba
 import numpy as np
@@ -30,6 +30,7 @@ from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM
 from haptic_gym.sim.passivity import predicted_energy
 from haptic_gym.sim.plant import clip_symmetric, mode_kinetic_energy
 from haptic_gym.sim.tick import delivered_pc_force
+from haptic_gym.tasks.spec import StepOutputs
 
 __all__ = [
     "ACTION_RANGE_RATIO",
@@ -567,23 +568,6 @@ def task_step(shared, episode, state, record, ve_force: float, pc_force: float,
     return ((-cost - penalty, 1.0 if time_up else 0.0) + terms  # noqa: RUF005 (numba)
             + (terms[0], 1.0 if ended else 0.0, delivered, applied_force,
                record.observed_energy, record.model_reference, record.position, agent_damping))
-
-
-class StepOutputs(NamedTuple):
-    """A step's outputs, decoded from the output matrix (:func:`decode_outputs`): arrays
-    ``(num_envs,)`` for a batch, Python numbers for one env's column.
-
-    Attributes:
-        rewards: the rewards.
-        terminated: whether the episode ended unstable (bool).
-        truncated: whether the episode ran out of time (bool).
-        info: ``{key: value}`` for :data:`INFO_KEYS` (``unstable`` as bool).
-    """
-
-    rewards: Any
-    terminated: Any
-    truncated: Any
-    info: dict[str, Any]
 
 
 def decode_outputs(outputs: Any) -> StepOutputs:

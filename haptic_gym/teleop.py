@@ -44,6 +44,7 @@ from haptic_gym.splits import check_split, split_of
 from haptic_gym.task import OBS_BOUND, RewardTerm, reward_weights_class, signed_log
 
 __all__ = [
+    "TELEOP_INFO_KEYS",
     "CHANNEL_RANGES",
     "METRICS",
     "POSITION_UNIT",
@@ -237,6 +238,11 @@ TELEOP_REWARD_TABLE: tuple[RewardTerm, ...] = (
 #: Names of the reward terms, in the order they are summed.
 TELEOP_REWARD_TERMS = tuple(term.name for term in TELEOP_REWARD_TABLE)
 
+#: ``info`` of every step: the reward terms (sums over the step's ticks), ``cost`` (the
+#: active-energy term), ``unstable``, then the values at the step's last tick.
+TELEOP_INFO_KEYS = (*TELEOP_REWARD_TERMS, "cost", "unstable", "master_force", "slave_force",
+                    "contact_force", "network_energy", "drift", "master_damping",
+                    "slave_damping")
 #: The teleoperation reward's weights, a frozen dataclass made from
 #: :data:`TELEOP_REWARD_TABLE`.
 TeleopRewardWeights = reward_weights_class("TeleopRewardWeights", TELEOP_REWARD_TABLE,

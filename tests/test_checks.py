@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from haptic_gym import checks
-from haptic_gym.envs.config import EnvConfig
+from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.sim.params import TimingParams
 from haptic_gym.sim.plant import kinematic_probe
 from haptic_gym.sim.tick import ServoConfig

@@ -15,7 +15,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from haptic_gym.envs.config import EnvConfig
+from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.scenarios import Scenario, make_scenario, randomize
 from haptic_gym.splits import RandomizedWallSampler

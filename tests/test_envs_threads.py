@@ -11,7 +11,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from haptic_gym.envs.config import EnvConfig
+from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.envs.core import PARALLEL_MIN_ENVS, HapticCore
 from haptic_gym.envs.threads import chunk_bounds, run_chunks
 

@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.envs.config import EnvConfig
+from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.scenarios import (
     MAX_WAYPOINTS,

@@ -16,7 +16,6 @@ import numba
 import numpy as np
 
 from haptic_gym import checks
-from haptic_gym.envs.config import EnvConfig, Sampler
 from haptic_gym.envs.threads import chunk_bounds, run_chunks, thread_count
 from haptic_gym.rollout import batch_config, check_batch
 from haptic_gym.scenarios import Scenario
@@ -44,6 +43,7 @@ from haptic_gym.task import (
     task_record,
     task_step,
 )
+from haptic_gym.tasks.contact.options import EnvConfig, Sampler
 
 __all__ = ["PARALLEL_MIN_ENVS", "HapticCore", "step_envs"]
 
@@ -170,7 +170,8 @@ class HapticCore:
         num_envs: batch size.
         config: the env's configuration.
         probe_rng: generator for the one scenario drawn at construction, which fixes the
-            batch's layout (plant size, VE type, friction); every episode is drawn anew at reset.
+            batch's layout (plant size, VE type, friction); every episode is drawn anew at
+            reset (default: seeded 0).
         sampler: draws each new episode's scenario (default: ``config.sampler()``); every
             scenario it draws must share the servo period, delay, encoder resolution, VE type
             and plant layout.
@@ -193,9 +194,12 @@ class HapticCore:
         ValueError: on a batch size below 1; at reset, as :meth:`reset_envs`.
     """
 
-    def __init__(self, num_envs: int, config: EnvConfig, probe_rng: np.random.Generator,
+    def __init__(self, num_envs: int, config: EnvConfig,
+                 probe_rng: np.random.Generator | None = None,
                  sampler: Sampler | None = None) -> None:
         checks.whole("num_envs", num_envs, 1)
+        if probe_rng is None:
+            probe_rng = np.random.default_rng(0)
         self.num_envs = num_envs
         self.config = config
         self.sampler = config.sampler() if sampler is None else sampler
@@ -312,7 +316,7 @@ class HapticCore:
         return np.concatenate([frames, informed], axis=-1)
 
     # ------------------------------------------------------------------ step
-    def step(self, actions: np.ndarray | float) -> None:
+    def advance(self, actions: np.ndarray | float) -> None:
         """One agent step of every env with the agent's actions ``a`` (finite, checked by the
         env; read as ``action_type`` says, :func:`haptic_gym.task.agent_command`), held for
         ``action_repeat`` servo ticks. The outputs are in ``outputs`` (``rewards``,
@@ -329,6 +333,16 @@ class HapticCore:
             run_chunks(self._compiled_step, self._chunk_args)
         if self.tick_log is not None:
             self.tick_log.append(self.records[: self.ticks.max()].copy())
+
+    def step(self, actions: np.ndarray | float) -> StepOutputs:
+        """:meth:`advance`, and the step's outputs decoded from one copy of ``outputs`` (the
+        caller's to keep)."""
+        self.advance(actions)
+        return decode_outputs(self.outputs.copy())
+
+    def row_outputs(self, row: int) -> StepOutputs:
+        """The last step's outputs of env ``row`` as Python values (the single env's path)."""
+        return decode_outputs(self.outputs[:, row].tolist())
 
     @property
     def last_tick_records(self) -> np.ndarray:

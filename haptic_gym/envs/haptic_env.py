@@ -1,56 +1,22 @@
-"""The single Gymnasium env: the batched core with one env."""
+"""The contact task's single Gymnasium env: its batched core with one env
+(:class:`~haptic_gym.envs.base.TaskEnv`), and its scope."""
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 
-from haptic_gym.envs.config import EnvConfig, make_sampler
-from haptic_gym.envs.core import HapticCore
+from haptic_gym.envs.base import TaskEnv, validate_action, validate_single_action
 from haptic_gym.envs.render import SCOPE_KEYS, ScopeRenderer
 from haptic_gym.sim.tick import delivered_pc_force
-from haptic_gym.task import DEFAULT_ALPHA_MAX, RewardWeights, decode_outputs
+from haptic_gym.tasks.contact import SPEC as CONTACT
+from haptic_gym.tasks.contact.options import make_sampler
 
 __all__ = ["HapticEnv", "make_sampler", "validate_action", "validate_single_action"]
 
 
-def validate_action(action: Any, shape: tuple[int, ...], clip: bool = True) -> np.ndarray:
-    """The action as a float array of ``shape``, clipped to [-1, 1] unless ``clip`` is false
-    (the compiled step clips it itself).
-
-    Raises:
-        ValueError: on the wrong number of elements, or NaN or infinite entries.
-    """
-    a = np.asarray(action, dtype=float)
-    if a.size != math.prod(shape):
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
-    a = a.reshape(shape)
-    # One sum is finite only if every entry is (or, rarely, finite entries overflow it).
-    if not math.isfinite(a.sum()) and not np.isfinite(a).all():
-        raise ValueError(f"action must be finite, got {action!r}")
-    return np.minimum(np.maximum(a, -1.0), 1.0) if clip else a
-
-
-def validate_single_action(action: Any, clip: bool = True) -> float:
-    """:func:`validate_action` of a one-element action, as a Python float.
-
-    Raises:
-        ValueError: as :func:`validate_action`.
-    """
-    if type(action) is np.ndarray and action.shape == (1,):
-        value = float(action[0])
-        if not math.isfinite(value):
-            raise ValueError(f"action must be finite, got {action!r}")
-        if not clip:
-            return value
-        return -1.0 if value < -1.0 else (1.0 if value > 1.0 else value)
-    return float(validate_action(action, (1,), clip=clip)[0])
-
-
-class HapticEnv(gym.Env):
+class HapticEnv(TaskEnv):
     """
     ## Description
     A human hand pushes a flexible haptic device (a PHANToM with a ~200 Hz internal mode) into a
@@ -194,56 +160,21 @@ class HapticEnv(gym.Env):
     #: motion at one tick a step (pass ``fps=`` to it for another rate).
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(self, scenario: str = "wall-contact", split: str = "train",
-                 randomize_hand: bool = False, pc: str = "none",
-                 weights: RewardWeights | dict | None = None, privileged: bool = False,
-                 informed: bool = False,
-                 history: int = 1, alpha_max: float = DEFAULT_ALPHA_MAX,
-                 device: str = "phantom", observer: str = "commanded",
-                 action_repeat: int = 1, action_type: str = "damping",
-                 computation_delay: float | None = None,
-                 render_mode: str | None = None) -> None:
-        super().__init__()
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, "
-                             f"got {render_mode!r}")
-        self.env_config = config = EnvConfig(
-            scenario=scenario, split=split, randomize_hand=randomize_hand, pc=pc,
-            weights=weights, privileged=privileged, informed=informed, history=history,
-            alpha_max=alpha_max,
-            device=device, observer=observer, action_repeat=action_repeat,
-            action_type=action_type, computation_delay=computation_delay)
+    task = CONTACT
+
+    def __init__(self, render_mode: str | None = None, **options: Any) -> None:
+        super().__init__(render_mode=render_mode, **options)
+        #: The options (:class:`~haptic_gym.tasks.contact.options.EnvConfig`).
+        self.env_config = config = self.options
         self.weights, self.alpha_max = config.weights, config.alpha_max
-        self.action_type = action_type
-        self._clip_actions = config.clips_actions
-        self.scenario_name, self.split, self.pc = scenario, split, pc
-        self.observer = observer
-        self.render_mode = render_mode
-        self.core = HapticCore(1, config, probe_rng=np.random.default_rng(0))
-        self.observation_space = config.observation_space
-        self.action_space = config.action_space
-        self.feature_names = config.feature_names
+        self.action_type = config.action_type
+        self.scenario_name, self.split, self.pc = config.scenario, config.split, config.pc
+        self.observer = config.observer
         self._renderer: ScopeRenderer | None = None
         #: The controller the scope's title names (set it to label a learned policy).
-        self.scope_label = f"pc={pc}"
-        self._episode_over = True  # until the first reset
+        self.scope_label = f"pc={config.pc}"
 
-    @property
-    def servo_dt(self) -> float:
-        """Servo period [s] (one env step)."""
-        return self.core.servo_dt
-
-    @property
-    def scenario(self):
-        """The scenario of the current episode."""
-        return self.core.scenarios[0]
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self.core.reset_envs(np.array([0]), [self.np_random])
-        self._episode_over = False
-        if self.core.tick_log is not None:
-            self.core.tick_log.clear()
+    def _on_reset(self) -> None:
         if self.render_mode == "rgb_array":
             # The wall (if any) and the scenario may change between episodes; the scope's
             # figure is made at the first render() and kept.
@@ -259,18 +190,10 @@ class HapticEnv(gym.Env):
             else:
                 self._renderer.clear(title, wall)
             self._scope_pushed = self._scope_flushed = 0
-        return self.core.observed(0), {}
 
-    def step(self, action):
-        if self._episode_over:
-            raise RuntimeError("the episode has ended: call reset() before step()")
-        core = self.core
-        core.step(validate_single_action(action, self._clip_actions))
-        reward, terminated, truncated, info = decode_outputs(core.outputs[:, 0].tolist())
-        self._episode_over = terminated or truncated
+    def _after_step(self) -> None:
         if self._renderer is not None:
             self._push_scope()
-        return core.observed(0), reward, terminated, truncated, info
 
     def _push_scope(self) -> None:
         """Every servo tick of the last step into the scope's ring of records, as bytes (one
@@ -307,11 +230,6 @@ class HapticEnv(gym.Env):
         renderer.push_block(np.column_stack([columns[key] for key in SCOPE_KEYS]),
                             elapsed=self._scope_pushed - self._scope_flushed)
         self._scope_flushed = self._scope_pushed
-
-    def log_ticks(self, enabled: bool = True) -> None:
-        """Start (or stop) keeping every servo tick's record of the episode, for
-        :meth:`logged_rollout`."""
-        self.core.tick_log = [] if enabled else None
 
     def logged_rollout(self) -> dict[str, np.ndarray]:
         """The logged ticks as a rollout (``(T, 1)`` arrays, ``time``, ``intent``) that

@@ -2,27 +2,25 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
-from gymnasium.vector import AutoresetMode
 
 from haptic_gym import checks
-from haptic_gym.envs.haptic_env import validate_action
-from haptic_gym.envs.vector import HapticVectorEnv, autoreset_mode_of
+from haptic_gym.envs.base import TaskEnv, TaskVectorEnv
 from haptic_gym.sim import teleop as sim
 from haptic_gym.sim.params import PHANTOM, HandParams
-from haptic_gym.splits import check_split
-from haptic_gym.task import DEFAULT_ALPHA_MAX, OBS_BOUND, StepOutputs, action_to_damping
+from haptic_gym.task import action_to_damping
+from haptic_gym.tasks.spec import StepOutputs
+from haptic_gym.tasks.teleop import SPEC as TELEOP
+from haptic_gym.tasks.teleop.options import DEFAULT_ACTION_REPEAT, TeleopOptions
 from haptic_gym.teleop import (
     RUNAWAY_DISTANCE,
     RUNAWAY_VELOCITY,
     TELEOP_FEATURES,
+    TELEOP_INFO_KEYS,
     TELEOP_REWARD_TERMS,
     TELEOP_SCENARIOS,
-    TeleopRewardWeights,
     energy_unit,
     finish_step,
     force_unit,
@@ -32,16 +30,10 @@ from haptic_gym.teleop import (
     teleop_wall_contact,
 )
 
-__all__ = ["TELEOP_INFO_KEYS", "TeleopCore", "TeleopEnv", "TeleopVectorEnv"]
+__all__ = ["DEFAULT_ACTION_REPEAT", "TELEOP_INFO_KEYS", "TeleopCore", "TeleopEnv",
+           "TeleopVectorEnv"]
 
-#: ``info`` of every step: the reward terms (sums over the step's ticks), ``cost`` (the
-#: active-energy term), ``unstable``, then the values at the step's last tick.
-TELEOP_INFO_KEYS = (*TELEOP_REWARD_TERMS, "cost", "unstable", "master_force", "slave_force",
-                    "contact_force", "network_energy", "drift", "master_damping",
-                    "slave_damping")
 _F = {name: i for i, name in enumerate(sim.RECORD_FIELDS)}
-#: The default decision period: 10 servo samples (5 ms, 200 Hz).
-DEFAULT_ACTION_REPEAT = 10
 
 
 class TeleopCore:
@@ -50,30 +42,20 @@ class TeleopCore:
     single and the vector env.
 
     Raises:
-        ValueError: naming an unknown scenario, split, architecture or stabiliser, or a weight,
-            ``alpha_max`` or ``action_repeat`` out of range.
+        ValueError: on a ``num_envs`` below 1 or options that are not a
+            :class:`~haptic_gym.tasks.teleop.options.TeleopOptions`.
     """
 
-    def __init__(self, num_envs: int, scenario: str = "wall-contact", split: str = "train",
-                 architecture: str = "position-force", stabiliser: str = "none",
-                 weights: TeleopRewardWeights | dict | None = None,
-                 alpha_max: float = DEFAULT_ALPHA_MAX,
-                 action_repeat: int = DEFAULT_ACTION_REPEAT) -> None:
+    def __init__(self, num_envs: int, options: TeleopOptions | None = None) -> None:
         self.num_envs = checks.whole("num_envs", num_envs, 1)
-        checks.choice("scenario", scenario, TELEOP_SCENARIOS)
-        self.split = check_split(split)
-        self.architecture = checks.choice("architecture", architecture, sim.ARCHITECTURES)
-        self.stabiliser = checks.choice("stabiliser", stabiliser, sim.STABILISERS)
-        if weights is None:
-            weights = TeleopRewardWeights()
-        elif isinstance(weights, dict):
-            weights = TeleopRewardWeights(**weights)
-        elif not isinstance(weights, TeleopRewardWeights):
-            raise ValueError(f"weights must be TeleopRewardWeights or a dict, got {weights!r}")
-        self.weights = weights
-        checks.positive("alpha_max", alpha_max, "N s/m")
-        self.alpha_max = float(alpha_max)
-        self.action_repeat = checks.whole("action_repeat", action_repeat, 1)
+        options = TeleopOptions() if options is None else options
+        if not isinstance(options, TeleopOptions):
+            raise ValueError(f"options must be TeleopOptions, got {options!r}")
+        self.options = options
+        scenario, self.split = options.scenario, options.split
+        self.architecture, self.stabiliser = options.architecture, options.stabiliser
+        self.weights = weights = options.weights
+        self.alpha_max, self.action_repeat = options.alpha_max, options.action_repeat
         self.scenario_name = scenario
         self._builder = TELEOP_SCENARIOS[scenario][0]
         nominal = teleop_wall_contact()
@@ -142,6 +124,16 @@ class TeleopCore:
                 self.num_steps, self.last_action, obs)
         return obs if row is None else obs[row]
 
+    def advance(self, actions: np.ndarray) -> None:
+        """:meth:`step`, its outputs kept for :meth:`row_outputs`."""
+        self._last_outputs = self.step(actions)
+
+    def row_outputs(self, row: int) -> StepOutputs:
+        """The last step's outputs of env ``row`` as Python values (the single env's path)."""
+        rewards, terminated, truncated, info = self._last_outputs
+        return StepOutputs(float(rewards[row]), bool(terminated[row]), bool(truncated[row]),
+                           {key: value[row].item() for key, value in info.items()})
+
     def step(self, actions: np.ndarray) -> StepOutputs:
         """One decision of every env: ``actions`` ``(num_envs, 2)`` finite, clipped here to
         [-1, 1], each mapped to a damping (:func:`~haptic_gym.task.action_to_damping`) held
@@ -173,13 +165,7 @@ class TeleopCore:
         return StepOutputs(rewards, terminated, truncated, info)
 
 
-def _spaces() -> tuple[spaces.Box, spaces.Box]:
-    obs = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(TELEOP_FEATURES),), np.float32)
-    act = spaces.Box(-1.0, 1.0, (2,), np.float32)
-    return obs, act
-
-
-class TeleopEnv(gym.Env):
+class TeleopEnv(TaskEnv):
     """
     ## Description
     A hand moves a master PHANToM whose motion a remote 1-DOF slave follows across a delayed
@@ -254,46 +240,7 @@ class TeleopEnv(gym.Env):
         RuntimeError: on ``step`` before ``reset`` or after the episode ended.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
-
-    def __init__(self, scenario: str = "wall-contact", split: str = "train",
-                 architecture: str = "position-force", stabiliser: str = "none",
-                 weights: TeleopRewardWeights | dict | None = None,
-                 alpha_max: float = DEFAULT_ALPHA_MAX,
-                 action_repeat: int = DEFAULT_ACTION_REPEAT,
-                 render_mode: str | None = None) -> None:
-        super().__init__()
-        if render_mode is not None:
-            raise ValueError(f"the teleoperation env does not render, got {render_mode!r}")
-        self.core = TeleopCore(1, scenario, split, architecture, stabiliser, weights,
-                               alpha_max, action_repeat)
-        self.observation_space, self.action_space = _spaces()
-        self.feature_names = TELEOP_FEATURES
-        self.render_mode = None
-        self._episode_over = True
-
-    @property
-    def servo_dt(self) -> float:
-        """Servo period [s]."""
-        return self.core.servo_dt
-
-    @property
-    def scenario(self):
-        """The scenario of the current episode."""
-        return self.core.scenarios[0]
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self.core.reset_envs(np.array([0]), [self.np_random])
-        self._episode_over = False
-        if self.core.tick_log is not None:
-            self.core.tick_log.clear()
-        return self.core.observed(0), {}
-
-    def log_ticks(self, enabled: bool = True) -> None:
-        """Start (or stop) keeping every servo sample's record of the episode, for
-        :meth:`logged_records`."""
-        self.core.tick_log = [] if enabled else None
+    task = TELEOP
 
     def logged_records(self) -> np.ndarray:
         """The logged samples' records of the episode ``(samples, fields)``
@@ -304,59 +251,20 @@ class TeleopEnv(gym.Env):
         """
         return self.core.logged_records(0)
 
-    def step(self, action):
-        if self._episode_over:
-            raise RuntimeError("the episode has ended: call reset() before step()")
-        a = validate_action(action, (1, 2), clip=False)
-        rewards, terminated, truncated, info = self.core.step(a)
-        self._episode_over = bool(terminated[0] or truncated[0])
-        info = {key: value[0].item() for key, value in info.items()}
-        return (self.core.observed(0), float(rewards[0]), bool(terminated[0]),
-                bool(truncated[0]), info)
 
-
-class TeleopVectorEnv(HapticVectorEnv):
-    """``num_envs`` copies of :class:`TeleopEnv` stepped as one batch: the same arguments,
+class TeleopVectorEnv(TaskVectorEnv):
+    """``num_envs`` copies of :class:`TeleopEnv` stepped as one batch: the same options,
     spaces, reward and info, plus ``num_envs`` and ``autoreset_mode`` (each of Gymnasium's
-    three, as :class:`~haptic_gym.envs.vector.HapticVectorEnv` implements them). Env ``i``
-    seeded with ``seed + i`` follows exactly the trajectory of a single env seeded with
-    ``seed + i``.
+    three, as :class:`~haptic_gym.envs.base.TaskVectorEnv` implements them; ``NEXT_STEP`` by
+    default). Env ``i`` seeded with ``seed + i`` follows exactly the trajectory of a single env
+    seeded with ``seed + i``.
 
     Raises:
-        ValueError: as :class:`TeleopEnv`, on a ``num_envs`` below 1 or an unknown
-            ``autoreset_mode``.
+        ValueError: as :class:`~haptic_gym.envs.base.TaskVectorEnv`.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": [],
-                                          "autoreset_mode": AutoresetMode.NEXT_STEP}
-    info_keys: ClassVar[tuple[str, ...]] = TELEOP_INFO_KEYS
+    task = TELEOP
 
-    def __init__(self, num_envs: int = 1, scenario: str = "wall-contact", split: str = "train",
-                 architecture: str = "position-force", stabiliser: str = "none",
-                 weights: TeleopRewardWeights | dict | None = None,
-                 alpha_max: float = DEFAULT_ALPHA_MAX,
-                 action_repeat: int = DEFAULT_ACTION_REPEAT,
-                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 render_mode: str | None = None) -> None:
-        checks.whole("num_envs", num_envs, 1)
-        if render_mode is not None:
-            raise ValueError("the vector env does not render")
-        mode = autoreset_mode_of(autoreset_mode)
-        core = TeleopCore(num_envs, scenario, split, architecture, stabiliser, weights,
-                          alpha_max, action_repeat)
-        self.weights, self.alpha_max = core.weights, core.alpha_max
-        self.feature_names = TELEOP_FEATURES
-        self._batch(core, *_spaces(), mode)
-
-    @property
-    def servo_dt(self) -> float:
-        """Servo period [s]."""
-        return self.core.servo_dt
-
-    def _advance(self, actions: np.ndarray) -> StepOutputs:
-        return self.core.step(actions)
-
-    def log_ticks(self, enabled: bool = True) -> None:
-        """Start (or stop) keeping every row's servo samples (:meth:`TeleopCore.
-        logged_records`); meant for one episode per row (autoreset ``DISABLED``)."""
-        self.core.tick_log = [] if enabled else None
+    def __init__(self, num_envs: int = 1, **kwargs: Any) -> None:
+        super().__init__(num_envs, **kwargs)
+        self.weights, self.alpha_max = self.core.weights, self.core.alpha_max

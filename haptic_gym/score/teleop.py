@@ -31,6 +31,7 @@ from gymnasium.vector import AutoresetMode
 
 import haptic_gym
 from haptic_gym.envs.teleop import TeleopCore, TeleopVectorEnv
+from haptic_gym.tasks.teleop.options import TeleopOptions
 from haptic_gym.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
 from haptic_gym.score.running import _overall_interval
 from haptic_gym.sim.teleop import STABILISERS
@@ -240,8 +241,9 @@ def episodes_fingerprint(protocol: TeleopProtocol) -> str:
     the channel's two arrival schedules."""
     content = {}
     for env_id in protocol.env_ids:
-        core = TeleopCore(1, **{k: v for k, v in _env_kwargs(env_id, protocol.split, {}).items()
-                                if k in ("scenario", "split")})
+        core = TeleopCore(1, TeleopOptions(**{
+            k: v for k, v in _env_kwargs(env_id, protocol.split, {}).items()
+            if k in ("scenario", "split")}))
         rows = []
         for seed in protocol.seeds(env_id):
             core.reset_envs(np.array([0]), [seeding.np_random(seed)[0]])

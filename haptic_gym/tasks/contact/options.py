@@ -1,9 +1,11 @@
-"""One frozen, validated configuration of an env, shared by the single and the vector env."""
+"""The contact task's options record (:class:`EnvConfig`): every option of its single and
+vector envs, declared once with its default, unit and meaning, and validated here; the
+episode samplers the options choose."""
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -24,6 +26,7 @@ from haptic_gym.task import (
     PRIVILEGED_FEATURES,
     RewardWeights,
 )
+from haptic_gym.tasks.options import option
 
 __all__ = ["SCENARIO_CHOICES", "DelayedSampler", "EnvConfig", "Sampler", "make_sampler"]
 
@@ -82,50 +85,44 @@ def make_sampler(scenario: str, split: str = "train", randomize_hand: bool = Fal
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Everything an env is built from, validated here, once for the env (the arguments of
-    :class:`~haptic_gym.envs.haptic_env.HapticEnv`, whose docstring explains each), with the
-    rules of :mod:`haptic_gym.checks` the loop below applies to the same values.
-
-    Attributes:
-        scenario: a preset name or ``"randomized"`` (:data:`SCENARIO_CHOICES`).
-        split: the hand split (:data:`haptic_gym.splits.SPLITS`) of the randomised mix, and of
-            the presets' hands when ``randomize_hand``.
-        randomize_hand: draw a hand and device each episode (presets).
-        pc: the baseline PC run inside the loop (:func:`haptic_gym.sim.laws.pc_names`).
-        weights: reward weights (a dict is turned into :class:`RewardWeights`).
-        privileged: append the model-based reference to the observation.
-        informed: append the episode's physical parameters (hand, device, wall:
-            :data:`haptic_gym.task.INFORMED_FEATURES`) after the stacked frames; not a blind
-            controller's observation, refused by the score protocol.
-        history: observation frames stacked, most recent first.
-        alpha_max: upper end of the agent's damping [N s/m].
-        device: device preset (:data:`haptic_gym.sim.params.DEVICES`).
-        observer: the port the PO watches (:data:`haptic_gym.sim.tick.OBSERVER_PORTS`).
-        action_repeat: servo ticks each action is held for (the decision period is
-            ``action_repeat`` servo periods); the reward is summed over them.
-        action_type: what an action is (:data:`haptic_gym.task.ACTION_TYPES`): a damping
-            (default), a PC force in units of the actuator's limit, or one in newtons.
-        computation_delay: the loop's computation delay ``tau`` [s], any value ``>= 0``
-            (``None``: the scenario's own, the calibrated one sample for the PHANToM).
+    """Every option of the contact task's envs, validated here once for both (the arguments
+    of :class:`~haptic_gym.envs.haptic_env.HapticEnv` and of the vector env, which take
+    exactly these fields), with the rules of :mod:`haptic_gym.checks` the loop below applies
+    to the same values. Each field says its default, unit and meaning
+    (:func:`haptic_gym.tasks.options.options_table` prints them; the environments page
+    shows the table).
 
     Raises:
         ValueError: naming the first argument that is out of its range or unknown.
     """
 
-    scenario: str = "wall-contact"
-    split: str = "train"
-    randomize_hand: bool = False
-    pc: str = "none"
-    weights: RewardWeights = field(default_factory=RewardWeights)
-    privileged: bool = False
-    informed: bool = False
-    history: int = 1
-    alpha_max: float = DEFAULT_ALPHA_MAX
-    device: str = "phantom"
-    observer: str = "commanded"
-    action_repeat: int = 1
-    action_type: str = "damping"
-    computation_delay: float | None = None
+    scenario: str = option("wall-contact", doc="the preset (`wall-contact`, `active-wall`, "
+                           "`resetting`, `active-display`) or `randomized`, the training mix")
+    split: str = option("train", doc="the hand split (`train`, `validation`, `test`) of the "
+                        "randomised mix, and of the presets' hands with `randomize_hand`")
+    randomize_hand: bool = option(False, doc="a preset draws a hand and device each episode")
+    pc: str = option("none", doc="the baseline PC run inside the loop (`python -m haptic_gym` "
+                     "lists the laws); the agent's damping adds to it")
+    weights: RewardWeights = option(default_factory=RewardWeights, doc="the reward's weights "
+                                    "(`RewardWeights` or a dict of its fields)")
+    privileged: bool = option(False, doc="append the model-based reference and its deficit to "
+                              "each frame")
+    informed: bool = option(False, doc="append the episode's physical parameters after the "
+                            "frames (not a blind controller's observation: the score protocol "
+                            "refuses it)")
+    history: int = option(1, doc="observation frames stacked, the latest first")
+    alpha_max: float = option(DEFAULT_ALPHA_MAX, unit="N s/m",
+                              doc="the upper end of the action's damping")
+    device: str = option("phantom", doc="the device preset (`phantom`, `rigid`, ...)")
+    observer: str = option("commanded", doc="the port the PO watches (`commanded`: the "
+                           "network's output f_1, the paper's; `delivered`)")
+    action_repeat: int = option(1, unit="servo ticks", doc="the ticks each action is held for "
+                                "(the decision period); the reward sums them")
+    action_type: str = option("damping", doc="what an action is: `damping` (a series PC's "
+                              "damping), `force` (a PC force in units of F_max), `newtons`")
+    computation_delay: float | None = option(None, unit="s", doc="the loop's computation delay, "
+                                             "any value >= 0 (`None`: the scenario's own, one "
+                                             "sample on the PHANToM)")
 
     def __post_init__(self) -> None:
         checks.choice("observer", self.observer, OBSERVER_PORTS)
