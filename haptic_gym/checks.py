@@ -1,12 +1,12 @@
 """The validation rules, each written once: every layer that takes a value from a user checks it
 with these, so a rule and its message cannot drift apart between layers.
 
-Each raises ``ValueError`` naming the argument, what it must be and what it got. The env's
-configuration (:class:`haptic_gym.tasks.contact.options.EnvConfig`) checks what the env takes; the lower
-layers that are public entry points of their own (:class:`haptic_gym.sim.tick.ServoConfig`,
-:func:`haptic_gym.sim.plant.flexible_plant`, :class:`haptic_gym.sim.params.TimingParams`) check the
-same values with the same rules, and keep only the invariants a configuration cannot see (array
-shapes, batch layouts).
+Each raises ``ValueError`` naming the argument, what it must be and what it got. A task's
+options record (:class:`haptic_gym.tasks.contact.options.EnvConfig`) checks what the env
+takes; the lower layers that are public entry points of their own
+(:class:`haptic_gym.sim.tick.ServoConfig`, :func:`haptic_gym.sim.plant.flexible_plant`,
+:class:`haptic_gym.sim.params.TimingParams`) check the same values with the same rules, and keep
+only the invariants a configuration cannot see (array shapes, batch layouts).
 """
 
 from __future__ import annotations

@@ -22,9 +22,9 @@ Each builder is registered beside its definition (:func:`register_scenario`, as 
 suite tags its tasks) with its tags and the Gymnasium id that runs it, if any;
 :data:`SUITE` holds the registrations and :data:`ENV_IDS` (the ids ``import haptic_gym``
 registers) derives from it, the training mix ``randomized`` (its sampler is
-:func:`haptic_gym.tasks.contact.options.make_sampler`'s) among them. A protocol's ids are a literal of
-their own (:data:`haptic_gym.score.protocol.PROTOCOL_ENV_IDS`): a new registration changes
-no protocol.
+:func:`haptic_gym.tasks.contact.options.make_sampler`'s) among them. A protocol's ids are a
+literal of their own (:data:`haptic_gym.score.protocol.PROTOCOL_ENV_IDS`): a new registration
+changes no protocol.
 
 :func:`randomize` draws hands and devices from documented ranges; :func:`haptic_gym.rollout.rollout`
 runs a batch of scenarios through the one compiled servo tick.

@@ -44,11 +44,11 @@ from haptic_gym.splits import check_split, split_of
 from haptic_gym.task import OBS_BOUND, RewardTerm, reward_weights_class, signed_log
 
 __all__ = [
-    "TELEOP_INFO_KEYS",
     "CHANNEL_RANGES",
     "METRICS",
     "POSITION_UNIT",
     "TELEOP_FEATURES",
+    "TELEOP_INFO_KEYS",
     "TELEOP_REWARD_TABLE",
     "TELEOP_REWARD_TERMS",
     "TELEOP_SCENARIOS",

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from haptic_gym import checks
-from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.sim.params import TimingParams
 from haptic_gym.sim.plant import kinematic_probe
 from haptic_gym.sim.tick import ServoConfig
 from haptic_gym.sim.virtual_env import SpringDamperWall
+from haptic_gym.tasks.contact.options import EnvConfig
 
 
 def test_each_rule_accepts_its_range_and_names_what_it_refuses():

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
-from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.splits import RandomizedWallSampler
 from haptic_gym.task import INFO_KEYS, OUTPUT_KEYS, REWARD_TERMS
+from haptic_gym.tasks.contact.options import EnvConfig
 from tests.test_envs_core import WEIGHTS, ShortEpisodes, assert_same_record
 
 SUMMED = ("reward", *REWARD_TERMS, "cost")

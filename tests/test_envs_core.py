@@ -15,7 +15,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.scenarios import Scenario, make_scenario, randomize
 from haptic_gym.splits import RandomizedWallSampler
@@ -26,6 +25,7 @@ from haptic_gym.task import (
     RewardWeights,
     damping_to_action,
 )
+from haptic_gym.tasks.contact.options import EnvConfig
 
 # Weights with every reward term on, so a mistake in any of them moves the reward.
 WEIGHTS = RewardWeights(active_energy=1.0, pc_impulse=0.3, pc_magnitude=0.2, pc_rate=0.1,

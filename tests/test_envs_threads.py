@@ -11,9 +11,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.envs.core import PARALLEL_MIN_ENVS, HapticCore
 from haptic_gym.envs.threads import chunk_bounds, run_chunks
+from haptic_gym.tasks.contact.options import EnvConfig
 
 
 def test_chunks_cover_every_row_once_and_none_is_empty() -> None:

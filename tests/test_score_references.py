@@ -73,7 +73,7 @@ def test_the_cli_writes_the_file_and_refuses_the_teleoperation_protocol(referenc
     assert record["command"] == (f"python -m haptic_gym.score --write-references --protocol "
                                  f"{TINY.name}")
     assert cli.main(["--write-references", "--protocol", "v3"]) == 2
-    assert "one-port protocols" in capsys.readouterr().err
+    assert "ships no references file" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("name", ["v1", "v2"])

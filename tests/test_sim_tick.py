@@ -16,7 +16,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.tasks.contact.options import EnvConfig
 from haptic_gym.envs.core import HapticCore
 from haptic_gym.scenarios import (
     MAX_WAYPOINTS,
@@ -26,6 +25,7 @@ from haptic_gym.scenarios import (
 )
 from haptic_gym.sim.loop import ServoState, initial_state, step
 from haptic_gym.splits import FixedSampler
+from haptic_gym.tasks.contact.options import EnvConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 

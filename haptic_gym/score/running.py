@@ -21,15 +21,26 @@ from haptic_gym.evaluation import (
     evaluate_policy,
 )
 from haptic_gym.metrics import STABILITY_CLASSES
-from haptic_gym.score.card import EPISODE_KEYS, _plain, portable, validate_card
+from haptic_gym.score.card import (
+    EPISODE_KEYS,
+    _plain,
+    leaderboard,
+    load_card,
+    markdown_card,
+    portable,
+    validate_card,
+    write_card,
+)
 from haptic_gym.score.contestants import Contestant, _probe, resolve
 from haptic_gym.score.protocol import (
     CARD_FORMAT,
     PROTOCOL,
+    PROTOCOLS,
     ScoreProtocol,
     episodes_fingerprint,
     get_protocol,
 )
+from haptic_gym.score.scoring import Scoring
 from haptic_gym.statistics import BOOTSTRAP_SEED, METRICS, aggregate
 
 
@@ -318,3 +329,27 @@ def score(contestant: Contestant | str, protocol: ScoreProtocol | str = PROTOCOL
     return score_many([contestant], protocol, workers, show_progress)[0]
 
 
+
+
+def _score_policy(policy: str, env_kwargs: dict[str, Any], name: str | None,
+                  protocol: ScoreProtocol, workers: int = 1,
+                  show_progress: bool = False) -> dict[str, Any]:
+    return score(resolve(policy, env_kwargs, name), protocol, workers=workers,
+                 show_progress=show_progress)
+
+
+def _leaderboard(paths: Sequence[Path]) -> str:
+    return leaderboard([load_card(p) for p in paths])
+
+
+def _write_references(protocol: ScoreProtocol, show_progress: bool = False) -> Path:
+    record = compute_references(protocol, show_progress=show_progress)
+    path = references_path(protocol.name)
+    path.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    return path
+
+
+#: The contact task's scoring (:class:`~haptic_gym.score.scoring.Scoring`): protocols v1, v2.
+SCORING = Scoring(protocols=PROTOCOLS, card_format=CARD_FORMAT, score=_score_policy,
+                  write_card=write_card, markdown=markdown_card, leaderboard=_leaderboard,
+                  write_references=_write_references)

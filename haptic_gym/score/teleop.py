@@ -31,11 +31,12 @@ from gymnasium.vector import AutoresetMode
 
 import haptic_gym
 from haptic_gym.envs.teleop import TeleopCore, TeleopVectorEnv
-from haptic_gym.tasks.teleop.options import TeleopOptions
 from haptic_gym.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
 from haptic_gym.score.running import _overall_interval
+from haptic_gym.score.scoring import Scoring
 from haptic_gym.sim.teleop import STABILISERS
 from haptic_gym.statistics import BOOTSTRAP_SEED, iqm
+from haptic_gym.tasks.teleop.options import TeleopOptions
 from haptic_gym.teleop import METRICS, episode_metrics
 
 __all__ = ["TELEOP_CARD_FORMAT", "TELEOP_CONTROLLER_ENV_KWARGS", "TELEOP_PROTOCOLS",
@@ -426,3 +427,22 @@ def teleop_leaderboard(cards: Sequence[dict[str, Any]]) -> str:
         lines.append(f"| {rank} | {card['controller']['name']} | {card['controller']['kind']} "
                      f"| {_fmt(card['normalized_score'])} | {cells} |")
     return "\n".join(lines)
+
+
+def _score_policy(policy: str, env_kwargs: dict[str, Any], name: str | None,
+                  protocol: TeleopProtocol, workers: int = 1,
+                  show_progress: bool = False) -> dict[str, Any]:
+    # One process plays every episode of an id in one vector env; nothing to spread.
+    return score_teleop(teleop_contestant(policy, env_kwargs, name, protocol), protocol)
+
+
+def _leaderboard(paths: Sequence[Path]) -> str:
+    return teleop_leaderboard([json.loads((p / "card.json" if p.is_dir() else p).read_text())
+                               for p in paths])
+
+
+#: The teleoperation task's scoring (:class:`~haptic_gym.score.scoring.Scoring`): protocol v3;
+#: each card plays its references (no shipped file).
+SCORING = Scoring(protocols=TELEOP_PROTOCOLS, card_format=TELEOP_CARD_FORMAT,
+                  score=_score_policy, write_card=write_teleop_card,
+                  markdown=markdown_teleop_card, leaderboard=_leaderboard)

@@ -13,7 +13,8 @@ import inspect
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["UnknownOptionError", "make_options", "option", "option_defaults", "options_signature", "options_table"]
+__all__ = ["UnknownOptionError", "make_options", "option", "option_defaults",
+           "options_signature", "options_table"]
 
 _MISSING = dataclasses.MISSING
 
