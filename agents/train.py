@@ -29,8 +29,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-import haptic_gym
+import haptic_gym  # noqa: F401  (registers the tasks)
 from agents.policy import ALGOS, _algo_class, save_normalization
+from haptic_gym.tasks import all_env_ids, task_of
 
 HYPERPARAMS = Path(__file__).parent / "hyperparams"
 
@@ -120,16 +121,7 @@ def validation_env_kwargs(env_id: str, env_kwargs: dict) -> dict:
     """The validation env's kwargs: the ``validation`` hand split, carved from the training
     distribution (:data:`haptic_gym.splits.SPLITS`); a preset draws its hands there. The
     held-out ``test`` split is never seen in training or selection."""
-    if env_id in haptic_gym.TELEOP_ENV_IDS:
-        # The teleoperation mix draws its hands within a split; the fixed contact has one
-        # episode, which validation replays.
-        randomized = haptic_gym.TELEOP_ENV_IDS[env_id]["scenario"] == "randomized"
-        return {**env_kwargs, **({"split": "validation"} if randomized else {})}
-    scenario = haptic_gym.ENV_IDS[env_id]["scenario"]
-    extra = {"split": "validation"}
-    if scenario != "randomized":
-        extra["randomize_hand"] = True
-    return {**env_kwargs, **extra}
+    return task_of(env_id).validation_options(env_id, env_kwargs)
 
 
 def validation_callback(eval_venv: Any, run_dir: Path | None, eval_freq: int,
@@ -212,13 +204,9 @@ def make_training(algo: str, env_id: str, hyper: dict[str, Any], seed: int, n_en
 
 
 def _default_repeat(env_id: str) -> int:
-    """The servo ticks per step an id takes without ``action_repeat``: one for the one-port
-    ids, the teleoperation envs' 10."""
-    if env_id in haptic_gym.TELEOP_ENV_IDS:
-        from haptic_gym.envs.teleop import DEFAULT_ACTION_REPEAT
-
-        return DEFAULT_ACTION_REPEAT
-    return 1
+    """The servo ticks per step an id takes without ``action_repeat``: its task's default
+    (one for the contact ids, the teleoperation envs' 10)."""
+    return task_of(env_id).default_action_repeat
 
 
 #: The seed of the validation episodes every evaluation replays (disjoint from the report's
@@ -245,9 +233,7 @@ def train(algo: str, env_id: str, timesteps: int | None = None, seed: int = 0,
     """
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGOS)}")
-    if env_id not in haptic_gym.ENV_IDS and env_id not in haptic_gym.TELEOP_ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}; choose one of "
-                         f"{', '.join([*haptic_gym.ENV_IDS, *haptic_gym.TELEOP_ENV_IDS])}")
+    task_of(env_id)  # raises ValueError naming every registered id
     hyper = {**load_hyperparams(algo, env_id, conf), **(overrides or {})}
     n_envs = int(n_envs or hyper.get("n_envs", 1))
     timesteps = int(timesteps or float(hyper.get("n_timesteps", 1e5)))
@@ -298,8 +284,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--algo", required=True, choices=ALGOS)
     parser.add_argument("--env", default="HapticGym/Randomized-v0",
-                        help="env id (" + ", ".join([*haptic_gym.ENV_IDS,
-                                                     *haptic_gym.TELEOP_ENV_IDS]) + ")")
+                        help="env id (" + ", ".join(all_env_ids()) + ")")
     parser.add_argument("--timesteps", type=int, help="override n_timesteps")
     seeds = parser.add_mutually_exclusive_group()
     seeds.add_argument("--seed", type=int, default=0)

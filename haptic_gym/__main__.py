@@ -41,13 +41,14 @@ def describe() -> str:
     import haptic_gym
     from haptic_gym.sim.laws import pc_laws
     from haptic_gym.sim.teleop import STABILISERS
+    from haptic_gym.tasks import task_specs
 
-    lines = [f"haptic-gym {haptic_gym.__version__}", "", "Env ids (gymnasium.make, make_vec):"]
-    lines += [f"  {env_id:28s} scenario={kwargs['scenario']}"
-              for env_id, kwargs in haptic_gym.ENV_IDS.items()]
-    lines += ["", "Teleoperation ids (haptic_gym.teleop; the two-port task):"]
-    lines += [f"  {env_id:34s} scenario={kwargs['scenario']}"
-              for env_id, kwargs in haptic_gym.TELEOP_ENV_IDS.items()]
+    lines = [f"haptic-gym {haptic_gym.__version__}"]
+    for spec in task_specs():
+        lines += ["", f"Task {spec.name!r} ({spec.summary}); ids (gymnasium.make, make_vec):"]
+        lines += [f"  {env_id:34s} " + " ".join(f"{k}={v}" for k, v in kwargs.items())
+                  for env_id, kwargs in spec.env_ids.items()]
+        lines.append("  options: " + ", ".join(spec.option_names))
     lines += ["", "Teleoperation stabilisers (stabiliser=..., haptic_gym.sim.teleop):"]
     lines += [f"  {s.name:18s} {s.summary}" for s in STABILISERS.values()]
     lines += ["", "PC laws (pc=..., haptic_gym.sim.laws; plugins by HAPTIC_GYM_PC_LAWS):"]
