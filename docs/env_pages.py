@@ -154,9 +154,21 @@ def teleop_env_page(env_id: str) -> str:
     sections = _docstring_sections(TeleopEnv, reward_table(TELEOP_REWARD_TABLE,
                                                            TeleopRewardWeights))
     return (f"# {env_id}\n\n{TELEOP_PURPOSE[env_id]} The scenario: {scenario.description}."
-            f"\n\n{table}{extra}\n\n## The teleoperation environments' shared definition\n\n"
+            f"\n\n{table}{extra}\n\n{_options_section(env_id)}\n\n## The teleoperation environments' shared definition\n\n"
             f"The sections below are those of `haptic_gym.envs.teleop.TeleopEnv`'s docstring, "
             f"which both ids share.\n\n{sections}\n")
+
+
+def _options_section(env_id: str) -> str:
+    """The options every id of the task takes, printed from the task's options record."""
+    from haptic_gym.tasks import task_of
+    from haptic_gym.tasks.options import options_table
+
+    task = task_of(env_id)
+    return (f"## Options\n\n`gymnasium.make(id, **options)` and `make_vec` take these, the "
+            f"fields of `{task.options.__module__}.{task.options.__name__}` (the task "
+            f"`{task.name}`'s options record; an unknown option is refused by name):\n\n"
+            f"{options_table(task.options)}")
 
 
 def _make_rows(env_id: str, spec) -> list[tuple[str, str]]:
@@ -205,7 +217,8 @@ def env_page(env_id: str) -> str:
     which = ("Its template, before each episode's draws" if env_id == "HapticGym/Randomized-v0"
              else "The scenario")
     return (f"# {env_id}\n\n{PURPOSE[env_id]} {which}: {scenario.description}.\n\n"
-            f"{table}{extra}\n\n## The environments' shared definition\n\n"
+            f"{table}{extra}\n\n{_options_section(env_id)}\n\n"
+            f"## The environments' shared definition\n\n"
             f"The sections below are those of `haptic_gym.envs.HapticEnv`'s docstring, which "
             f"every id shares.\n\n{_docstring_sections()}\n")
 
