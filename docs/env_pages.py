@@ -154,7 +154,8 @@ def teleop_env_page(env_id: str) -> str:
     sections = _docstring_sections(TeleopEnv, reward_table(TELEOP_REWARD_TABLE,
                                                            TeleopRewardWeights))
     return (f"# {env_id}\n\n{TELEOP_PURPOSE[env_id]} The scenario: {scenario.description}."
-            f"\n\n{table}{extra}\n\n{_options_section(env_id)}\n\n## The teleoperation environments' shared definition\n\n"
+            f"\n\n{table}{extra}\n\n{_options_section(env_id)}\n\n"
+            f"## The teleoperation environments' shared definition\n\n"
             f"The sections below are those of `haptic_gym.envs.teleop.TeleopEnv`'s docstring, "
             f"which both ids share.\n\n{sections}\n")
 

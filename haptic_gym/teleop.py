@@ -283,6 +283,33 @@ def _runaway(r: np.ndarray, start: float, distance: float, velocity: float) -> b
 
 
 @numba.njit(cache=True)
+def tick_terms(r: np.ndarray, previous_deficit: float, energy_unit: float,
+               force_unit: float) -> tuple[tuple[float, float, float, float], float]:
+    """The terms of :data:`TELEOP_REWARD_TABLE` at one servo sample of record ``r``, in the
+    table's order, and the network's deficit ``d = max(0, -E_net)`` after it (the next sample's
+    ``previous_deficit``)."""
+    d = max(-r[_ENET], 0.0)
+    rise = max(d - previous_deficit, 0.0) / energy_unit
+    impulse = (abs(r[_CM]) + abs(r[_CS])) / force_unit
+    position = force = 0.0
+    if r[_CONTACT] > 0.0:
+        error = (r[_FM] - r[_FE]) / force_unit
+        force = error * error
+    else:
+        gap = (r[_XM] - r[_XS]) / POSITION_UNIT
+        position = gap * gap
+    return (rise, impulse, position, force), d
+
+
+# The table and the compiled terms are one list: a row the tick does not compute (or a term
+# the table does not price) is refused here, at import, rather than priced as garbage.
+_TICK_TERMS = len(tick_terms.py_func(np.zeros(len(RECORD_FIELDS)), 0.0, 1.0, 1.0)[0])
+if _TICK_TERMS != len(TELEOP_REWARD_TABLE):
+    raise ImportError(f"TELEOP_REWARD_TABLE has {len(TELEOP_REWARD_TABLE)} rows but "
+                      f"tick_terms computes {_TICK_TERMS} terms")
+
+
+@numba.njit(cache=True)
 def finish_step(records: np.ndarray, start: np.ndarray, num_steps: np.ndarray,
                 samples: np.ndarray, last_deficit: np.ndarray, force_units: np.ndarray,
                 energy_units: np.ndarray, weights: np.ndarray, termination_rate: float,
@@ -295,13 +322,14 @@ def finish_step(records: np.ndarray, start: np.ndarray, num_steps: np.ndarray,
     Which samples count: up to and including the one the episode became unstable on (a
     non-finite record, a device further than ``runaway_distance`` from the start or faster
     than ``runaway_velocity``), and none past the episode's end. Into ``terms``: the terms of
-    :data:`TELEOP_REWARD_TABLE`, summed over the counted samples in sample order. Into
-    ``rewards``: minus their weighted sum, in the table's order, and on an unstable end
-    ``termination_rate`` per sample cut short. Also the flags, and each env's ``samples``,
-    ``last_deficit``, ``last_record`` and ``ticks``. Loops in a fixed order, so an env's
-    numbers do not depend on the batch it is in."""
+    :data:`TELEOP_REWARD_TABLE` (:func:`tick_terms`), summed over the counted samples in
+    sample order. Into ``rewards``: minus their weighted sum, in the table's order, and on an
+    unstable end ``termination_rate`` per sample cut short. Also the flags, and each env's
+    ``samples``, ``last_deficit``, ``last_record`` and ``ticks``. Loops in a fixed order, so an
+    env's numbers do not depend on the batch it is in."""
     for e in range(records.shape[0]):
-        rise = impulse = position = force = 0.0
+        for i in range(terms.shape[1]):
+            terms[e, i] = 0.0
         previous = last_deficit[e]
         count = 0
         unstable = False
@@ -311,25 +339,18 @@ def finish_step(records: np.ndarray, start: np.ndarray, num_steps: np.ndarray,
             if _runaway(r, start[e], runaway_distance, runaway_velocity):
                 unstable = True
                 break
-            d = max(-r[_ENET], 0.0)
-            rise += max(d - previous, 0.0) / energy_units[e]
-            previous = d
-            impulse += (abs(r[_CM]) + abs(r[_CS])) / force_units[e]
-            if r[_CONTACT] > 0.0:
-                error = (r[_FM] - r[_FE]) / force_units[e]
-                force += error * error
-            else:
-                gap = (r[_XM] - r[_XS]) / POSITION_UNIT
-                position += gap * gap
+            values, previous = tick_terms(r, previous, energy_units[e], force_units[e])
+            for i in range(len(values)):
+                terms[e, i] += values[i]
         last_deficit[e] = previous
         samples[e] += count
         ticks[e] = count
         if count > 0:
             for i in range(records.shape[2]):
                 last_record[e, i] = records[e, count - 1, i]
-        terms[e, 0], terms[e, 1], terms[e, 2], terms[e, 3] = rise, impulse, position, force
-        cost = (weights[0] * rise + weights[1] * impulse + weights[2] * position
-                + weights[3] * force)
+        cost = 0.0
+        for i in range(terms.shape[1]):
+            cost += weights[i] * terms[e, i]
         terminated[e] = unstable
         truncated[e] = not unstable and samples[e] >= num_steps[e]
         rewards[e] = -cost - (termination_rate * (num_steps[e] - samples[e]) if unstable

@@ -174,3 +174,23 @@ def test_the_slave_senses_the_kelvin_voigt_contact_force_of_its_true_state():
 def test_a_loss_rate_that_is_not_a_probability_is_refused_by_name(rate):
     with pytest.raises(ValueError, match="loss_rate"):
         ChannelParams(0, 0, rate)
+
+
+def test_a_stabilisers_code_is_its_place_in_the_registry() -> None:
+    from haptic_gym.sim.teleop import STABILISERS, stabiliser_code
+
+    assert [stabiliser_code(name) for name in STABILISERS] == list(range(len(STABILISERS)))
+    with pytest.raises(ValueError, match="unknown stabiliser 'tdpz'"):
+        stabiliser_code("tdpz")
+
+
+def test_the_teleoperation_reward_table_and_the_compiled_terms_are_one_list() -> None:
+    from haptic_gym.teleop import TELEOP_REWARD_TABLE, tick_terms
+
+    record = np.zeros(len(RECORD_FIELDS))
+    record[RECORD_FIELDS.index("network_energy")] = -2.0  # a deficit of 2 J
+    record[RECORD_FIELDS.index("master_correction")] = 3.0
+    terms, deficit = tick_terms(record, 0.5, 0.5, 2.0)
+    assert len(terms) == len(TELEOP_REWARD_TABLE)
+    assert deficit == 2.0
+    assert terms[0] == (2.0 - 0.5) / 0.5 and terms[1] == 3.0 / 2.0

@@ -85,6 +85,7 @@ __all__ = [
     "TeleopGains",
     "contact_tables",
     "slave_period",
+    "stabiliser_code",
     "start",
     "teleop_batch",
     "teleop_ticks",
@@ -116,18 +117,17 @@ ARCHITECTURES = ("position-force", "position-position")
 
 @dataclass(frozen=True)
 class Stabiliser:
-    """One two-port stabiliser: its code in the compiled tick, its source and its equations.
+    """One two-port stabiliser: its name, its source and its equations; its code in the
+    compiled tick is its place in :data:`STABILISERS` (:func:`stabiliser_code`), never typed.
 
     Attributes:
         name: the registry key.
-        code: the branch of the compiled tick that runs it.
         source: the publication it follows.
         equations: its equations, as the baselines page prints them.
         summary: one line for listings.
     """
 
     name: str
-    code: int
     source: str
     equations: str
     summary: str = ""
@@ -135,10 +135,10 @@ class Stabiliser:
 
 #: The two-port stabilisers, by name. Each row runs exactly the equations it prints.
 STABILISERS: dict[str, Stabiliser] = {s.name: s for s in (
-    Stabiliser("none", 0, "-", "the architecture's forces as they are",
+    Stabiliser("none", "-", "the architecture's forces as they are",
                "no stabiliser: the architecture's forces"),
     Stabiliser(
-        "wave", 1, "Anderson & Spong, IEEE TAC 34(5), 1989; Niemeyer & Slotine, IEEE J. "
+        "wave", "Anderson & Spong, IEEE TAC 34(5), 1989; Niemeyer & Slotine, IEEE J. "
         "Oceanic Eng. 16(1), 1991",
         "master: F_m = b v_m - sqrt(2b) w_d, sends u = sqrt(2b) v_m - w_d, f_m = -F_m; slave: "
         "v_sd = (sqrt(2b) u_d - F_s) / b, x_sd += dT v_sd, F_s = f_s = K_p (x_sd - x_s) + K_d "
@@ -147,7 +147,7 @@ STABILISERS: dict[str, Stabiliser] = {s.name: s for s in (
         "architecture name",
         "wave-variable channel (Anderson & Spong 1989; Niemeyer & Slotine 1991)"),
     Stabiliser(
-        "tdpa", 2, "a two-port TDPA built of the seed paper's series PC at each port, on the "
+        "tdpa", "a two-port TDPA built of the seed paper's series PC at each port, on the "
         "two-port observer of the network's net energy W = E_m + E_s (after Ryu, Kwon & "
         "Hannaford, IEEE T-RA 20(2), 2004), its remote term received over the channel",
         "E_net,i += dT (-f_i v_i); each side sends E_net; at each port the seed paper's "
@@ -156,7 +156,7 @@ STABILISERS: dict[str, Stabiliser] = {s.name: s for s in (
         "f_i <- f_i + (W_i - f_i dx_i) / dx_i",
         "two-port TDPA on the net port energies (after Ryu, Kwon & Hannaford 2004)"),
     Stabiliser(
-        "tdpn", 3, "the time-domain passivity network for time-varying delay (Ryu, Artigas & "
+        "tdpn", "the time-domain passivity network for time-varying delay (Ryu, Artigas & "
         "Preusche, Mechatronics 20(7), 2010; Artigas, Ryu, Preusche & Hirzinger, IROS 2011)",
         "E_in,i += dT max(P_i, 0), E_out,i += dT max(-P_i, 0), P_i = -f_i v_i; each side sends "
         "E_in (non-decreasing, so a late or lost packet under-states it); W_i = E_in,j,d - "
@@ -164,6 +164,21 @@ STABILISERS: dict[str, Stabiliser] = {s.name: s for s in (
         "(haptic_gym.sim.channel.tdpa_output_force)",
         "time-domain passivity network, in/out energies (Ryu, Artigas & Preusche 2010)"),
 )}
+
+
+def stabiliser_code(name: str) -> int:
+    """The code of the stabiliser ``name`` in the compiled tick: its place in
+    :data:`STABILISERS`.
+
+    Raises:
+        ValueError: on an unknown name, naming the registered ones.
+    """
+    checks.choice("stabiliser", name, STABILISERS)
+    return list(STABILISERS).index(name)
+
+
+# The compiled tick's branches, each compared with its row's code (constants at compile time).
+_WAVE, _TDPA, _TDPN = (stabiliser_code(name) for name in ("wave", "tdpa", "tdpn"))
 
 
 @dataclass(frozen=True)
@@ -384,7 +399,7 @@ def _tick(params: np.ndarray, master_slip: np.ndarray, master_stick: np.ndarray,
     arch, stab = int(params[_P_ARCH]), int(params[_P_STAB])
     kp, kd = params[_P_KP], params[_P_KD]
     wave_u, wave_w = 0.0, 0.0
-    if stab == 1:
+    if stab == _WAVE:
         b = params[_P_B]
         root = math.sqrt(2.0 * b)
         channel_force, wave_u = wave_master(vm, bwd[_BW], b)
@@ -406,10 +421,10 @@ def _tick(params: np.ndarray, master_slip: np.ndarray, master_stick: np.ndarray,
     architecture_m, architecture_s = fm, fs
     fm -= damping_master * vm
     fs -= damping_slave * vs
-    if stab == 2:
+    if stab == _TDPA:
         fm = _tdpa_net_force(fm, vm * dt, scalars[_ENET_M], bwd[_BENET])
         fs = _tdpa_net_force(fs, vs * dt, scalars[_ENET_S], fwd[_FENET])
-    elif stab == 3:
+    elif stab == _TDPN:
         fm = -tdpa_output_force(-fm, vm, bwd[_BEIN], scalars[_EOUT_M], dt)
         fs = -tdpa_output_force(-fs, vs, fwd[_FEIN], scalars[_EOUT_S], dt)
     fm = clip_symmetric(fm, params[_P_FMAX_M])
@@ -428,7 +443,7 @@ def _tick(params: np.ndarray, master_slip: np.ndarray, master_stick: np.ndarray,
     out_b[_BEIN], out_b[_BENET] = scalars[_EIN_S], scalars[_ENET_S]
     record[_RXM], record[_RXS], record[_RXG] = master[0], slave[0], master[vi - 1]
     record[_RFM], record[_RFS], record[_RFE] = fm, fs, contact
-    if stab == 2:
+    if stab == _TDPA:
         record[_RWM] = scalars[_ENET_M] + bwd[_BENET]
         record[_RWS] = scalars[_ENET_S] + fwd[_FENET]
     else:
@@ -544,7 +559,7 @@ def _row_params(architecture: str, stabiliser: str, gains: TeleopGains, master: 
     checks.choice("stabiliser", stabiliser, STABILISERS)
     row = np.empty(NUM_PARAMS)
     row[_P_ARCH] = ARCHITECTURES.index(architecture)
-    row[_P_STAB] = STABILISERS[stabiliser].code
+    row[_P_STAB] = stabiliser_code(stabiliser)
     row[_P_KP], row[_P_KD] = gains.slave_stiffness, gains.slave_damping
     row[_P_KPM], row[_P_KDM] = gains.master_stiffness, gains.master_damping
     row[_P_B] = gains.wave_impedance
