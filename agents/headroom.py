@@ -181,7 +181,7 @@ def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, l
 def summarise(record: dict[str, Any], reps: int = 2000) -> dict[str, Any]:
     """Mean and IQM with 95% intervals per row and id, the fraction of the tuned-to-hindsight
     gap each row closes in IQM, and the randomised id's gaps to the ceiling per mass band."""
-    from haptic_gym.splits import _cell
+    from haptic_gym.splits import band_index
     from haptic_gym.statistics import intervals
 
     rows = record["rows"]
@@ -195,7 +195,7 @@ def summarise(record: dict[str, Any], reps: int = 2000) -> dict[str, Any]:
             name: ((v[0] - tuned) / (hindsight - tuned) if hindsight > tuned else None)
             for name, v in entry["iqm"].items()}
         summary["scenarios"][env_id] = entry
-    bands = [_cell("mass", h["mass"], MASS_BANDS) for h in record["hands"]]
+    bands = [band_index("mass", h["mass"], MASS_BANDS) for h in record["hands"]]
     ceiling = np.array(rows["ceiling"][RANDOMIZED][0])
     for name, per_id in rows.items():
         gaps = ceiling[None, :] - np.array(per_id[RANDOMIZED])

@@ -5,10 +5,10 @@ from haptic_gym.saved_agent import (
     ALGOS,
     AgentLoadError,
     SavedAgent,
-    _algo_class,
+    algo_class,
     load_agent,
     save_normalization,
 )
 
-__all__ = ["ALGOS", "AgentLoadError", "SavedAgent", "_algo_class", "load_agent",
+__all__ = ["ALGOS", "AgentLoadError", "SavedAgent", "algo_class", "load_agent",
            "save_normalization"]

@@ -44,7 +44,7 @@ import yaml
 import haptic_gym
 from agents.train import (
     EVAL_SEED,
-    _evaluate_string,
+    evaluate_string,
     load_hyperparams,
     make_training,
     parse_env_kwargs,
@@ -295,7 +295,7 @@ def write_conf(path: Path, study: Any, algo: str, command: str,
                           .read_text())
     table = {env_id: {**dict(values), **entry} for env_id, values in base.items()}
     for values in table.values():   # checks that the file will build a model
-        _evaluate_string(values["policy_kwargs"])
+        evaluate_string(values["policy_kwargs"])
     header = (f"# {SPACE_ALGOS[algo].upper()} hyperparameters from Optuna study "
               f"{study.study_name!r}, best trial {study.best_trial.number}\n# (mean "
               f"validation return {study.best_value:.4g}), written by:\n#   {command}\n")

@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 
 import haptic_gym  # noqa: F401  (registers the tasks)
-from agents.policy import ALGOS, _algo_class, save_normalization
+from agents.policy import ALGOS, algo_class, save_normalization
 from haptic_gym.tasks import all_env_ids, task_of
 
 HYPERPARAMS = Path(__file__).parent / "hyperparams"
@@ -70,7 +70,7 @@ def parse_env_kwargs(items: Sequence[str] | None) -> dict[str, Any]:
     return kwargs
 
 
-def _evaluate_string(value: Any) -> Any:
+def evaluate_string(value: Any) -> Any:
     """rl-zoo3 stores policy_kwargs and normalize as Python expressions in strings."""
     if not isinstance(value, str):
         return value
@@ -108,12 +108,12 @@ def build_model(algo: str, venv: Any, hyper: dict[str, Any], seed: int, log_dir:
         if isinstance(kwargs.get(key), str):
             kwargs[key] = _schedule(kwargs[key])
     if "policy_kwargs" in kwargs:
-        kwargs["policy_kwargs"] = _evaluate_string(kwargs["policy_kwargs"])
+        kwargs["policy_kwargs"] = evaluate_string(kwargs["policy_kwargs"])
     noise_type, noise_std = kwargs.pop("noise_type", None), kwargs.pop("noise_std", 0.1)
     if noise_type == "normal":
         dim = venv.action_space.shape[0]
         kwargs["action_noise"] = NormalActionNoise(np.zeros(dim), noise_std * np.ones(dim))
-    return _algo_class(algo)(policy, venv, seed=seed, device="cpu", verbose=0,
+    return algo_class(algo)(policy, venv, seed=seed, device="cpu", verbose=0,
                              tensorboard_log=str(log_dir) if log_dir else None, **kwargs)
 
 
@@ -194,7 +194,7 @@ def make_training(algo: str, env_id: str, hyper: dict[str, Any], seed: int, n_en
     venv = VecMonitor(make_sb3_vec_env(env_id, n_envs, seed=seed, **env_kwargs))
     eval_venv = VecMonitor(make_sb3_vec_env(env_id, eval_episodes, seed=EVAL_SEED,
                                             **validation_env_kwargs(env_id, env_kwargs)))
-    normalize = _evaluate_string(hyper.get("normalize", False))
+    normalize = evaluate_string(hyper.get("normalize", False))
     norm_kwargs = normalize if isinstance(normalize, dict) else {}
     if normalize:
         venv = VecNormalize(venv, **norm_kwargs)

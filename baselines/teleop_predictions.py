@@ -11,6 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# The settled threshold is the teleoperation task's (the v3 card reads it too).
+from haptic_gym.teleop import SETTLED_OSCILLATION
+
 __all__ = ["JITTER_CHANNELS", "JITTER_SEEDS", "PASSIVE_DEFICIT", "SETTLED_OSCILLATION",
            "SWEEP_DELAYS", "TELEOP_PREDICTIONS", "Prediction"]
 
@@ -21,9 +24,6 @@ SWEEP_DELAYS = (0, 5, 10, 20, 40, 80)
 JITTER_CHANNELS = ((20, 20, 0.05), (40, 40, 0.1))
 #: The schedules each jittery channel is drawn with (generator seeds).
 JITTER_SEEDS = (0, 1, 2, 3, 4)
-#: A contact has settled when its force's peak-to-peak over the hold's last 0.5 s is at most
-#: this [N]: a quarter of the nominal hand's 2 N push (its 200 N/m arm pressed 1 cm).
-SETTLED_OSCILLATION = 0.5
 #: The network is passive on an episode when its largest deficit ``max(0, -E_net)`` is at most
 #: this [J]: rounding, ten orders below the 7 mJ energy unit of the task.
 PASSIVE_DEFICIT = 1e-9

@@ -17,7 +17,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ALGOS", "AgentLoadError", "SavedAgent", "load_agent", "save_normalization"]
+__all__ = ["ALGOS", "AgentLoadError", "SavedAgent", "algo_class", "load_agent",
+           "save_normalization"]
 
 #: The algorithms a run may be trained with: stable-baselines3's PPO, SAC and TD3, and
 #: sb3-contrib's recurrent PPO (``ppo_lstm``, rl-zoo3's name) and TQC.
@@ -28,7 +29,7 @@ class AgentLoadError(ValueError):
     """A saved agent is missing, incomplete or corrupt."""
 
 
-def _algo_class(name: str):
+def algo_class(name: str):
     try:
         from stable_baselines3 import PPO, SAC, TD3
     except ImportError as exc:
@@ -121,7 +122,7 @@ def load_agent(path: str | Path) -> SavedAgent:
     if not zipfile.is_zipfile(model_path):
         raise AgentLoadError(f"{model_path} is not an SB3 model archive (corrupt or truncated)")
     try:
-        model = _algo_class(algo).load(model_path, device="cpu")
+        model = algo_class(algo).load(model_path, device="cpu")
     except Exception as exc:  # SB3 raises many types for a damaged archive
         raise AgentLoadError(f"could not load {model_path}: {exc}") from exc
     agent = SavedAgent(model=model, meta=meta)

@@ -67,6 +67,7 @@ __all__ = [
     "Scenario",
     "SinusoidalIntent",
     "SuiteEntry",
+    "log_uniform",
     "make_scenario",
     "piecewise_linear_position",
     "randomize",
@@ -440,7 +441,7 @@ def make_scenario(name: str, **overrides: float) -> Scenario:
     return scenario
 
 
-def _log_uniform(rng: np.random.Generator, low: float, high: float) -> float:
+def log_uniform(rng: np.random.Generator, low: float, high: float) -> float:
     """A log-uniform draw in [low, high]. The logarithm and the exponential are the C library's
     (``math``), not NumPy's: NumPy's AVX-512 ``exp``/``log`` differ from libm in the last bit,
     which would make an episode, and its fingerprint, depend on the CPU that drew it."""
@@ -460,10 +461,10 @@ def randomize(scenario: Scenario, rng: np.random.Generator,
     """
     hr = HAND_RANGES if hand_ranges is None else hand_ranges
     dr = DEVICE_RANGES if device_ranges is None else device_ranges
-    hand = HandParams(**{k: _log_uniform(rng, *hr[k]) for k in ("mass", "stiffness", "damping")})
-    mass_scale = _log_uniform(rng, *dr["mass_scale"])
-    k_scale = _log_uniform(rng, *dr["link_stiffness_scale"])
-    b_scale = _log_uniform(rng, *dr["link_damping_scale"])
+    hand = HandParams(**{k: log_uniform(rng, *hr[k]) for k in ("mass", "stiffness", "damping")})
+    mass_scale = log_uniform(rng, *dr["mass_scale"])
+    k_scale = log_uniform(rng, *dr["link_stiffness_scale"])
+    b_scale = log_uniform(rng, *dr["link_damping_scale"])
     dev = scenario.device
     device = dataclasses.replace(
         dev,

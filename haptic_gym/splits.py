@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from haptic_gym.scenarios import DEVICE_RANGES, Scenario, _log_uniform, make_scenario, randomize
+from haptic_gym.scenarios import DEVICE_RANGES, Scenario, log_uniform, make_scenario, randomize
 from haptic_gym.sim.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
 from haptic_gym.sim.virtual_env import SpringDamperWall
 
@@ -25,6 +25,7 @@ __all__ = [
     "VALIDATION_BANDS",
     "FixedSampler",
     "RandomizedWallSampler",
+    "band_index",
     "check_split",
     "split_of",
 ]
@@ -92,7 +93,7 @@ def check_split(split: str) -> str:
     return split
 
 
-def _cell(key: str, value: float, cells: int) -> int:
+def band_index(key: str, value: float, cells: int) -> int:
     """Index of ``value`` among ``cells`` equal bands of ``log HAND_RANGES[key]``; values
     beyond the range belong to the nearest end band."""
     lo, hi = HAND_RANGES[key]
@@ -107,9 +108,10 @@ def split_of(hand: HandParams) -> str:
     bands, and two interior ones (:data:`VALIDATION_BANDS`, 2 and 5) are ``validation``,
     interleaved with ``train`` so that it samples the same hands' masses and dampings and lies
     between training stiffnesses. The three are disjoint by construction."""
-    if (_cell("mass", hand.mass, SPLIT_CELLS) + _cell("damping", hand.damping, SPLIT_CELLS)) % 2:
+    if (band_index("mass", hand.mass, SPLIT_CELLS)
+            + band_index("damping", hand.damping, SPLIT_CELLS)) % 2:
         return "test"
-    band = _cell("stiffness", hand.stiffness, STIFFNESS_BANDS)
+    band = band_index("stiffness", hand.stiffness, STIFFNESS_BANDS)
     return "validation" if band in VALIDATION_BANDS else "train"
 
 
@@ -130,13 +132,13 @@ class RandomizedWallSampler:
         """The scenario of the next episode (rejection-samples the hand into the split)."""
         r = RANDOMIZED_RANGES
 
-        def log_uniform(key: str) -> float:
-            return _log_uniform(rng, *r[key])
+        def drawn(key: str) -> float:
+            return log_uniform(rng, *r[key])
 
-        base = make_scenario("wall-contact", approach_speed=log_uniform("approach_speed"),
-                             push_depth=log_uniform("push_depth"))
+        base = make_scenario("wall-contact", approach_speed=drawn("approach_speed"),
+                             push_depth=drawn("push_depth"))
         base = dataclasses.replace(base, device=self.device, ve=SpringDamperWall(
-            stiffness=log_uniform("wall_stiffness"),
+            stiffness=drawn("wall_stiffness"),
             damping=float(rng.uniform(*r["wall_damping"]))))
         while True:
             scenario = randomize(base, rng)

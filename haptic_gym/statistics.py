@@ -16,8 +16,9 @@ import numpy as np
 
 from haptic_gym.metrics import STABILITY_CLASSES, TABLE_METRICS
 
-__all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "METRICS", "aggregate", "interval", "intervals",
-           "iqm", "paired", "probability_of_improvement", "score_matrix", "seeded_bootstrap"]
+__all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "METRICS", "aggregate", "bootstrap_interval",
+           "interval", "intervals", "iqm", "paired", "probability_of_improvement",
+           "score_matrix", "seeded_bootstrap", "stratified_mean_interval"]
 
 #: (record key, label, scale) of the IQM columns: the score, the active energy generated, then
 #: the baseline table's physical metrics that apply to every scenario (lower is better for each).
@@ -42,6 +43,37 @@ def score_matrix(records: Sequence[dict], scenario: str, controller: str,
     seeds = sorted({r["seed"] for r in mine})
     table = {(r["run"], r["seed"]): float(r[key]) for r in mine}
     return np.array([[table[(run, seed)] for seed in seeds] for run in runs])
+
+
+def bootstrap_interval(values: np.ndarray, statistic: Any,
+                       reps: int = BOOTSTRAP_REPS) -> list[float]:
+    """``[point, low, high]``: ``statistic(values)`` and its 95% percentile-bootstrap interval,
+    resampling the values (seeded, :data:`BOOTSTRAP_SEED`: the same card on every run); a
+    single value is its own interval."""
+    point = float(statistic(values))
+    if values.size < 2:
+        return [point, point, point]
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    picks = rng.integers(0, values.size, (reps, values.size))
+    replicated = np.array([statistic(values[p]) for p in picks])
+    low, high = np.percentile(replicated, [2.5, 97.5])
+    return [point, float(low), float(high)]
+
+
+def stratified_mean_interval(samples: list[np.ndarray],
+                             reps: int = BOOTSTRAP_REPS) -> tuple[float, float]:
+    """95% percentile interval of the mean over strata (scenarios) of each stratum's mean,
+    resampling within each stratum (a stratified bootstrap, seeded). Written out because a
+    stratum of one episode (the kinematic probe) is fixed, which ``scipy.stats.bootstrap``
+    refuses (it needs two observations per sample)."""
+    rng = np.random.default_rng(BOOTSTRAP_SEED)
+    means = np.zeros(reps)
+    for sample in samples:
+        picks = rng.integers(0, sample.size, (reps, sample.size))
+        means += sample[picks].mean(axis=1)
+    means /= len(samples)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return float(low), float(high)
 
 
 def iqm(scores: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from haptic_gym.scenarios import _log_uniform
+from haptic_gym.scenarios import log_uniform
 from haptic_gym.sim.channel import ChannelParams
 from haptic_gym.sim.params import HAND_RANGES, PHANTOM, PHANTOM_TIMING, DeviceParams, HandParams
 from haptic_gym.sim.teleop import (
@@ -47,6 +47,7 @@ __all__ = [
     "CHANNEL_RANGES",
     "METRICS",
     "POSITION_UNIT",
+    "SETTLED_OSCILLATION",
     "TELEOP_FEATURES",
     "TELEOP_INFO_KEYS",
     "TELEOP_REWARD_TABLE",
@@ -165,7 +166,7 @@ def hand_in_split(rng: np.random.Generator, split: str) -> HandParams:
     """
     check_split(split)
     while True:
-        hand = HandParams(**{k: _log_uniform(rng, *HAND_RANGES[k])
+        hand = HandParams(**{k: log_uniform(rng, *HAND_RANGES[k])
                              for k in ("mass", "stiffness", "damping")})
         if split_of(hand) == split:
             return hand
@@ -190,8 +191,8 @@ def randomized_teleop(rng: np.random.Generator, split: str = "train") -> TeleopS
         loss = float(rng.uniform(*CHANNEL_RANGES["loss_rate"]))
         channels.append(ChannelParams(delay, jitter, loss))
     hand = hand_in_split(rng, split)
-    mass_scale = _log_uniform(rng, *SLAVE_RANGES["mass_scale"])
-    damping_scale = _log_uniform(rng, *SLAVE_RANGES["damping_scale"])
+    mass_scale = log_uniform(rng, *SLAVE_RANGES["mass_scale"])
+    damping_scale = log_uniform(rng, *SLAVE_RANGES["damping_scale"])
     slave = dataclasses.replace(SLAVE_PHANTOM, masses=(SLAVE_PHANTOM.masses[0] * mass_scale,),
                                 ground_dampings=(SLAVE_PHANTOM.ground_dampings[0]
                                                  * damping_scale,))
@@ -217,6 +218,11 @@ def energy_unit(scenario: TeleopScenario) -> float:
     """The energy scale ``E_unit = F^2 / (2 K)`` [J] (the one-port task's, ``K`` the wall's)."""
     return force_unit(scenario) ** 2 / (2.0 * scenario.wall.stiffness)
 
+
+#: A contact has settled when its force's peak-to-peak over the hold's last 0.5 s is at most
+#: this [N]: a quarter of the nominal hand's 2 N push (its 200 N/m arm pressed 1 cm). The
+#: baselines' predictions and the v3 card's ``settled`` both read it.
+SETTLED_OSCILLATION = 0.5
 
 #: The per-step cost's terms, in the order they are computed and summed (each per servo tick,
 #: summed over the ticks of a step).

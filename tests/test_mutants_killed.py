@@ -17,7 +17,7 @@ import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.evaluation import env_kwargs_for, episode_fingerprint
 from haptic_gym.score import ScoreProtocol, score
-from haptic_gym.score.running import _overall_interval
+from haptic_gym.statistics import stratified_mean_interval
 
 DT = 5e-4
 #: A card keeps 12 significant digits (``haptic_gym.score.CARD_DIGITS``): what a number
@@ -114,7 +114,7 @@ def test_the_overall_interval_is_a_95_percent_interval() -> None:
     # 2.5-97.5 percentiles span 2 x 1.96 standard errors (a 90% interval, 2 x 1.645: 16% less).
     rng = np.random.default_rng(4)
     samples = [rng.normal(10.0, 3.0, 300), rng.normal(-5.0, 1.0, 200)]
-    low, high = _overall_interval(samples, reps=20_000)
+    low, high = stratified_mean_interval(samples, reps=20_000)
     standard_error = 0.5 * np.sqrt(sum(s.var() / s.size for s in samples))
     center = 0.5 * sum(s.mean() for s in samples)
     assert (high - low) / (2 * 1.959964 * standard_error) == pytest.approx(1.0, abs=0.04)

@@ -14,13 +14,13 @@ import pytest
 from haptic_gym.envs.teleop import TeleopEnv, TeleopVectorEnv
 from haptic_gym.score.teleop import (
     TELEOP_PROTOCOLS,
-    _interval,
     _iqm,
     episodes_fingerprint,
     play_teleop,
     teleop_contestant,
 )
 from haptic_gym.sim.teleop import RECORD_FIELDS
+from haptic_gym.statistics import bootstrap_interval
 from haptic_gym.task import OBS_BOUND, signed_log
 from haptic_gym.teleop import (
     METRICS,
@@ -158,7 +158,7 @@ def test_v3_s_interval_is_the_95_percent_bootstrap_interval_of_its_statistic() -
     # approximation's, mean +- 1.96 s / sqrt(n), to about a tenth of its half-width; a 90%
     # interval (5/95) would be a sixth narrower.
     values = np.random.default_rng(0).normal(3.0, 2.0, 400)
-    point, low, high = _interval(values, np.mean, 4000)
+    point, low, high = bootstrap_interval(values, np.mean, 4000)
     half = 1.96 * values.std(ddof=1) / np.sqrt(values.size)
     assert point == values.mean()
     assert low == pytest.approx(point - half, abs=0.1 * half)

@@ -21,7 +21,7 @@ EPISODE_KEYS = ("seed", "return", "steps", "stability",
                 *(key for key, _, _ in METRICS if key != "return"))
 
 
-def _plain(value: Any) -> Any:
+def plain_value(value: Any) -> Any:
     if isinstance(value, (bool, str)):
         return value
     if isinstance(value, (int, np.integer)):

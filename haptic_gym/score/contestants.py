@@ -118,9 +118,9 @@ def _load_sb3(path: Path):
                          "'haptic-gym[train]'") from exc
     algo = _sb3_algo(path)
     try:
-        from haptic_gym.saved_agent import _algo_class
+        from haptic_gym.saved_agent import algo_class
 
-        model = _algo_class(algo).load(path, device="cpu")
+        model = algo_class(algo).load(path, device="cpu")
     except Exception as exc:  # SB3 raises many types for a damaged archive
         raise AgentLoadError(f"could not load {path} as {algo.upper()}: {exc}") from exc
     agent = SavedAgent(model=model, meta={"algo": algo})
@@ -273,7 +273,7 @@ def _make_env(env_id: str, protocol: ScoreProtocol, env_kwargs: dict[str, Any]) 
     return HapticEnv(**env_kwargs_for(env_id, protocol.split, **env_kwargs))
 
 
-def _probe(contestant: Contestant, protocol: ScoreProtocol) -> None:
+def probe_contestant(contestant: Contestant, protocol: ScoreProtocol) -> None:
     """One action on the first episode, so a policy that cannot act fails before anything is
     played or written."""
     env_id = protocol.env_ids[0]

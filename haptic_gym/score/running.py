@@ -23,15 +23,15 @@ from haptic_gym.evaluation import (
 from haptic_gym.metrics import STABILITY_CLASSES
 from haptic_gym.score.card import (
     EPISODE_KEYS,
-    _plain,
     leaderboard,
     load_card,
     markdown_card,
+    plain_value,
     portable,
     validate_card,
     write_card,
 )
-from haptic_gym.score.contestants import Contestant, _probe, resolve
+from haptic_gym.score.contestants import Contestant, probe_contestant, resolve
 from haptic_gym.score.protocol import (
     CARD_FORMAT,
     PROTOCOL,
@@ -41,7 +41,7 @@ from haptic_gym.score.protocol import (
     get_protocol,
 )
 from haptic_gym.score.scoring import Scoring
-from haptic_gym.statistics import BOOTSTRAP_SEED, METRICS, aggregate
+from haptic_gym.statistics import METRICS, aggregate, iqm, stratified_mean_interval
 
 
 def _play(contestant: Contestant, env_id: str, protocol: ScoreProtocol) -> list[dict[str, Any]]:
@@ -87,21 +87,6 @@ def _normalise(value: float, lower: float, upper: float) -> float:
     return 100.0 * (value - lower) / (upper - lower)
 
 
-def _overall_interval(samples: list[np.ndarray], reps: int) -> tuple[float, float]:
-    """95% percentile interval of the mean over scenarios of each scenario's mean, resampling
-    episodes within each scenario (a stratified bootstrap). Written out because a scenario
-    with one episode (the kinematic probe) is a fixed stratum, which ``scipy.stats.bootstrap``
-    refuses (it needs two observations per sample)."""
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    means = np.zeros(reps)
-    for sample in samples:
-        picks = rng.integers(0, sample.size, (reps, sample.size))
-        means += sample[picks].mean(axis=1)
-    means /= len(samples)
-    low, high = np.percentile(means, [2.5, 97.5])
-    return float(low), float(high)
-
-
 #: The headroom references of a protocol with ``headroom``, per env id and seed: the hindsight
 #: constant's return and the planner's ceiling, from the shipped file (read once per process).
 _HEADROOM: dict[ScoreProtocol, dict[str, dict[str, dict[int, float]]]] = {}
@@ -125,10 +110,9 @@ def headroom_references(protocol: ScoreProtocol) -> dict[str, dict[str, dict[int
 
 
 def _iqm(values: Sequence[float]) -> float:
-    """The interquartile mean (rliable's: the mean of the middle 50%, scipy's trim_mean)."""
-    from scipy.stats import trim_mean
-
-    return float(trim_mean(np.asarray(values, dtype=float), 0.25))
+    """The interquartile mean (:func:`haptic_gym.statistics.iqm`, rliable's: the mean of the
+    middle 50%), the one both tasks' cards use."""
+    return float(iqm(np.asarray(values, dtype=float))[0])
 
 
 def _closed(value: Any, tuned: float, ceiling: float) -> Any:
@@ -184,10 +168,10 @@ def _summarise(played: dict[str, list[dict]],
                 entry["headroom_closed"] = [_closed(v, upper_mean, ceiling) for v in mean]
                 closed_samples.append(_closed(returns, upper_mean, ceiling))
                 closed_points.append(entry["headroom_closed"][0])
-    low, high = _overall_interval(normalised_samples, protocol.bootstrap_reps)
+    low, high = stratified_mean_interval(normalised_samples, protocol.bootstrap_reps)
     out = {"scenarios": scenarios, "normalized_score": [float(np.mean(points)), low, high]}
     if closed_samples:
-        low, high = _overall_interval(closed_samples, protocol.bootstrap_reps)
+        low, high = stratified_mean_interval(closed_samples, protocol.bootstrap_reps)
         out["headroom_closed"] = [float(np.mean(closed_points)), low, high]
     return out
 
@@ -237,7 +221,7 @@ def compute_references(protocol: ScoreProtocol, show_progress: bool = False
                        f"{protocol.name}",
             "seconds": round(time.perf_counter() - started, 1),
             "tuned_actions": tuned,
-            "references": {name: {env_id: [{k: _plain(v) for k, v in r.items()}
+            "references": {name: {env_id: [{k: plain_value(v) for k, v in r.items()}
                                            for r in records]
                                   for env_id, records in by_id.items()}
                            for name, by_id in played.items()}}
@@ -284,7 +268,7 @@ def score_many(contestants: Sequence[Contestant | str], protocol: ScoreProtocol 
     protocol = get_protocol(protocol) if isinstance(protocol, str) else protocol
     resolved = [resolve(c) if isinstance(c, str) else c for c in contestants]
     for contestant in resolved:
-        _probe(contestant, protocol)
+        probe_contestant(contestant, protocol)
     jobs = [(c, env_id) for c in resolved for env_id in protocol.env_ids]
     if protocol not in _REFERENCES and (shipped := load_references(protocol)) is not None:
         _REFERENCES[protocol] = shipped  # a card plays only its contestants
@@ -304,7 +288,7 @@ def score_many(contestants: Sequence[Contestant | str], protocol: ScoreProtocol 
             "controller": {"name": contestant.name, "kind": contestant.kind,
                            "source": contestant.source, "env_kwargs": contestant.env_kwargs},
             **_summarise(played, _REFERENCES[protocol], protocol),
-            "episodes": [{"env_id": env_id, **{k: _plain(r[k]) for k in EPISODE_KEYS}}
+            "episodes": [{"env_id": env_id, **{k: plain_value(r[k]) for k in EPISODE_KEYS}}
                          for env_id in protocol.env_ids for r in played[env_id]],
         }
         card = portable(card)  # the record as written: what another machine writes too

@@ -32,12 +32,11 @@ from gymnasium.vector import AutoresetMode
 import haptic_gym
 from haptic_gym.envs.teleop import TeleopCore, TeleopVectorEnv
 from haptic_gym.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
-from haptic_gym.score.running import _overall_interval
 from haptic_gym.score.scoring import Scoring
 from haptic_gym.sim.teleop import STABILISERS
-from haptic_gym.statistics import BOOTSTRAP_SEED, iqm
+from haptic_gym.statistics import bootstrap_interval, iqm, stratified_mean_interval
 from haptic_gym.tasks.teleop.options import TeleopOptions
-from haptic_gym.teleop import METRICS, episode_metrics
+from haptic_gym.teleop import METRICS, SETTLED_OSCILLATION, episode_metrics
 
 __all__ = ["TELEOP_CARD_FORMAT", "TELEOP_CONTROLLER_ENV_KWARGS", "TELEOP_PROTOCOLS",
            "TELEOP_PROTOCOL_ENV_IDS", "TeleopContestant", "TeleopProtocol",
@@ -51,9 +50,6 @@ TELEOP_PROTOCOL_ENV_IDS = ("HapticGym/Teleop-WallContact-v0", "HapticGym/Teleop-
 TELEOP_CARD_FORMAT = "haptic-gym-teleop-card/1"
 #: The env options a teleoperation controller may set.
 TELEOP_CONTROLLER_ENV_KWARGS = ("stabiliser", "architecture", "alpha_max", "action_repeat")
-#: A contact has settled when its force's peak-to-peak over the hold's last 0.5 s is at most
-#: this [N] (the teleoperation baselines' threshold, :mod:`baselines.teleop_predictions`).
-SETTLED_OSCILLATION = 0.5
 
 
 @dataclass(frozen=True)
@@ -256,20 +252,6 @@ def episodes_fingerprint(protocol: TeleopProtocol) -> str:
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
-def _interval(values: np.ndarray, statistic: Callable[[np.ndarray], float],
-              reps: int) -> list[float]:
-    """``[point, low, high]``: the statistic and its 95% percentile-bootstrap interval,
-    resampling episodes (seeded: the same card on every run)."""
-    point = float(statistic(values))
-    if values.size < 2:
-        return [point, point, point]
-    rng = np.random.default_rng(BOOTSTRAP_SEED)
-    picks = rng.integers(0, values.size, (reps, values.size))
-    replicated = np.array([statistic(values[p]) for p in picks])
-    low, high = np.percentile(replicated, [2.5, 97.5])
-    return [point, float(low), float(high)]
-
-
 def _iqm(values: np.ndarray) -> float:
     return float(iqm(values)[0])
 
@@ -334,10 +316,11 @@ def score_teleop(contestant: TeleopContestant | str,
         samples.append(normalised)
         entry = {
             "episodes": len(mine), "seeds": [e["seed"] for e in mine],
-            "normalized_score": _interval(normalised, np.mean, reps),
-            "mean_return": _interval(returns, np.mean, reps),
-            "iqm_return": _interval(returns, _iqm, reps),
-            "iqm": {m: _interval(np.array([e[m] for e in mine]), _iqm, reps) for m in METRICS},
+            "normalized_score": bootstrap_interval(normalised, np.mean, reps),
+            "mean_return": bootstrap_interval(returns, np.mean, reps),
+            "iqm_return": bootstrap_interval(returns, _iqm, reps),
+            "iqm": {m: bootstrap_interval(np.array([e[m] for e in mine]), _iqm, reps)
+                    for m in METRICS},
             "settled": float(np.mean([e["contact_oscillation"] <= SETTLED_OSCILLATION
                                       for e in mine])),
             "ran_away": float(np.mean([e["unstable"] for e in mine])),
@@ -350,7 +333,7 @@ def score_teleop(contestant: TeleopContestant | str,
         points.append(entry["normalized_score"][0])
         ids[env_id] = entry
         episodes += [{"env_id": env_id, **e} for e in mine]
-    low, high = _overall_interval(samples, reps)
+    low, high = stratified_mean_interval(samples, reps)
     return {
         "format": TELEOP_CARD_FORMAT, "protocol": protocol.as_dict(),
         "package_version": haptic_gym.__version__,
