@@ -10,7 +10,7 @@ Every controller drives the same env (``split="test"``; a preset with random han
 that split, so that its seeds are distinct episodes) through
 :func:`haptic_gym.evaluation.evaluate_policy`, one episode per seed; the table gives, per
 controller, the fraction of seeds stable and the mean ± std of the return (the benchmark score)
-and of every metric of :mod:`haptic_gym.metrics`. Beside the baselines run the trivial
+and of every metric of :mod:`haptic_gym.tasks.contact.metrics`. Beside the baselines run the trivial
 controllers (:data:`TRIVIAL`): the constant damper tuned on the validation split, a random
 policy, and the hindsight best constant per episode, marked as an oracle. Reloading a model
 and re-running gives the same numbers (the env and the deterministic policy are both seeded).
@@ -40,7 +40,7 @@ from haptic_gym.evaluation import (
 )
 from haptic_gym.policies import ConstantPolicy, RandomPolicy, RowConstants, law_policy
 from haptic_gym.sim.laws import pc_names
-from haptic_gym.splits import SPLITS
+from haptic_gym.tasks.contact.splits import SPLITS
 
 #: (record key, column label, scale) of the agent table: the score, then the baseline table's
 #: metrics that apply to a wall contact, then the worst deficit below the model reference.

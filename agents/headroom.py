@@ -181,8 +181,8 @@ def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, l
 def summarise(record: dict[str, Any], reps: int = 2000) -> dict[str, Any]:
     """Mean and IQM with 95% intervals per row and id, the fraction of the tuned-to-hindsight
     gap each row closes in IQM, and the randomised id's gaps to the ceiling per mass band."""
-    from haptic_gym.splits import band_index
     from haptic_gym.statistics import intervals
+    from haptic_gym.tasks.contact.splits import band_index
 
     rows = record["rows"]
     summary: dict[str, Any] = {"scenarios": {}, "bands": {}}

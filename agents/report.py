@@ -58,7 +58,6 @@ from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
 from haptic_gym.evaluation import episode_seeds, evaluate_policy
-from haptic_gym.metrics import STABILITY_CLASSES
 from haptic_gym.sim.laws import pc_names
 from haptic_gym.statistics import (
     BOOTSTRAP_REPS,
@@ -70,6 +69,7 @@ from haptic_gym.statistics import (
     score_matrix,
     seeded_bootstrap,
 )
+from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES
 
 # The statistics live in the library (haptic_gym.statistics, shared with the score card); their
 # names are kept here for the tools and tests that import them from the report.

@@ -119,7 +119,8 @@ def build_model(algo: str, venv: Any, hyper: dict[str, Any], seed: int, log_dir:
 
 def validation_env_kwargs(env_id: str, env_kwargs: dict) -> dict:
     """The validation env's kwargs: the ``validation`` hand split, carved from the training
-    distribution (:data:`haptic_gym.splits.SPLITS`); a preset draws its hands there. The
+    distribution (:data:`haptic_gym.tasks.contact.splits.SPLITS`); a preset draws its hands there.
+    The
     held-out ``test`` split is never seen in training or selection."""
     return task_of(env_id).validation_options(env_id, env_kwargs)
 

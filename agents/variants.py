@@ -16,7 +16,7 @@ Then each shipped run's selected checkpoint (its NumPy export) plays ``--split-e
 episodes of the *training* split and as many fresh *validation* episodes (seeds from
 :data:`SPLIT_SEED`, neither the training env's nor the selection's), mean and IQM. Compare
 variants within a split, not a split with the other: the splits are regions of the hand's
-parameters (:mod:`haptic_gym.splits`) and the training split holds the extreme grip
+parameters (:mod:`haptic_gym.tasks.contact.splits`) and the training split holds the extreme grip
 stiffnesses, the hardest hands. Within the training split, an input that helps should help on
 the very hands a run trained on: an informed variant below the blind one there is not
 misled by unseen hands, it failed to use what it was told.

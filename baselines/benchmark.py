@@ -27,12 +27,12 @@ from baselines.evaluate import (
 )
 from baselines.figures import make_figures
 from baselines.reporting import replace_block
-from haptic_gym.claims import RIGID_PHANTOM, check_claims_and_parts
-from haptic_gym.metrics import energy_after_bounces
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import SCENARIO_NAMES, make_scenario
 from haptic_gym.sim.laws import pc_names
 from haptic_gym.sim.tick import OBSERVER_PORTS
+from haptic_gym.tasks.contact.claims import RIGID_PHANTOM, check_claims_and_parts
+from haptic_gym.tasks.contact.metrics import energy_after_bounces
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import SCENARIO_NAMES, make_scenario
 
 
 def bounce_report() -> str:
@@ -88,7 +88,7 @@ def pc_ratio_report(records: Sequence[dict]) -> str:
 
 def claim_parts_report(parts: dict[str, dict[str, np.ndarray]]) -> str:
     """The fraction of seeds on which each part of the wall-contact claims C1-C4 holds (a claim
-    is their conjunction; :func:`haptic_gym.claims.check_claims_and_parts`)."""
+    is their conjunction; :func:`haptic_gym.tasks.contact.claims.check_claims_and_parts`)."""
     lines = ["| claim | part | fraction of seeds |", "|---|---|---|"]
     for claim, named in parts.items():
         for name, holds in named.items():

@@ -52,12 +52,12 @@ import scipy.optimize
 
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
-from haptic_gym.claims import randomized_batch, settled
-from haptic_gym.metrics import episode_metrics, fast_motion, stability_class
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import Scenario
 from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM, DeviceParams
 from haptic_gym.sim.plant import internal_mode_frequency
+from haptic_gym.tasks.contact.claims import randomized_batch, settled
+from haptic_gym.tasks.contact.metrics import episode_metrics, fast_motion, stability_class
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import Scenario
 
 #: Calibration seeds: disjoint from the evaluation seeds 0..19 of every table.
 CALIBRATION_SEEDS = tuple(range(1000, 1012))
@@ -362,8 +362,8 @@ def identification_predictions(whole_record: Path, continuous_record: Path,
     """C1-C7 on ``seeds`` at each identification (:func:`identifications`), on its flexible
     device and that device's rigid counterpart, the observer at the network's port and at the
     delivered force: nothing tuned, the fractions of seeds on which each claim holds."""
-    from haptic_gym.claims import check_claims
     from haptic_gym.sim.params import rigid_counterpart
+    from haptic_gym.tasks.contact.claims import check_claims
 
     rows = []
     for name, device, delay, objective in identifications(whole_record, continuous_record):

@@ -4,9 +4,10 @@
                                  [--json PATH] [--markdown PATH] [--claims]
 
 Prints a Markdown table (per scenario and controller: fraction of seeds stable, and the mean and
-standard deviation of every metric of :mod:`haptic_gym.metrics`) and writes a JSON list of records
+standard deviation of every metric of :mod:`haptic_gym.tasks.contact.metrics`) and writes a JSON
+list of records
 ``{scenario, controller, seed, ...metrics}``. ``--claims`` adds the fractions of seeds on which each
-of the paper's claims C1-C7 holds (:mod:`haptic_gym.claims`).
+of the paper's claims C1-C7 holds (:mod:`haptic_gym.tasks.contact.claims`).
 """
 
 from __future__ import annotations
@@ -21,12 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from haptic_gym._progress import progress
-from haptic_gym.claims import CLAIMS, check_claims, randomized_batch
-from haptic_gym.metrics import STABILITY_CLASSES, TABLE_METRICS, episode_metrics
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import SCENARIO_NAMES
 from haptic_gym.sim.laws import pc_names
 from haptic_gym.sim.params import DeviceParams
+from haptic_gym.tasks.contact.claims import CLAIMS, check_claims, randomized_batch
+from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES, TABLE_METRICS, episode_metrics
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import SCENARIO_NAMES
 
 
 def evaluate(scenarios: Sequence[str], controllers: Sequence[str], seeds: Sequence[int],
@@ -131,7 +132,7 @@ def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int]
     import haptic_gym
     from haptic_gym.evaluation import evaluate_policy
     from haptic_gym.policies import law_policy
-    from haptic_gym.task import REWARD_TERMS
+    from haptic_gym.tasks.contact.task import REWARD_TERMS
 
     if env_id not in haptic_gym.ENV_IDS:
         raise ValueError(f"unknown env id {env_id!r}")

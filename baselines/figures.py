@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import Scenario, make_scenario
 from haptic_gym.sim.tick import delivered_pc_force
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import Scenario, make_scenario
 
 #: (file stem, scenario, controller, title) of each trajectory figure.
 TRAJECTORY_FIGURES = (

@@ -23,7 +23,8 @@ randomised hands, the evaluation seeds 0..N-1):
   to do and where the expectation comes from.
 
 For each baseline the value of a cell is the fraction of hands on which the contact is not
-unstable at the end of the hold (:func:`haptic_gym.claims.settled`); for each of the claims
+unstable at the end of the hold (:func:`haptic_gym.tasks.contact.claims.settled`); for each of the
+claims
 C1-C4 the fraction on which it holds; on the Z-width plane, per variant, the fraction of hands
 on which the contact without a PC is not unstable. Writes one PNG per plane (a panel per
 baseline, claim or variant, a colour bar, axis units, the preset marked), a JSON of every cell,
@@ -43,12 +44,17 @@ import numpy as np
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
 from haptic_gym._progress import progress
-from haptic_gym.claims import WALL_CONTROLLERS, randomized_batch, settled, wall_contact_claims
-from haptic_gym.metrics import episode_metrics
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import make_scenario
 from haptic_gym.sim.laws import pc_names
 from haptic_gym.sim.params import PHANTOM, PHANTOM_TIMING, TimingParams, rigid_counterpart
+from haptic_gym.tasks.contact.claims import (
+    WALL_CONTROLLERS,
+    randomized_batch,
+    settled,
+    wall_contact_claims,
+)
+from haptic_gym.tasks.contact.metrics import episode_metrics
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import make_scenario
 
 #: The claims drawn on the maps (the wall-contact ones).
 MAP_CLAIMS = ("C1", "C2", "C3", "C4")
@@ -186,7 +192,8 @@ def _zwidth_quantities(grid: np.ndarray, stiffness: np.ndarray,
 def zwidth_plane(seeds: Sequence[int], size: int, show_progress: bool = True) -> dict:
     """The ``log10 K`` x ``B`` plane (rows: damping, columns: stiffness) for each variant of
     :func:`zwidth_variants`: per cell the fraction of hands on which the wall contact without a
-    PC is not unstable at the end of the hold (:func:`haptic_gym.claims.settled`). A cell is
+    PC is not unstable at the end of the hold (:func:`haptic_gym.tasks.contact.claims.settled`). A
+    cell is
     *renderable* when every hand settles."""
     log_stiffness = np.linspace(*np.log10(ZWIDTH_STIFFNESS), size)
     damping = np.linspace(*ZWIDTH_DAMPING, size)

@@ -94,10 +94,12 @@ def _law_blocks() -> tuple[str, ...]:
     return tuple(f"rows-{law}" for law in pc_names())
 
 
-_SIMULATOR = ("haptic_gym/sim/*.py", "haptic_gym/sim/laws/*.py", "haptic_gym/scenarios.py",
-              "haptic_gym/splits.py", "haptic_gym/rollout.py", "haptic_gym/claims.py",
-              "haptic_gym/metrics.py")
-_ENV = (*_SIMULATOR, "haptic_gym/task.py", "haptic_gym/envs/core.py",
+_SIMULATOR = ("haptic_gym/sim/*.py", "haptic_gym/sim/laws/*.py",
+              "haptic_gym/tasks/contact/scenarios.py", "haptic_gym/tasks/contact/splits.py",
+              "haptic_gym/tasks/contact/rollout.py", "haptic_gym/tasks/contact/claims.py",
+              "haptic_gym/tasks/contact/metrics.py")
+_ENV = (*_SIMULATOR, "haptic_gym/tasks/*.py", "haptic_gym/tasks/contact/task.py",
+        "haptic_gym/tasks/contact/core.py", "haptic_gym/envs/base.py", "haptic_gym/_threads.py",
         "haptic_gym/tasks/contact/options.py", "haptic_gym/envs/haptic_env.py",
         "haptic_gym/envs/vector.py", "haptic_gym/envs/sb3.py")
 _CARDS_AND_AGENTS = ("agents/reference/*", "agents/runs/*/*", "agents/runs/*/*/*")
@@ -217,7 +219,8 @@ def steps() -> tuple[Step, ...]:
         Step("teleop-bench", ("tools.bench", "--teleop", "--json",
                               "baselines/results/bench_teleop.json", "--readme", "README.md"),
              ("teleop-bench",), ("baselines/results/bench_teleop.json",),
-             code=("tools/bench.py", "haptic_gym/teleop.py", "haptic_gym/envs/teleop.py",
+             code=("tools/bench.py", "haptic_gym/tasks/teleop/task.py",
+                   "haptic_gym/tasks/teleop/core.py", "haptic_gym/envs/teleop.py",
                    *_ENV), group="reference", cost="about a minute, machine-specific"),
         Step("delay-bench", ("tools.bench", "--fractional-delay", "--readme", "README.md"),
              ("delay-bench",), (), code=("tools/bench.py", *_SIMULATOR),
@@ -242,14 +245,16 @@ def steps() -> tuple[Step, ...]:
              cost="10 min"),
         Step("mutation", ("tools.mutation", "report", "--session", "../mutation",
                           "--readme", "README.md"),
-             ("mutation",), (), code=("tools/mutation.py", *_SIMULATOR, "haptic_gym/task.py"),
+             ("mutation",), (),
+             code=("tools/mutation.py", *_SIMULATOR, "haptic_gym/tasks/contact/task.py"),
              group="reference", manual=True,
              cost="about an hour on 2 workers: the reproducing guide's commands"),
         Step("mutation-teleop", ("tools.mutation", "report", "--session", "../mutation-teleop",
                                  "--block", "mutation-teleop", "--readme", "README.md"),
              ("mutation-teleop",), (),
              code=("tools/mutation.py", "haptic_gym/sim/channel.py", "haptic_gym/sim/teleop.py",
-                   "haptic_gym/teleop.py", "haptic_gym/envs/teleop.py"),
+                   "haptic_gym/tasks/teleop/task.py",
+                   "haptic_gym/tasks/teleop/core.py", "haptic_gym/envs/teleop.py"),
              group="reference", manual=True,
              cost="about half an hour on one worker: the reproducing guide's commands"),
     )

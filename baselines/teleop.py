@@ -13,7 +13,7 @@ rows on held-out episodes beside the trivial policies, a figure per architecture
   random actions, one constant tuned on validation episodes (the ``validation`` split, seeds
   20000 on: the score protocol's tuning episodes), and each episode's best constant in
   hindsight; mean and IQM of the return, and the physical metrics
-  (:func:`haptic_gym.teleop.episode_metrics`).
+  (:func:`haptic_gym.tasks.teleop.task.episode_metrics`).
 - **Figures**: per architecture, each stabiliser on the fixed contact: master and slave
   positions, the port forces, the port observers and the network's energy.
 - **Maps**: one-way delay against the wall's stiffness, per stabiliser and architecture, the
@@ -61,7 +61,7 @@ from haptic_gym.sim.channel import ChannelParams
 from haptic_gym.sim.params import HandParams
 from haptic_gym.sim.teleop import ARCHITECTURES, RECORD_FIELDS, STABILISERS, RemoteWall
 from haptic_gym.statistics import iqm
-from haptic_gym.teleop import (
+from haptic_gym.tasks.teleop.task import (
     episode_metrics,
     hand_in_split,
     run_episode,

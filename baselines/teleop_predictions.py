@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 # The settled threshold is the teleoperation task's (the v3 card reads it too).
-from haptic_gym.teleop import SETTLED_OSCILLATION
+from haptic_gym.tasks.teleop.task import SETTLED_OSCILLATION
 
 __all__ = ["JITTER_CHANNELS", "JITTER_SEEDS", "PASSIVE_DEFICIT", "SETTLED_OSCILLATION",
            "SWEEP_DELAYS", "TELEOP_PREDICTIONS", "Prediction"]

@@ -17,8 +17,9 @@ import gymnasium as gym
 
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.splits import RANDOMIZED_RANGES
-from haptic_gym.task import REWARD_TABLE, TERMINATION_DOC, RewardWeights
+from haptic_gym.tasks.contact.splits import RANDOMIZED_RANGES
+from haptic_gym.tasks.contact.task import REWARD_TABLE, RewardWeights
+from haptic_gym.tasks.reward import TERMINATION_DOC
 
 #: What each id is for, beyond its scenario's one-line description.
 PURPOSE = {
@@ -80,7 +81,7 @@ def markdown_of_docstring(text: str) -> str:
 
 def reward_table(table: tuple = REWARD_TABLE, weights: type = RewardWeights) -> str:
     """The reward's terms as a Markdown table, one row per row of ``table`` (default
-    :data:`haptic_gym.task.REWARD_TABLE`), then the termination penalty."""
+    :data:`haptic_gym.tasks.contact.task.REWARD_TABLE`), then the termination penalty."""
     rows = ["| term | default weight | per step | what it prices |", "|---|---|---|---|"]
     def cell(text: str) -> str:
         return text.replace("|", "\\|")  # a pipe in a cell, even in a literal, ends the cell
@@ -118,7 +119,7 @@ TELEOP_PURPOSE = {
 def teleop_env_page(env_id: str) -> str:
     """The Markdown page of one teleoperation id."""
     from haptic_gym.envs.teleop import TeleopEnv
-    from haptic_gym.teleop import (
+    from haptic_gym.tasks.teleop.task import (
         CHANNEL_RANGES,
         TELEOP_REWARD_TABLE,
         TeleopRewardWeights,
@@ -147,7 +148,7 @@ def teleop_env_page(env_id: str) -> str:
     if env_id == "HapticGym/Teleop-Randomized-v0":
         ranges = "\n".join(f"| `{k}` (each direction) | {lo:g} to {hi:g} |"
                            for k, (lo, hi) in CHANNEL_RANGES.items())
-        extra = ("\n\n## What each episode draws\n\n`haptic_gym.teleop.CHANNEL_RANGES` "
+        extra = ("\n\n## What each episode draws\n\n`haptic_gym.tasks.teleop.task.CHANNEL_RANGES` "
                  "(uniform), a hand within the split (`haptic_gym.sim.params.HAND_RANGES`, "
                  "log-uniform) and a slave (`haptic_gym.sim.teleop.SLAVE_RANGES`, log-uniform "
                  f"factors):\n\n| quantity | range |\n|---|---|\n{ranges}\n")
@@ -213,7 +214,8 @@ def env_page(env_id: str) -> str:
         ranges = "\n".join(
             f"| `{k}` | {lo:g} to {hi:g} {RANGE_UNITS.get(k, '(a factor on the preset)')} |"
             for k, (lo, hi) in RANDOMIZED_RANGES.items())
-        extra = ("\n\n## What each episode draws\n\n`haptic_gym.splits.RANDOMIZED_RANGES`:\n\n"
+        extra = ("\n\n## What each episode draws\n\n"
+                 "`haptic_gym.tasks.contact.splits.RANDOMIZED_RANGES`:\n\n"
                  f"| quantity | range |\n|---|---|\n{ranges}\n")
     which = ("Its template, before each episode's draws" if env_id == "HapticGym/Randomized-v0"
              else "The scenario")

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.task import FEATURES
+from haptic_gym.tasks.contact.task import FEATURES
 
 __all__ = ["SHIPPED_TABLE", "SIGNATURE", "IdentifyThenDamp", "KnownHandThenDamp",
            "SignatureTable", "fit_identify_then_damp", "known_hand", "shipped"]
@@ -218,7 +218,8 @@ class KnownHandThenDamp(IdentifyThenDamp):
     Everything is :class:`IdentifyThenDamp`'s (the identification damping and window, the
     training episodes and their returns, the neighbours averaged) but the query: the nearest
     training episodes are found by the episode's true parameters
-    (:data:`haptic_gym.task.INFORMED_FEATURES`, read from the observation of an env made with
+    (:data:`haptic_gym.tasks.contact.task.INFORMED_FEATURES`, read from the observation of an env
+    made with
     ``informed=True``) instead of the sensed signature. The difference between the two is what
     the sensing costs the classical baseline (its inference); what remains to the hindsight
     constant is the table's own coarseness.
@@ -230,7 +231,7 @@ class KnownHandThenDamp(IdentifyThenDamp):
     """
 
     def __init__(self, table: SignatureTable, features: np.ndarray) -> None:
-        from haptic_gym.task import INFORMED_FEATURES
+        from haptic_gym.tasks.contact.task import INFORMED_FEATURES
 
         super().__init__(table)
         features = np.asarray(features, dtype=np.float64)
@@ -252,7 +253,7 @@ def known_hand(table: SignatureTable | None = None) -> KnownHandThenDamp:
     parameters drawn again from their seeds (run it in an env made with ``informed=True``)."""
     from haptic_gym.envs.haptic_env import HapticEnv
     from haptic_gym.evaluation import env_kwargs_for
-    from haptic_gym.task import informed_features
+    from haptic_gym.tasks.contact.task import informed_features
 
     table = table if table is not None else shipped().table
     env = HapticEnv(**env_kwargs_for(table.env_id, table.split))

@@ -2,7 +2,8 @@
 
 Any object with stable-baselines3's ``predict(obs, state, episode_start, deterministic)`` drives a
 :class:`~haptic_gym.envs.haptic_env.HapticEnv` for an episode per seed; the episode's servo
-records go through :func:`haptic_gym.metrics.episode_metrics`, so a table of agents and PC
+records go through :func:`haptic_gym.tasks.contact.metrics.episode_metrics`, so a table of agents
+and PC
 baselines compares like with like: same scenarios (the seed draws them), same metrics, same
 reward.
 """
@@ -19,9 +20,9 @@ import numpy as np
 
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.policies import CONSTANT_GRID, BaselinePolicy
-from haptic_gym.task import REWARD_TERMS
+from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES, episode_metrics
+from haptic_gym.tasks.contact.task import REWARD_TERMS
 
 __all__ = ["PHYSICAL_METRICS", "Policy", "RowwisePolicy", "baseline_factory",
            "constant_returns", "dominance_pairs", "env_kwargs_for", "episode_seeds",
@@ -130,7 +131,8 @@ class RowwisePolicy:
 def _row_rollout(recorded: np.ndarray, row: int, ticks: int, servo_dt: float,
                  scenario: Any) -> dict[str, np.ndarray]:
     """Row ``row``'s first ``ticks`` servo records of a batch's log ``(T, num_envs)`` as a
-    one-env rollout, the arrays :meth:`haptic_gym.envs.core.HapticCore.logged_rollout` gives a
+    one-env rollout, the arrays :meth:`haptic_gym.tasks.contact.core.HapticCore.logged_rollout`
+    gives a
     single env."""
     mine = recorded[:ticks, row:row + 1]
     out = {key: np.ascontiguousarray(mine[key]) for key in mine.dtype.names}
@@ -341,7 +343,7 @@ def tune_constant(env_kwargs: dict[str, Any], seeds: Sequence[int],
         ValueError: when ``env_kwargs`` do not select the validation split (the held-out test
             split never chooses anything).
     """
-    from haptic_gym.task import DEFAULT_ALPHA_MAX, action_to_damping
+    from haptic_gym.tasks.contact.task import DEFAULT_ALPHA_MAX, action_to_damping
 
     if env_kwargs.get("split") != "validation":
         raise ValueError(f"the constant is tuned on the validation split, got split="

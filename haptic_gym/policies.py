@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from haptic_gym.sim.laws import ObservedSignals, law, plug_laws
-from haptic_gym.task import (
+from haptic_gym.tasks.contact.task import (
     DEFAULT_ALPHA_MAX,
     FEATURES,
     OBS_VELOCITY_SCALE,

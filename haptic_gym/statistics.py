@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.metrics import STABILITY_CLASSES, TABLE_METRICS
+from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES, TABLE_METRICS
 
 __all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "METRICS", "aggregate", "bootstrap_interval",
            "interval", "intervals", "iqm", "paired", "probability_of_improvement",

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from baselines.calibrate import BOUNDS, TERMS, device_from, evaluate_devices
-from haptic_gym.scenarios import make_scenario
 from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM, PHANTOM_TIMING
 from haptic_gym.sim.plant import internal_mode_frequency
+from haptic_gym.tasks.contact.scenarios import make_scenario
 
 RECORD = Path(__file__).resolve().parents[1] / "baselines" / "results" / "calibration.json"
 

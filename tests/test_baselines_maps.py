@@ -92,10 +92,10 @@ def test_the_internal_mode_sets_the_virtual_damping_ceiling_and_it_scales_with_t
     # cable, whose explicit delayed damping loop loses stability near B ~ m / T.
     import dataclasses
 
-    from haptic_gym.claims import randomized_batch, settled
-    from haptic_gym.metrics import episode_metrics
-    from haptic_gym.rollout import rollout
     from haptic_gym.sim.params import rigid_counterpart
+    from haptic_gym.tasks.contact.claims import randomized_batch, settled
+    from haptic_gym.tasks.contact.metrics import episode_metrics
+    from haptic_gym.tasks.contact.rollout import rollout
 
     def fraction(device, timing) -> float:
         hands = [dataclasses.replace(s, timing=timing, ve=dataclasses.replace(
@@ -121,9 +121,9 @@ def test_zwidth_plane_cells_are_the_rollouts_they_summarise() -> None:
     assert plane["preset"] == [np.log10(5000.0), 0.0]
     import dataclasses
 
-    from haptic_gym.claims import randomized_batch, settled
-    from haptic_gym.metrics import episode_metrics
-    from haptic_gym.rollout import rollout
+    from haptic_gym.tasks.contact.claims import randomized_batch, settled
+    from haptic_gym.tasks.contact.metrics import episode_metrics
+    from haptic_gym.tasks.contact.rollout import rollout
 
     for name, (device, timing) in zwidth_variants().items():
         grid = np.asarray(plane["values"][name])

@@ -11,10 +11,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from haptic_gym.claims import RIGID_PHANTOM, check_claims, randomized_batch, run_batch, settled
-from haptic_gym.metrics import energy_after_bounces
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import make_scenario
+from haptic_gym.tasks.contact.claims import (
+    RIGID_PHANTOM,
+    check_claims,
+    randomized_batch,
+    run_batch,
+    settled,
+)
+from haptic_gym.tasks.contact.metrics import energy_after_bounces
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import make_scenario
 
 SEEDS = range(20)
 

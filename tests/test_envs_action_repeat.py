@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
-from haptic_gym.envs.core import HapticCore
-from haptic_gym.splits import RandomizedWallSampler
-from haptic_gym.task import INFO_KEYS, OUTPUT_KEYS, REWARD_TERMS
+from haptic_gym.tasks.contact.core import HapticCore
 from haptic_gym.tasks.contact.options import EnvConfig
+from haptic_gym.tasks.contact.splits import RandomizedWallSampler
+from haptic_gym.tasks.contact.task import INFO_KEYS, OUTPUT_KEYS, REWARD_TERMS
 from tests.test_envs_core import WEIGHTS, ShortEpisodes, assert_same_record
 
 SUMMED = ("reward", *REWARD_TERMS, "cost")
@@ -88,7 +88,7 @@ def test_the_damping_is_held_for_the_whole_block() -> None:
     recorded = env.logged_rollout()
     assert recorded["position"].shape[0] == 30
     from haptic_gym.sim.passivity import damping_force
-    from haptic_gym.task import action_to_damping
+    from haptic_gym.tasks.contact.task import action_to_damping
 
     alpha = np.repeat(action_to_damping(np.array([-0.2, 0.3, -1.0]), env.alpha_max), 10)
     np.testing.assert_array_equal(

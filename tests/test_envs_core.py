@@ -3,7 +3,8 @@
 ``tests/test_metrics.py`` recomputes every reward term of a one-env core from its info and state;
 these tests hold a batch, row by row, to one-env cores' bits, across partial resets, episodes of
 different lengths, runaway termination and a non-finite env, and the core's servo records to
-:func:`haptic_gym.rollout.rollout`. They are cheap enough for the mutation-testing subset
+:func:`haptic_gym.tasks.contact.rollout.rollout`. They are cheap enough for the mutation-testing
+subset
 (``[tool.mutmut]`` in ``pyproject.toml``), which the slow whole-episode tests in
 ``tests/test_envs_haptic_env.py`` are not.
 """
@@ -15,17 +16,17 @@ import dataclasses
 import numpy as np
 import pytest
 
-from haptic_gym.envs.core import HapticCore
-from haptic_gym.scenarios import Scenario, make_scenario, randomize
-from haptic_gym.splits import RandomizedWallSampler
-from haptic_gym.task import (
+from haptic_gym.tasks.contact.core import HapticCore
+from haptic_gym.tasks.contact.options import EnvConfig
+from haptic_gym.tasks.contact.scenarios import Scenario, make_scenario, randomize
+from haptic_gym.tasks.contact.splits import RandomizedWallSampler
+from haptic_gym.tasks.contact.task import (
     INFO_KEYS,
     REWARD_TERMS,
     RUNAWAY_DISTANCE,
     RewardWeights,
     damping_to_action,
 )
-from haptic_gym.tasks.contact.options import EnvConfig
 
 # Weights with every reward term on, so a mistake in any of them moves the reward.
 WEIGHTS = RewardWeights(active_energy=1.0, pc_impulse=0.3, pc_magnitude=0.2, pc_rate=0.1,
@@ -220,10 +221,11 @@ def test_env_core_reproduces_the_rollout_of_its_own_scenarios(name: str, pc: str
                                                               num_envs: int) -> None:
     # The env core builds its loop configuration itself (per-env parameters, limits,
     # friction tables, the PC and observer options, the intention from waypoints); with no agent
-    # damping it must give the very trajectory haptic_gym.rollout.rollout gives for the
+    # damping it must give the very trajectory haptic_gym.tasks.contact.rollout.rollout gives for
+    # the
     # scenarios it drew.
-    from haptic_gym.rollout import rollout
-    from haptic_gym.splits import FixedSampler
+    from haptic_gym.tasks.contact.rollout import rollout
+    from haptic_gym.tasks.contact.splits import FixedSampler
 
     base = make_scenario(name)
     short = dataclasses.replace(base, duration=min(base.duration, base.contact_window[0] + 0.15))
@@ -286,7 +288,7 @@ def test_friction_drawn_into_a_batch_built_without_it_is_a_value_error() -> None
 @pytest.mark.parametrize("num_envs", [1, 2])
 def test_a_device_without_an_internal_mode_pays_no_mode_vibration(num_envs: int) -> None:
     from haptic_gym.sim.params import RIGID_PHANTOM
-    from haptic_gym.splits import FixedSampler
+    from haptic_gym.tasks.contact.splits import FixedSampler
 
     rigid = dataclasses.replace(make_scenario("wall-contact"), device=RIGID_PHANTOM,
                                 duration=0.3)

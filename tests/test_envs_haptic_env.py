@@ -16,10 +16,10 @@ from gymnasium.vector import AutoresetMode
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.policies import BaselinePolicy
-from haptic_gym.scenarios import make_scenario
 from haptic_gym.sim.params import HandParams
-from haptic_gym.splits import FixedSampler, RandomizedWallSampler, split_of
-from haptic_gym.task import REWARD_TERMS, action_to_damping, damping_to_action
+from haptic_gym.tasks.contact.scenarios import make_scenario
+from haptic_gym.tasks.contact.splits import FixedSampler, RandomizedWallSampler, split_of
+from haptic_gym.tasks.contact.task import REWARD_TERMS, action_to_damping, damping_to_action
 
 ENV_IDS = list(haptic_gym.ENV_IDS)
 
@@ -420,8 +420,8 @@ def test_active_energy_term_sums_to_the_generated_energy_metric() -> None:
         total += info["active_energy"]
         if terminated or truncated:
             break
-    from haptic_gym.metrics import episode_metrics
-    from haptic_gym.task import energy_scale
+    from haptic_gym.tasks.contact.metrics import episode_metrics
+    from haptic_gym.tasks.contact.task import energy_scale
 
     metric = episode_metrics(env.logged_rollout(), [env.scenario])[0]["active_energy"]
     assert metric > 0.0

@@ -16,8 +16,8 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 import haptic_gym
 from haptic_gym.envs.teleop import TeleopEnv, TeleopVectorEnv
 from haptic_gym.sim.teleop import RECORD_FIELDS
-from haptic_gym.task import action_to_damping
-from haptic_gym.teleop import episode_metrics, run_episode, teleop_wall_contact
+from haptic_gym.tasks.contact.task import action_to_damping
+from haptic_gym.tasks.teleop.task import episode_metrics, run_episode, teleop_wall_contact
 
 TELEOP_IDS = tuple(haptic_gym.TELEOP_ENV_IDS)
 
@@ -49,7 +49,8 @@ def test_make_vec_gives_the_native_vector_env(env_id: str) -> None:
 @pytest.mark.parametrize(("stabiliser", "architecture"),
                          [("none", "position-force"), ("tdpn", "position-position")])
 def test_the_env_runs_the_simulation_it_names(stabiliser: str, architecture: str) -> None:
-    """A held action is the constant damping of :func:`haptic_gym.teleop.run_episode`: the
+    """A held action is the constant damping of :func:`haptic_gym.tasks.teleop.task.run_episode`:
+    the
     env's logged samples are that episode's records, bit for bit."""
     action = np.array([-0.3, -0.6], dtype=np.float32)
     env = TeleopEnv(stabiliser=stabiliser, architecture=architecture)
@@ -129,7 +130,8 @@ def test_the_reward_never_inverts_an_ordering_of_the_physical_metrics() -> None:
     episodes of the randomised id, over each stabiliser with three constant dampings, whenever
     one run is at least as good as another on every physical metric the reward prices (the
     network's largest deficit, the correction's impulse, the RMS position error in free motion,
-    the RMS force error in contact: :func:`haptic_gym.teleop.episode_metrics`, in SI units and
+    the RMS force error in contact: :func:`haptic_gym.tasks.teleop.task.episode_metrics`, in SI
+    units and
     none of the reward's scales) and better on one, its return is at least as high."""
     priced = ("active_energy", "pc_impulse", "position_rmse", "force_rmse")
     pairs = 0

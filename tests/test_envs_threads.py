@@ -11,8 +11,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from haptic_gym.envs.core import PARALLEL_MIN_ENVS, HapticCore
-from haptic_gym.envs.threads import chunk_bounds, run_chunks
+from haptic_gym._threads import chunk_bounds, run_chunks
+from haptic_gym.tasks.contact.core import PARALLEL_MIN_ENVS, HapticCore
 from haptic_gym.tasks.contact.options import EnvConfig
 
 

@@ -37,9 +37,9 @@ def test_the_flat_modules_are_gone_and_the_migration_table_names_their_new_home(
     assert importlib.util.find_spec(new_home) is not None, new_home
 
 
-@pytest.mark.parametrize(("module", "name"), [("haptic_gym.task", "SPLITS"),
-                                              ("haptic_gym.task", "check_split"),
-                                              ("haptic_gym.scenarios", "rollout"),
+@pytest.mark.parametrize(("module", "name"), [("haptic_gym.tasks.contact.task", "SPLITS"),
+                                              ("haptic_gym.tasks.contact.task", "check_split"),
+                                              ("haptic_gym.tasks.contact.scenarios", "rollout"),
                                               ("haptic_gym.sim.tick", "step"),
                                               ("haptic_gym.sim.plant", "fill"),
                                               ("haptic_gym.sim.passivity", "PC_NAMES")])
@@ -56,9 +56,9 @@ def test_the_env_keeps_only_the_tick_log_names():
 
 
 def test_the_coupling_margins_are_options_of_their_laws():
-    from haptic_gym.rollout import batch_config
-    from haptic_gym.scenarios import make_scenario
     from haptic_gym.sim.laws import law, law_options
+    from haptic_gym.tasks.contact.rollout import batch_config
+    from haptic_gym.tasks.contact.scenarios import make_scenario
 
     assert [o.name for o in law("coupling").options] == ["colgate_schenkel_margin"]
     assert [o.name for o in law("virtual-coupling").options] == ["virtual_coupling_margin"]
@@ -84,8 +84,8 @@ def test_the_coupling_margins_are_options_of_their_laws():
     ({"coupling_margin": 1.5}, "unknown law option 'coupling_margin'"),
 ])
 def test_a_bad_law_option_is_refused_by_name(options, message):
-    from haptic_gym.rollout import batch_config
-    from haptic_gym.scenarios import make_scenario
+    from haptic_gym.tasks.contact.rollout import batch_config
+    from haptic_gym.tasks.contact.scenarios import make_scenario
 
     with pytest.raises(ValueError, match=re.escape(message)):
         batch_config([make_scenario("wall-contact")], law_options=options)

@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.metrics import (
+from haptic_gym.sim.plant import internal_mode_frequency
+from haptic_gym.sim.virtual_env import GRAVITY
+from haptic_gym.tasks.contact.metrics import (
     LIMIT_CYCLE_COUNTS,
     STABILITY_WINDOW,
     episode_metrics,
     fast_motion,
     stability_class,
 )
-from haptic_gym.scenarios import Scenario, make_scenario
-from haptic_gym.sim.plant import internal_mode_frequency
-from haptic_gym.sim.virtual_env import GRAVITY
-from haptic_gym.task import energy_scale, force_scale
+from haptic_gym.tasks.contact.scenarios import Scenario, make_scenario
+from haptic_gym.tasks.contact.task import energy_scale, force_scale
 
 DT = 5e-4
 Q = 3e-5  # the preset's encoder quantum [m]

@@ -15,7 +15,7 @@ from haptic_gym.evaluation import (
     tune_constant,
 )
 from haptic_gym.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
-from haptic_gym.task import action_to_damping
+from haptic_gym.tasks.contact.task import action_to_damping
 
 VALIDATION = {"scenario": "randomized", "split": "validation"}
 TEST = {"scenario": "randomized", "split": "test"}

@@ -7,8 +7,14 @@ import gymnasium as gym
 import pytest
 
 import haptic_gym
-from haptic_gym import scenarios
-from haptic_gym.scenarios import ENV_IDS, SCENARIO_NAMES, SUITE, register_scenario, tagged
+from haptic_gym.tasks.contact import scenarios
+from haptic_gym.tasks.contact.scenarios import (
+    ENV_IDS,
+    SCENARIO_NAMES,
+    SUITE,
+    register_scenario,
+    tagged,
+)
 
 
 def test_the_ids_derive_from_the_suite_and_are_all_registered() -> None:

@@ -15,13 +15,13 @@ from hypothesis import strategies as st
 
 import haptic_gym  # noqa: F401
 from haptic_gym.policies import BaselinePolicy, env_pc_for
-from haptic_gym.rollout import batch_config, rollout
-from haptic_gym.scenarios import make_scenario
 from haptic_gym.sim.passivity import (
     energy_bounding_force_limit,
     energy_bounding_reservoir_step,
     pc_energy_bounding,
 )
+from haptic_gym.tasks.contact.rollout import batch_config, rollout
+from haptic_gym.tasks.contact.scenarios import make_scenario
 
 DT = 5e-4
 
@@ -158,8 +158,8 @@ def test_the_tanks_capacity_is_the_wall_loaded_to_the_actuators_force() -> None:
 
 
 def test_in_the_loop_the_tank_stays_within_its_capacity_and_holds_the_resetting_wall() -> None:
-    from haptic_gym.metrics import episode_metrics
     from haptic_gym.sim.loop import initial_state, step
+    from haptic_gym.tasks.contact.metrics import episode_metrics
 
     scenario = make_scenario("resetting")
     config = batch_config([scenario], pc="energy-tank")
@@ -213,7 +213,7 @@ def test_at_rest_the_coupling_renders_the_wall_and_spring_in_series(position, st
 
 
 def test_in_the_loop_the_coupled_wall_is_soft_and_the_held_mass_is_rendered_as_it_is() -> None:
-    from haptic_gym.metrics import episode_metrics
+    from haptic_gym.tasks.contact.metrics import episode_metrics
 
     wall = make_scenario("wall-contact")
     coupled, plain = rollout([wall], "virtual-coupling"), rollout([wall], "none")

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from haptic_gym.sim.records import records, state_dtype
-from haptic_gym.task import (
+from haptic_gym.tasks.contact.task import (
     FEATURES,
     OBS_BOUND,
     PRIVILEGED_FEATURES,

@@ -8,13 +8,13 @@ import itertools
 import numpy as np
 import pytest
 
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import make_scenario, randomize
 from haptic_gym.sim.loop import initial_state, step
 from haptic_gym.sim.params import PHANTOM, HandParams
 from haptic_gym.sim.plant import flexible_plant, kinematic_probe
 from haptic_gym.sim.tick import ServoConfig, saturate
 from haptic_gym.sim.virtual_env import SpringDamperWall
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import make_scenario, randomize
 
 
 def _probe_config(delay_steps: int = 0, max_force: float = np.inf, pc: str = "none") -> ServoConfig:

@@ -19,13 +19,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from haptic_gym.metrics import fast_motion, stability_class
 from haptic_gym.sim.friction import friction_tables
 from haptic_gym.sim.loop import initial_state, step
 from haptic_gym.sim.params import DeviceParams, HandParams
 from haptic_gym.sim.plant import flexible_plant
 from haptic_gym.sim.tick import ServoConfig
 from haptic_gym.sim.virtual_env import SpringDamperWall
+from haptic_gym.tasks.contact.metrics import fast_motion, stability_class
 
 T = 1e-3  # servo period [s]
 MASS = 0.1  # [kg]

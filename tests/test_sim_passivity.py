@@ -7,8 +7,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import SinusoidalIntent, make_scenario
 from haptic_gym.sim.loop import initial_state, step
 from haptic_gym.sim.passivity import (
     MIN_DISPLACEMENT,
@@ -25,6 +23,8 @@ from haptic_gym.sim.passivity import (
 from haptic_gym.sim.plant import kinematic_probe
 from haptic_gym.sim.tick import ServoConfig
 from haptic_gym.sim.virtual_env import HeldMass, HuntCrossleyWall, SpringDamperWall
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import SinusoidalIntent, make_scenario
 
 energies = st.floats(-10.0, 10.0, allow_nan=False)
 forces = st.floats(-50.0, 50.0, allow_nan=False)

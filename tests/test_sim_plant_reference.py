@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from haptic_gym.scenarios import make_scenario
 from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM, HandParams
 from haptic_gym.sim.plant import flexible_plant, internal_mode_frequency
 from haptic_gym.sim.virtual_env import GRAVITY, HeldMass, SpringDamperWall
+from haptic_gym.tasks.contact.scenarios import make_scenario
 
 DT = 5e-4
 

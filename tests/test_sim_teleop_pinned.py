@@ -185,7 +185,7 @@ def test_a_stabilisers_code_is_its_place_in_the_registry() -> None:
 
 
 def test_the_teleoperation_reward_table_and_the_compiled_terms_are_one_list() -> None:
-    from haptic_gym.teleop import TELEOP_REWARD_TABLE, tick_terms
+    from haptic_gym.tasks.teleop.task import TELEOP_REWARD_TABLE, tick_terms
 
     record = np.zeros(len(RECORD_FIELDS))
     record[RECORD_FIELDS.index("network_energy")] = -2.0  # a deficit of 2 J

@@ -16,16 +16,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.envs.core import HapticCore
-from haptic_gym.scenarios import (
+from haptic_gym.sim.loop import ServoState, initial_state, step
+from haptic_gym.tasks.contact.core import HapticCore
+from haptic_gym.tasks.contact.options import EnvConfig
+from haptic_gym.tasks.contact.scenarios import (
     MAX_WAYPOINTS,
     PiecewiseLinearIntent,
     make_scenario,
     piecewise_linear_position,
 )
-from haptic_gym.sim.loop import ServoState, initial_state, step
-from haptic_gym.splits import FixedSampler
-from haptic_gym.tasks.contact.options import EnvConfig
+from haptic_gym.tasks.contact.splits import FixedSampler
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,8 +34,8 @@ _RUN = textwrap.dedent("""
     import numpy as np
     import gymnasium as gym
     import haptic_gym
-    from haptic_gym.scenarios import make_scenario
-    from haptic_gym.rollout import rollout
+    from haptic_gym.tasks.contact.scenarios import make_scenario
+    from haptic_gym.tasks.contact.rollout import rollout
     # Through the impact (at about 0.12 s) and the zero PC's first acts after it.
     short = dataclasses.replace(make_scenario("wall-contact"), duration=0.25)
     out = rollout([short], pc="zero")
@@ -111,7 +111,7 @@ def test_an_envs_memory_does_not_grow_with_its_episode(name: str) -> None:
 
 
 def test_step_leaves_its_input_state_alone_and_names_a_missing_field() -> None:
-    from haptic_gym.rollout import batch_config
+    from haptic_gym.tasks.contact.rollout import batch_config
 
     scenario = make_scenario("wall-contact")
     config = batch_config([scenario], pc="zero")

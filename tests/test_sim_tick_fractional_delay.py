@@ -21,14 +21,14 @@ import pytest
 import scipy.linalg
 
 import haptic_gym  # noqa: F401  (registers the ids)
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import make_scenario
 from haptic_gym.sim.friction import FRICTION_LEVELS, friction_tables, step_env_switched
 from haptic_gym.sim.loop import initial_state, step
 from haptic_gym.sim.params import DELAY_SUBDIVISIONS, DeviceParams, HandParams, TimingParams
 from haptic_gym.sim.plant import flexible_plant, split_transition_step
 from haptic_gym.sim.tick import ServoConfig
 from haptic_gym.sim.virtual_env import SpringDamperWall
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import make_scenario
 
 T = 1e-3  # servo period [s]
 MASS = 0.1  # [kg]
@@ -276,7 +276,7 @@ def test_with_delay_gives_whole_samples_as_steps_and_fractions_as_seconds() -> N
 
 
 def test_the_claims_take_a_delay_for_the_device_scenarios_only() -> None:
-    from haptic_gym.claims import randomized_batch
+    from haptic_gym.tasks.contact.claims import randomized_batch
 
     preset = randomized_batch("wall-contact", [0, 1])
     assert randomized_batch("wall-contact", [0, 1], delay_samples=1.0) == preset

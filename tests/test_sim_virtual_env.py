@@ -12,12 +12,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.scenarios import make_scenario
 from haptic_gym.sim.params import HAND_RANGES, NOMINAL_HAND, PHANTOM, HandParams
 from haptic_gym.sim.plant import internal_mode_frequency, mechanical_energy
 from haptic_gym.sim.virtual_env import DampedFieldWall
-from haptic_gym.splits import SPLIT_CELLS, FixedSampler, RandomizedWallSampler, split_of
-from haptic_gym.task import RewardWeights
+from haptic_gym.tasks.contact.scenarios import make_scenario
+from haptic_gym.tasks.contact.splits import (
+    SPLIT_CELLS,
+    FixedSampler,
+    RandomizedWallSampler,
+    split_of,
+)
+from haptic_gym.tasks.contact.task import RewardWeights
 
 DT = 5e-4
 FIELD = DampedFieldWall(stiffness=5000.0, damping=2.0, field_damping=15.0, field_start=0.02,
@@ -296,8 +301,8 @@ def test_a_zero_period_is_refused_when_discretising() -> None:
 
 
 def test_the_loop_accepts_zero_agent_damping_and_refuses_negative() -> None:
-    from haptic_gym.rollout import batch_config
     from haptic_gym.sim.loop import initial_state, step
+    from haptic_gym.tasks.contact.rollout import batch_config
 
     scenario = make_scenario("wall-contact")
     config = batch_config([scenario])
@@ -308,7 +313,7 @@ def test_the_loop_accepts_zero_agent_damping_and_refuses_negative() -> None:
 
 
 def test_reward_units_are_the_actuator_limit_and_the_walls_energy_at_it() -> None:
-    from haptic_gym.task import energy_scale, force_scale
+    from haptic_gym.tasks.contact.task import energy_scale, force_scale
 
     wall = make_scenario("wall-contact")
     assert force_scale(wall) == wall.device.max_force == 8.5

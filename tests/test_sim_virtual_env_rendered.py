@@ -16,9 +16,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import quad
 
-from haptic_gym.metrics import energy_after_bounces
 from haptic_gym.sim.virtual_env import DampedFieldWall, HuntCrossleyWall, SpringDamperWall
-from haptic_gym.task import (
+from haptic_gym.tasks.contact.metrics import energy_after_bounces
+from haptic_gym.tasks.contact.task import (
     action_to_damping,
     damping_to_action,
     signed_log,

@@ -11,7 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from haptic_gym.task import REWARD_TABLE, REWARD_TERMS, TASK_DTYPE, RewardWeights, task_record
+from haptic_gym.tasks.contact.task import (
+    REWARD_TABLE,
+    REWARD_TERMS,
+    TASK_DTYPE,
+    RewardWeights,
+    task_record,
+)
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
@@ -32,7 +38,7 @@ def test_the_weights_terms_and_bound_derive_from_the_table() -> None:
 
 
 def test_the_compiled_terms_are_the_table_s_in_its_order() -> None:
-    from haptic_gym.task import EPISODE_DTYPE, reward_terms
+    from haptic_gym.tasks.contact.task import EPISODE_DTYPE, reward_terms
 
     episode = np.zeros(1, dtype=EPISODE_DTYPE).view(np.recarray)[0]
     episode.force_unit, episode.energy_unit, episode.reduced_mass = 2.0, 0.5, 0.1

@@ -14,7 +14,7 @@ from haptic_gym import score as scoring
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.envs.vector import HapticVectorEnv
 from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM
-from haptic_gym.task import INFORMED_FEATURES, informed_features
+from haptic_gym.tasks.contact.task import INFORMED_FEATURES, informed_features
 
 KWARGS = {"scenario": "randomized", "split": "test", "history": 2, "action_repeat": 10}
 

@@ -23,9 +23,9 @@ from haptic_gym.envs.base import TaskEnv, TaskVectorEnv
 from haptic_gym.score import cli
 from haptic_gym.score.scoring import Scoring
 from haptic_gym.statistics import iqm
-from haptic_gym.task import RewardTerm, reward_weights_class
 from haptic_gym.tasks import register_task, task_of, task_specs, unregister_task
 from haptic_gym.tasks.options import option, options_table
+from haptic_gym.tasks.reward import RewardTerm, reward_weights_class
 from haptic_gym.tasks.spec import StepOutputs, TaskSpec
 
 ENV_ID = "PluginTest/SpringWall-v0"

@@ -21,8 +21,8 @@ from haptic_gym.score.teleop import (
 )
 from haptic_gym.sim.teleop import RECORD_FIELDS
 from haptic_gym.statistics import bootstrap_interval
-from haptic_gym.task import OBS_BOUND, signed_log
-from haptic_gym.teleop import (
+from haptic_gym.tasks.contact.task import OBS_BOUND, signed_log
+from haptic_gym.tasks.teleop.task import (
     METRICS,
     POSITION_UNIT,
     TELEOP_FEATURES,

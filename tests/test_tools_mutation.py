@@ -127,7 +127,7 @@ def test_a_mutant_inside_a_postponed_annotation_is_equivalent_and_no_other_is() 
 def test_a_session_of_some_modules_mutates_those_alone() -> None:
     text = mutation.config_text(1, mutation.TELEOP_MODULES)
     assert 'module-path = ["haptic_gym/sim/channel.py", "haptic_gym/sim/teleop.py", ' \
-           '"haptic_gym/teleop.py", "haptic_gym/envs/teleop.py"]' in text
+           '"haptic_gym/tasks/teleop/task.py", "haptic_gym/tasks/teleop/core.py"]' in text
     assert set(mutation.TELEOP_MODULES) <= set(mutation.MODULES)
     with pytest.raises(ValueError, match="modules must be some of"):
         mutation.config_text(1, ["sim/moon"])

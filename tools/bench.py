@@ -16,7 +16,7 @@ unwrapped (no checker wrappers), actions fixed, resets on episode end. Our envs 
 where stick-slip events are frequent and each costs a bisection, the cost a training run pays).
 
 Also, each in a fresh process: the envs' fork-safe threads against numba's ``prange`` at
-1024 envs (:mod:`haptic_gym.envs.threads`); the first step's wall time with numba's on-disk
+1024 envs (:mod:`haptic_gym._threads`); the first step's wall time with numba's on-disk
 cache cold (an empty ``NUMBA_CACHE_DIR``: everything is compiled) and warm (the same directory
 again); resident memory, reset time and throughput of ``HapticGym/Randomized-v0`` at
 ``--scaling`` batch sizes (memory per env is the growth of the resident set over the batch,
@@ -273,7 +273,7 @@ _THREADS = textwrap.dedent("""
     import numba
     import numpy as np
     from tools.bench import _interleaved, vector_env_stepper
-    from haptic_gym.envs.core import _step_env
+    from haptic_gym.tasks.contact.core import _step_env
     from haptic_gym.envs.vector import HapticVectorEnv
 
     @numba.njit(parallel=True)

@@ -40,10 +40,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: The law modules mutated, by their paths in the package without ``.py``.
 MODULES = ("sim/plant", "sim/friction", "sim/passivity", "sim/laws/builtin", "sim/virtual_env",
-           "sim/tick", "task", "sim/channel", "sim/teleop", "teleop", "envs/teleop")
+           "sim/tick", "tasks/contact/task", "sim/channel", "sim/teleop", "tasks/teleop/task",
+           "tasks/teleop/core")
 #: The two-port code (the teleoperation task's model, channel, task and env): a session of
 #: its own (``init --modules``), its report in the reproducing guide's ``mutation-teleop``.
-TELEOP_MODULES = ("sim/channel", "sim/teleop", "teleop", "envs/teleop")
+TELEOP_MODULES = ("sim/channel", "sim/teleop", "tasks/teleop/task", "tasks/teleop/core")
 
 #: The fast tests of each module, the most pointed first (a mutant is killed at the first
 #: failure). None start a subprocess: the mutated sources are this checkout's.
@@ -63,15 +64,15 @@ TESTS: dict[str, tuple[str, ...]] = {
     "sim/tick": ("test_sim_loop.py", "test_sim_laws_builtin.py",
                  "test_sim_virtual_env_rendered.py", "test_sim_passivity.py",
                  "test_envs_core.py", "test_sim_tick.py"),
-    "task": ("test_sim_laws_properties.py", "test_sim_virtual_env.py", "test_task.py",
+    "tasks/contact/task": ("test_sim_laws_properties.py", "test_sim_virtual_env.py", "test_task.py",
              "test_sim_virtual_env_rendered.py", "test_envs_core.py",
              "test_envs_action_repeat.py", "test_metrics.py"),
     "sim/channel": ("test_sim_channel.py", "test_sim_teleop_pinned.py", "test_sim_teleop.py"),
     "sim/teleop": ("test_sim_teleop_pinned.py", "test_sim_teleop.py", "test_teleop_pinned.py",
                    "test_envs_teleop.py"),
-    "teleop": ("test_teleop_pinned.py", "test_envs_teleop.py", "test_sim_teleop_pinned.py",
-               "test_score_teleop.py"),
-    "envs/teleop": ("test_teleop_pinned.py", "test_envs_teleop.py", "test_score_teleop.py"),
+    "tasks/teleop/task": ("test_teleop_pinned.py", "test_envs_teleop.py",
+                          "test_sim_teleop_pinned.py", "test_score_teleop.py"),
+    "tasks/teleop/core": ("test_teleop_pinned.py", "test_envs_teleop.py", "test_score_teleop.py"),
 }
 
 #: Seconds a mutant's tests may take before cosmic-ray counts it killed by timeout (a mutant

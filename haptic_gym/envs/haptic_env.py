@@ -36,7 +36,8 @@ class HapticEnv(TaskEnv):
     :mod:`haptic_gym.sim.plant` and :mod:`haptic_gym.sim.tick`. Sign
     convention: power into the VE port is positive; forces are port forces (the force on the
     device is their negative). This env runs the compiled tick on one env
-    (:func:`haptic_gym.envs.core.step_envs`); the vector env runs the same function over many,
+    (:func:`haptic_gym.tasks.contact.core.step_envs`); the vector env runs the same function over
+    many,
     and the two give the same bits.
 
     ## Action Space
@@ -87,13 +88,15 @@ class HapticEnv(TaskEnv):
     over the episode (``(history * d + 8,)``): the hand's mass, stiffness and damping, the
     device's mass, link stiffness and link damping, each ``log`` of its ratio to the nominal
     hand's or the calibrated PHANToM's, the wall's ``log(K / 4000 N/m)`` and its ``B`` [N s/m]
-    (:data:`haptic_gym.task.INFORMED_FEATURES`). Off by default; an informed agent is not a
+    (:data:`haptic_gym.tasks.contact.task.INFORMED_FEATURES`). Off by default; an informed agent is
+    not a
     blind controller (the score protocol refuses the option): it measures what inferring the
     hand costs. The episodes, rewards and info are the same with it or without it.
 
     ## Rewards
-    Minus the weighted sum (:class:`haptic_gym.task.RewardWeights`) of the terms of
-    :data:`haptic_gym.task.REWARD_TABLE` (the table below: each row is one term, its weight
+    Minus the weighted sum (:class:`haptic_gym.tasks.contact.task.RewardWeights`) of the terms of
+    :data:`haptic_gym.tasks.contact.task.REWARD_TABLE` (the table below: each row is one term, its
+    weight
     and its formula; ``F`` the actuator's force limit, ``E_unit = F^2 / 2K``). Each term is in
     ``info`` every step; ``info["cost"]`` is the active-energy term (Safety-Gymnasium's
     convention). An unstable end pays once the full-scale cost (the sum of the weights) of
@@ -104,7 +107,7 @@ class HapticEnv(TaskEnv):
     ## Starting State
     Device and hand at rest in static equilibrium at the first intention point (e.g. 2 cm above
     the wall), the PO at zero. ``HapticGym/Randomized-v0`` draws a hand, device, wall and approach
-    each episode from :data:`haptic_gym.splits.RANDOMIZED_RANGES` within its split.
+    each episode from :data:`haptic_gym.tasks.contact.splits.RANDOMIZED_RANGES` within its split.
 
     ## Episode End
     ``terminated`` when the state becomes non-finite, the device strays more than 5 cm from where
@@ -233,7 +236,7 @@ class HapticEnv(TaskEnv):
 
     def logged_rollout(self) -> dict[str, np.ndarray]:
         """The logged ticks as a rollout (``(T, 1)`` arrays, ``time``, ``intent``) that
-        :func:`haptic_gym.metrics.episode_metrics` accepts.
+        :func:`haptic_gym.tasks.contact.metrics.episode_metrics` accepts.
 
         Raises:
             RuntimeError: when nothing was logged.

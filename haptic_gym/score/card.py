@@ -12,9 +12,9 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.metrics import STABILITY_CLASSES
 from haptic_gym.score.protocol import CARD_FORMAT
 from haptic_gym.statistics import METRICS
+from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES
 
 #: What a card keeps of each episode's record.
 EPISODE_KEYS = ("seed", "return", "steps", "stability",

@@ -20,7 +20,6 @@ from haptic_gym.evaluation import (
     env_kwargs_for,
     evaluate_policy,
 )
-from haptic_gym.metrics import STABILITY_CLASSES
 from haptic_gym.score.card import (
     EPISODE_KEYS,
     leaderboard,
@@ -42,6 +41,7 @@ from haptic_gym.score.protocol import (
 )
 from haptic_gym.score.scoring import Scoring
 from haptic_gym.statistics import METRICS, aggregate, iqm, stratified_mean_interval
+from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES
 
 
 def _play(contestant: Contestant, env_id: str, protocol: ScoreProtocol) -> list[dict[str, Any]]:

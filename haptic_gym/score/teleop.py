@@ -30,13 +30,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 
 import haptic_gym
-from haptic_gym.envs.teleop import TeleopCore, TeleopVectorEnv
+from haptic_gym.envs.teleop import TeleopVectorEnv
 from haptic_gym.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
 from haptic_gym.score.scoring import Scoring
 from haptic_gym.sim.teleop import STABILISERS
 from haptic_gym.statistics import bootstrap_interval, iqm, stratified_mean_interval
+from haptic_gym.tasks.teleop.core import TeleopCore
 from haptic_gym.tasks.teleop.options import TeleopOptions
-from haptic_gym.teleop import METRICS, SETTLED_OSCILLATION, episode_metrics
+from haptic_gym.tasks.teleop.task import METRICS, SETTLED_OSCILLATION, episode_metrics
 
 __all__ = ["TELEOP_CARD_FORMAT", "TELEOP_CONTROLLER_ENV_KWARGS", "TELEOP_PROTOCOLS",
            "TELEOP_PROTOCOL_ENV_IDS", "TeleopContestant", "TeleopProtocol",
@@ -115,7 +116,7 @@ def play_teleop(make_policy: Callable[[int, str], Any], env_id: str, seeds: Sequ
     """One episode per seed of a teleoperation id, all in one native vector env (row ``i``
     seeded ``seeds[i]``, as a single env seeded so), ``make_policy(num_envs, env_id)`` acting
     through SB3's ``predict``: per episode its seed, return, steps, whether it ran away, and its
-    physical metrics (:func:`haptic_gym.teleop.episode_metrics`).
+    physical metrics (:func:`haptic_gym.tasks.teleop.task.episode_metrics`).
 
     Raises:
         ValueError: on an argument the env refuses, or a non-finite action.

@@ -19,6 +19,8 @@ Its modules form layers, each importing only those below it (the import contract
 - :mod:`~haptic_gym.sim.channel`: a teleoperator's communication channel (delay, jitter,
   loss), its wave variables and the two-port TDPA's energy bookkeeping.
 
-Above it, :mod:`haptic_gym.scenarios` builds episodes, :mod:`haptic_gym.rollout` runs them with a
-baseline law, :mod:`haptic_gym.task` prices them and :mod:`haptic_gym.envs` serves them to agents.
+Above it, :mod:`haptic_gym.tasks.contact.scenarios` builds episodes,
+:mod:`haptic_gym.tasks.contact.rollout` runs them with a
+baseline law, :mod:`haptic_gym.tasks.contact.task` prices them and :mod:`haptic_gym.envs` serves
+them to agents.
 """

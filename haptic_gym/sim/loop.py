@@ -3,7 +3,7 @@ of a batch, and the whole-episode loop.
 
 The tick itself, per env, is :mod:`haptic_gym.sim.tick`'s; :func:`tick_batch` and
 :func:`rollout_batch` loop it over a batch of records (:mod:`haptic_gym.sim.records`). The
-builder of a batch from scenarios is :mod:`haptic_gym.rollout`'s.
+builder of a batch from scenarios is :mod:`haptic_gym.tasks.contact.rollout`'s.
 """
 
 from __future__ import annotations

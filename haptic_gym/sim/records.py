@@ -2,7 +2,8 @@
 point from Python into machine code.
 
 Everything the compiled tick (:mod:`haptic_gym.sim.tick`) and the env core
-(:mod:`haptic_gym.envs.core`) exchange is a structured array, one record per env: the **loop**
+(:mod:`haptic_gym.tasks.contact.core`) exchange is a structured array, one record per env: the
+**loop**
 record holds what every env of a batch shares (:data:`LOOP_DTYPE`), the **parameter** records
 what is fixed during an episode (:func:`params_dtype`: the plant's transition, the limits, the
 VE's parameters, every registered PC law's parameters by name and, when a device has friction,
@@ -114,7 +115,7 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
     ], align=True)
 
 
-#: The record of one tick (:func:`step`, :func:`haptic_gym.rollout.rollout`).
+#: The record of one tick (:func:`step`, :func:`haptic_gym.tasks.contact.rollout.rollout`).
 RECORD_KEYS = ("position", "displacement", "velocity", "ve_force", "pc_force", "port_force",
                "applied_force", "observed_energy", "model_reference", "model_free_reference",
                "predicted_energy", "in_contact", "plant")

@@ -30,7 +30,8 @@ Per servo tick ``k``, per env:
 
 Steps 1-3 are :func:`sense_env`, steps 4-6 :func:`act_env`; both are compiled (numba) and take
 one env's records, so the single env, the vector env (a loop over envs), :func:`step` and
-:func:`haptic_gym.rollout.rollout` run the same machine code on the same numbers, and an env's
+:func:`haptic_gym.tasks.contact.rollout.rollout` run the same machine code on the same numbers, and
+an env's
 trajectory does not depend on the batch it is in. ``NUMBA_DISABLE_JIT=1`` runs the same source as
 plain Python, for a debugger.
 

@@ -123,7 +123,6 @@ class TaskSpec:
         if len(set(names)) != len(names) or missing:
             raise ValueError(f"task {self.name!r}: reward terms must be unique and each an "
                              f"info key; missing from info_keys: {missing}")
-        object.__setattr__(self, "env_ids", {k: dict(v) for k, v in self.env_ids.items()})
 
     @property
     def option_names(self) -> tuple[str, ...]:

@@ -91,7 +91,8 @@ class LoopConfiguration(Protocol):
 @dataclass(frozen=True)
 class LawOption:
     """A setting of one law that a user may choose (``law_options={name: value}`` of the
-    loop's configuration, the env's and :func:`haptic_gym.rollout.rollout`'s), read by the
+    loop's configuration, the env's and :func:`haptic_gym.tasks.contact.rollout.rollout`'s), read by
+    the
     law's parameters through ``config.law_option(name)``.
 
     Attributes:

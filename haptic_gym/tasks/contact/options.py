@@ -12,12 +12,12 @@ import numpy as np
 from gymnasium import spaces
 
 from haptic_gym import checks
-from haptic_gym.scenarios import SUITE, Scenario, make_scenario
 from haptic_gym.sim.laws import law
 from haptic_gym.sim.params import DEVICES
 from haptic_gym.sim.tick import OBSERVER_PORTS
-from haptic_gym.splits import FixedSampler, RandomizedWallSampler, check_split
-from haptic_gym.task import (
+from haptic_gym.tasks.contact.scenarios import SUITE, Scenario, make_scenario
+from haptic_gym.tasks.contact.splits import FixedSampler, RandomizedWallSampler, check_split
+from haptic_gym.tasks.contact.task import (
     ACTION_TYPES,
     DEFAULT_ALPHA_MAX,
     FEATURES,

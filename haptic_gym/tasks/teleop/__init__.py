@@ -1,10 +1,10 @@
 """The teleoperation task: a hand moves a master device whose motion a remote slave follows
 across a delayed channel into a stiff wall; the agent damps at both ports.
 
-Its parts: the scenarios, reward and observation (:mod:`haptic_gym.teleop`), the two-port
+Its parts: the scenarios, reward and observation (:mod:`haptic_gym.tasks.teleop.task`), the two-port
 physics (:mod:`haptic_gym.sim.teleop`), the options record
 (:class:`~haptic_gym.tasks.teleop.options.TeleopOptions`), the batched core
-(:class:`haptic_gym.envs.teleop.TeleopCore`) and the protocol ``v3``
+(:class:`haptic_gym.tasks.teleop.core.TeleopCore`) and the protocol ``v3``
 (:mod:`haptic_gym.score.teleop`). :data:`SPEC` declares them.
 """
 
@@ -15,7 +15,7 @@ from typing import Any
 
 from haptic_gym.tasks.spec import TaskSpec
 from haptic_gym.tasks.teleop.options import TeleopOptions
-from haptic_gym.teleop import TELEOP_INFO_KEYS, TELEOP_REWARD_TABLE, TELEOP_SCENARIOS
+from haptic_gym.tasks.teleop.task import TELEOP_INFO_KEYS, TELEOP_REWARD_TABLE, TELEOP_SCENARIOS
 
 __all__ = ["ENV_IDS", "SPEC", "validation_options"]
 
@@ -37,12 +37,12 @@ SPEC = TaskSpec(
     summary="delayed bilateral teleoperation: a dissipator at both ports of a master and slave",
     env_ids=ENV_IDS,
     options=TeleopOptions,
-    core="haptic_gym.envs.teleop:TeleopCore",
+    core="haptic_gym.tasks.teleop.core:TeleopCore",
     env="haptic_gym.envs.teleop:TeleopEnv",
     vector_env="haptic_gym.envs.teleop:TeleopVectorEnv",
     reward_table=TELEOP_REWARD_TABLE,
     info_keys=TELEOP_INFO_KEYS,
-    episode_metrics="haptic_gym.teleop:episode_metrics",
+    episode_metrics="haptic_gym.tasks.teleop.task:episode_metrics",
     scoring="haptic_gym.score.teleop:SCORING",
     validation_options=validation_options,
 )

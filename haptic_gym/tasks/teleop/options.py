@@ -11,10 +11,10 @@ from gymnasium import spaces
 
 from haptic_gym import checks
 from haptic_gym.sim import teleop as sim
-from haptic_gym.splits import check_split
-from haptic_gym.task import DEFAULT_ALPHA_MAX, OBS_BOUND
+from haptic_gym.tasks.contact.splits import check_split
+from haptic_gym.tasks.contact.task import DEFAULT_ALPHA_MAX, OBS_BOUND
 from haptic_gym.tasks.options import option
-from haptic_gym.teleop import TELEOP_FEATURES, TELEOP_SCENARIOS, TeleopRewardWeights
+from haptic_gym.tasks.teleop.task import TELEOP_FEATURES, TELEOP_SCENARIOS, TeleopRewardWeights
 
 __all__ = ["DEFAULT_ACTION_REPEAT", "TeleopOptions"]
 

@@ -26,7 +26,8 @@ registers) derives from it, the training mix ``randomized`` (its sampler is
 literal of their own (:data:`haptic_gym.score.protocol.PROTOCOL_ENV_IDS`): a new registration
 changes no protocol.
 
-:func:`randomize` draws hands and devices from documented ranges; :func:`haptic_gym.rollout.rollout`
+:func:`randomize` draws hands and devices from documented ranges;
+:func:`haptic_gym.tasks.contact.rollout.rollout`
 runs a batch of scenarios through the one compiled servo tick.
 """
 
@@ -206,7 +207,8 @@ class Scenario:
         contact_window: ``(start, end)`` [s] of the intended contact (or, for the held mass,
             of the lowering), for metrics.
         settle_end: end [s] of the window in which stability is judged (the last
-            :data:`haptic_gym.metrics.STABILITY_WINDOW` s before it); ``None``: end of contact.
+            :data:`haptic_gym.tasks.contact.metrics.STABILITY_WINDOW` s before it); ``None``: end of
+            contact.
         description: one line for tables.
 
     Raises:

@@ -1,6 +1,7 @@
 """Episode metrics: one module used by every script, the tests and the Gymnasium env.
 
-All functions take a rollout (:func:`haptic_gym.rollout.rollout`: arrays ``(T, num_envs)``)
+All functions take a rollout (:func:`haptic_gym.tasks.contact.rollout.rollout`: arrays ``(T,
+num_envs)``)
 and the scenarios that produced it, and return one value per env. Units are SI and stated.
 """
 
@@ -10,7 +11,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from haptic_gym.scenarios import Scenario
 from haptic_gym.sim.plant import internal_mode_frequency
 from haptic_gym.sim.tick import delivered_pc_force
 from haptic_gym.sim.virtual_env import (
@@ -20,6 +20,7 @@ from haptic_gym.sim.virtual_env import (
     HuntCrossleyWall,
     SpringDamperWall,
 )
+from haptic_gym.tasks.contact.scenarios import Scenario
 
 __all__ = [
     "GROWTH_RATIO",

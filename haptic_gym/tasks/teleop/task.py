@@ -1,6 +1,7 @@
 """The teleoperation task: scenarios, samplers, reward and observation of the two-port model.
 
-The roles are the one-port task's (:mod:`haptic_gym.task`, :mod:`haptic_gym.scenarios`): the
+The roles are the one-port task's (:mod:`haptic_gym.tasks.contact.task`,
+:mod:`haptic_gym.tasks.contact.scenarios`): the
 physics is :mod:`haptic_gym.sim.teleop`; this module says which episode runs, what is observed
 and what is priced; :mod:`haptic_gym.envs.teleop` makes it a Gymnasium env.
 
@@ -13,7 +14,8 @@ and contact each take part of the episode, so the teleoperator's transparency is
 teleop.SLAVE_PHANTOM` slave, a 5000 N/m wall and a constant delay of 20 samples (10 ms) each
 way. ``HapticGym/Teleop-Randomized-v0``: each episode draws (:func:`randomized_teleop`) the delay
 of each direction, its jitter and its loss rate (:data:`CHANNEL_RANGES`), a hand within the
-env's split (:func:`haptic_gym.splits.split_of`, the one-port task's held-out hands) and a slave
+env's split (:func:`haptic_gym.tasks.contact.splits.split_of`, the one-port task's held-out hands)
+and a slave
 (:data:`~haptic_gym.sim.teleop.SLAVE_RANGES`).
 """
 
@@ -27,7 +29,6 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from haptic_gym.scenarios import log_uniform
 from haptic_gym.sim.channel import ChannelParams
 from haptic_gym.sim.params import HAND_RANGES, PHANTOM, PHANTOM_TIMING, DeviceParams, HandParams
 from haptic_gym.sim.teleop import (
@@ -40,8 +41,10 @@ from haptic_gym.sim.teleop import (
     start,
     teleop_batch,
 )
-from haptic_gym.splits import check_split, split_of
-from haptic_gym.task import OBS_BOUND, RewardTerm, reward_weights_class, signed_log
+from haptic_gym.tasks.contact.scenarios import log_uniform
+from haptic_gym.tasks.contact.splits import check_split, split_of
+from haptic_gym.tasks.contact.task import OBS_BOUND, signed_log
+from haptic_gym.tasks.reward import RewardTerm, reward_weights_class
 
 __all__ = [
     "CHANNEL_RANGES",
@@ -159,7 +162,7 @@ CHANNEL_RANGES: dict[str, tuple[float, float]] = {
 
 def hand_in_split(rng: np.random.Generator, split: str) -> HandParams:
     """A hand log-uniform in :data:`~haptic_gym.sim.params.HAND_RANGES`, rejection-sampled into
-    ``split`` (:func:`haptic_gym.splits.split_of`).
+    ``split`` (:func:`haptic_gym.tasks.contact.splits.split_of`).
 
     Raises:
         ValueError: on an unknown split.

@@ -13,9 +13,15 @@ import math
 
 import numpy as np
 
-from haptic_gym.scenarios import DEVICE_RANGES, Scenario, log_uniform, make_scenario, randomize
 from haptic_gym.sim.params import HAND_RANGES, PHANTOM, DeviceParams, HandParams
 from haptic_gym.sim.virtual_env import SpringDamperWall
+from haptic_gym.tasks.contact.scenarios import (
+    DEVICE_RANGES,
+    Scenario,
+    log_uniform,
+    make_scenario,
+    randomize,
+)
 
 __all__ = [
     "RANDOMIZED_RANGES",

@@ -2,7 +2,8 @@
 (:func:`batch_config`, :func:`check_batch` says which can share one) and a whole batch of
 episodes with a baseline PC (:func:`rollout`).
 
-The simulation itself is :mod:`haptic_gym.sim`'s; the scenarios are :mod:`haptic_gym.scenarios`'.
+The simulation itself is :mod:`haptic_gym.sim`'s; the scenarios are
+:mod:`haptic_gym.tasks.contact.scenarios`'.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ from dataclasses import fields
 
 import numpy as np
 
-from haptic_gym.scenarios import Scenario
 from haptic_gym.sim.friction import friction_tables
 from haptic_gym.sim.loop import initial_state, packed_loop, rollout_batch
 from haptic_gym.sim.params import DELAY_SUBDIVISIONS
@@ -20,6 +20,7 @@ from haptic_gym.sim.plant import flexible_plant, kinematic_probe
 from haptic_gym.sim.records import RECORD_KEYS, record_dtype, records
 from haptic_gym.sim.tick import ServoConfig
 from haptic_gym.sim.virtual_env import VirtualEnvironment
+from haptic_gym.tasks.contact.scenarios import Scenario
 
 __all__ = ["batch_config", "check_batch", "rollout"]
 

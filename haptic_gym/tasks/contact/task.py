@@ -4,32 +4,32 @@ Nothing here integrates the plant (that is :mod:`haptic_gym.sim.plant` and
 :mod:`haptic_gym.sim.tick`). The observation (:func:`observation_frame`), the reward terms
 (:func:`reward_terms`) and the termination (:func:`episode_end`) are compiled functions over
 what the servo tick sensed and a per-episode record (:data:`EPISODE_DTYPE`); the env core
-(:mod:`haptic_gym.envs.core`) calls them once per env per tick, and the Gymnasium envs only wire a
+(:mod:`haptic_gym.tasks.contact.core`) calls them once per env per tick, and the Gymnasium envs only
+wire a
 sampler, the tick and these functions together.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numba
 import numpy as np
 
 from haptic_gym import checks
-from haptic_gym.scenarios import (
+from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM
+from haptic_gym.sim.passivity import predicted_energy
+from haptic_gym.sim.plant import clip_symmetric, mode_kinetic_energy
+from haptic_gym.sim.tick import delivered_pc_force
+from haptic_gym.tasks.contact.scenarios import (
     MAX_WAYPOINTS,
     PiecewiseLinearIntent,
     Scenario,
     piecewise_linear_position,
     sinusoid_position,
 )
-from haptic_gym.sim.params import NOMINAL_HAND, PHANTOM
-from haptic_gym.sim.passivity import predicted_energy
-from haptic_gym.sim.plant import clip_symmetric, mode_kinetic_energy
-from haptic_gym.sim.tick import delivered_pc_force
+from haptic_gym.tasks.reward import RewardTerm, reward_weights_class
 from haptic_gym.tasks.spec import StepOutputs
 
 __all__ = [
@@ -47,8 +47,6 @@ __all__ = [
     "RUNAWAY_VELOCITY",
     "SUMMED_OUTPUTS",
     "TASK_DTYPE",
-    "TERMINATION_DOC",
-    "RewardTerm",
     "RewardWeights",
     "StepOutputs",
     "action_to_damping",
@@ -62,7 +60,6 @@ __all__ = [
     "intent_position",
     "observation_frame",
     "reward_terms",
-    "reward_weights_class",
     "signed_log",
     "signed_log_inverse",
     "start_episode",
@@ -212,29 +209,6 @@ def energy_scale(scenario: Scenario) -> float:
     return force_scale(scenario) ** 2 / (2.0 * k)
 
 
-@dataclass(frozen=True)
-class RewardTerm:
-    """One term of the per-step cost, declared once (a row of :data:`REWARD_TABLE`): the
-    weights record (:class:`RewardWeights`), the term names (:data:`REWARD_TERMS`), one
-    step's cost at full scale (:attr:`RewardWeights.per_step_bound`) and the environment pages'
-    reward table all derive from the rows; :func:`reward_terms` computes the terms in row order.
-
-    Attributes:
-        name: its name, in ``info`` and as a weight.
-        weight: its default weight.
-        full_scale: its value in a step at full scale (every term is dimensionless, forces in
-            the task's force scale ``F``, energies in ``E_unit = F^2 / (2 K)``).
-        formula: its value per step, as the docs print it.
-        doc: what it prices.
-    """
-
-    name: str
-    weight: float
-    full_scale: float
-    formula: str
-    doc: str
-
-
 #: The per-step cost's terms, in the order they are computed and summed.
 REWARD_TABLE: tuple[RewardTerm, ...] = (
     RewardTerm("active_energy", 1.0, 1.0, "max(0, d(k+1) - d(k)) / E_unit",
@@ -252,54 +226,6 @@ REWARD_TABLE: tuple[RewardTerm, ...] = (
     RewardTerm("transparency", 1.0, 1.0, "((f_applied - f_2) / F)^2",
                "the displayed force minus the VE's ideal force"),
 )
-
-#: The weight of the termination penalty: paid once when the episode ends unstable, in units
-#: of one step's cost at full scale per step the episode was cut short by.
-TERMINATION_DOC = (
-    "paid once when the episode ends unstable, in units of one step's cost at full scale (the "
-    "weighted sum of the terms' full scales) per step the episode was cut short by. It deters "
-    "ending early as long as the per-step cost stays below full scale; an agent whose steps "
-    "cost more than that could still gain by ending early, which the evaluation reports "
-    "(terminated_unstable)")
-
-
-def _check_weights(self: Any) -> None:
-    for f in dataclasses.fields(self):
-        value = getattr(self, f.name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise ValueError(f"{type(self).__name__}.{f.name} must be a finite number >= 0, "
-                             f"got {value!r}")
-
-
-def reward_weights_class(name: str, table: tuple[RewardTerm, ...], table_name: str,
-                         module: str) -> type:
-    """A frozen dataclass of a reward table's weights: one field per row (its default the
-    row's weight), then ``termination``, and ``per_step_bound``, one step's cost at full
-    scale (the weighted sum of the terms' full scales). ``table_name`` is the table's name as
-    the docstring cites it; ``module`` the module the class is pickled and documented from."""
-    attributes = "\n".join(f"    {term.name}: ``{term.formula}``, {term.doc}."
-                            for term in table)
-    doc = (f"Weights of the per-step cost; the reward is minus the weighted sum. One field per "
-           f"row of :data:`{table_name}` (its default the row's weight), then ``termination``."
-           f"\n\nAttributes:\n{attributes}\n    termination: {TERMINATION_DOC}.\n\nRaises:\n"
-           f"    ValueError: naming the weight that is negative or not a finite number.\n")
-    fields = [(term.name, float, dataclasses.field(default=term.weight)) for term in table]
-    fields.append(("termination", float, dataclasses.field(default=1.0)))
-
-    def per_step_bound(self: Any) -> float:
-        """The cost of one step at full scale: the weighted sum of the terms' full scales."""
-        bound = 0.0
-        for term in table:
-            bound += getattr(self, term.name) * term.full_scale
-        return bound
-
-    cls = dataclasses.make_dataclass(
-        name, fields, frozen=True,
-        namespace={"__post_init__": _check_weights, "per_step_bound": property(per_step_bound)})
-    cls.__module__ = module
-    cls.__doc__ = doc
-    return cls
-
 
 #: The reward's weights, a frozen dataclass made from :data:`REWARD_TABLE`.
 RewardWeights = reward_weights_class("RewardWeights", REWARD_TABLE, "REWARD_TABLE", __name__)
@@ -494,7 +420,7 @@ def task_record(weights: RewardWeights, alpha_max: float, privileged: bool, fram
     order, the termination rate (``termination`` times one step's cost bound, paid per step an
     unstable episode was cut short by), the action's range [N s/m], the observation's layout
     and what an action is (:data:`ACTION_TYPES`). How many ticks an action is held for is the
-    env loop's (its record buffer's length, :mod:`haptic_gym.envs.core`).
+    env loop's (its record buffer's length, :mod:`haptic_gym.tasks.contact.core`).
 
     Raises:
         ValueError: on an unknown ``action_type``.
@@ -581,5 +507,6 @@ def decode_outputs(outputs: Any) -> StepOutputs:
     return StepOutputs(outputs[_REWARD], terminated, outputs[_TRUNCATED] != 0.0, info)
 
 
-#: Names that moved to :mod:`haptic_gym.splits` (the hand splits and the episode samplers);
+#: Names that moved to :mod:`haptic_gym.tasks.contact.splits` (the hand splits and the episode
+#: samplers);
 #: importing them from here still works, with a DeprecationWarning.

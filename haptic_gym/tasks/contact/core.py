@@ -2,7 +2,8 @@
 
 :class:`HapticCore` holds ``num_envs`` episodes side by side as records (one element per env):
 the servo loop's parameters and state (:mod:`haptic_gym.sim.tick`) and the task's episode record
-(:data:`haptic_gym.task.EPISODE_DTYPE`). ``reset_envs`` draws new episodes into the rows it is
+(:data:`haptic_gym.tasks.contact.task.EPISODE_DTYPE`). ``reset_envs`` draws new episodes into the
+rows it is
 given; ``step`` advances every row by one servo tick with :func:`step_envs`, a compiled loop over
 envs of the servo tick (:func:`~haptic_gym.sim.tick.act_env`,
 :func:`~haptic_gym.sim.tick.sense_env`)
@@ -16,9 +17,7 @@ import numba
 import numpy as np
 
 from haptic_gym import checks
-from haptic_gym.envs.threads import chunk_bounds, run_chunks, thread_count
-from haptic_gym.rollout import batch_config, check_batch
-from haptic_gym.scenarios import Scenario
+from haptic_gym._threads import chunk_bounds, run_chunks, thread_count
 from haptic_gym.sim.records import (
     compiled_entry_point,
     fill,
@@ -28,7 +27,10 @@ from haptic_gym.sim.records import (
     state_dtype,
 )
 from haptic_gym.sim.tick import start_env, tick_env
-from haptic_gym.task import (
+from haptic_gym.tasks.contact.options import EnvConfig, Sampler
+from haptic_gym.tasks.contact.rollout import batch_config, check_batch
+from haptic_gym.tasks.contact.scenarios import Scenario
+from haptic_gym.tasks.contact.task import (
     EPISODE_DTYPE,
     INFO_KEYS,
     OUTPUT_KEYS,
@@ -43,13 +45,12 @@ from haptic_gym.task import (
     task_record,
     task_step,
 )
-from haptic_gym.tasks.contact.options import EnvConfig, Sampler
 
 __all__ = ["PARALLEL_MIN_ENVS", "HapticCore", "step_envs"]
 
 _TRUNCATED, _UNSTABLE = OUTPUT_KEYS.index("truncated"), OUTPUT_KEYS.index("unstable")
 #: Batches of at least this many envs are cut into chunks stepped on threads
-#: (:mod:`haptic_gym.envs.threads`; smaller ones would pay more for the hand-over than they
+#: (:mod:`haptic_gym._threads`; smaller ones would pay more for the hand-over than they
 #: gain).
 PARALLEL_MIN_ENVS = 256
 
@@ -137,7 +138,8 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
             :data:`TASK_DTYPE`), ``(1,)``.
         params, state, episodes: per-env records, ``(num_envs,)``; state and episodes advance.
         actions: ``a`` per env, finite (checked by the env), read as the task's action type
-            says (:func:`haptic_gym.task.agent_command`: clipped to [-1, 1] here but for
+            says (:func:`haptic_gym.tasks.contact.task.agent_command`: clipped to [-1, 1] here but
+            for
             ``"newtons"``).
         observation: ``(num_envs,)`` records of ``values``, ``history * frame_dim`` float32
             (:func:`row_records`), advanced in place.
@@ -318,7 +320,8 @@ class HapticCore:
     # ------------------------------------------------------------------ step
     def advance(self, actions: np.ndarray | float) -> None:
         """One agent step of every env with the agent's actions ``a`` (finite, checked by the
-        env; read as ``action_type`` says, :func:`haptic_gym.task.agent_command`), held for
+        env; read as ``action_type`` says, :func:`haptic_gym.tasks.contact.task.agent_command`),
+        held for
         ``action_repeat`` servo ticks. The outputs are in ``outputs`` (``rewards``,
         ``terminated``, ``truncated``, ``info``), ``observation``, ``records`` and ``ticks``."""
         self.actions[:] = actions
@@ -352,7 +355,8 @@ class HapticCore:
         return self.records[self.ticks - 1, np.arange(self.num_envs)].view(np.recarray)
 
     def outputs_of_step(self) -> StepOutputs:
-        """The last step's outputs, decoded (:func:`haptic_gym.task.decode_outputs`): views
+        """The last step's outputs, decoded (:func:`haptic_gym.tasks.contact.task.decode_outputs`):
+        views
         of ``outputs``, valid until the next step."""
         return decode_outputs(self.outputs)
 
@@ -378,7 +382,8 @@ class HapticCore:
 
     def logged_rollout(self) -> dict[str, np.ndarray]:
         """The logged steps (:attr:`tick_log`) as a rollout (``(T, num_envs)`` arrays of the
-        servo record keys, ``time``, ``intent``) that :func:`haptic_gym.metrics.episode_metrics`
+        servo record keys, ``time``, ``intent``) that
+        :func:`haptic_gym.tasks.contact.metrics.episode_metrics`
         accepts.
 
         Raises:

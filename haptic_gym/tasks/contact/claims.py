@@ -13,18 +13,18 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from haptic_gym.metrics import (
+from haptic_gym.sim.laws import pc_names
+from haptic_gym.sim.params import RIGID_PHANTOM, DeviceParams
+from haptic_gym.sim.tick import delivered_pc_force
+from haptic_gym.sim.virtual_env import SpringDamperWall
+from haptic_gym.tasks.contact.metrics import (
     energy_after_bounces,
     episode_metrics,
     fast_motion,
     stability_class,
 )
-from haptic_gym.rollout import rollout
-from haptic_gym.scenarios import Scenario, make_scenario, randomize
-from haptic_gym.sim.laws import pc_names
-from haptic_gym.sim.params import RIGID_PHANTOM, DeviceParams
-from haptic_gym.sim.tick import delivered_pc_force
-from haptic_gym.sim.virtual_env import SpringDamperWall
+from haptic_gym.tasks.contact.rollout import rollout
+from haptic_gym.tasks.contact.scenarios import Scenario, make_scenario, randomize
 
 __all__ = [
     "CLAIMS",
