@@ -201,7 +201,7 @@ def steps() -> tuple[Step, ...]:
                                 "README.md"),
              ("training-bench",), ("baselines/results/bench_training.json",),
              code=("tools/bench_training.py", "agents/train.py", "haptic_gym/envs/*.py",
-                   "haptic_gym/_blas.py"), group="reference",
+                   "haptic_gym/sim/linalg.py"), group="reference",
              cost="about 10 min, machine-specific (a worktree of the peer commit)"),
         Step("ceiling", ("haptic_gym.headroom", "--protocol", "v2"), (),
              ("haptic_gym/references/ceiling-v2.json",),

@@ -32,10 +32,9 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.linalg
 
 from haptic_gym import checks
-from haptic_gym._blas import one_blas_thread
+from haptic_gym.sim.linalg import expm, matmul
 from haptic_gym.sim.params import DeviceParams, HandParams
 
 __all__ = [
@@ -125,17 +124,17 @@ def zoh_discretize(a: np.ndarray, b: np.ndarray,
             ``B_d`` ``(k, m, p)``, one per period, from one stacked ``expm`` (each slice has
             the bits of its own call, many times faster than a loop of calls).
 
-    The exponential runs on one BLAS thread (:func:`haptic_gym._blas.one_blas_thread`):
-    matrices this small gain nothing from a thread pool, and on a loaded machine waking one
-    costs an episode start hundreds of milliseconds.
+    The exponential is :func:`haptic_gym.sim.linalg.expm`: compiled loops in a fixed order,
+    no BLAS, so the same matrices give the same bits on every x86-64 CPU (BLAS kernels are
+    chosen per CPU and sum in their own orders), and no thread pool is woken for matrices this
+    small (on a loaded machine that cost an episode start hundreds of milliseconds).
     """
     m, p = b.shape
     aug = np.zeros((m + p, m + p))
     aug[:m, :m] = a
     aug[:m, m:] = b
     periods = np.asarray(servo_dt, dtype=float)
-    with one_blas_thread():
-        phi = scipy.linalg.expm(aug * periods[..., None, None])
+    phi = expm(aug * periods[..., None, None])
     return phi[..., :m, :m].copy(), phi[..., :m, m:].copy()
 
 
@@ -356,7 +355,8 @@ def split_force_columns(a: np.ndarray, b: np.ndarray, servo_dt: float,
     head = fraction * servo_dt
     _, b_head = zoh_discretize(a, b, head)
     ad_tail, b_tail = zoh_discretize(a, b, servo_dt - head)
-    return np.stack([ad_tail @ b_head[:, INPUT_FORCE], b_tail[:, INPUT_FORCE]], axis=-1)
+    gamma_prev = matmul(ad_tail, b_head[:, INPUT_FORCE:INPUT_FORCE + 1])[:, 0]
+    return np.stack([gamma_prev, b_tail[:, INPUT_FORCE]], axis=-1)
 
 
 def flexible_plant(

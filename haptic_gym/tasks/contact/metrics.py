@@ -7,6 +7,7 @@ and the scenarios that produced it, and return one value per env. Units are SI a
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -94,8 +95,11 @@ def fast_motion(x: np.ndarray, servo_dt: float) -> np.ndarray:
     half = max(0, round(SLOW_MOTION_WINDOW / (2.0 * servo_dt)))
     width = 2 * half + 1
     if x.size <= width:
-        return x - np.mean(x) if x.size else x
-    average = np.convolve(x, np.ones(width) / width, mode="valid")
+        return x - math.fsum(x) / x.size if x.size else x
+    # Each window's sum in index order (a running sum, differenced): np.convolve's products go
+    # through BLAS, whose kernels, chosen per CPU, sum in their own orders.
+    running = np.concatenate([[0.0], np.cumsum(x)])
+    average = (running[width:] - running[:-width]) / width
     return x[half : x.size - half] - average
 
 
@@ -134,13 +138,13 @@ def _mode_excitation(out: dict[str, np.ndarray], scenario: Scenario, env: int,
     if scenario.kinematic or scenario.device.num_masses < 2 or mask.sum() < 16:
         return 0.0
     deflection = out["plant"][mask, env, 0] - out["plant"][mask, env, 1]
-    deflection = deflection - deflection.mean()
+    deflection = deflection - math.fsum(deflection) / deflection.size
     freq = internal_mode_frequency(scenario.device, scenario.hand)
     spectrum = np.fft.rfft(deflection)
     bins = np.fft.rfftfreq(deflection.size, scenario.timing.servo_dt)
     keep = (bins >= MODE_BAND[0] * freq) & (bins <= MODE_BAND[1] * freq)
     band = np.fft.irfft(np.where(keep, spectrum, 0.0), n=deflection.size)
-    return float(0.5 * scenario.device.link_stiffnesses[0] * np.mean(band * band))
+    return float(0.5 * scenario.device.link_stiffnesses[0] * math.fsum(band * band) / band.size)
 
 
 def episode_metrics(out: dict[str, np.ndarray], scenarios: Sequence[Scenario]) -> list[dict]:

@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from haptic_gym.sim.linalg import solve
 from haptic_gym.sim.params import (
     HAND_RANGES,
     PHANTOM,
@@ -258,7 +259,7 @@ class Scenario:
         rows = slice(n, 2 * n)
         lhs = a[rows, :n]
         rhs = -(a[rows, 2 * n] * x0 + b[rows, 0] * (-port_force))
-        x = np.linalg.solve(lhs, rhs)
+        x = solve(np.ascontiguousarray(lhs), rhs[:, None])[:, 0]  # fixed order: no LAPACK
         return np.concatenate([x, np.zeros(n), [x0]])
 
 
