@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numba
 import numpy as np
 
 from haptic_gym.sim.plant import internal_mode_frequency
@@ -96,11 +97,24 @@ def fast_motion(x: np.ndarray, servo_dt: float) -> np.ndarray:
     width = 2 * half + 1
     if x.size <= width:
         return x - math.fsum(x) / x.size if x.size else x
-    # Each window's sum in index order (a running sum, differenced): np.convolve's products go
-    # through BLAS, whose kernels, chosen per CPU, sum in their own orders.
-    running = np.concatenate([[0.0], np.cumsum(x)])
-    average = (running[width:] - running[:-width]) / width
-    return x[half : x.size - half] - average
+    return _centred_fast_part(np.ascontiguousarray(x, dtype=float), half)
+
+
+@numba.njit(cache=True)
+def _centred_fast_part(x: np.ndarray, half: int) -> np.ndarray:
+    """``x[j] - mean(x[j - half .. j + half])`` for every ``j`` whose window lies in ``x``,
+    each window's sum in index order over the differences from its centre (exact for the
+    encoder's quantised positions, and zero for a still window). Not ``np.convolve``: its
+    products go through BLAS, whose kernels, chosen per CPU, sum in their own orders."""
+    width = 2 * half + 1
+    out = np.empty(x.size - 2 * half)
+    for j in range(out.size):
+        centre = x[j + half]
+        total = 0.0
+        for i in range(width):
+            total += x[j + i] - centre
+        out[j] = -(total / width)
+    return out
 
 
 def stability_class(fast: np.ndarray, resolution: float, lost_contact: bool = False) -> str:
