@@ -174,8 +174,8 @@ def reference_lines(episodes: int = 32) -> dict[str, Any]:
     """The tuned constant (best mean over the grid on these validation episodes) and the
     hindsight oracle's mean return on the same episodes."""
     from agents.train import EVAL_SEED, validation_env_kwargs
-    from haptic_gym.evaluation import constant_returns
-    from haptic_gym.policies import CONSTANT_GRID
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.evaluation.episodes import constant_returns
 
     kwargs = validation_env_kwargs(ENV_ID, {"scenario": "randomized"})
     returns = constant_returns(kwargs, CONSTANT_GRID, range(EVAL_SEED, EVAL_SEED + episodes))

@@ -8,7 +8,7 @@ For many training runs with interval estimates, use ``python -m agents.report``.
 
 Every controller drives the same env (``split="test"``; a preset with random hands drawn within
 that split, so that its seeds are distinct episodes) through
-:func:`haptic_gym.evaluation.evaluate_policy`, one episode per seed; the table gives, per
+:func:`haptic_gym.evaluation.episodes.evaluate_policy`, one episode per seed; the table gives, per
 controller, the fraction of seeds stable and the mean ± std of the return (the benchmark score)
 and of every metric of :mod:`haptic_gym.tasks.contact.metrics`. Beside the baselines run the trivial
 controllers (:data:`TRIVIAL`): the constant damper tuned on the validation split, a random
@@ -31,14 +31,14 @@ import haptic_gym
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import TABLE_METRICS, markdown_table, summarize, write_outputs
 from baselines.reporting import replace_block
-from haptic_gym.evaluation import (
+from haptic_gym.controllers.policies import ConstantPolicy, RandomPolicy, RowConstants, law_policy
+from haptic_gym.evaluation.episodes import (
     dominance_pairs,
     env_kwargs_for,
     evaluate_policy,
     hindsight_constants,
     tune_constant,
 )
-from haptic_gym.policies import ConstantPolicy, RandomPolicy, RowConstants, law_policy
 from haptic_gym.sim.laws import pc_names
 from haptic_gym.tasks.contact.splits import SPLITS
 
@@ -63,7 +63,7 @@ def agent_env_kwargs(env_id: str, split: str, trained_kwargs: dict) -> dict:
 def evaluate_baseline(pc: str, env_id: str, split: str, seeds: Sequence[int],
                       label: str) -> list[dict]:
     """Records of the PC law ``pc`` itself on ``seeds``: the env's compiled plug ``pc=``, no
-    damping added (:func:`haptic_gym.evaluation.law_policy`)."""
+    damping added (:func:`haptic_gym.evaluation.episodes.law_policy`)."""
     return evaluate_policy(pc, env_kwargs_for(env_id, split, pc=pc), law_policy, seeds, label)
 
 
@@ -80,7 +80,7 @@ TUNING_EPISODES = 32
 @functools.cache
 def tuned_constant(env_id: str) -> dict:
     """The constant damper of ``env_id`` tuned on its validation split
-    (:func:`haptic_gym.evaluation.tune_constant` over the checkpoint-selection episodes); a
+    (:func:`haptic_gym.evaluation.episodes.tune_constant` over the checkpoint-selection episodes); a
     copy of the process's one tuning per id (the tuning is deterministic: the evaluation and
     its note ask for it twice)."""
     return copy.deepcopy(_tuned_constant(env_id))
@@ -119,7 +119,8 @@ def trivial_note(env_id: str, choice: dict) -> str:
     return (f"- Trivial controllers on {env_id}: `tuned-constant` holds action "
             f"{choice['action']:g} ({choice['damping']:.3g} N s/m), the best mean return of "
             f"{len(choice['grid'])} constants on {len(choice['seeds'])} validation episodes "
-            f"(the checkpoint-selection set; grid `haptic_gym.policies.CONSTANT_GRID`); "
+            f"(the checkpoint-selection set; grid "
+            f"`haptic_gym.controllers.policies.CONSTANT_GRID`); "
             f"`random` draws each action uniformly from [-1, 1]; `oracle-constant` holds, on "
             f"each held-out episode, the constant of the same grid that scored best on that very "
             f"episode: an oracle, not a controller (the headroom of recognising the episode and "

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from haptic_gym.numpy_policy import NumpyPolicy
+from haptic_gym.controllers.numpy_policy import NumpyPolicy
 
 __all__ = ["NumpyPolicy", "export_agent"]
 

@@ -6,7 +6,8 @@
 
 ``--agent``: one held-out episode's trajectories side by side (the agent and the ``zero``,
 ``model`` and ``model-free`` baselines on ``HapticGym/Randomized-v0``, ``split="test"``, seed
-``S``, through :func:`haptic_gym.evaluation.run_episode`), and with ``--records`` a bar chart
+``S``, through :func:`haptic_gym.evaluation.episodes.run_episode`), and with ``--records`` a bar
+chart
 of the JSON records ``python -m agents.evaluate --json`` writes.
 
 ``--curves``: learning curves (``learning_curves.png``): the validation return each run's
@@ -34,8 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from agents.policy import AgentLoadError, load_agent
+from haptic_gym.controllers.policies import law_policy
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.policies import law_policy
 from haptic_gym.sim.tick import delivered_pc_force
 
 BAR_METRICS = (("return", "return (score)"), ("pc_impulse", "PC impulse [N s]"),
@@ -200,8 +201,8 @@ def easy_and_hard_seeds(seeds: Sequence[int] = range(20)) -> tuple[int, int]:
     """Held-out seeds of an easy hand (the hindsight best constant is no damping; of those,
     the episode that constant scores best on) and the hardest (the largest best constant)."""
     from agents.evaluate import env_kwargs_for
-    from haptic_gym.evaluation import constant_returns
-    from haptic_gym.policies import CONSTANT_GRID
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.evaluation.episodes import constant_returns
 
     kwargs = env_kwargs_for("HapticGym/Randomized-v0", "test")
     returns = constant_returns(kwargs, CONSTANT_GRID, seeds)

@@ -10,7 +10,8 @@ row): the constant tuned on validation, the identify-then-damp controller
 seed), the informed agents (trained with ``informed=True``; not blind, so never on the
 leaderboard), the hindsight constant and the hindsight planner's ceiling (both read from the
 protocol's shipped ceiling file, :mod:`haptic_gym.headroom`), mean and IQM of the return with
-95% stratified-bootstrap intervals (:func:`haptic_gym.statistics.intervals`). Then, on the
+95% stratified-bootstrap intervals (:func:`haptic_gym.evaluation.statistics.intervals`). Then, on
+the
 randomised id, the mean gap to the ceiling per band of the hand's mass, and the targets of the
 headroom work checked from the table.
 
@@ -94,7 +95,7 @@ def _run_returns(run: Path, env_id: str, protocol: Any, informed: bool
     """A run's returns on the protocol's episodes of ``env_id``, its own env options, and its
     unstable episodes."""
     from agents.report import load_run_policy
-    from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
+    from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy
     from haptic_gym.score import CONTROLLER_ENV_KWARGS
 
     meta, policy = load_run_policy(run)
@@ -111,7 +112,7 @@ def _known_hand_returns(env_id: str, protocol: Any) -> tuple[list[float], int]:
     """Identify-then-damp with the episode's true parameters in place of its sensed signature
     (:class:`haptic_gym.adaptive.KnownHandThenDamp`): a reference, since it reads the hand."""
     from haptic_gym.adaptive import known_hand
-    from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
+    from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy
 
     policy = known_hand()
     return _returns(evaluate_policy("known-hand-then-damp",
@@ -122,7 +123,7 @@ def _known_hand_returns(env_id: str, protocol: Any) -> tuple[list[float], int]:
 def _contestant_returns(spec: str, env_id: str, protocol: Any) -> tuple[list[float], int]:
     """A named contestant's returns (:func:`haptic_gym.score.resolve`) and its unstable
     episodes."""
-    from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
+    from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy
     from haptic_gym.score import resolve
 
     contestant = resolve(spec)
@@ -138,7 +139,7 @@ def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, l
     episodes (summed over runs), the kinds of the rows and the hands of the randomised id's
     episodes."""
     from haptic_gym.envs.haptic_env import HapticEnv
-    from haptic_gym.evaluation import env_kwargs_for
+    from haptic_gym.evaluation.episodes import env_kwargs_for
     from haptic_gym.score import headroom_references
 
     references = headroom_references(protocol)
@@ -181,7 +182,7 @@ def collect(protocol: Any, learned: dict[str, list[Path]], informed: dict[str, l
 def summarise(record: dict[str, Any], reps: int = 2000) -> dict[str, Any]:
     """Mean and IQM with 95% intervals per row and id, the fraction of the tuned-to-hindsight
     gap each row closes in IQM, and the randomised id's gaps to the ceiling per mass band."""
-    from haptic_gym.statistics import intervals
+    from haptic_gym.evaluation.statistics import intervals
     from haptic_gym.tasks.contact.splits import band_index
 
     rows = record["rows"]

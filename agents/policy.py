@@ -1,7 +1,7 @@
-"""Saved agents: moved to :mod:`haptic_gym.saved_agent` (the library loads them, so that
+"""Saved agents: moved to :mod:`haptic_gym.controllers.saved_agent` (the library loads them, so that
 ``python -m haptic_gym.score`` can score an SB3 run from a wheel); imported here for the tools."""
 
-from haptic_gym.saved_agent import (
+from haptic_gym.controllers.saved_agent import (
     ALGOS,
     AgentLoadError,
     SavedAgent,

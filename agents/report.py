@@ -10,7 +10,7 @@ scenario, evaluated on ``--episodes`` held-out episodes (``split="test"``; the p
 random hands within that split, so that every seed is a different episode; the kinematic probe
 of Fig. 7 has one episode only, and is reported on that one: the report never counts repeated
 identical episodes as independent). Every controller drives the same episodes through
-:func:`haptic_gym.evaluation.evaluate_policy`; an agent runs its NumPy export
+:func:`haptic_gym.evaluation.episodes.evaluate_policy`; an agent runs its NumPy export
 (:class:`agents.export.NumpyPolicy`, SB3's deterministic action to 1e-5), which is what a
 2 kHz servo loop would run.
 
@@ -57,9 +57,8 @@ from agents.evaluate import (
 from agents.policy import AgentLoadError, load_agent
 from baselines.evaluate import write_json
 from baselines.reporting import replace_block
-from haptic_gym.evaluation import episode_seeds, evaluate_policy
-from haptic_gym.sim.laws import pc_names
-from haptic_gym.statistics import (
+from haptic_gym.evaluation.episodes import episode_seeds, evaluate_policy
+from haptic_gym.evaluation.statistics import (
     BOOTSTRAP_REPS,
     BOOTSTRAP_SEED,
     METRICS,
@@ -69,9 +68,11 @@ from haptic_gym.statistics import (
     score_matrix,
     seeded_bootstrap,
 )
+from haptic_gym.sim.laws import pc_names
 from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES
 
-# The statistics live in the library (haptic_gym.statistics, shared with the score card); their
+# The statistics live in the library (haptic_gym.evaluation.statistics, shared with the score card);
+# their
 # names are kept here for the tools and tests that import them from the report.
 __all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "METRICS", "aggregate", "clearance",
            "episode_seeds", "evaluate_controllers", "iqm", "load_runs", "markdown_report",

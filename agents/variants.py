@@ -84,7 +84,7 @@ def split_returns(run: Path, split: str, episodes: int) -> np.ndarray:
     """A shipped run's returns on ``episodes`` fresh episodes of ``split`` of the randomised
     id (seeds from :data:`SPLIT_SEED`), with its own env options (``informed`` included)."""
     from agents.report import load_run_policy
-    from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
+    from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy
 
     meta, policy = load_run_policy(run)
     env_kwargs = env_kwargs_for(RANDOMIZED, split, **meta.get("env_kwargs", {}))
@@ -95,7 +95,7 @@ def split_returns(run: Path, split: str, episodes: int) -> np.ndarray:
 
 def split_gaps(folder: Path, episodes: int) -> dict[str, dict[str, list[float]]]:
     """Per split, per run of a variant, its mean and IQM return on fresh episodes."""
-    from haptic_gym.statistics import iqm
+    from haptic_gym.evaluation.statistics import iqm
 
     runs = sorted(p for p in folder.iterdir() if (p / "agent.json").is_file())
     out: dict[str, dict[str, list[float]]] = {}

@@ -24,9 +24,9 @@ import numpy as np
 import haptic_gym
 from agents.evaluate import env_kwargs_for
 from agents.policy import AgentLoadError, load_agent
+from haptic_gym.controllers.policies import BaselinePolicy, env_pc_for
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import Policy
-from haptic_gym.policies import BaselinePolicy, env_pc_for
+from haptic_gym.evaluation.episodes import Policy
 from haptic_gym.sim.laws import pc_names
 
 __all__ = ["record_episode"]

@@ -126,12 +126,13 @@ def claims_table(columns: dict[str, dict[str, float]], seeds: int) -> str:
 def returns_table(env_id: str = "HapticGym/WallContact-v0", seeds: Sequence[int] = (0,),
                   device: str = "phantom") -> str:
     """Episode return and its reward terms per PC law, each law itself run through the
-    Gymnasium env (``pc=LAW``, no damping added: :func:`haptic_gym.policies.law_policy`; mean
+    Gymnasium env (``pc=LAW``, no damping added: :func:`haptic_gym.controllers.policies.law_policy`;
+    mean
     over ``seeds``; ``WallContact-v0`` is deterministic, one seed suffices), on the device
     preset ``device`` (``phantom`` or the ``rigid`` control case)."""
     import haptic_gym
-    from haptic_gym.evaluation import evaluate_policy
-    from haptic_gym.policies import law_policy
+    from haptic_gym.controllers.policies import law_policy
+    from haptic_gym.evaluation.episodes import evaluate_policy
     from haptic_gym.tasks.contact.task import REWARD_TERMS
 
     if env_id not in haptic_gym.ENV_IDS:

@@ -47,7 +47,8 @@ from baselines.teleop_predictions import (
     TELEOP_PREDICTIONS,
 )
 from haptic_gym._progress import progress
-from haptic_gym.policies import ConstantPolicy
+from haptic_gym.controllers.policies import ConstantPolicy
+from haptic_gym.evaluation.statistics import iqm
 from haptic_gym.score.teleop import (
     TELEOP_PROTOCOLS,
     play_teleop,
@@ -60,7 +61,6 @@ from haptic_gym.score.teleop import (
 from haptic_gym.sim.channel import ChannelParams
 from haptic_gym.sim.params import HandParams
 from haptic_gym.sim.teleop import ARCHITECTURES, RECORD_FIELDS, STABILISERS, RemoteWall
-from haptic_gym.statistics import iqm
 from haptic_gym.tasks.teleop.task import (
     episode_metrics,
     hand_in_split,

@@ -252,7 +252,7 @@ def known_hand(table: SignatureTable | None = None) -> KnownHandThenDamp:
     """:class:`KnownHandThenDamp` on ``table`` (the shipped one), its training episodes'
     parameters drawn again from their seeds (run it in an env made with ``informed=True``)."""
     from haptic_gym.envs.haptic_env import HapticEnv
-    from haptic_gym.evaluation import env_kwargs_for
+    from haptic_gym.evaluation.episodes import env_kwargs_for
     from haptic_gym.tasks.contact.task import informed_features
 
     table = table if table is not None else shipped().table
@@ -270,17 +270,17 @@ def fit_identify_then_damp(env_kwargs: dict[str, Any], seeds: Sequence[int],
     """Fit the controller's table on the training split's episodes ``seeds``.
 
     The identification damping is the grid constant with the best mean return on them
-    (:func:`haptic_gym.evaluation.constant_returns`); then every episode is played once per
+    (:func:`haptic_gym.evaluation.episodes.constant_returns`); then every episode is played once per
     grid damping by the controller forced to that damping after its window, all of them rows
-    of one vector env (:func:`haptic_gym.evaluation.run_episodes`); the signatures recorded
+    of one vector env (:func:`haptic_gym.evaluation.episodes.run_episodes`); the signatures recorded
     and the returns earned make the table.
 
     Raises:
         ValueError: when ``env_kwargs`` do not select the ``train`` split (validation and test
             episodes never fit anything), or ask for another decision rate than the servo's.
     """
-    from haptic_gym.evaluation import constant_returns, run_episodes
-    from haptic_gym.policies import CONSTANT_GRID
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.evaluation.episodes import constant_returns, run_episodes
 
     if env_kwargs.get("split") != "train":
         raise ValueError(f"the identify-then-damp table is fit on the train split only, got "
@@ -325,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import sys
     import time
 
-    from haptic_gym.evaluation import env_kwargs_for
+    from haptic_gym.evaluation.episodes import env_kwargs_for
     from haptic_gym.score.card import portable
 
     parser = argparse.ArgumentParser(prog="python -m haptic_gym.adaptive",

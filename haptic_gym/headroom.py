@@ -6,7 +6,8 @@ damping action can earn on that episode. :func:`plan_ceilings` searches for it w
 (Hansen's ``cma``) over a piecewise-constant schedule of ``segments`` equal pieces of the
 episode, every candidate of every episode a row of one native vector env, warm-started at the
 episode's hindsight constant (the best constant of the grid on that episode,
-:func:`haptic_gym.evaluation.hindsight_constants`) and returning the best schedule evaluated,
+:func:`haptic_gym.evaluation.episodes.hindsight_constants`) and returning the best schedule
+evaluated,
 so that it is never below that constant.
 
 What the number is, and is not:
@@ -36,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.evaluation import schedule_returns
+from haptic_gym.evaluation.episodes import schedule_returns
 
 __all__ = ["CEILING_FOLDER", "PlannerSettings", "ceiling_path", "compute_ceilings",
            "load_ceilings", "plan_ceilings"]
@@ -180,11 +181,12 @@ def load_ceilings(protocol: Any) -> dict[str, dict[int, float]]:
 def compute_ceilings(protocol: Any, settings: PlannerSettings = PlannerSettings(),
                      show_progress: bool = True) -> dict[str, Any]:
     """The ceiling record of ``protocol``: per env id and seed, the hindsight constant on the
-    grid (:func:`haptic_gym.evaluation.hindsight_constants`, in the protocol's own env) and the
+    grid (:func:`haptic_gym.evaluation.episodes.hindsight_constants`, in the protocol's own env) and
+    the
     search's best from it; the settings, the fingerprint and the time taken."""
     import haptic_gym
-    from haptic_gym.evaluation import constant_returns, env_kwargs_for
-    from haptic_gym.policies import CONSTANT_GRID
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.evaluation.episodes import constant_returns, env_kwargs_for
     from haptic_gym.score.protocol import episodes_fingerprint
 
     started = time.perf_counter()

@@ -19,7 +19,7 @@ from haptic_gym.adaptive import (
     shipped,
 )
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import env_kwargs_for, run_episode, run_episodes
+from haptic_gym.evaluation.episodes import env_kwargs_for, run_episode, run_episodes
 from haptic_gym.tasks.contact.task import FEATURES, INFORMED_FEATURES
 
 TEST = env_kwargs_for("HapticGym/Randomized-v0", "test")

@@ -16,7 +16,7 @@ from agents.export import NumpyPolicy, export_agent
 from agents.policy import AgentLoadError, load_agent
 from agents.train import train
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import run_episode
+from haptic_gym.evaluation.episodes import run_episode
 
 ENV_ID = "HapticGym/ActiveDisplay-v0"  # the shortest PHANToM episode (4600 steps)
 

@@ -23,7 +23,7 @@ import agents.report as report
 from agents.sweep import SEARCH_SPACES, best_hyperparams, make_storage
 from agents.train import main as train_main
 from agents.train import validation_env_kwargs
-from haptic_gym import evaluation
+from haptic_gym.evaluation import episodes as evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "HapticGym/ActiveDisplay-v0"
@@ -196,7 +196,7 @@ def test_the_vectorised_intervals_are_rliables_to_the_bit(runs: list[int], episo
                                                           seed: int, levels: int) -> None:
     """``intervals`` (the bootstrap's indices drawn once for every metric) gives each score set
     what one rliable call per set gives (``interval``), point and bounds, to the bit."""
-    from haptic_gym.statistics import interval, intervals
+    from haptic_gym.evaluation.statistics import interval, intervals
 
     rng = np.random.default_rng(seed)
     sets = {key: {f"c{i}": rng.integers(0, levels, size=(r, episodes)).astype(float)

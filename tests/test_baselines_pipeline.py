@@ -74,8 +74,9 @@ def test_up_to_date_is_by_content_not_by_time(tmp_path) -> None:
 def test_a_main_step_s_code_is_every_repository_module_it_imports() -> None:
     cards = next(s for s in pipeline.steps() if s.name == "cards")
     inputs = pipeline.step_inputs(cards)
-    # tools.cards -> haptic_gym.score -> haptic_gym.evaluation -> haptic_gym.envs.vector
-    for module in ("tools/cards.py", "haptic_gym/score/__init__.py", "haptic_gym/evaluation.py",
+    # tools.cards -> haptic_gym.score -> haptic_gym.evaluation.episodes -> haptic_gym.envs.vector
+    for module in ("tools/cards.py", "haptic_gym/score/__init__.py",
+                   "haptic_gym/evaluation/episodes.py",
                    "haptic_gym/envs/vector.py", "haptic_gym/envs/__init__.py",
                    "haptic_gym/__init__.py"):
         assert module in inputs, module

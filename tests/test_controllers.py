@@ -12,13 +12,13 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import haptic_gym  # noqa: F401  (registers the ids)
-from haptic_gym.controllers import (
+from haptic_gym.controllers.classical import (
     ControllerPolicy,
     EnergyTankController,
     ZeroThresholdController,
 )
+from haptic_gym.controllers.policies import ConstantPolicy
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.policies import ConstantPolicy
 
 
 @pytest.mark.parametrize("env_id", ["HapticGym/WallContact-v0", "HapticGym/Randomized-v0"])

@@ -60,8 +60,8 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path: Path) -> None:
     wall = (out / "environments" / "wall-contact-v0.html").read_text()
     assert 'id="raises"' in wall and "Raises:" not in wall
     api = (out / "api.html").read_text()
-    assert 'id="haptic_gym.controllers.Controller.reset"' in api
-    assert 'id="haptic_gym.controllers.Controller.force"' in api
+    assert 'id="haptic_gym.controllers.classical.Controller.reset"' in api
+    assert 'id="haptic_gym.controllers.classical.Controller.force"' in api
     text = re.sub(r"<[^>]+>", "", api)
     assert "Controller(*args" not in text
     # A grouped attribute (``tuning_seed, tuning_episodes: ...``) is one field per name, not a

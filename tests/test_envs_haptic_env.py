@@ -14,8 +14,8 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.vector import AutoresetMode
 
 import haptic_gym
+from haptic_gym.controllers.policies import BaselinePolicy
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.policies import BaselinePolicy
 from haptic_gym.sim.params import HandParams
 from haptic_gym.tasks.contact.scenarios import make_scenario
 from haptic_gym.tasks.contact.splits import FixedSampler, RandomizedWallSampler, split_of
@@ -395,8 +395,8 @@ def test_reward_scores_every_physically_dominant_controller_higher() -> None:
     excitation, transparency) and better on one, its return is higher. (The main job's
     ``agents.evaluate`` checks every controller's pairs, the trivial and learned ones too, on
     all 20 seeds: the learning page's reward-validity line.)"""
-    from haptic_gym.evaluation import baseline_factory, dominance_pairs, evaluate_policy
-    from haptic_gym.policies import env_pc_for
+    from haptic_gym.controllers.policies import env_pc_for
+    from haptic_gym.evaluation.episodes import baseline_factory, dominance_pairs, evaluate_policy
     from haptic_gym.sim.laws import pc_names
 
     kwargs = dict(haptic_gym.ENV_IDS["HapticGym/Randomized-v0"], privileged=True, split="test")

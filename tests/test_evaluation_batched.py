@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 import haptic_gym
+from haptic_gym.controllers.policies import PLUG_LAWS, ConstantPolicy, RandomPolicy, RowConstants
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import (
+from haptic_gym.evaluation.episodes import (
     RowwisePolicy,
     env_kwargs_for,
     evaluate_policy,
@@ -20,7 +21,6 @@ from haptic_gym.evaluation import (
     run_episode,
     run_episodes,
 )
-from haptic_gym.policies import PLUG_LAWS, ConstantPolicy, RandomPolicy, RowConstants
 from haptic_gym.score import PROTOCOL, get_protocol, resolve
 from haptic_gym.sim.laws import pc_names
 
@@ -73,7 +73,7 @@ KINDS = {
     "run folder": ("agents/runs/sac-seed0", {}),
     "module:factory callable": ("tests.test_evaluation_batched:plain_callable", {}),
     "module:factory predict": ("tests.test_evaluation_batched:predictor", {}),
-    "controller": ("haptic_gym.controllers:EnergyTankController", {}),
+    "controller": ("haptic_gym.controllers.classical:EnergyTankController", {}),
     "constant": ("constant:-0.2", {}),
     "random": ("random", {}),
     "random, action repeat 10": ("random", {"action_repeat": 10}),

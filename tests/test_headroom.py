@@ -14,7 +14,7 @@ import haptic_gym
 from haptic_gym import headroom
 from haptic_gym import score as scoring
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import env_kwargs_for, schedule_returns
+from haptic_gym.evaluation.episodes import env_kwargs_for, schedule_returns
 from haptic_gym.headroom import PlannerSettings, compute_ceilings, load_ceilings, plan_ceilings
 from haptic_gym.score import PROTOCOL_ENV_IDS, PROTOCOLS, ScoreProtocol, episodes_fingerprint
 

@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import env_kwargs_for, episode_fingerprint
+from haptic_gym.evaluation.episodes import env_kwargs_for, episode_fingerprint
+from haptic_gym.evaluation.statistics import stratified_mean_interval
 from haptic_gym.score import ScoreProtocol, score
-from haptic_gym.statistics import stratified_mean_interval
 
 DT = 5e-4
 #: A card keeps 12 significant digits (``haptic_gym.score.CARD_DIGITS``): what a number

@@ -7,14 +7,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from haptic_gym.controllers.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import (
+from haptic_gym.evaluation.episodes import (
     constant_returns,
     hindsight_constants,
     run_episode,
     tune_constant,
 )
-from haptic_gym.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
 from haptic_gym.tasks.contact.task import action_to_damping
 
 VALIDATION = {"scenario": "randomized", "split": "validation"}

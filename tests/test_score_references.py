@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
-from haptic_gym.policies import ConstantPolicy
+from haptic_gym.controllers.policies import ConstantPolicy
+from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy
 from haptic_gym.score import ScoreProtocol, cli, running, score
 from haptic_gym.score.contestants import _tuned_action, resolve
 from haptic_gym.score.protocol import PROTOCOLS, episodes_fingerprint

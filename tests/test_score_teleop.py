@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
+from haptic_gym.controllers.policies import ConstantPolicy
 from haptic_gym.envs.teleop import TeleopEnv
-from haptic_gym.policies import ConstantPolicy
 from haptic_gym.score.cli import main as score_main
 from haptic_gym.score.protocol import PROTOCOLS
 from haptic_gym.score.teleop import (

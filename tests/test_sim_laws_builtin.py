@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import haptic_gym  # noqa: F401
-from haptic_gym.policies import BaselinePolicy, env_pc_for
+from haptic_gym.controllers.policies import BaselinePolicy, env_pc_for
 from haptic_gym.sim.passivity import (
     energy_bounding_force_limit,
     energy_bounding_reservoir_step,

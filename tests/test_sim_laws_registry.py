@@ -42,7 +42,7 @@ _SCRIPT = textwrap.dedent("""
     import haptic_gym
     from haptic_gym.sim.laws import LawParameter, PCLaw, law, pc_code, pc_names, register_pc_law
     from haptic_gym.sim.passivity import pc_zero_threshold
-    from haptic_gym.policies import BaselinePolicy, env_pc_for
+    from haptic_gym.controllers.policies import BaselinePolicy, env_pc_for
     from haptic_gym.tasks.contact.scenarios import make_scenario
     from haptic_gym.tasks.contact.rollout import rollout
     from haptic_gym.sim.records import params_dtype

@@ -87,8 +87,8 @@ _RECORDS = """
 import hashlib, json, sys
 import numpy as np
 import haptic_gym
-from haptic_gym.evaluation import env_kwargs_for, evaluate_policy
-from haptic_gym.policies import ConstantPolicy
+from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy
+from haptic_gym.controllers.policies import ConstantPolicy
 from haptic_gym.sim.params import PHANTOM
 from haptic_gym.sim.plant import continuous_matrices, zoh_discretize
 from haptic_gym.tasks.contact.metrics import episode_metrics

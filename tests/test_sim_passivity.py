@@ -249,8 +249,8 @@ def test_pc_limited_cap_is_the_damping_a_one_count_move_saturates() -> None:
 
 
 def test_pc_limited_baseline_policy_caps_the_zero_policy_damping() -> None:
+    from haptic_gym.controllers.policies import BaselinePolicy
     from haptic_gym.envs.haptic_env import HapticEnv
-    from haptic_gym.policies import BaselinePolicy
 
     env = HapticEnv(scenario="wall-contact", pc="none", privileged=True)
     zero, limited = BaselinePolicy("zero", env), BaselinePolicy("pc-limited", env)

@@ -20,9 +20,9 @@ from gymnasium.wrappers import vector as vector_wrappers
 
 from haptic_gym import checks
 from haptic_gym.envs.base import TaskEnv, TaskVectorEnv
+from haptic_gym.evaluation.statistics import iqm
 from haptic_gym.score import cli
 from haptic_gym.score.scoring import Scoring
-from haptic_gym.statistics import iqm
 from haptic_gym.tasks import register_task, task_of, task_specs, unregister_task
 from haptic_gym.tasks.options import option, options_table
 from haptic_gym.tasks.reward import RewardTerm, reward_weights_class

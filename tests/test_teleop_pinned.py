@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from haptic_gym.envs.teleop import TeleopEnv, TeleopVectorEnv
+from haptic_gym.evaluation.statistics import bootstrap_interval
 from haptic_gym.score.teleop import (
     TELEOP_PROTOCOLS,
     _iqm,
@@ -20,7 +21,6 @@ from haptic_gym.score.teleop import (
     teleop_contestant,
 )
 from haptic_gym.sim.teleop import RECORD_FIELDS
-from haptic_gym.statistics import bootstrap_interval
 from haptic_gym.tasks.contact.task import OBS_BOUND, signed_log
 from haptic_gym.tasks.teleop.task import (
     METRICS,

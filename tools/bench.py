@@ -442,9 +442,9 @@ SCORING_POLICIES = ("agents/reference", "baseline:zero", "damping-form:zero")
 def _single_env_evaluate(name: str, env_kwargs: dict, make_policy: Callable, seeds: Sequence,
                          scenario_label: str) -> list[dict]:
     """The loop the batched evaluation replaced, the peer of ``--scoring``: one single env,
-    one episode after another (:func:`haptic_gym.evaluation.run_episode`)."""
+    one episode after another (:func:`haptic_gym.evaluation.episodes.run_episode`)."""
     from haptic_gym.envs.haptic_env import HapticEnv
-    from haptic_gym.evaluation import run_episode
+    from haptic_gym.evaluation.episodes import run_episode
 
     env = HapticEnv(**env_kwargs)
     policy = make_policy(env)

@@ -312,8 +312,8 @@ def _validation_references() -> dict:
     import numpy as np
 
     from agents.train import EVAL_SEED, validation_env_kwargs
-    from haptic_gym.evaluation import constant_returns
-    from haptic_gym.policies import CONSTANT_GRID
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.evaluation.episodes import constant_returns
 
     kwargs = validation_env_kwargs(ENV_ID, {**haptic_gym_env_kwargs(ENV_ID),
                                             **SHIPPED_ENV_KWARGS})
@@ -334,7 +334,7 @@ def compare_report(result: dict, command: str) -> str:
     """The ``training-compare`` block (``command``: the one that wrote it)."""
     import numpy as np
 
-    from haptic_gym.statistics import iqm
+    from haptic_gym.evaluation.statistics import iqm
 
     references = result["references"]
     labels = [label for label in result if label != "references"]

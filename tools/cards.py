@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from baselines.reporting import replace_block
-from haptic_gym.policies import PLUG_LAWS
+from haptic_gym.controllers.policies import PLUG_LAWS
 from haptic_gym.score import (
     PROTOCOL,
     compare,

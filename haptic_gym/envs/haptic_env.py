@@ -58,7 +58,7 @@ class HapticEnv(TaskEnv):
     term. ``action_type="newtons"`` takes ``f_PC`` in newtons, unclipped (the built-in laws'
     forces are not clipped either: the zero PC's ``-W / dx`` can ask many times ``F_max``, and
     the device saturates ``f_1``): ``Box(-inf, inf, (1,), float64)``, the mode of
-    :class:`haptic_gym.controllers.ControllerPolicy`, not one to learn in. With ``pc=`` a
+    :class:`haptic_gym.controllers.classical.ControllerPolicy`, not one to learn in. With ``pc=`` a
     baseline PC runs inside the loop and the agent's damping adds to
     it (a shield under the agent); ``a = -1`` then runs the baseline alone. With
     ``action_repeat=k`` one step holds the damping for ``k`` servo ticks (a decision period of

@@ -23,9 +23,10 @@ POLICY is one of:
   its ``agent.json``;
 - an SB3 ``.zip`` (the algorithm read from the archive; the observation statistics and env
   options of an ``obs_normalization.npz`` and ``agent.json`` beside it, if any);
-- a NumPy export ``.npz`` (:class:`haptic_gym.numpy_policy.NumpyPolicy`);
+- a NumPy export ``.npz`` (:class:`haptic_gym.controllers.numpy_policy.NumpyPolicy`);
 - ``package.module:factory``: ``factory()`` returns an object with SB3's ``predict()``, a plain
-  callable ``observation -> action``, or a :class:`haptic_gym.controllers.Controller` (a PC law
+  callable ``observation -> action``, or a :class:`haptic_gym.controllers.classical.Controller` (a
+  PC law
   in Python that sees the loop's signals in SI units; it runs through the env's
   ``action_type="newtons"``, a new one from ``factory()`` per evaluation env);
 - ``baseline:LAW``: a registered PC law (:func:`haptic_gym.sim.laws.pc_names`) itself, the env's
@@ -34,14 +35,15 @@ POLICY is one of:
 - ``damping-form:LAW``: the law's damping form, an approximation with its own name (kind
   ``damping-form``): the damping action that reproduces the law's force, computed from the
   float32 privileged observation and capped at ``alpha_max``
-  (:class:`haptic_gym.policies.BaselinePolicy`); not defined for the plug laws no damping
+  (:class:`haptic_gym.controllers.policies.BaselinePolicy`); not defined for the plug laws no
+  damping
   expresses;
 - ``identify-then-damp``: the adaptive classical controller (:mod:`haptic_gym.adaptive`),
   its table the shipped one, fit on the training split;
 - ``random``, ``tuned-constant`` or ``constant:A`` (one action ``A`` held throughout).
 
 Every contestant's episodes on an id are played together, each seed a row of the native
-vector env (:func:`haptic_gym.evaluation.evaluate_policy`); each row's episode is the one a
+vector env (:func:`haptic_gym.evaluation.episodes.evaluate_policy`); each row's episode is the one a
 single env plays for its seed, to the bit.
 
 ``--env-kwargs`` sets the controller's own env options (``pc``, ``privileged``, ``history``,

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from haptic_gym.evaluation.statistics import METRICS
 from haptic_gym.score.protocol import CARD_FORMAT
-from haptic_gym.statistics import METRICS
 from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES
 
 #: What a card keeps of each episode's record.

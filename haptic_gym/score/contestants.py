@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.controllers import ControllerPolicy, is_controller
+from haptic_gym.controllers.classical import ControllerPolicy, is_controller
+from haptic_gym.controllers.policies import PLUG_LAWS, BaselinePolicy, ConstantPolicy, RandomPolicy
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import (
+from haptic_gym.evaluation.episodes import (
     env_kwargs_for,
     tune_constant,
 )
-from haptic_gym.policies import PLUG_LAWS, BaselinePolicy, ConstantPolicy, RandomPolicy
 from haptic_gym.score.protocol import CONTROLLER_ENV_KWARGS, ScoreProtocol
 from haptic_gym.sim.laws import pc_names
 
@@ -65,7 +65,7 @@ def _refuse_informed(env_kwargs: dict[str, Any], where: str) -> None:
     for key, why in REFUSED_ENV_KWARGS.items():
         if env_kwargs.get(key):
             raise ValueError(f"{where} sets {key}=True: the score protocol refuses it ({why}); "
-                             f"evaluate such an agent with haptic_gym.evaluation instead")
+                             f"evaluate such an agent with haptic_gym.evaluation.episodes instead")
 
 
 def _check_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -105,7 +105,7 @@ def _sb3_algo(path: Path) -> str:
 def _load_sb3(path: Path):
     """An SB3 archive as a policy on raw observations (the statistics of an
     ``obs_normalization.npz`` beside it applied first)."""
-    from haptic_gym.saved_agent import AgentLoadError, SavedAgent, load_agent
+    from haptic_gym.controllers.saved_agent import AgentLoadError, SavedAgent, load_agent
 
     if (path.parent / "agent.json").is_file() and path.name == "model.zip":
         return load_agent(path)
@@ -118,7 +118,7 @@ def _load_sb3(path: Path):
                          "'haptic-gym[train]'") from exc
     algo = _sb3_algo(path)
     try:
-        from haptic_gym.saved_agent import algo_class
+        from haptic_gym.controllers.saved_agent import algo_class
 
         model = algo_class(algo).load(path, device="cpu")
     except Exception as exc:  # SB3 raises many types for a damaged archive
@@ -135,7 +135,7 @@ def _load_sb3(path: Path):
 @functools.cache
 def _tuned_action(env_id: str, tuning_seed: int, tuning_episodes: int) -> float:
     """The upper reference's constant action on ``env_id``: the best of the grid on the
-    validation episodes (:func:`haptic_gym.evaluation.tune_constant`)."""
+    validation episodes (:func:`haptic_gym.evaluation.episodes.tune_constant`)."""
     seeds = range(tuning_seed, tuning_seed + tuning_episodes)
     return float(tune_constant(env_kwargs_for(env_id, "validation"), seeds)["action"])
 
@@ -234,7 +234,7 @@ def resolve(spec: str, env_kwargs: dict[str, Any] | None = None,
         kwargs = {**_meta_env_kwargs(path), **extra}
         label = name or path.name
         if (path / "policy_numpy.npz").is_file():
-            from haptic_gym.numpy_policy import NumpyPolicy
+            from haptic_gym.controllers.numpy_policy import NumpyPolicy
 
             policy = NumpyPolicy.load(path / "policy_numpy.npz")
             return Contestant(label, "numpy", spec, kwargs, _fixed(policy))
@@ -250,7 +250,7 @@ def resolve(spec: str, env_kwargs: dict[str, Any] | None = None,
         if path.suffix == ".zip":
             agent = _load_sb3(path)
             return Contestant(name or path.stem, "sb3", spec, kwargs, _fixed(agent))
-        from haptic_gym.numpy_policy import NumpyPolicy
+        from haptic_gym.controllers.numpy_policy import NumpyPolicy
 
         try:
             policy = NumpyPolicy.load(path)

@@ -10,12 +10,12 @@ from typing import Any
 
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation import (
+from haptic_gym.evaluation.episodes import (
     env_kwargs_for,
     episode_fingerprint,
     episode_seeds,
 )
-from haptic_gym.statistics import METRICS
+from haptic_gym.evaluation.statistics import METRICS
 
 #: The current protocol's name.
 PROTOCOL = "v2"
@@ -35,7 +35,7 @@ class ScoreProtocol:
         env_ids: the registered ids scored, each a scenario.
         episodes: held-out episodes per scenario: seeds ``0 .. episodes - 1`` of the ``test``
             split (a scenario with one episode only, the kinematic probe, plays its one:
-            :func:`haptic_gym.evaluation.episode_seeds`).
+            :func:`haptic_gym.evaluation.episodes.episode_seeds`).
         tuning_seed, tuning_episodes: the validation episodes the upper reference's constant
             is tuned on (seeds ``tuning_seed ..``, the checkpoint-selection episodes of
             ``agents.train``).
@@ -124,7 +124,7 @@ def get_protocol(name: str) -> ScoreProtocol:
 # ---------------------------------------------------------------------------- contestants
 def episodes_fingerprint(protocol: ScoreProtocol) -> str:
     """SHA-256 of every episode the protocol plays: per env id, its seeds and what each
-    draws (the scenario, :func:`haptic_gym.evaluation.episode_fingerprint`)."""
+    draws (the scenario, :func:`haptic_gym.evaluation.episodes.episode_fingerprint`)."""
     content = {}
     for env_id in protocol.env_ids:
         env = HapticEnv(**env_kwargs_for(env_id, protocol.split, privileged=True))

@@ -16,10 +16,11 @@ import numpy as np
 
 import haptic_gym
 from haptic_gym._progress import progress
-from haptic_gym.evaluation import (
+from haptic_gym.evaluation.episodes import (
     env_kwargs_for,
     evaluate_policy,
 )
+from haptic_gym.evaluation.statistics import METRICS, aggregate, iqm, stratified_mean_interval
 from haptic_gym.score.card import (
     EPISODE_KEYS,
     leaderboard,
@@ -40,13 +41,12 @@ from haptic_gym.score.protocol import (
     get_protocol,
 )
 from haptic_gym.score.scoring import Scoring
-from haptic_gym.statistics import METRICS, aggregate, iqm, stratified_mean_interval
 from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES
 
 
 def _play(contestant: Contestant, env_id: str, protocol: ScoreProtocol) -> list[dict[str, Any]]:
     """The contestant's episodes on ``env_id``, every seed a row of one native vector env
-    (:func:`haptic_gym.evaluation.evaluate_policy`)."""
+    (:func:`haptic_gym.evaluation.episodes.evaluate_policy`)."""
     records = evaluate_policy(contestant.name,
                               env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
                               lambda env: contestant.make_policy(env, env_id, protocol),
@@ -110,7 +110,8 @@ def headroom_references(protocol: ScoreProtocol) -> dict[str, dict[str, dict[int
 
 
 def _iqm(values: Sequence[float]) -> float:
-    """The interquartile mean (:func:`haptic_gym.statistics.iqm`, rliable's: the mean of the
+    """The interquartile mean (:func:`haptic_gym.evaluation.statistics.iqm`, rliable's: the mean of
+    the
     middle 50%), the one both tasks' cards use."""
     return float(iqm(np.asarray(values, dtype=float))[0])
 

@@ -30,11 +30,11 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode
 
 import haptic_gym
+from haptic_gym.controllers.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
 from haptic_gym.envs.teleop import TeleopVectorEnv
-from haptic_gym.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
+from haptic_gym.evaluation.statistics import bootstrap_interval, iqm, stratified_mean_interval
 from haptic_gym.score.scoring import Scoring
 from haptic_gym.sim.teleop import STABILISERS
-from haptic_gym.statistics import bootstrap_interval, iqm, stratified_mean_interval
 from haptic_gym.tasks.teleop.core import TeleopCore
 from haptic_gym.tasks.teleop.options import TeleopOptions
 from haptic_gym.tasks.teleop.task import METRICS, SETTLED_OSCILLATION, episode_metrics
@@ -162,7 +162,8 @@ class TeleopContestant:
 
 @functools.cache
 def tuned_action(env_id: str, protocol: TeleopProtocol) -> float:
-    """The constant action of :data:`~haptic_gym.policies.CONSTANT_GRID` with the best mean
+    """The constant action of :data:`~haptic_gym.controllers.policies.CONSTANT_GRID` with the best
+    mean
     return on the protocol's validation episodes (an id that draws nothing: its one); chosen
     once per process, for the references and the ``tuned-constant`` contestant alike."""
     randomized = haptic_gym.TELEOP_ENV_IDS[env_id]["scenario"] == "randomized"
@@ -219,12 +220,12 @@ def teleop_contestant(spec: str, env_kwargs: dict[str, Any] | None = None,
                   if k in TELEOP_CONTROLLER_ENV_KWARGS}
         kwargs.update(extra)
         if (path / "policy_numpy.npz").is_file():
-            from haptic_gym.numpy_policy import NumpyPolicy
+            from haptic_gym.controllers.numpy_policy import NumpyPolicy
 
             policy = NumpyPolicy.load(path / "policy_numpy.npz")
             return TeleopContestant(name or path.name, "numpy", spec, kwargs, lambda n, i: policy)
         if (path / "model.zip").is_file():
-            from haptic_gym.saved_agent import load_agent
+            from haptic_gym.controllers.saved_agent import load_agent
 
             agent = load_agent(path)
             return TeleopContestant(name or path.name, "sb3", spec, kwargs, lambda n, i: agent)
@@ -263,7 +264,7 @@ _REFERENCES: dict[str, dict[str, dict[str, list[dict]]]] = {}
 
 def references(protocol: TeleopProtocol) -> dict[str, dict[str, list[dict]]]:
     """``{reference: {env_id: episodes}}``: random, the tuned constant and each episode's best
-    constant in hindsight (of :data:`~haptic_gym.policies.CONSTANT_GRID`)."""
+    constant in hindsight (of :data:`~haptic_gym.controllers.policies.CONSTANT_GRID`)."""
     if protocol.name not in _REFERENCES:
         table: dict[str, dict[str, list[dict]]] = {"random": {}, "tuned-constant": {},
                                                    "hindsight-constant": {}}

@@ -6,7 +6,8 @@ from the loop's configuration), the options a user may set (:class:`LawOption`) 
 it keeps if any. The compiled tick (:mod:`haptic_gym.sim.tick`) dispatches on the law's code,
 its position in the registry, never a number written by hand; the parameter record
 (:func:`haptic_gym.sim.records.params_dtype`) holds every registered law's parameters by name;
-the env's ``pc=`` choices, the baseline policies (:mod:`haptic_gym.policies`) and the tables
+the env's ``pc=`` choices, the baseline policies (:mod:`haptic_gym.controllers.policies`) and the
+tables
 (:mod:`baselines.benchmark`, :mod:`baselines.evaluate`) list :func:`pc_names`.
 
 The built-in laws are declared in :mod:`haptic_gym.sim.laws.builtin`; their equations are
@@ -160,7 +161,7 @@ class LawParameter:
 @dataclass(frozen=True)
 class ObservedSignals:
     """What a law's policy form can read of an env's observation, in SI units, one row per env
-    (:class:`haptic_gym.policies.BaselinePolicy`).
+    (:class:`haptic_gym.controllers.policies.BaselinePolicy`).
 
     Attributes:
         displacement: ``dx(k)`` [m].

@@ -113,7 +113,8 @@ def rollout(scenarios: Sequence[Scenario] | Scenario, pc: str = "none",
             law_options: Mapping[str, float] | None = None) -> dict[str, np.ndarray]:
     """Run a batch of episodes to the end with a baseline PC.
 
-    Learned dissipators run through the Gymnasium env instead (:mod:`haptic_gym.evaluation`).
+    Learned dissipators run through the Gymnasium env instead
+    (:mod:`haptic_gym.evaluation.episodes`).
 
     Args:
         scenarios: one scenario or a batch (run side by side).

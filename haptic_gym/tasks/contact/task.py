@@ -72,7 +72,8 @@ __all__ = [
 #: ``F_max``, a PC force ``f_PC = a F_max`` [N] that may have either sign (an active choice is
 #: priced by the active-energy term); ``"newtons"``, the PC force itself in newtons, unbounded
 #: and unclipped, as the built-in laws' forces are (the mode of
-#: :class:`haptic_gym.controllers.ControllerPolicy`, for controllers in SI units; its action
+#: :class:`haptic_gym.controllers.classical.ControllerPolicy`, for controllers in SI units; its
+#: action
 #: space is the whole real line, not one to learn in).
 ACTION_TYPES = ("damping", "force", "newtons")
 ACTION_DAMPING, ACTION_FORCE, ACTION_NEWTONS = range(len(ACTION_TYPES))

@@ -1,5 +1,6 @@
 """Saved agents: the run folder layout, loading, and a ``predict()`` that applies the saved
-observation normalisation, so an agent plugs into :mod:`haptic_gym.evaluation` like a baseline.
+observation normalisation, so an agent plugs into :mod:`haptic_gym.evaluation.episodes` like a
+baseline.
 Loading a model needs stable-baselines3 (the ``train`` extra).
 
 A run folder (``runs/{env_id}__{algo}__{seed}__{timestamp}/``) holds ``model.zip`` (SB3),

@@ -66,7 +66,7 @@ class NumpyPolicy:
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """SB3's prediction protocol (:class:`haptic_gym.evaluation.Policy`): the
+        """SB3's prediction protocol (:class:`haptic_gym.evaluation.episodes.Policy`): the
         deterministic action, so the export plugs into the evaluation harness."""
         return self(observation).astype(np.float32), state
 

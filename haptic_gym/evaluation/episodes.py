@@ -19,8 +19,8 @@ from typing import Any, Protocol
 import numpy as np
 
 import haptic_gym
+from haptic_gym.controllers.policies import CONSTANT_GRID, BaselinePolicy
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.policies import CONSTANT_GRID, BaselinePolicy
 from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES, episode_metrics
 from haptic_gym.tasks.contact.task import REWARD_TERMS
 

@@ -74,7 +74,7 @@ class BaselinePolicy:
         self.frame_dim = int(base.env_config.frame_dim)
         if pc in PLUG_LAWS and base.env_config.pc != pc:
             raise ValueError(f"the {pc} baseline runs as the env's plug: make the env with "
-                             f"pc={pc!r} (haptic_gym.policies.env_pc_for)")
+                             f"pc={pc!r} (haptic_gym.controllers.policies.env_pc_for)")
         if self.law.privileged and not base.env_config.privileged:
             raise ValueError(f"the {pc} baseline needs the model reference: make the env with "
                              f"privileged=True")
