@@ -72,13 +72,17 @@ from haptic_gym.sim.plant import clip_symmetric, quantize, zoh_discretize
 
 __all__ = [
     "ARCHITECTURES",
+    "BACKWARD_DTYPE",
     "CONTACT_LEVELS",
+    "FORWARD_DTYPE",
     "PACKET_BACKWARD",
     "PACKET_FORWARD",
+    "PARAMS_DTYPE",
     "RECORD_FIELDS",
     "SLAVE_PHANTOM",
     "SLAVE_RANGES",
     "STABILISERS",
+    "STATE_DTYPE",
     "RemoteWall",
     "Stabiliser",
     "TeleopBatch",
@@ -334,31 +338,56 @@ PACKET_FORWARD = ("position", "velocity", "wave", "energy_in", "energy_net")
 #: A backward packet (slave to master): contact force, encoder position, velocity, the wave
 #: ``w``, the slave's ``E_in`` and ``E_net``.
 PACKET_BACKWARD = ("contact_force", "position", "velocity", "wave", "energy_in", "energy_net")
-_FP, _FV, _FU, _FEIN, _FENET = range(5)
-_BF, _BP, _BV, _BW, _BEIN, _BENET = range(6)
+#: The packets as records, a field each.
+FORWARD_DTYPE = np.dtype([(name, "f8") for name in PACKET_FORWARD])
+BACKWARD_DTYPE = np.dtype([(name, "f8") for name in PACKET_BACKWARD])
 
 #: One tick's record: the true positions of the master's actuator and of the slave [m], the
 #: forces on master and slave [N] (as delivered), the contact force [N], the stabilisers'
 #: observers at the two ports [J] (the running stabiliser's own; ``tdpn``'s in/out form
 #: otherwise), the network's total energy ``E_net`` [J], the stabiliser's and the agent's change
 #: of each port force [N], whether the slave is in contact, the master's gripper position [m],
-#: and the two encoder velocities [m/s].
+#: and the two encoder velocities [m/s]. A plain float row (the task reads it by these names,
+#: :data:`RECORD_FIELDS`'s index of each), so a step's records are one array.
 RECORD_FIELDS = ("master_position", "slave_position", "master_force", "slave_force",
                  "contact_force", "master_observer", "slave_observer", "network_energy",
                  "master_correction", "slave_correction", "in_contact", "gripper_position",
                  "master_velocity", "slave_velocity")
-(_RXM, _RXS, _RFM, _RFS, _RFE, _RWM, _RWS, _RENET, _RCM, _RCS, _RCONTACT,
- _RXG, _RVM, _RVS) = range(len(RECORD_FIELDS))
+_R = {name: i for i, name in enumerate(RECORD_FIELDS)}
+_RXM, _RXS, _RXG = _R["master_position"], _R["slave_position"], _R["gripper_position"]
+_RFM, _RFS, _RFE = _R["master_force"], _R["slave_force"], _R["contact_force"]
+_RWM, _RWS, _RENET = _R["master_observer"], _R["slave_observer"], _R["network_energy"]
+_RCM, _RCS = _R["master_correction"], _R["slave_correction"]
+_RCONTACT, _RVM, _RVS = _R["in_contact"], _R["master_velocity"], _R["slave_velocity"]
 
-# The per-env scalars of the compiled tick (``scalars[e, _...]``).
-(_XM_PREV, _XS_PREV, _FM_PENDING, _FS_PENDING, _EIN_M, _EOUT_M, _EIN_S, _EOUT_S, _ENET_M,
- _ENET_S, _XSD, _STEP, _END) = range(13)
-NUM_SCALARS = 13
+#: Each env's running state in the compiled tick: the last encoder readings [m], the forces
+#: computed one sample before and applied now [N], the ports' input and output energies and
+#: the network energy each side has booked [J], the wave channel's slave set point [m], the
+#: sample index and the sample the episode ends at.
+STATE_DTYPE = np.dtype([
+    ("master_encoder", "f8"), ("slave_encoder", "f8"),
+    ("master_pending_force", "f8"), ("slave_pending_force", "f8"),
+    ("master_energy_in", "f8"), ("master_energy_out", "f8"),
+    ("slave_energy_in", "f8"), ("slave_energy_out", "f8"),
+    ("master_network_energy", "f8"), ("slave_network_energy", "f8"),
+    ("slave_set_point", "f8"), ("step", "i8"), ("end", "i8"),
+])
 
-# The per-env parameters (``params[e, _...]``).
-(_P_ARCH, _P_STAB, _P_KP, _P_KD, _P_KPM, _P_KDM, _P_B, _P_FMAX_M, _P_FMAX_S, _P_ENC_M, _P_ENC_S,
- _P_FRICTION_M, _P_WALL_K, _P_WALL_B, _P_WALL_X, _P_DT) = range(16)
-NUM_PARAMS = 16
+#: Each env's parameters: the architecture and stabiliser (their places in
+#: :data:`ARCHITECTURES` and :data:`STABILISERS`), the slave's and the master's coupling
+#: gains [N/m, N s/m], the wave impedance [N s/m], the actuators' limits [N], the encoders'
+#: resolutions [m], the master's Coulomb friction [N], the wall [N/m, N s/m, m] and the period
+#: [s].
+PARAMS_DTYPE = np.dtype([
+    ("architecture", "i8"), ("stabiliser", "i8"),
+    ("slave_stiffness", "f8"), ("slave_damping", "f8"),
+    ("master_stiffness", "f8"), ("master_damping", "f8"), ("wave_impedance", "f8"),
+    ("master_max_force", "f8"), ("slave_max_force", "f8"),
+    ("master_encoder_resolution", "f8"), ("slave_encoder_resolution", "f8"),
+    ("master_coulomb_friction", "f8"),
+    ("wall_stiffness", "f8"), ("wall_damping", "f8"), ("wall_position", "f8"),
+    ("servo_dt", "f8"),
+])
 
 
 @numba.njit(cache=True)
@@ -372,9 +401,9 @@ def _tdpa_net_force(force: float, displacement: float, local_net: float,
 
 
 @numba.njit(cache=True)
-def _tick(params: np.ndarray, master_slip: np.ndarray, master_stick: np.ndarray,
+def _tick(params, master_slip: np.ndarray, master_stick: np.ndarray,
           master_row: np.ndarray, vi: int, pi: int, slave_tables: np.ndarray,
-          master: np.ndarray, slave: np.ndarray, scalars: np.ndarray, forward: np.ndarray,
+          master: np.ndarray, slave: np.ndarray, state, forward: np.ndarray,
           backward: np.ndarray, forward_initial: np.ndarray, backward_initial: np.ndarray,
           schedule_forward: np.ndarray, schedule_backward: np.ndarray,
           intent_velocity: float, damping_master: float, damping_slave: float,
@@ -382,90 +411,91 @@ def _tick(params: np.ndarray, master_slip: np.ndarray, master_stick: np.ndarray,
     """One servo sample of one env (the module docstring's order): measure, read the packets
     that have arrived, compute both sides' forces, stabilise, saturate, book the energies, send,
     then step both plants over the period with the forces computed one sample before."""
-    dt = params[_P_DT]
-    k = int(scalars[_STEP])
-    xm = quantize(master[0], params[_P_ENC_M])
-    xs = quantize(slave[0], params[_P_ENC_S])
-    vm = (xm - scalars[_XM_PREV]) / dt
-    vs = (xs - scalars[_XS_PREV]) / dt
-    wall_x = params[_P_WALL_X]
+    dt = params.servo_dt
+    k = state.step
+    xm = quantize(master[0], params.master_encoder_resolution)
+    xs = quantize(slave[0], params.slave_encoder_resolution)
+    vm = (xm - state.master_encoder) / dt
+    vs = (xs - state.slave_encoder) / dt
+    wall_x = params.wall_position
     inside = slave[0] < wall_x
-    contact = (params[_P_WALL_K] * (wall_x - slave[0]) - params[_P_WALL_B] * slave[1]
+    contact = (params.wall_stiffness * (wall_x - slave[0]) - params.wall_damping * slave[1]
                if inside else 0.0)
     fi = schedule_forward[k - 1] if k > 0 else -1
     bi = schedule_backward[k - 1] if k > 0 else -1
     fwd = forward[fi] if fi >= 0 else forward_initial
     bwd = backward[bi] if bi >= 0 else backward_initial
-    arch, stab = int(params[_P_ARCH]), int(params[_P_STAB])
-    kp, kd = params[_P_KP], params[_P_KD]
+    arch, stab = params.architecture, params.stabiliser
+    kp, kd = params.slave_stiffness, params.slave_damping
     wave_u, wave_w = 0.0, 0.0
     if stab == _WAVE:
-        b = params[_P_B]
+        b = params.wave_impedance
         root = math.sqrt(2.0 * b)
-        channel_force, wave_u = wave_master(vm, bwd[_BW], b)
+        channel_force, wave_u = wave_master(vm, bwd.wave, b)
         fm = -channel_force  # the channel's force on the master
-        u_d = fwd[_FU]
+        u_d = fwd.wave
         # The slave controller's force closes the wave transform: F_s = K_d (v_sd - v_s) +
         # K_p (x_sd,prev + dT v_sd - x_s) with v_sd = (sqrt(2b) u_d - F_s) / b, solved for v_sd.
-        v_sd = ((root * u_d + kd * vs + kp * (xs - scalars[_XSD])) / (b + kd + kp * dt))
-        x_sd = scalars[_XSD] + dt * v_sd
+        v_sd = ((root * u_d + kd * vs + kp * (xs - state.slave_set_point)) / (b + kd + kp * dt))
+        x_sd = state.slave_set_point + dt * v_sd
         fs = kp * (x_sd - xs) + kd * (v_sd - vs)
-        scalars[_XSD] = x_sd
+        state.slave_set_point = x_sd
         _, wave_w = wave_slave(fs, u_d, b)
     else:
-        fs = kp * (fwd[_FP] - xs) + kd * (fwd[_FV] - vs)
+        fs = kp * (fwd.position - xs) + kd * (fwd.velocity - vs)
         if arch == 0:
-            fm = bwd[_BF]
+            fm = bwd.contact_force
         else:
-            fm = params[_P_KPM] * (bwd[_BP] - xm) + params[_P_KDM] * (bwd[_BV] - vm)
+            fm = (params.master_stiffness * (bwd.position - xm)
+                  + params.master_damping * (bwd.velocity - vm))
     architecture_m, architecture_s = fm, fs
     fm -= damping_master * vm
     fs -= damping_slave * vs
     if stab == _TDPA:
-        fm = _tdpa_net_force(fm, vm * dt, scalars[_ENET_M], bwd[_BENET])
-        fs = _tdpa_net_force(fs, vs * dt, scalars[_ENET_S], fwd[_FENET])
+        fm = _tdpa_net_force(fm, vm * dt, state.master_network_energy, bwd.energy_net)
+        fs = _tdpa_net_force(fs, vs * dt, state.slave_network_energy, fwd.energy_net)
     elif stab == _TDPN:
-        fm = -tdpa_output_force(-fm, vm, bwd[_BEIN], scalars[_EOUT_M], dt)
-        fs = -tdpa_output_force(-fs, vs, fwd[_FEIN], scalars[_EOUT_S], dt)
-    fm = clip_symmetric(fm, params[_P_FMAX_M])
-    fs = clip_symmetric(fs, params[_P_FMAX_S])
-    scalars[_EIN_M], scalars[_EOUT_M] = port_energy_step(scalars[_EIN_M], scalars[_EOUT_M],
-                                                         -fm, vm, dt)
-    scalars[_EIN_S], scalars[_EOUT_S] = port_energy_step(scalars[_EIN_S], scalars[_EOUT_S],
-                                                         -fs, vs, dt)
-    scalars[_ENET_M] -= dt * fm * vm
-    scalars[_ENET_S] -= dt * fs * vs
+        fm = -tdpa_output_force(-fm, vm, bwd.energy_in, state.master_energy_out, dt)
+        fs = -tdpa_output_force(-fs, vs, fwd.energy_in, state.slave_energy_out, dt)
+    fm = clip_symmetric(fm, params.master_max_force)
+    fs = clip_symmetric(fs, params.slave_max_force)
+    state.master_energy_in, state.master_energy_out = port_energy_step(
+        state.master_energy_in, state.master_energy_out, -fm, vm, dt)
+    state.slave_energy_in, state.slave_energy_out = port_energy_step(
+        state.slave_energy_in, state.slave_energy_out, -fs, vs, dt)
+    state.master_network_energy -= dt * fm * vm
+    state.slave_network_energy -= dt * fs * vs
     out_f = forward[k]
-    out_f[_FP], out_f[_FV], out_f[_FU] = xm, vm, wave_u
-    out_f[_FEIN], out_f[_FENET] = scalars[_EIN_M], scalars[_ENET_M]
+    out_f.position, out_f.velocity, out_f.wave = xm, vm, wave_u
+    out_f.energy_in, out_f.energy_net = state.master_energy_in, state.master_network_energy
     out_b = backward[k]
-    out_b[_BF], out_b[_BP], out_b[_BV], out_b[_BW] = contact, xs, vs, wave_w
-    out_b[_BEIN], out_b[_BENET] = scalars[_EIN_S], scalars[_ENET_S]
+    out_b.contact_force, out_b.position, out_b.velocity, out_b.wave = contact, xs, vs, wave_w
+    out_b.energy_in, out_b.energy_net = state.slave_energy_in, state.slave_network_energy
     record[_RXM], record[_RXS], record[_RXG] = master[0], slave[0], master[vi - 1]
     record[_RFM], record[_RFS], record[_RFE] = fm, fs, contact
     if stab == _TDPA:
-        record[_RWM] = scalars[_ENET_M] + bwd[_BENET]
-        record[_RWS] = scalars[_ENET_S] + fwd[_FENET]
+        record[_RWM] = state.master_network_energy + bwd.energy_net
+        record[_RWS] = state.slave_network_energy + fwd.energy_net
     else:
-        record[_RWM] = bwd[_BEIN] - scalars[_EOUT_M]
-        record[_RWS] = fwd[_FEIN] - scalars[_EOUT_S]
-    record[_RENET] = scalars[_ENET_M] + scalars[_ENET_S]
+        record[_RWM] = bwd.energy_in - state.master_energy_out
+        record[_RWS] = fwd.energy_in - state.slave_energy_out
+    record[_RENET] = state.master_network_energy + state.slave_network_energy
     record[_RCM], record[_RCS] = fm - architecture_m, fs - architecture_s
     record[_RCONTACT] = 1.0 if inside else 0.0
     record[_RVM], record[_RVS] = vm, vs
-    scalars[_XM_PREV], scalars[_XS_PREV] = xm, xs
+    state.master_encoder, state.slave_encoder = xm, xs
     # The plants, each with the force computed one sample before (the actuators' delay).
-    step_env(master_slip, master_stick, master_row, master, scalars[_FM_PENDING], intent_velocity,
-             params[_P_FRICTION_M], vi, pi, trial)
-    slave_period(slave_tables, slave, scalars[_FS_PENDING], wall_x)
-    scalars[_FM_PENDING], scalars[_FS_PENDING] = fm, fs
-    scalars[_STEP] = k + 1
+    step_env(master_slip, master_stick, master_row, master, state.master_pending_force,
+             intent_velocity, params.master_coulomb_friction, vi, pi, trial)
+    slave_period(slave_tables, slave, state.slave_pending_force, wall_x)
+    state.master_pending_force, state.slave_pending_force = fm, fs
+    state.step = k + 1
 
 
 @numba.njit(cache=True)
 def teleop_ticks(params: np.ndarray, master_slip: np.ndarray, master_stick: np.ndarray,
                  master_rows: np.ndarray, vi: int, pi: int, slave_tables: np.ndarray,
-                 master: np.ndarray, slave: np.ndarray, scalars: np.ndarray,
+                 master: np.ndarray, slave: np.ndarray, state: np.ndarray,
                  forward: np.ndarray, backward: np.ndarray, forward_initial: np.ndarray,
                  backward_initial: np.ndarray, schedule_forward: np.ndarray,
                  schedule_backward: np.ndarray, intent_velocity: np.ndarray,
@@ -482,11 +512,11 @@ def teleop_ticks(params: np.ndarray, master_slip: np.ndarray, master_stick: np.n
     for r in range(rows.shape[0]):
         e = rows[r]
         for j in range(count):
-            k = int(scalars[e, _STEP])
-            if k >= scalars[e, _END]:
+            k = state[e].step
+            if k >= state[e].end:
                 break
             _tick(params[e], master_slip[e, :], master_stick[e, :], master_rows[e], vi, pi,
-                  slave_tables[e], master[e], slave[e], scalars[e], forward[e], backward[e],
+                  slave_tables[e], master[e], slave[e], state[e], forward[e], backward[e],
                   forward_initial[e], backward_initial[e], schedule_forward[e],
                   schedule_backward[e], intent_velocity[e, k], damping[e, 0], damping[e, 1],
                   records[e, j], trial)
@@ -511,7 +541,7 @@ class TeleopBatch:
     slave_tables: np.ndarray
     master: np.ndarray
     slave: np.ndarray
-    scalars: np.ndarray
+    state: np.ndarray
     forward: np.ndarray
     backward: np.ndarray
     forward_initial: np.ndarray
@@ -546,7 +576,7 @@ class TeleopBatch:
         records.fill(np.nan)
         teleop_ticks(self.params, self.master_slip, self.master_stick, self.master_rows,
                      self.velocity_index, self.position_index, self.slave_tables, self.master,
-                     self.slave, self.scalars, self.forward, self.backward,
+                     self.slave, self.state, self.forward, self.backward,
                      self.forward_initial, self.backward_initial, self.schedule_forward,
                      self.schedule_backward, self.intent_velocity,
                      np.ascontiguousarray(damping, dtype=float), index, count, records)
@@ -557,18 +587,19 @@ def _row_params(architecture: str, stabiliser: str, gains: TeleopGains, master: 
                 slave: DeviceParams, wall: RemoteWall, servo_dt: float) -> np.ndarray:
     checks.choice("architecture", architecture, ARCHITECTURES)
     checks.choice("stabiliser", stabiliser, STABILISERS)
-    row = np.empty(NUM_PARAMS)
-    row[_P_ARCH] = ARCHITECTURES.index(architecture)
-    row[_P_STAB] = stabiliser_code(stabiliser)
-    row[_P_KP], row[_P_KD] = gains.slave_stiffness, gains.slave_damping
-    row[_P_KPM], row[_P_KDM] = gains.master_stiffness, gains.master_damping
-    row[_P_B] = gains.wave_impedance
-    row[_P_FMAX_M], row[_P_FMAX_S] = master.max_force, slave.max_force
-    row[_P_ENC_M], row[_P_ENC_S] = master.encoder_resolution, slave.encoder_resolution
-    row[_P_FRICTION_M] = master.coulomb_friction
-    row[_P_WALL_K], row[_P_WALL_B], row[_P_WALL_X] = wall.stiffness, wall.damping, \
-        wall.wall_position
-    row[_P_DT] = servo_dt
+    row = np.zeros((), PARAMS_DTYPE)
+    row["architecture"] = ARCHITECTURES.index(architecture)
+    row["stabiliser"] = stabiliser_code(stabiliser)
+    row["slave_stiffness"], row["slave_damping"] = gains.slave_stiffness, gains.slave_damping
+    row["master_stiffness"], row["master_damping"] = gains.master_stiffness, gains.master_damping
+    row["wave_impedance"] = gains.wave_impedance
+    row["master_max_force"], row["slave_max_force"] = master.max_force, slave.max_force
+    row["master_encoder_resolution"] = master.encoder_resolution
+    row["slave_encoder_resolution"] = slave.encoder_resolution
+    row["master_coulomb_friction"] = master.coulomb_friction
+    row["wall_stiffness"], row["wall_damping"] = wall.stiffness, wall.damping
+    row["wall_position"] = wall.wall_position
+    row["servo_dt"] = servo_dt
     return row
 
 
@@ -587,18 +618,18 @@ def teleop_batch(num_envs: int, horizon: int, master: DeviceParams, hand: HandPa
     tables = friction_tables([master], [hand], servo_dt)
     m = tables.slip.shape[-2]
     return TeleopBatch(
-        params=np.zeros((num_envs, NUM_PARAMS)),
+        params=np.zeros(num_envs, PARAMS_DTYPE).view(np.recarray),
         master_slip=np.repeat(tables.slip, num_envs, axis=0),
         master_stick=np.repeat(tables.stick, num_envs, axis=0),
         master_rows=np.repeat(tables.holding_row, num_envs, axis=0),
         velocity_index=tables.velocity_index, position_index=tables.position_index,
         slave_tables=np.zeros((num_envs, 2, CONTACT_LEVELS, 2, 4)),
         master=np.zeros((num_envs, m)), slave=np.zeros((num_envs, 2)),
-        scalars=np.zeros((num_envs, NUM_SCALARS)),
-        forward=np.zeros((num_envs, horizon, len(PACKET_FORWARD))),
-        backward=np.zeros((num_envs, horizon, len(PACKET_BACKWARD))),
-        forward_initial=np.zeros((num_envs, len(PACKET_FORWARD))),
-        backward_initial=np.zeros((num_envs, len(PACKET_BACKWARD))),
+        state=np.zeros(num_envs, STATE_DTYPE).view(np.recarray),
+        forward=np.zeros((num_envs, horizon), FORWARD_DTYPE).view(np.recarray),
+        backward=np.zeros((num_envs, horizon), BACKWARD_DTYPE).view(np.recarray),
+        forward_initial=np.zeros(num_envs, FORWARD_DTYPE).view(np.recarray),
+        backward_initial=np.zeros(num_envs, BACKWARD_DTYPE).view(np.recarray),
         schedule_forward=np.full((num_envs, horizon), -1, dtype=np.int64),
         schedule_backward=np.full((num_envs, horizon), -1, dtype=np.int64),
         intent_velocity=np.zeros((num_envs, horizon)),
@@ -639,20 +670,20 @@ def start(batch: TeleopBatch, row: int, *, architecture: str, stabiliser: str,
     z[2 * n] = start_position
     batch.master[row] = z
     batch.slave[row] = (start_position, 0.0)
-    batch.scalars[row] = 0.0
+    batch.state[row] = np.zeros((), STATE_DTYPE)
     encoder_m = float(quantize(start_position, master.encoder_resolution))
     encoder_s = float(quantize(start_position, slave.encoder_resolution))
-    batch.scalars[row, _XM_PREV] = encoder_m
-    batch.scalars[row, _XS_PREV] = encoder_s
-    batch.scalars[row, _XSD] = start_position
+    batch.state["master_encoder"][row] = encoder_m
+    batch.state["slave_encoder"][row] = encoder_s
+    batch.state["slave_set_point"][row] = start_position
     batch.forward[row] = 0.0
     batch.backward[row] = 0.0
     batch.forward_initial[row] = 0.0
-    batch.forward_initial[row, _FP] = encoder_m
+    batch.forward_initial["position"][row] = encoder_m
     batch.backward_initial[row] = 0.0
-    batch.backward_initial[row, _BP] = encoder_s
+    batch.backward_initial["position"][row] = encoder_s
     batch.schedule_forward[row] = arrival_schedule(forward_channel, horizon, rng)
     batch.schedule_backward[row] = arrival_schedule(backward_channel, horizon, rng)
     batch.intent_velocity[row] = 0.0
     batch.intent_velocity[row, :steps] = intent_velocity
-    batch.scalars[row, _END] = steps  # the episode ends where its intention does
+    batch.state["end"][row] = steps  # the episode ends where its intention does
