@@ -30,7 +30,14 @@ class AgentLoadError(ValueError):
     """A saved agent is missing, incomplete or corrupt."""
 
 
-def algo_class(name: str):
+def algo_class(name: str) -> type:
+    """The SB3 (or sb3-contrib) class of an algorithm of :data:`ALGOS` by name.
+
+    Raises:
+        AgentLoadError: when stable-baselines3 (or, for ``ppo_lstm`` and ``tqc``,
+            sb3-contrib) is not installed.
+        ValueError: on an unknown name.
+    """
     try:
         from stable_baselines3 import PPO, SAC, TD3
     except ImportError as exc:

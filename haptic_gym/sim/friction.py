@@ -124,7 +124,18 @@ def clamped_tables(a: np.ndarray, b: np.ndarray, velocity_index: int,
     a_stick, b_stick = a.copy(), b.copy()
     a_stick[velocity_index] = 0.0
     b_stick[velocity_index] = 0.0
-    return np.concatenate(zoh_discretize(a_stick, b_stick, periods), axis=-1)
+    table = np.concatenate(zoh_discretize(a_stick, b_stick, periods), axis=-1)
+    # The clamped mass's own rows are exact by construction: its velocity holds (row e_v) and
+    # its position moves by that velocity (row e_x + t e_v), whatever rounding the Pade
+    # solve's pivoting spreads into their other entries.
+    position_index = 0
+    table[..., velocity_index, :] = 0.0
+    table[..., velocity_index, velocity_index] = 1.0
+    moved = table[..., position_index, velocity_index].copy()
+    table[..., position_index, :] = 0.0
+    table[..., position_index, position_index] = 1.0
+    table[..., position_index, velocity_index] = moved
+    return table
 
 
 def stuck_part(clamped: np.ndarray, velocity_index: int, position_index: int) -> np.ndarray:

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from haptic_gym.tasks.spec import TaskSpec, load_entry_point
+from haptic_gym.tasks.spec import TaskSpec
 
-__all__ = ["TaskSpec", "all_env_ids", "load_entry_point", "register_task", "task_of",
-           "task_specs", "unregister_task"]
+# TaskSpec is importable from here too; it is documented in haptic_gym.tasks.spec.
+__all__ = ["all_env_ids", "register_task", "task_of", "task_specs", "unregister_task"]
 
 _TASKS: dict[str, TaskSpec] = {}
 

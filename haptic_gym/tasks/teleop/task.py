@@ -312,7 +312,8 @@ def tick_terms(r: np.ndarray, previous_deficit: float, energy_unit: float,
 
 # The table and the compiled terms are one list: a row the tick does not compute (or a term
 # the table does not price) is refused here, at import, rather than priced as garbage.
-_TICK_TERMS = len(tick_terms.py_func(np.zeros(len(RECORD_FIELDS)), 0.0, 1.0, 1.0)[0])
+_TICK_TERMS = len(getattr(tick_terms, "py_func", tick_terms)(  # plain under NUMBA_DISABLE_JIT
+    np.zeros(len(RECORD_FIELDS)), 0.0, 1.0, 1.0)[0])
 if _TICK_TERMS != len(TELEOP_REWARD_TABLE):
     raise ImportError(f"TELEOP_REWARD_TABLE has {len(TELEOP_REWARD_TABLE)} rows but "
                       f"tick_terms computes {_TICK_TERMS} terms")
