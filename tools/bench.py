@@ -273,14 +273,14 @@ _THREADS = textwrap.dedent("""
     import numba
     import numpy as np
     from tools.bench import _interleaved, vector_env_stepper
-    from haptic_gym.tasks.contact.core import _step_env
+    from haptic_gym.tasks.contact.core import step_one_env
     from haptic_gym.envs.vector import HapticVectorEnv
 
     @numba.njit(parallel=True)
     def step_envs_prange(loop, task, params, state, episodes, actions, observation, outputs,
                          records, ticks):
         for env in numba.prange(state.shape[0]):
-            ticks[env] = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
+            ticks[env] = step_one_env(loop[0], task[0], params[env], state[env], episodes[env],
                                    actions[env], observation[env].values, records, outputs,
                                    env)
 

@@ -46,7 +46,7 @@ from haptic_gym.tasks.contact.task import (
     task_step,
 )
 
-__all__ = ["PARALLEL_MIN_ENVS", "HapticCore", "step_envs"]
+__all__ = ["PARALLEL_MIN_ENVS", "HapticCore", "step_envs", "step_one_env"]
 
 _TRUNCATED, _UNSTABLE = OUTPUT_KEYS.index("truncated"), OUTPUT_KEYS.index("unstable")
 #: Batches of at least this many envs are cut into chunks stepped on threads
@@ -103,12 +103,12 @@ def _tick_task(settings, shared, params, state, episode, action: float,
 
 
 @numba.njit(cache=True, inline="always")
-def _step_env(settings, shared, params, state, episode, action: float, observation: np.ndarray,
-              records, outputs: np.ndarray, env: int) -> int:
-    """One agent step of one env: the action held over ``action_repeat`` servo ticks (the
-    record buffer's length; fewer when the episode ends within them), each tick's record in
-    ``records[tick, env]``; the
-    outputs (:data:`OUTPUT_KEYS`) written into ``outputs[:, env]``, the reward, its terms and
+def step_one_env(settings, shared, params, state, episode, action: float,
+                 observation: np.ndarray, records, outputs: np.ndarray, env: int) -> int:
+    """One agent step of one env (the body of :func:`step_envs`'s loop over envs, for a
+    kernel that loops otherwise, e.g. the threading benchmark's ``prange``): the action held
+    over ``action_repeat`` servo ticks (the record buffer's length; fewer when the episode
+    ends within them), each tick's record in ``records[tick, env]``; the outputs (:data:`OUTPUT_KEYS`) written into ``outputs[:, env]``, the reward, its terms and
     the cost summed over the ticks in tick order, the rest the last tick's; then the frame.
     Returns the ticks taken."""
     ticks = 0
@@ -150,7 +150,7 @@ def step_envs(loop, task, params, state, episodes, actions: np.ndarray,
         ticks: ``(num_envs,)`` receives the servo ticks each env took.
     """
     for env in range(state.shape[0]):
-        ticks[env] = _step_env(loop[0], task[0], params[env], state[env], episodes[env],
+        ticks[env] = step_one_env(loop[0], task[0], params[env], state[env], episodes[env],
                                actions[env], observation[env].values, records, outputs, env)
 
 
