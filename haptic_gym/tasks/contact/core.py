@@ -108,7 +108,8 @@ def step_one_env(settings, shared, params, state, episode, action: float,
     """One agent step of one env (the body of :func:`step_envs`'s loop over envs, for a
     kernel that loops otherwise, e.g. the threading benchmark's ``prange``): the action held
     over ``action_repeat`` servo ticks (the record buffer's length; fewer when the episode
-    ends within them), each tick's record in ``records[tick, env]``; the outputs (:data:`OUTPUT_KEYS`) written into ``outputs[:, env]``, the reward, its terms and
+    ends within them), each tick's record in ``records[tick, env]``; the outputs
+    (:data:`OUTPUT_KEYS`) written into ``outputs[:, env]``, the reward, its terms and
     the cost summed over the ticks in tick order, the rest the last tick's; then the frame.
     Returns the ticks taken."""
     ticks = 0
