@@ -259,3 +259,24 @@ def test_the_score_command_scores_the_plugged_task(registered, tmp_path, capsys)
     assert len(board) == 2 and all(math.isfinite(float(line.split()[-1])) for line in board)
     assert cli.main(["constant:0", "--protocol", "nope"]) == 2
     assert "spring-v1" in capsys.readouterr().err  # the unknown protocol's error names it
+
+
+def test_each_tasks_options_are_declared_once_and_derived_everywhere(registered) -> None:
+    # The record's fields are the constructors' keywords, the docstring's Arguments and the
+    # docs' table; a field added to a record is in all of them without another edit.
+    import dataclasses
+    import inspect
+
+    for spec in task_specs():
+        names = [f.name for f in dataclasses.fields(spec.options)]
+        single, vector = spec.load("env"), spec.load("vector_env")
+        assert list(inspect.signature(single).parameters) == [*names, "render_mode"]
+        assert list(inspect.signature(vector).parameters) == [
+            "num_envs", *names, "autoreset_mode", "render_mode"]
+        table = options_table(spec.options)
+        for name in names:
+            assert f"| `{name}` |" in table, (spec.name, name)
+            if spec.name != SPEC.name:  # the built-in envs' docstrings list them
+                assert f"``{name}`` (default" in single.__doc__, (spec.name, name)
+        with pytest.raises(TypeError, match="unknown option"):
+            single(**{"no_such_option": 1})

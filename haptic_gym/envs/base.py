@@ -22,7 +22,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from haptic_gym import checks
-from haptic_gym.tasks.options import make_options, options_signature
+from haptic_gym.tasks.options import make_options, options_doc, options_signature
 from haptic_gym.tasks.spec import StepOutputs, TaskSpec
 
 __all__ = ["BatchedCore", "StepOutputs", "TaskEnv", "TaskVectorEnv", "autoreset_mode_of",
@@ -114,6 +114,20 @@ def autoreset_mode_of(value: AutoresetMode | str) -> AutoresetMode:
 
 
 _KEYWORD = inspect.Parameter.KEYWORD_ONLY
+#: Where an env class's docstring takes its task's options (its Arguments section).
+OPTIONS_PLACEHOLDER = "{options}"
+
+
+def _fill_arguments(cls: type) -> None:
+    """Write the task's options into the class docstring where it says
+    :data:`OPTIONS_PLACEHOLDER` (on a line of its own): the options record is the one place
+    they are declared."""
+    doc = cls.__doc__ or ""
+    for line in doc.splitlines():
+        if line.strip() == OPTIONS_PLACEHOLDER:
+            indent = line[: len(line) - len(line.lstrip())]
+            cls.__doc__ = doc.replace(line, options_doc(cls.task.options, indent), 1)
+            return
 
 
 class TaskEnv(gym.Env):
@@ -133,6 +147,7 @@ class TaskEnv(gym.Env):
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if "task" in cls.__dict__:
+            _fill_arguments(cls)
             cls.__signature__ = options_signature(  # type: ignore[attr-defined]
                 cls.task.options, after=[inspect.Parameter("render_mode", _KEYWORD,
                                                            default=None)])

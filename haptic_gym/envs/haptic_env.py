@@ -117,25 +117,14 @@ class HapticEnv(TaskEnv):
     may be shorter: ``env.unwrapped.core.ticks`` says how many ticks a step took).
 
     ## Arguments
-    ``scenario`` (``wall-contact``, ``active-wall``, ``resetting``, ``active-display``,
-    ``randomized``), ``split`` (the hand split, ``train`` / ``validation`` / ``test``: the
-    randomised mix's, and the presets' with ``randomize_hand``), ``randomize_hand``,
-    ``pc`` (``none``, ``zero``, ``model``, ``model-free``, ``coupling``, ``pc-limited``: the
-    zero PC with its damping capped at ``F_max dT / q``; the successors ``energy-bounding``,
-    ``energy-tank``, ``virtual-coupling``, ``pspm``: :mod:`haptic_gym.sim.passivity`), ``weights``
-    (:class:`RewardWeights` or a dict), ``privileged``, ``informed``, ``history`` (frames),
-    ``alpha_max``
-    [N s/m], ``action_repeat`` (servo ticks per step, default 1), ``action_type``
-    (``damping``, default; ``force``; ``newtons``: see Action Space), ``computation_delay``
-    (the loop's delay ``tau`` [s], any value ``>= 0``, fractions of a sample exact under the
-    zero-order hold; default the scenario's, one sample for the PHANToM), ``device``
-    (``phantom``, the flexible preset; ``rigid``, the same 70 g, encoder and saturation without
-    the internal mode: the control case), ``observer`` (``commanded``, the paper's: the PO
-    integrates the network's output ``f_1 = f_2 + f_PC`` before saturation;
-    ``delivered``: the saturated force, against references of the VE as rendered),
-    ``render_mode`` (``rgb_array``: a labelled scope of position against the wall, forces and
-    observed energy against the reference, one frame per step, every servo tick drawn in it;
-    needs matplotlib).
+    The task's options (:class:`~haptic_gym.tasks.contact.options.EnvConfig`, where each is
+    declared):
+
+    {options}
+
+    and ``render_mode`` (``rgb_array``: a labelled scope of position against the wall, forces
+    and observed energy against the reference, one frame per step, every servo tick drawn in
+    it; needs matplotlib).
 
     ## Info
     Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],

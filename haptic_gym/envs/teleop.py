@@ -74,11 +74,10 @@ class TeleopEnv(TaskEnv):
     intention ends (1.51 s).
 
     ## Arguments
-    ``scenario`` (``wall-contact``, ``randomized``), ``split`` (the randomised hands',
-    ``train`` / ``validation`` / ``test``), ``architecture`` (``position-force``,
-    ``position-position``), ``stabiliser`` (``none``, ``wave``, ``tdpa``, ``tdpn``:
-    :data:`haptic_gym.sim.teleop.STABILISERS`), ``weights``, ``alpha_max`` [N s/m],
-    ``action_repeat``.
+    The task's options (:class:`~haptic_gym.tasks.teleop.options.TeleopOptions`, where each
+    is declared):
+
+    {options}
 
     ## Info
     Every reward term, ``cost``, ``unstable``, ``master_force``, ``slave_force``,

@@ -13,7 +13,7 @@ import inspect
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-__all__ = ["UnknownOptionError", "make_options", "option", "option_defaults",
+__all__ = ["UnknownOptionError", "make_options", "option", "option_defaults", "options_doc",
            "options_signature", "options_table"]
 
 _MISSING = dataclasses.MISSING
@@ -92,4 +92,30 @@ def options_table(record: type) -> str:
             default = "(required)"
         lines.append(f"| `{f.name}` | {default} | {_cell(f.metadata.get('unit', '-'))} | "
                      f"{_cell(f.metadata.get('doc', ''))} |")
+    return "\n".join(lines)
+
+
+def _default_text(f: dataclasses.Field) -> str:
+    if f.default is not _MISSING:
+        return repr(f.default)
+    if f.default_factory is not _MISSING:
+        return f"{type(f.default_factory()).__name__}()"
+    return "required"
+
+
+def options_doc(record: type, indent: str = "    ") -> str:
+    """The options of ``record`` as the lines of a docstring's Arguments section: one item per
+    field, ``name`` (default, unit): meaning, each line starting with ``indent``."""
+    import textwrap
+
+    lines = []
+    for f in dataclasses.fields(record):
+        unit = f.metadata.get("unit", "-")
+        head = f"- ``{f.name}`` (default ``{_default_text(f)}``" + (
+            f", [{unit}]): " if unit != "-" else "): ")
+        text = (head + str(f.metadata.get("doc", ""))).replace("`", "``").replace(
+            "````", "``")
+        lines += textwrap.wrap(text, 96 - len(indent), initial_indent=indent,
+                               subsequent_indent=indent + "  ", break_on_hyphens=False,
+                               break_long_words=False)
     return "\n".join(lines)

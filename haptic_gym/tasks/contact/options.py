@@ -101,8 +101,11 @@ class EnvConfig:
     split: str = option("train", doc="the hand split (`train`, `validation`, `test`) of the "
                         "randomised mix, and of the presets' hands with `randomize_hand`")
     randomize_hand: bool = option(False, doc="a preset draws a hand and device each episode")
-    pc: str = option("none", doc="the baseline PC run inside the loop (`python -m haptic_gym` "
-                     "lists the laws); the agent's damping adds to it")
+    pc: str = option("none", doc="the baseline PC run inside the loop, the agent's damping "
+                     "added to it: `none`, `zero`, `model`, `model-free`, `coupling`, "
+                     "`pc-limited` (the zero PC with its damping capped at F_max dT / q), the "
+                     "successors `energy-bounding`, `energy-tank`, `virtual-coupling`, `pspm` "
+                     "(`python -m haptic_gym` lists them, `haptic_gym.sim.passivity`)")
     weights: RewardWeights = option(default_factory=RewardWeights, doc="the reward's weights "
                                     "(`RewardWeights` or a dict of its fields)")
     privileged: bool = option(False, doc="append the model-based reference and its deficit to "
@@ -113,16 +116,21 @@ class EnvConfig:
     history: int = option(1, doc="observation frames stacked, the latest first")
     alpha_max: float = option(DEFAULT_ALPHA_MAX, unit="N s/m",
                               doc="the upper end of the action's damping")
-    device: str = option("phantom", doc="the device preset (`phantom`, `rigid`, ...)")
-    observer: str = option("commanded", doc="the port the PO watches (`commanded`: the "
-                           "network's output f_1, the paper's; `delivered`)")
+    device: str = option("phantom", doc="the device preset: `phantom`, the flexible PHANToM; "
+                         "`rigid`, the same 70 g, encoder and saturation without the internal "
+                         "mode (the control case)")
+    observer: str = option("commanded", doc="the port the PO watches: `commanded`, the "
+                           "paper's, integrates the network's output f_1 = f_2 + f_PC before "
+                           "saturation; `delivered`, the saturated force, against references "
+                           "of the VE as rendered")
     action_repeat: int = option(1, unit="servo ticks", doc="the ticks each action is held for "
                                 "(the decision period); the reward sums them")
     action_type: str = option("damping", doc="what an action is: `damping` (a series PC's "
                               "damping), `force` (a PC force in units of F_max), `newtons`")
-    computation_delay: float | None = option(None, unit="s", doc="the loop's computation delay, "
-                                             "any value >= 0 (`None`: the scenario's own, one "
-                                             "sample on the PHANToM)")
+    computation_delay: float | None = option(None, unit="s", doc="the loop's computation delay "
+                                             "tau, any value >= 0, fractions of a sample exact "
+                                             "under the zero-order hold (`None`: the "
+                                             "scenario's own, one sample on the PHANToM)")
 
     def __post_init__(self) -> None:
         checks.choice("observer", self.observer, OBSERVER_PORTS)
