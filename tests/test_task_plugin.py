@@ -195,6 +195,8 @@ def test_the_spec_registers_its_ids_and_the_registry_finds_them(registered) -> N
     with pytest.raises(ValueError, match="registered already"):
         register_task(TaskSpec(**{**SPEC.__dict__}))
     assert "| `wall_stiffness` | `5000.0` | N/m |" in options_table(SpringOptions)
+    # A task without splits selects its checkpoints on its training options.
+    assert SPEC.validation_options(ENV_ID, {"stiffness": 300.0}) == {"stiffness": 300.0}
 
 
 def test_the_task_leaves_nothing_behind_when_unregistered() -> None:

@@ -102,10 +102,7 @@ def _norm1(a: np.ndarray) -> float:
 
 @numba.njit(cache=True)
 def _expm_one(a: np.ndarray) -> np.ndarray:
-    n = a.shape[0]
-    if not math.isfinite(_norm1(a)):
-        raise ValueError("expm: the matrix has non-finite entries")
-    eye = np.eye(n)
+    eye = np.eye(a.shape[0])  # finite: expm() checks before it calls
     a2 = matmul(a, a)
     a4 = matmul(a2, a2)
     a6 = matmul(a2, a4)

@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 
 from haptic_gym.tasks.options import option_defaults
 
-__all__ = ["StepOutputs", "TaskSpec", "load_entry_point"]
+__all__ = ["StepOutputs", "TaskSpec", "load_entry_point", "same_options"]
 
 
 class StepOutputs(NamedTuple):
@@ -56,7 +56,8 @@ def load_entry_point(entry_point: str) -> Any:
         raise ValueError(f"entry point {entry_point!r} names nothing: {exc}") from None
 
 
-def _same_options(env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+def same_options(env_id: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The validation episodes' options of a task without splits: the training ones."""
     return dict(env_kwargs)
 
 
@@ -102,7 +103,7 @@ class TaskSpec:
     episode_metrics: str | None = None
     scoring: str | None = None
     validation_options: Callable[[str, Mapping[str, Any]], dict[str, Any]] = field(
-        default=lambda env_id, env_kwargs: _same_options(env_kwargs), compare=False)
+        default=same_options, compare=False)
 
     def __post_init__(self) -> None:
         if not self.name or not isinstance(self.name, str):
