@@ -7,6 +7,7 @@ and inside the box, and two envs driven alike staying bit-identical (determinism
 from __future__ import annotations
 
 import gymnasium as gym
+from gymnasium.vector import AutoresetMode
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
@@ -104,7 +105,10 @@ class VectorEnvMachine(RuleBasedStateMachine):
     @initialize(env_id=st.sampled_from(ENV_IDS), num_envs=st.integers(1, 3), repeat=repeats)
     def make(self, env_id: str, num_envs: int, repeat: int) -> None:
         self.n = num_envs
-        self.envs = [gym.make_vec(env_id, num_envs=num_envs, action_repeat=repeat)
+        # Same-step autoreset asked for by name (the native envs default to next-step, which
+        # reports no final observation).
+        self.envs = [gym.make_vec(env_id, num_envs=num_envs, action_repeat=repeat,
+                                  autoreset_mode=AutoresetMode.SAME_STEP)
                      for _ in range(2)]
         self.space = self.envs[0].single_observation_space
         self.started = False

@@ -58,12 +58,14 @@ def run_episode(env: HapticEnv, policy: Policy, seed: int) -> dict[str, Any]:
     total, terms = 0.0, dict.fromkeys(REWARD_TERMS, 0.0)
     unstable = False
     steps = 0
+    peak_generated = 0.0
     while True:
         action, state = policy.predict(obs, state=state, episode_start=start, deterministic=True)
         start = np.zeros(1, dtype=bool)
         obs, reward, terminated, truncated, info = env.step(action)
         total += reward
         steps += 1
+        peak_generated = max(peak_generated, info["generated_energy"])
         for key in REWARD_TERMS:
             terms[key] += info[key]
         if terminated or truncated:
@@ -75,6 +77,7 @@ def run_episode(env: HapticEnv, policy: Policy, seed: int) -> dict[str, Any]:
         metrics["stable"] = False
         metrics["stability"] = "unstable"
     return {"return": total, "steps": steps, "terminated_unstable": unstable,
+            "peak_generated_energy": float(peak_generated),
             **{f"reward_{k}": v for k, v in terms.items()}, **metrics}
 
 
@@ -174,6 +177,7 @@ def run_episodes(env_kwargs: dict[str, Any], make_policy: Callable[[Any], Policy
     totals, steps, ticks = np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
     terms = {key: np.zeros(n) for key in REWARD_TERMS}
     unstable = np.zeros(n, dtype=bool)
+    peak_generated = np.zeros(n)
     active = np.ones(n, dtype=bool)
     while True:
         action, state = policy.predict(obs, state=state, episode_start=start,
@@ -186,6 +190,8 @@ def run_episodes(env_kwargs: dict[str, Any], make_policy: Callable[[Any], Policy
         for key in REWARD_TERMS:
             terms[key] += np.where(active, info[key], 0.0)
         steps += active
+        peak_generated = np.where(active, np.maximum(peak_generated, info["generated_energy"]),
+                                  peak_generated)
         ticks += np.where(active, venv.core.ticks, 0)
         ended = active & (terminated | truncated)
         unstable |= ended & (info["unstable"] != 0)
@@ -207,6 +213,7 @@ def run_episodes(env_kwargs: dict[str, Any], make_policy: Callable[[Any], Policy
             metrics["stability"] = "unstable"
         results.append({"return": float(totals[row]), "steps": int(steps[row]),
                         "terminated_unstable": bool(unstable[row]),
+                        "peak_generated_energy": float(peak_generated[row]),
                         **{f"reward_{k}": float(v[row]) for k, v in terms.items()}, **metrics})
     venv.close()
     return results
@@ -332,29 +339,43 @@ def schedule_returns(env_kwargs: dict[str, Any], seeds: Sequence[int], schedules
 
 
 def tune_constant(env_kwargs: dict[str, Any], seeds: Sequence[int],
-                  grid: Sequence[float] = CONSTANT_GRID) -> dict[str, Any]:
+                  grid: Sequence[float] = CONSTANT_GRID,
+                  statistic: str = "mean") -> dict[str, Any]:
     """The constant damper tuned on the validation split: the action of ``grid`` with the
-    best mean return over the ``seeds``' validation episodes (the lowest damping among equals).
+    best return over the ``seeds``' validation episodes by ``statistic`` (``"mean"`` or
+    ``"iqm"``, the one the protocol scores with; the lowest damping among equals).
 
     Returns:
-        ``{action, damping, grid, mean_returns, split, seeds}``: the choice and its record.
+        ``{action, damping, grid, mean_returns, split, seeds}`` (and ``iqm_returns``, ``statistic``
+        by the IQM): the choice and its record.
 
     Raises:
         ValueError: when ``env_kwargs`` do not select the validation split (the held-out test
-            split never chooses anything).
+            split never chooses anything), or on another statistic.
     """
+    if statistic not in ("mean", "iqm"):
+        raise ValueError(f"statistic must be 'mean' or 'iqm', got {statistic!r}")
     from haptic_gym.tasks.contact.task import DEFAULT_ALPHA_MAX, action_to_damping
 
     if env_kwargs.get("split") != "validation":
         raise ValueError(f"the constant is tuned on the validation split, got split="
                          f"{env_kwargs.get('split')!r}")
-    mean = constant_returns(env_kwargs, grid, seeds).mean(axis=1)
-    best = int(np.argmax(mean))  # the first maximum: the grid ascends in damping
+    returns = constant_returns(env_kwargs, grid, seeds)
+    mean = returns.mean(axis=1)
+    chosen = mean
+    if statistic == "iqm":
+        from haptic_gym.evaluation.statistics import trimmed_mean
+
+        chosen = trimmed_mean(returns)
+    best = int(np.argmax(chosen))  # the first maximum: the grid ascends in damping
     alpha_max = float(env_kwargs.get("alpha_max", DEFAULT_ALPHA_MAX))
-    return {"action": float(grid[best]),
-            "damping": float(action_to_damping(float(grid[best]), alpha_max)),
-            "grid": [float(a) for a in grid], "mean_returns": mean.tolist(),
-            "split": "validation", "seeds": [int(s) for s in seeds]}
+    out = {"action": float(grid[best]),
+           "damping": float(action_to_damping(float(grid[best]), alpha_max)),
+           "grid": [float(a) for a in grid], "mean_returns": mean.tolist(),
+           "split": "validation", "seeds": [int(s) for s in seeds]}
+    if statistic == "iqm":
+        out.update(statistic="iqm", iqm_returns=chosen.tolist())
+    return out
 
 
 def hindsight_constants(env_kwargs: dict[str, Any], seeds: Sequence[int],

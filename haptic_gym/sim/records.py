@@ -102,6 +102,13 @@ def state_dtype(state_dim: int, delay_steps: int) -> np.dtype:
         ("model_reference", "f8"),       # S(k) + D(k) [J]
         ("model_free_reference", "f8"),  # E_mf(k), Eqn. 6 [J]
         ("dissipated_energy", "f8"),     # D(k) [J]
+        # The physical port, whatever the observer watches: the work the device's delivered
+        # force did on the VE side, sum of sat(f_1) (x_0(t_i+1) - x_0(t_i)) over [t_0, t_k),
+        # the actuator's true displacement (not the encoder's) [J]; and the VE's energy as
+        # rendered through the saturation, S_r(k) + D_r(k) [J], with D_r(k) accumulated.
+        ("port_work", "f8"),
+        ("rendered_reference", "f8"),
+        ("rendered_dissipated", "f8"),
         ("in_contact", "?"),
         ("ve_state", "f8", (len(VE_STATE_FIELDS),)),
         ("pc_energy", "f8"),             # a reservoir PC law's energy (EBA, tank, PSPM) [J]

@@ -338,10 +338,15 @@ def sense_env(loop, params, state) -> None:
     force, stored, dissipation, in_contact = ve_evaluate(loop.ve_kind, params.ve, x, v, dx,
                                                          state.ve_state, dt)
     reference_force = force
+    # The VE as rendered through the saturation, kept whatever the observer watches: the
+    # physical port's reference (the task's cost reads it, never a law's bookkeeping).
+    rendered_stored, rendered_dissipation = ve_rendered_energy(
+        loop.ve_kind, params.ve, x, force, stored, dissipation, max_force)
+    state.rendered_dissipated = state.rendered_dissipated + rendered_dissipation
+    state.rendered_reference = rendered_stored + state.rendered_dissipated
     if delivered_port:
         reference_force = saturate(force, max_force)
-        stored, dissipation = ve_rendered_energy(loop.ve_kind, params.ve, x, force, stored,
-                                                 dissipation, max_force)
+        stored, dissipation = rendered_stored, rendered_dissipation
     state.dissipated_energy = state.dissipated_energy + dissipation
     state.model_free_reference = model_free_reference_step(state.model_free_reference,
                                                            reference_force, dx)
@@ -399,12 +404,16 @@ def act_env(loop, params, state, intent_velocity: float, agent_damping: float,
             queue[j] = queue[j + 1]
         queue[queue.shape[0] - 1] = port
     applied = saturate(applied_port, params.max_force)
+    start_position = state.plant[0]
     if params.coulomb_friction > 0.0:
         step_env(params.slip, params.stick, params.holding, state.plant, -applied,
                  intent_velocity, params.coulomb_friction, loop.velocity_index, 0, state.work)
     else:
         transition_step(params.transition, state.plant, -applied, intent_velocity, state.work)
         copy_into(state.work, state.plant)
+    # The force is held over the period, so its work is exact: sat(f_1) times the actuator's
+    # true displacement.
+    state.port_work = state.port_work + applied * (state.plant[0] - start_position)
     state.port_force = applied_port
     state.applied_force = applied
     return pc_force, applied_port, applied
@@ -424,6 +433,7 @@ def _act_split(loop, params, state, intent_velocity: float, pc_force: float,
     queue[last] = port
     applied_previous = saturate(previous, params.max_force)
     applied_current = saturate(current, params.max_force)
+    start_position = state.plant[0]
     if params.coulomb_friction > 0.0:
         step_env_switched(params.slip, params.stick, params.part_slip, params.part_stick,
                           params.holding, state.plant,
@@ -438,6 +448,9 @@ def _act_split(loop, params, state, intent_velocity: float, pc_force: float,
     # The interval's force as the observer and the reservoirs see it: its time mean.
     state.port_force = phi * previous + (1.0 - phi) * current
     state.applied_force = phi * applied_previous + (1.0 - phi) * applied_current
+    # Two forces over the period: their time mean times the displacement, exact when the two
+    # are equal (the position at the switch is not computed).
+    state.port_work = state.port_work + state.applied_force * (state.plant[0] - start_position)
     return pc_force, state.port_force, state.applied_force
 
 
@@ -490,6 +503,8 @@ def start_env(loop, params, state, plant_state: np.ndarray, initial_energy: floa
     state.pc_proxy = x0  # the coupling's proxy starts at the device
     state.model_free_reference = 0.0
     state.dissipated_energy = 0.0
+    state.port_work = 0.0
+    state.rendered_dissipated = 0.0
     ve_initial_state(loop.ve_kind, params.ve, x0, state.ve_state)
     sense_env(loop, params, state)
 

@@ -87,11 +87,13 @@ def _tick_task(settings, shared, params, state, episode, action: float,
     agent_damping, agent_force = agent_command(shared, action, params.max_force)
     ve_force = state.ve_force
     deficit_before = max(0.0, state.model_reference - state.observed_energy)
+    generated_before = max(0.0, state.rendered_reference - state.port_work)
     pc_force, _, applied = tick_env(settings, params, state, (intent_next - intent_now) / dt,
                                     agent_damping, record, agent_force)
     finite = _all_finite(state.plant) and np.isfinite(state.observed_energy)
     outputs = task_step(shared, episode, state, record, ve_force, pc_force, applied,
-                        params.max_force, deficit_before, intent_next, agent_damping, finite)
+                        params.max_force, deficit_before, generated_before, intent_next,
+                        agent_damping, finite)
     if not finite:
         # Keep the state finite so the observation stays in its box; the episode ended.
         fill(state.plant, 0.0)
@@ -216,7 +218,8 @@ class HapticCore:
 
         self.params = np.repeat(packed.params, num_envs, axis=0).view(np.recarray)
         self.task = task_record(config.weights, config.alpha_max, config.privileged,
-                                config.frame_dim, servo.plant.num_masses, config.action_type)
+                                config.frame_dim, servo.plant.num_masses, config.action_type,
+                                config.task_version)
         m = servo.plant.state_dim
         self.state = records(num_envs, state_dtype(m, servo.delay_queue_length))
         self.episodes = records(num_envs, EPISODE_DTYPE)

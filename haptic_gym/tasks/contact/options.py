@@ -25,6 +25,7 @@ from haptic_gym.tasks.contact.task import (
     OBS_BOUND,
     PRIVILEGED_FEATURES,
     RewardWeights,
+    check_version,
 )
 from haptic_gym.tasks.options import option
 
@@ -127,6 +128,12 @@ class EnvConfig:
                                 "(the decision period); the reward sums them")
     action_type: str = option("damping", doc="what an action is: `damping` (a series PC's "
                               "damping), `force` (a PC force in units of F_max), `newtons`")
+    task_version: int = option(0, doc="the task's version, the id's suffix: `0`, the "
+                               "original reward (the law's own observer, unbounded terms) and "
+                               "the 5 cm / 5 m/s runaway rule; `1`, every term read at the "
+                               "physical port and saturated at its full scale, and failure "
+                               "when the port has generated more energy than the hand and the "
+                               "VE can store")
     computation_delay: float | None = option(None, unit="s", doc="the loop's computation delay "
                                              "tau, any value >= 0, fractions of a sample exact "
                                              "under the zero-order hold (`None`: the "
@@ -135,6 +142,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         checks.choice("observer", self.observer, OBSERVER_PORTS)
         checks.choice("action_type", self.action_type, ACTION_TYPES)
+        object.__setattr__(self, "task_version", check_version(self.task_version))
         law(self.pc)  # raises ValueError naming the registered laws
         checks.choice("scenario", self.scenario, SCENARIO_CHOICES)
         check_split(self.split)

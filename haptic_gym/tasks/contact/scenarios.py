@@ -63,6 +63,7 @@ __all__ = [
     "DEVICE_RANGES",
     "ENV_IDS",
     "MAX_WAYPOINTS",
+    "REGISTERED_VERSIONS",
     "SCENARIO_NAMES",
     "SUITE",
     "PiecewiseLinearIntent",
@@ -76,6 +77,7 @@ __all__ = [
     "register_scenario",
     "sinusoid_position",
     "tagged",
+    "versioned_id",
 ]
 
 #: Most waypoints an intention may have (the env keeps them per episode, not a table per step).
@@ -404,9 +406,26 @@ register_scenario("randomized", "training", env_id="HapticGym/Randomized-v0", sa
 SCENARIO_NAMES = tuple(name for name, entry in SUITE.items() if entry.build is not None)
 _BUILDERS: dict[str, Callable[[dict[str, float]], Scenario]] = {
     name: SUITE[name].build for name in SCENARIO_NAMES}  # type: ignore[misc]
-#: The Gymnasium ids and the scenario each runs, derived from :data:`SUITE`.
+#: The task versions whose ids are registered: ``-v0``, frozen (its reward and termination as
+#: first published, kept scoreable), and ``-v1``, the bounded physical costs and the energy
+#: failure (:mod:`haptic_gym.tasks.contact.task`, ``task_version``).
+REGISTERED_VERSIONS = (0, 1)
+
+
+def versioned_id(env_id: str, version: int) -> str:
+    """``env_id`` (a ``-v0`` id) with the suffix of task ``version``."""
+    if not env_id.endswith("-v0"):
+        raise ValueError(f"{env_id!r} is not a -v0 id")
+    return f"{env_id[:-3]}-v{version}"
+
+
+#: The Gymnasium ids and the options each registers with (its scenario, and from ``-v1`` on
+#: its task version), derived from :data:`SUITE`: every scenario's ids, version by version.
 ENV_IDS: dict[str, dict[str, object]] = {
-    entry.env_id: {"scenario": entry.name} for entry in SUITE.values() if entry.env_id}
+    versioned_id(entry.env_id, version): (
+        {"scenario": entry.name} if version == 0
+        else {"scenario": entry.name, "task_version": version})
+    for version in REGISTERED_VERSIONS for entry in SUITE.values() if entry.env_id}
 
 #: Documented ranges for device randomisation: multiplicative factors (low, high) on the preset.
 DEVICE_RANGES: dict[str, tuple[float, float]] = {

@@ -37,29 +37,39 @@ __all__ = [
     "ACTION_TYPES",
     "DEFAULT_ALPHA_MAX",
     "EPISODE_DTYPE",
+    "FAILURE_STORES",
     "FEATURES",
+    "GUARD_DISTANCE",
+    "GUARD_VELOCITY",
     "INFORMED_FEATURES",
     "OUTPUT_KEYS",
     "PRIVILEGED_FEATURES",
     "REWARD_TABLE",
+    "REWARD_TABLES",
+    "REWARD_TABLE_V0",
     "REWARD_TERMS",
     "RUNAWAY_DISTANCE",
     "RUNAWAY_VELOCITY",
     "SUMMED_OUTPUTS",
     "TASK_DTYPE",
+    "TASK_VERSIONS",
     "RewardWeights",
     "StepOutputs",
     "action_to_damping",
     "agent_command",
+    "check_version",
     "damping_to_action",
     "decode_outputs",
     "energy_scale",
     "episode_end",
+    "episode_end_v1",
+    "failure_energy",
     "force_scale",
     "informed_features",
     "intent_position",
     "observation_frame",
     "reward_terms",
+    "reward_terms_v1",
     "signed_log",
     "signed_log_inverse",
     "start_episode",
@@ -203,6 +213,21 @@ def force_scale(scenario: Scenario) -> float:
     return float(scenario.device.max_force)
 
 
+def failure_energy(scenario: Scenario) -> float:
+    """What the hand and the VE can store at the actuator's full force [J]:
+    ``F^2 / (2 k_h) + F^2 / (2 K)`` (the hand's spring and the VE's, ``k_h`` the hand's
+    stiffness, ``K`` the VE's design stiffness; 0.19 J for the nominal hand on the PHANToM at
+    a 5000 N/m wall). A port that has generated more than this has put more energy into the
+    loop than all of its springs could hold at once: growth, not a transient. Version 1 ends
+    the episode there (:func:`episode_end`); the kinematic probe, which has no hand, counts
+    its VE's store alone."""
+    force = force_scale(scenario)
+    store = energy_scale(scenario)
+    if not scenario.kinematic and scenario.hand.stiffness > 0.0:
+        store += force * force / (2.0 * float(scenario.hand.stiffness))
+    return store
+
+
 def energy_scale(scenario: Scenario) -> float:
     """Energy unit of the reward [J]: the VE's stored energy at the force unit,
     ``F^2 / (2 K)`` (7.2 mJ for the PHANToM at a 5000 N/m wall)."""
@@ -210,8 +235,10 @@ def energy_scale(scenario: Scenario) -> float:
     return force_scale(scenario) ** 2 / (2.0 * k)
 
 
-#: The per-step cost's terms, in the order they are computed and summed.
-REWARD_TABLE: tuple[RewardTerm, ...] = (
+#: The per-step cost's terms of the ``-v0`` ids (``task_version=0``), frozen: the active energy
+#: read from the law's own observer and every term unbounded. Kept so the v0 ids and the
+#: protocols v1 and v2 stay scoreable; :data:`REWARD_TABLE` is the current one.
+REWARD_TABLE_V0: tuple[RewardTerm, ...] = (
     RewardTerm("active_energy", 1.0, 1.0, "max(0, d(k+1) - d(k)) / E_unit",
                "active energy generated over the step, the rise of the deficit below the model "
                "reference d = max(0, S + D - E_obsv) (info['cost']); its episode sum is the "
@@ -228,21 +255,62 @@ REWARD_TABLE: tuple[RewardTerm, ...] = (
                "the displayed force minus the VE's ideal force"),
 )
 
+#: The per-step cost's terms of the ``-v1`` ids (``task_version=1``), in the order they are
+#: computed and summed. Every term reads what is physically exchanged at the port, never a
+#: law's observer, and each is saturated at its full scale, so one servo tick costs at most
+#: :attr:`RewardWeights.per_step_bound` by construction and the termination penalty (that bound
+#: per tick cut short) always outweighs ending early.
+REWARD_TABLE: tuple[RewardTerm, ...] = (
+    RewardTerm("active_energy", 1.0, 1.0, "min(1, max(0, g(k+1) - g(k)) / E_unit)",
+               "active energy the physical port generated over the tick: the rise of "
+               "g = max(0, S_r + D_r - W), W the work of the delivered force sat(f_1) over "
+               "the actuator's true displacement and S_r + D_r the VE's energy as rendered "
+               "through the saturation (info['generated_energy'] is g); a law's own PO "
+               "cannot reach it"),
+    RewardTerm("pc_impulse", 1.0, 1.0, "min(1, |f_PC| / F)",
+               "the PC's delivered force, sat(f_2 + f_PC) - sat(f_2)"),
+    RewardTerm("pc_magnitude", 1.0, 1.0, "min(1, (f_PC / F)^2)",
+               "the delivered PC force's square, which weighs peaks"),
+    RewardTerm("pc_rate", 1.0, 1.0, "min(1, ((f_PC(k) - f_PC(k-1)) / F)^2)",
+               "the delivered PC force's change, the broadband content that rings the mode"),
+    RewardTerm("mode_vibration", 1.0, 1.0, "min(1, mu (v_0 - v_1)^2 / 2 / E_unit)",
+               "the kinetic energy of the device's internal mode"),
+    RewardTerm("transparency", 1.0, 1.0, "min(1, ((f_applied - sat f_2) / F)^2)",
+               "the displayed force minus the VE's force as the actuator can display it "
+               "(the PC's force and the loop's lag, not the saturation no controller can "
+               "avoid)"),
+)
+if tuple(t.name for t in REWARD_TABLE_V0) != tuple(t.name for t in REWARD_TABLE):
+    raise ImportError("the contact task's reward tables must name the same terms in order")
+#: The reward tables by task version.
+REWARD_TABLES: dict[int, tuple[RewardTerm, ...]] = {0: REWARD_TABLE_V0, 1: REWARD_TABLE}
+#: The task versions, each an id suffix (``-v0``, ``-v1``).
+TASK_VERSIONS = tuple(REWARD_TABLES)
+
 #: The reward's weights, a frozen dataclass made from :data:`REWARD_TABLE`.
 RewardWeights = reward_weights_class("RewardWeights", REWARD_TABLE, "REWARD_TABLE", __name__)
 
 
-#: Device further than this from where the hand's intention would hold it (its offset at the
-#: start of the episode, e.g. a held mass's static sag) ends the episode as unstable [m].
+#: Version 0: device further than this from where the hand's intention would hold it (its
+#: offset at the start of the episode, e.g. a held mass's static sag) ends the episode as
+#: unstable [m].
 RUNAWAY_DISTANCE = 0.05
-#: Actuator speed above this ends the episode as unstable [m/s].
+#: Version 0: actuator speed above this ends the episode as unstable [m/s].
 RUNAWAY_VELOCITY = 5.0
+#: Version 1's numerical guards, far outside what a hand moves a desktop device through: ten
+#: times version 0's distance and speed. They end an episode whose numbers have left the
+#: model's range; the physical failure is :func:`failure_energy`'s [m], [m/s].
+GUARD_DISTANCE = 0.5
+GUARD_VELOCITY = 50.0
+#: Version 1 ends an episode as unstable when the energy its port generated (``g``, the
+#: active-energy term's) exceeds this many times :func:`failure_energy`'s store.
+FAILURE_STORES = 1.0
 #: Names of the reward terms (each reported in ``info``), in the order they are summed.
 REWARD_TERMS = tuple(term.name for term in REWARD_TABLE)
 #: ``info`` of every step, in the order the compiled step writes them: the reward terms, then
 #: the diagnostics (``unstable`` is a flag, the rest floats).
 INFO_KEYS = (*REWARD_TERMS, "cost", "unstable", "pc_force", "applied_force", "observed_energy",
-             "model_reference", "position", "agent_damping")
+             "model_reference", "position", "agent_damping", "generated_energy")
 #: What :func:`task_step` returns, a row per key of the env core's output matrix: the reward,
 #: whether time ran out, then ``info`` (``unstable`` is the termination flag).
 OUTPUT_KEYS = ("reward", "truncated", *INFO_KEYS)
@@ -262,6 +330,7 @@ TASK_DTYPE = np.dtype([
     ("frame_dim", "i8"),
     ("num_masses", "i8"),        # device masses (the internal mode needs two)
     ("action_type", "i8"),       # the position of the action's meaning in ACTION_TYPES
+    ("version", "i8"),           # the task version (TASK_VERSIONS): its reward and termination
 ], align=True)
 
 _WAYPOINTS, _SINUSOID = 0, 1
@@ -276,6 +345,7 @@ EPISODE_DTYPE = np.dtype([
     ("energy_unit", "f8"),            # F^2 / 2K [J]
     ("reduced_mass", "f8"),           # mu of the internal mode [kg] (0: none)
     ("last_pc_force", "f8"),          # delivered f_PC(k-1) [N]
+    ("failure_energy", "f8"),         # version 1: generated energy that ends it unstable [J]
     ("intent", "f8"),                 # the intention at sample ``step`` [m], from the tick before
     ("intent_kind", "i8"),            # waypoints or sinusoid
     ("waypoint_count", "i8"),
@@ -301,6 +371,7 @@ def start_episode(scenario: Scenario, episode: np.void) -> np.ndarray:
     episode["reduced_mass"] = (masses[0] * masses[1] / (masses[0] + masses[1])
                                if len(masses) > 1 else 0.0)
     episode["last_pc_force"] = 0.0
+    episode["failure_energy"] = FAILURE_STORES * failure_energy(scenario)
     intent = scenario.intent
     episode["waypoint_times"] = 0.0
     episode["waypoint_positions"] = 0.0
@@ -362,11 +433,47 @@ def observation_frame(state, last_pc_force: float, force_unit: float,
 
 
 @numba.njit(cache=True, inline="always")
+def _at_most_one(value: float) -> float:
+    # The saturation of a version-1 term at its full scale (NaN passes: the step pays none).
+    return 1.0 if value > 1.0 else value
+
+
+@numba.njit(cache=True, inline="always")
+def reward_terms_v1(episode, ve_force: float, delivered_pc_force: float, applied_force: float,
+                    generated_before: float, generated_after: float, max_force: float,
+                    actuator_velocity: float, gripper_velocity: float) -> tuple[float, ...]:
+    """The reward terms of one tick of a version-1 task, dimensionless, each in [0, 1], in
+    :data:`REWARD_TABLE`'s order (each row gives its formula).
+
+    Args:
+        episode: the env's episode record (units, the last delivered PC force).
+        ve_force: ``f_2(k)`` [N].
+        delivered_pc_force: ``sat(f_2 + f_PC) - sat(f_2)`` [N].
+        applied_force: ``sat(f_1)`` over the period [N].
+        generated_before, generated_after: the physical port's generated energy
+            ``g = max(0, S_r + D_r - W)`` at ``k`` and ``k + 1`` [J].
+        max_force: the actuator's saturation [N].
+        actuator_velocity, gripper_velocity: ``v_0, v_1`` at ``t_k+1`` [m/s].
+    """
+    f_unit, e_unit = episode.force_unit, episode.energy_unit
+    pc_share = delivered_pc_force / f_unit
+    pc_change = (delivered_pc_force - episode.last_pc_force) / f_unit
+    transparency = (applied_force - clip_symmetric(ve_force, max_force)) / f_unit
+    return (_at_most_one(max(0.0, generated_after - generated_before) / e_unit),
+            _at_most_one(abs(pc_share)),
+            _at_most_one(pc_share * pc_share),
+            _at_most_one(pc_change * pc_change),
+            _at_most_one(mode_kinetic_energy(episode.reduced_mass, actuator_velocity,
+                                             gripper_velocity) / e_unit),
+            _at_most_one(transparency * transparency))
+
+
+@numba.njit(cache=True, inline="always")
 def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_force: float,
                  deficit_before: float, deficit_after: float, actuator_velocity: float,
                  gripper_velocity: float) -> tuple[float, ...]:
-    """The reward terms of one step, dimensionless, in :data:`REWARD_TABLE`'s order (each
-    row gives its formula).
+    """The reward terms of one step of a version-0 task, dimensionless and unbounded, in
+    :data:`REWARD_TABLE_V0`'s order (each row gives its formula).
 
     Args:
         episode: the env's episode record (units, the last delivered PC force).
@@ -394,12 +501,30 @@ def reward_terms(episode, ve_force: float, delivered_pc_force: float, applied_fo
 
 
 @numba.njit(cache=True)
+def episode_end_v1(episode, position: float, velocity: float, intent_next: float,
+                   finite: bool, generated: float) -> tuple[bool, bool]:
+    """Version 1's ``(terminated, truncated)`` after a tick: terminated (unstable) when the
+    energy the physical port generated, ``generated`` [J], exceeds the episode's
+    ``failure_energy`` (:func:`failure_energy`: more than the hand and the VE can store), or
+    when the numbers left the model's range (non-finite, further than
+    :data:`GUARD_DISTANCE` from where the intention would hold the device, faster than
+    :data:`GUARD_VELOCITY`); truncated at the episode's end otherwise. A soft hand's own
+    overshoot is not a failure."""
+    if not finite:
+        return True, False
+    ended = (generated > episode.failure_energy
+             or abs(position - intent_next - episode.rest_offset) > GUARD_DISTANCE
+             or abs(velocity) > GUARD_VELOCITY)
+    return ended, (not ended) and episode.step >= episode.num_steps
+
+
+@numba.njit(cache=True)
 def episode_end(episode, position: float, velocity: float, intent_next: float,
                 finite: bool) -> tuple[bool, bool]:
-    """``(terminated, truncated)`` after a step: terminated (unstable) when the state went
-    non-finite, the device strayed more than :data:`RUNAWAY_DISTANCE` from where the hand's
-    intention would hold it, or moved faster than :data:`RUNAWAY_VELOCITY`; truncated at the
-    episode's end otherwise.
+    """Version 0's ``(terminated, truncated)`` after a step: terminated (unstable) when the
+    state went non-finite, the device strayed more than :data:`RUNAWAY_DISTANCE` from where the
+    hand's intention would hold it, or moved faster than :data:`RUNAWAY_VELOCITY`; truncated at
+    the episode's end otherwise.
 
     Args:
         episode: the env's record, its clock already advanced.
@@ -415,8 +540,22 @@ def episode_end(episode, position: float, velocity: float, intent_next: float,
     return runaway, (not runaway) and episode.step >= episode.num_steps
 
 
+def check_version(version: object) -> int:
+    """``version`` if it is one of :data:`TASK_VERSIONS`.
+
+    Raises:
+        ValueError: naming the versions, on anything else (a bool or a float too).
+    """
+    if isinstance(version, (bool, np.bool_)) or not isinstance(version, (int, np.integer)) \
+            or int(version) not in TASK_VERSIONS:
+        raise ValueError(f"unknown task_version {version!r}; choose one of "
+                         f"{', '.join(map(str, TASK_VERSIONS))}")
+    return int(version)
+
+
 def task_record(weights: RewardWeights, alpha_max: float, privileged: bool, frame_dim: int,
-                num_masses: int, action_type: str = "damping") -> np.recarray:
+                num_masses: int, action_type: str = "damping",
+                version: int = 0) -> np.recarray:
     """The batch's :data:`TASK_DTYPE` record ``(1,)``: the weights in :data:`REWARD_TERMS`
     order, the termination rate (``termination`` times one step's cost bound, paid per step an
     unstable episode was cut short by), the action's range [N s/m], the observation's layout
@@ -424,9 +563,10 @@ def task_record(weights: RewardWeights, alpha_max: float, privileged: bool, fram
     env loop's (its record buffer's length, :mod:`haptic_gym.tasks.contact.core`).
 
     Raises:
-        ValueError: on an unknown ``action_type``.
+        ValueError: on an unknown ``action_type`` or ``version``.
     """
     checks.choice("action_type", action_type, ACTION_TYPES)
+    check_version(version)
     task = np.zeros(1, dtype=TASK_DTYPE).view(np.recarray)
     task["weights"] = [getattr(weights, term.name) for term in REWARD_TABLE]
     task["termination_rate"] = weights.termination * weights.per_step_bound
@@ -435,6 +575,7 @@ def task_record(weights: RewardWeights, alpha_max: float, privileged: bool, fram
     task["frame_dim"] = frame_dim
     task["num_masses"] = num_masses
     task["action_type"] = ACTION_TYPES.index(action_type)
+    task["version"] = version
     return task
 
 
@@ -453,7 +594,8 @@ def agent_command(shared, action: float, max_force: float) -> tuple[float, float
 @numba.njit(cache=True, inline="always")
 def task_step(shared, episode, state, record, ve_force: float, pc_force: float,
               applied_force: float, max_force: float, deficit_before: float,
-              intent_next: float, agent_damping: float, finite: bool) -> tuple[float, ...]:
+              generated_before: float, intent_next: float, agent_damping: float,
+              finite: bool) -> tuple[float, ...]:
     """The task's side of one servo tick of one env, after the tick: the reward terms, the
     weighted reward, the termination and its penalty, and the episode's clock advanced.
 
@@ -464,7 +606,8 @@ def task_step(shared, episode, state, record, ve_force: float, pc_force: float,
         state: the servo state sensed at ``k + 1``; record: the servo record of sample ``k``.
         ve_force: ``f_2(k)`` [N]; pc_force: the commanded ``f_PC(k)`` [N];
             applied_force: ``sat(f_1)`` over the period [N]; max_force: the saturation [N].
-        deficit_before: ``max(0, S + D - E_obsv)`` at ``k`` [J].
+        deficit_before: ``max(0, S + D - E_obsv)`` at ``k`` [J] (version 0's active energy).
+        generated_before: ``max(0, S_r + D_r - W)`` at ``k`` [J] (version 1's).
         intent_next: the intention at ``k + 1`` [m]; agent_damping: ``alpha(k)`` [N s/m].
         finite: whether the state sensed at ``k + 1`` is finite (a non-finite env ends here
             and pays no non-finite cost).
@@ -475,10 +618,16 @@ def task_step(shared, episode, state, record, ve_force: float, pc_force: float,
     n_mass = shared.num_masses
     delivered = delivered_pc_force(ve_force, pc_force, max_force)
     z = state.plant
-    terms = reward_terms(episode, ve_force, delivered, applied_force, deficit_before,
-                         max(0.0, state.model_reference - state.observed_energy),
-                         z[n_mass] if n_mass >= 2 else 0.0,
-                         z[n_mass + 1] if n_mass >= 2 else 0.0)
+    v_actuator = z[n_mass] if n_mass >= 2 else 0.0
+    v_gripper = z[n_mass + 1] if n_mass >= 2 else 0.0
+    generated = max(0.0, state.rendered_reference - state.port_work)
+    if shared.version == 0:
+        terms = reward_terms(episode, ve_force, delivered, applied_force, deficit_before,
+                             max(0.0, state.model_reference - state.observed_energy),
+                             v_actuator, v_gripper)
+    else:
+        terms = reward_terms_v1(episode, ve_force, delivered, applied_force, generated_before,
+                                generated, max_force, v_actuator, v_gripper)
     cost = 0.0
     for j in range(len(terms)):  # summed in REWARD_TERMS order, left to right
         cost += shared.weights[j] * terms[j]
@@ -487,14 +636,19 @@ def task_step(shared, episode, state, record, ve_force: float, pc_force: float,
     episode.last_pc_force = delivered
     if not np.isfinite(cost):
         cost = 0.0  # pay no non-finite cost; a non-finite env ends here
-    ended, time_up = episode_end(episode, z[0], state.velocity, intent_next, finite)
+    if shared.version == 0:
+        ended, time_up = episode_end(episode, z[0], state.velocity, intent_next, finite)
+    else:
+        ended, time_up = episode_end_v1(episode, z[0], state.velocity, intent_next, finite,
+                                        generated)
     penalty = 0.0
     if ended:
         penalty = shared.termination_rate * (max(episode.num_steps - episode.step, 0) + 1)
     # OUTPUT_KEYS: the reward, truncation, then INFO_KEYS (the terms, cost, unstable, ...).
     return ((-cost - penalty, 1.0 if time_up else 0.0) + terms  # noqa: RUF005 (numba)
             + (terms[0], 1.0 if ended else 0.0, delivered, applied_force,
-               record.observed_energy, record.model_reference, record.position, agent_damping))
+               record.observed_energy, record.model_reference, record.position, agent_damping,
+               generated))
 
 
 def decode_outputs(outputs: Any) -> StepOutputs:
