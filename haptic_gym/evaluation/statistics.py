@@ -18,7 +18,7 @@ from haptic_gym.tasks.contact.metrics import STABILITY_CLASSES, TABLE_METRICS
 
 __all__ = ["BOOTSTRAP_REPS", "BOOTSTRAP_SEED", "METRICS", "aggregate", "bootstrap_interval",
            "interval", "intervals", "iqm", "paired", "probability_of_improvement",
-           "score_matrix", "seeded_bootstrap", "stratified_mean_interval"]
+           "score_matrix", "seeded_bootstrap", "stratified_mean_interval", "trimmed_mean"]
 
 #: (record key, label, scale) of the IQM columns: the score, the active energy generated, then
 #: the baseline table's physical metrics that apply to every scenario (lower is better for each).
@@ -74,6 +74,15 @@ def stratified_mean_interval(samples: list[np.ndarray],
     means /= len(samples)
     low, high = np.percentile(means, [2.5, 97.5])
     return float(low), float(high)
+
+
+def trimmed_mean(values: np.ndarray) -> np.ndarray:
+    """The interquartile mean along the last axis: the mean of the middle half, ``int(n / 4)``
+    cut from each end of the sorted values (:func:`iqm`'s arithmetic, per row; one value is its
+    own IQM)."""
+    ordered = np.sort(values, axis=-1)
+    cut = int(0.25 * ordered.shape[-1])
+    return ordered[..., cut:ordered.shape[-1] - cut].mean(axis=-1)
 
 
 def iqm(scores: np.ndarray) -> np.ndarray:

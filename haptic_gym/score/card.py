@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -105,8 +106,17 @@ def markdown_card(card: dict[str, Any]) -> str:
              f"- haptic-gym {card['package_version']}; episodes fingerprint "
              f"`{card['episodes_fingerprint'][:16]}`",
              f"- **normalised score {_fmt(card['normalized_score'])}** (0: "
-             f"`{protocol['lower_reference']}`, 100: `{protocol['upper_reference']}`; mean over "
-             f"scenarios, 95% CI)"]
+             f"`{protocol['lower_reference']}`, 100: `{protocol['upper_reference']}`; "
+             + ("IQM of the scenarios' IQM scores, the ids beside the aggregate left out"
+                if "optimality_gap" in card else "mean over scenarios") + ", 95% CI)"]
+    if "optimality_gap" in card:
+        lines += [f"- optimality gap {_fmt(card['optimality_gap'], '.2f')} (mean of "
+                  f"max(0, 100 - score)); probability of improvement over "
+                  f"`{protocol['upper_reference']}` "
+                  f"{_fmt(card['probability_of_improvement'], '.3f')} (episodes paired by "
+                  f"seed)",
+                  f"- one episode set to the worst return the bound allows moves the score by "
+                  f"at most {card['single_episode_influence']:.3g} points"]
     headroom = "headroom_closed" in card
     if headroom:
         lines.append(f"- **headroom closed {_fmt([100 * v for v in card['headroom_closed']])}%** "
@@ -238,6 +248,109 @@ def leaderboard(cards: Sequence[dict[str, Any]], top: int | None = None) -> str:
                      f"| {_fmt(card['normalized_score'])} | {closed}" + " | ".join(cells) + " |")
     if top is not None and len(ranked) > top:
         lines += ["", f"({len(ranked) - top} more below rank {top}.)"]
+    return "\n".join(lines)
+
+
+def method_of(card: dict[str, Any]) -> str:
+    """The method a card is a run of: its controller's ``method`` if it names one, else its
+    name without a trailing ``-seedN`` (``ppo-seed3`` is a run of ``ppo``)."""
+    controller = card["controller"]
+    if controller.get("method"):
+        return str(controller["method"])
+    return re.sub(r"-seed\d+$", "", controller["name"])
+
+
+def _returns_by_env(card: dict[str, Any]) -> dict[str, list[float]]:
+    out: dict[str, list[float]] = {}
+    for episode in card["episodes"]:
+        out.setdefault(episode["env_id"], []).append(float(episode["return"]))
+    return out
+
+
+def method_leaderboard(cards: Sequence[dict[str, Any]],
+                       references: dict[str, dict[str, Sequence[float]]],
+                       top: int | None = None, reps: int = 2000) -> str:
+    """The board of an IQM protocol (``v4``) as Markdown: one row per method, its runs the
+    cards of its training seeds (:func:`method_of`), ranked by the aggregate IQM over runs x
+    scenarios (:func:`haptic_gym.score.aggregate.aggregate_estimates`) with its interval, the
+    rank's 95% interval (:func:`~haptic_gym.score.aggregate.rank_intervals`), the optimality
+    gap, the probability of improvement over the tuned constant, each aggregated scenario's
+    IQM score (the mean over runs) and the ids beside the aggregate. A card whose every return
+    equals an earlier card's is the same controller twice: it is folded into that row and
+    named beside it. ``references`` is ``{reference: {env_id: returns}}`` of the protocol's
+    lower and upper references, over the cards' seeds in order.
+
+    Raises:
+        ValueError: on cards that are not comparable (:func:`compare`) or not of an IQM
+            protocol.
+    """
+    from haptic_gym.score.aggregate import (
+        ScenarioReturns,
+        aggregate_estimates,
+        rank_intervals,
+        run_scores,
+    )
+
+    if top is not None and (isinstance(top, bool) or not isinstance(top, int) or top < 1):
+        raise ValueError(f"top must be a positive integer, got {top!r}")
+    ranked = compare(cards)
+    protocol = ranked[0]["protocol"]
+    if protocol.get("statistics", {}).get("aggregate") is None:
+        raise ValueError(f"protocol {protocol['name']} is not scored by the IQM aggregate")
+    beside = list(protocol.get("beside", []))
+    aggregated = [e for e in protocol["env_ids"] if e not in beside]
+    lower_name, upper_name = protocol["lower_reference"], protocol["upper_reference"]
+    seen: dict[tuple, tuple[str, str]] = {}
+    aliases: dict[str, list[str]] = {}
+    runs: dict[str, list[dict[str, list[float]]]] = {}
+    kinds: dict[str, str] = {}
+    for card in sorted(cards, key=lambda c: c["controller"]["name"]):
+        returns = _returns_by_env(card)
+        key = tuple(tuple(returns[e]) for e in protocol["env_ids"])
+        name = card["controller"]["name"]
+        method = method_of(card)
+        if key in seen:
+            original, original_method = seen[key]
+            aliases.setdefault(original_method, []).append(
+                f"`{name}` is `{original}`" if original != original_method else f"= `{name}`")
+            continue
+        seen[key] = (name, method)
+        runs.setdefault(method, []).append(returns)
+        kinds.setdefault(method, card["controller"]["kind"])
+
+    def entries(method: str, ids: Sequence[str]) -> dict[str, ScenarioReturns]:
+        return {e: ScenarioReturns(np.array([r[e] for r in runs[method]]),
+                                   np.asarray(references[lower_name][e]),
+                                   np.asarray(references[upper_name][e])) for e in ids}
+
+    estimates = {m: aggregate_estimates(entries(m, aggregated), reps) for m in runs}
+    ranks = rank_intervals({m: entries(m, aggregated) for m in runs}, reps)
+    order = sorted(runs, key=lambda m: (-estimates[m]["iqm"][0], m))
+    short = [e.split("/")[-1] for e in protocol["env_ids"]]
+    lines = [f"Protocol {protocol['name']}, haptic-gym {ranked[0]['package_version']}; per run "
+             f"and scenario 100 (IQM(R) - IQM(R_{lower_name})) / (IQM(R_{upper_name}) - "
+             f"IQM(R_{lower_name})); the aggregate the IQM over runs x scenarios"
+             + (f" ({', '.join(s for s, e in zip(short, protocol['env_ids'], strict=True) if e in beside)}"
+                f" beside it)" if beside else "")
+             + "; 95% stratified bootstrap intervals over seeds and runs; episodes "
+             f"fingerprint `{ranked[0]['episodes_fingerprint'][:16]}`.", "",
+             "| rank [95% CI] | method | kind | runs | IQM score [95% CI] | optimality gap | "
+             f"P(better than {upper_name}) [95% CI] | "
+             + " | ".join(f"{s}{' (beside)' if e in beside else ''}"
+                          for s, e in zip(short, protocol["env_ids"], strict=True)) + " |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(short)]
+    for method in order[:top]:
+        per_scenario = run_scores(entries(method, protocol["env_ids"])).mean(axis=0)
+        cells = [f"{v:.2f}" for v in per_scenario]
+        estimate, rank = estimates[method], ranks[method]
+        named = f"`{method}`" + "".join(f" ({a})" for a in aliases.get(method, []))
+        lines.append(
+            f"| {rank[0]:.0f} [{rank[1]:.0f}, {rank[2]:.0f}] | {named} | {kinds[method]} | "
+            f"{len(runs[method])} | {_fmt(estimate['iqm'], '.2f')} | "
+            f"{estimate['optimality_gap'][0]:.2f} | "
+            f"{_fmt(estimate['probability_of_improvement'], '.3f')} | " + " | ".join(cells) + " |")
+    if top is not None and len(order) > top:
+        lines += ["", f"({len(order) - top} more below rank {top}.)"]
     return "\n".join(lines)
 
 

@@ -133,11 +133,14 @@ def _load_sb3(path: Path):
 
 
 @functools.cache
-def _tuned_action(env_id: str, tuning_seed: int, tuning_episodes: int) -> float:
+def _tuned_action(env_id: str, tuning_seed: int, tuning_episodes: int,
+                  statistic: str = "mean") -> float:
     """The upper reference's constant action on ``env_id``: the best of the grid on the
-    validation episodes (:func:`haptic_gym.evaluation.episodes.tune_constant`)."""
+    validation episodes by ``statistic`` (:func:`haptic_gym.evaluation.episodes.tune_constant`),
+    the one the protocol scores with."""
     seeds = range(tuning_seed, tuning_seed + tuning_episodes)
-    return float(tune_constant(env_kwargs_for(env_id, "validation"), seeds)["action"])
+    return float(tune_constant(env_kwargs_for(env_id, "validation"), seeds,
+                               statistic=statistic)["action"])
 
 
 def _from_factory(spec: str, env_kwargs: dict[str, Any], name: str | None) -> Contestant:
@@ -265,7 +268,8 @@ def resolve(spec: str, env_kwargs: dict[str, Any] | None = None,
 
 
 def _tuned_policy(env: HapticEnv, env_id: str, protocol: ScoreProtocol) -> ConstantPolicy:
-    return ConstantPolicy(_tuned_action(env_id, protocol.tuning_seed, protocol.tuning_episodes))
+    return ConstantPolicy(_tuned_action(env_id, protocol.tuning_seed, protocol.tuning_episodes,
+                                        protocol.statistic))
 
 
 # ---------------------------------------------------------------------------- playing
@@ -275,7 +279,18 @@ def _make_env(env_id: str, protocol: ScoreProtocol, env_kwargs: dict[str, Any]) 
 
 def probe_contestant(contestant: Contestant, protocol: ScoreProtocol) -> None:
     """One action on the first episode, so a policy that cannot act fails before anything is
-    played or written."""
+    played or written; under a protocol of dissipators, a contestant whose action type can
+    inject energy is refused first.
+
+    Raises:
+        ValueError: on a force action type under a ``dissipators_only`` protocol, or an
+            action that is not one finite number.
+    """
+    action_type = contestant.env_kwargs.get("action_type", "damping")
+    if protocol.dissipators_only and action_type != "damping":
+        raise ValueError(f"{contestant.name}: protocol {protocol.name!r} scores dissipators; "
+                         f"action_type={action_type!r} can inject energy (score it under "
+                         f"protocol v2, or act through a damping)")
     env_id = protocol.env_ids[0]
     env = _make_env(env_id, protocol, contestant.env_kwargs)
     obs, _ = env.reset(seed=protocol.seeds(env_id)[0])

@@ -18,7 +18,7 @@ from haptic_gym.evaluation.episodes import (
 from haptic_gym.evaluation.statistics import METRICS
 
 #: The current protocol's name.
-PROTOCOL = "v2"
+PROTOCOL = "v4"
 #: The card format (bumped when a field changes meaning).
 CARD_FORMAT = "haptic-gym-card/1"
 #: The env options a controller may set: how it acts and what it observes.
@@ -46,6 +46,14 @@ class ScoreProtocol:
             :func:`haptic_gym.headroom.ceiling_path` file of the protocol, checked against
             its episodes fingerprint), and the fraction of the headroom closed,
             ``(R - R_tuned) / (R_ceiling - R_tuned)``.
+        statistic: ``"mean"`` (v1, v2: the normalised score of the mean return, the tuned
+            constant the best mean on validation) or ``"iqm"`` (v4: the scores of
+            :mod:`haptic_gym.score.aggregate`, the constant tuned by the IQM).
+        beside: ids scored and reported beside the aggregate, not in it (v4: the one
+            deterministic episode of the kinematic probe).
+        dissipators_only: refuse the action types that can inject energy (``force``,
+            ``newtons``): a controller that injects energy does not share a board with
+            dissipators.
     """
 
     name: str
@@ -56,6 +64,9 @@ class ScoreProtocol:
     bootstrap_reps: int = 2000
     random_seed: int = 0
     headroom: bool = False
+    statistic: str = "mean"
+    beside: tuple[str, ...] = ()
+    dissipators_only: bool = False
     split: str = field(default="test", init=False)
     lower_reference: str = field(default="random", init=False)
     upper_reference: str = field(default="tuned-constant", init=False)
@@ -67,6 +78,17 @@ class ScoreProtocol:
         if not self.env_ids or self.episodes < 1 or self.tuning_episodes < 1:
             raise ValueError(f"protocol {self.name!r} needs env ids, episodes and tuning "
                              f"episodes")
+        if self.statistic not in ("mean", "iqm"):
+            raise ValueError(f"protocol {self.name!r}: statistic must be 'mean' or 'iqm', "
+                             f"got {self.statistic!r}")
+        if not set(self.beside) < set(self.env_ids):
+            raise ValueError(f"protocol {self.name!r}: the ids beside the aggregate must be "
+                             f"some of its ids, not all")
+
+    @property
+    def aggregate_ids(self) -> tuple[str, ...]:
+        """The ids the aggregate is over (all but :attr:`beside`)."""
+        return tuple(env_id for env_id in self.env_ids if env_id not in self.beside)
 
     def seeds(self, env_id: str) -> list[int]:
         """The held-out seeds ``env_id`` is scored on."""
@@ -77,6 +99,23 @@ class ScoreProtocol:
         out = asdict(self)
         if not self.headroom:
             del out["headroom"]  # v1's record as it was before the option existed
+        if self.statistic == "iqm":
+            out["beside"] = list(self.beside)
+            out["statistics"] = {
+                "per_scenario": "per run, 100 (IQM(R) - IQM(R_random)) / (IQM(R_tuned) - "
+                                "IQM(R_random)), R the held-out episodes' returns; the "
+                                "constant tuned on validation by the IQM",
+                "aggregate": "over the (runs x scenarios) scores of the ids not beside: IQM, "
+                             "optimality gap (mean of max(0, 100 - s)) and probability of "
+                             "improvement over the tuned constant (episodes paired by seed), "
+                             "each with a 95% interval of a stratified two-level bootstrap "
+                             "(seeds, then runs, within each scenario; haptic_gym.score."
+                             "aggregate)",
+                "metrics": [key for key, _, _ in METRICS]}
+            out["env_ids"] = list(self.env_ids)
+            return out
+        for key in ("statistic", "beside", "dissipators_only"):
+            del out[key]  # v1 and v2's records as they were before the options existed
         out["env_ids"] = list(self.env_ids)
         out["statistics"] = {
             "per_scenario": "IQM and mean of the return and of the physical metrics, with 95% "
@@ -99,14 +138,25 @@ PROTOCOL_ENV_IDS = ("HapticGym/WallContact-v0", "HapticGym/ActiveWall-v0",
                     "HapticGym/Resetting-v0", "HapticGym/ActiveDisplay-v0",
                     "HapticGym/Randomized-v0")
 
-#: The protocols, by name. ``v1``: the five ids, 20 held-out episodes each (the kinematic probe
-#: its one), the references tuned on the 32 checkpoint-selection episodes. ``v2``: the same ids
-#: and references on 100 held-out episodes each (seeds 0-99 of the test split, v1's 20 among
-#: them), with the headroom references (the hindsight constant and the planner's ceiling) and
-#: the fraction of the headroom closed; v1's 20 left intervals as wide as the effects.
+#: The corrected tasks' ids (task version 1: bounded physical costs, the energy failure).
+PROTOCOL_V1_ENV_IDS = ("HapticGym/WallContact-v1", "HapticGym/ActiveWall-v1",
+                       "HapticGym/Resetting-v1", "HapticGym/ActiveDisplay-v1",
+                       "HapticGym/Randomized-v1")
+
+#: The protocols, by name (``v3`` is the teleoperation task's). ``v1``: the five ids, 20
+#: held-out episodes each (the kinematic probe its one), the references tuned on the 32
+#: checkpoint-selection episodes. ``v2``: the same ids and references on 100 held-out episodes
+#: each (seeds 0-99 of the test split, v1's 20 among them), with the headroom references (the
+#: hindsight constant and the planner's "ceiling", which is not a bound: learned rows beat it
+#: on some episodes) and the fraction of the headroom closed; v1's 20 left intervals as wide as
+#: the effects. ``v4``: the ``-v1`` ids (bounded physical costs, the energy failure) on the
+#: same 100 seeds, scored by the IQM (:mod:`haptic_gym.score.aggregate`), the kinematic probe
+#: reported beside the aggregate, force actions refused, no ceiling claimed.
 PROTOCOLS: dict[str, ScoreProtocol] = {
     "v1": ScoreProtocol("v1", PROTOCOL_ENV_IDS, 20),
     "v2": ScoreProtocol("v2", PROTOCOL_ENV_IDS, 100, headroom=True),
+    "v4": ScoreProtocol("v4", PROTOCOL_V1_ENV_IDS, 100, statistic="iqm",
+                        beside=("HapticGym/ActiveWall-v1",), dissipators_only=True),
 }
 
 

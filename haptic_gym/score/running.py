@@ -26,6 +26,7 @@ from haptic_gym.score.card import (
     leaderboard,
     load_card,
     markdown_card,
+    method_leaderboard,
     plain_value,
     portable,
     validate_card,
@@ -120,9 +121,84 @@ def _closed(value: Any, tuned: float, ceiling: float) -> Any:
     return (value - tuned) / (ceiling - tuned)
 
 
+def worst_returns(env_id: str, seeds: Sequence[int], split: str = "test") -> list[float]:
+    """Per seed, the lowest return its episode allows, ``-bound * max(1, w_T) * (ticks + 1)``
+    (the task's per-tick bound and the termination weight ``w_T``, 1 by default;
+    :data:`haptic_gym.tasks.contact.task.REWARD_TABLE`): ticks ``1 .. j`` cost at most
+    ``bound`` each and ending at ``j`` costs ``w_T bound (ticks - j + 1)``, so every return of
+    a version-1 id is at or above it by construction."""
+    from haptic_gym.envs.haptic_env import HapticEnv
+
+    env = HapticEnv(**env_kwargs_for(env_id, split))
+    weights = env.options.weights
+    bound = weights.per_step_bound * max(1.0, weights.termination)
+    out = []
+    for seed in seeds:
+        env.reset(seed=int(seed))
+        out.append(-bound * (env.scenario.num_steps + 1))
+    return out
+
+
+def _returns(records: list[dict]) -> np.ndarray:
+    return np.array([r["return"] for r in records], dtype=float)
+
+
+def _summarise_iqm(played: dict[str, list[dict]],
+                   references: dict[str, dict[str, list[dict]]],
+                   protocol: ScoreProtocol) -> dict[str, Any]:
+    """A card of protocol ``v4``: every scenario's score by the IQM, the aggregate over the
+    ids not beside it (:mod:`haptic_gym.score.aggregate`), one run."""
+    from haptic_gym.score.aggregate import (
+        ScenarioReturns,
+        aggregate_estimates,
+        single_episode_influence,
+    )
+
+    scenarios, inputs = {}, {}
+    for env_id in protocol.env_ids:
+        lower = references[protocol.lower_reference][env_id]
+        upper = references[protocol.upper_reference][env_id]
+        seeds = [int(r["seed"]) for r in played[env_id]]
+        for name, records in ((protocol.lower_reference, lower),
+                              (protocol.upper_reference, upper)):
+            if [int(r["seed"]) for r in records] != seeds:
+                raise ValueError(f"{env_id}: the {name} reference played other seeds")
+        entry = ScenarioReturns(_returns(played[env_id])[None, :], _returns(lower),
+                                _returns(upper))
+        one = aggregate_estimates({env_id: entry}, protocol.bootstrap_reps)
+        mine = [{**r, "controller": "_contestant", "run": "_contestant"}
+                for r in played[env_id]]
+        summary = aggregate(mine, protocol.bootstrap_reps)[env_id]
+        scenarios[env_id] = {
+            "episodes": len(seeds), "seeds": seeds,
+            "in_aggregate": env_id not in protocol.beside,
+            "normalized_score": one["iqm"],
+            "probability_of_improvement": one["probability_of_improvement"],
+            "mean_return": _triple(summary["mean_return"]["_contestant"]),
+            "iqm": {key: _triple(summary["iqm"][key]["_contestant"]) for key, _, _ in METRICS},
+            "classes": {cls: _triple(summary["classes"][cls]["_contestant"])
+                        for cls in STABILITY_CLASSES},
+            "references": {protocol.lower_reference: float(np.mean(entry.lower)),
+                           protocol.upper_reference: float(np.mean(entry.upper))},
+            "references_iqm": {protocol.lower_reference: _iqm(entry.lower),
+                               protocol.upper_reference: _iqm(entry.upper)},
+        }
+        if env_id not in protocol.beside:
+            inputs[env_id] = entry
+    estimates = aggregate_estimates(inputs, protocol.bootstrap_reps)
+    worst = {env_id: worst_returns(env_id, scenarios[env_id]["seeds"], protocol.split)
+             for env_id in inputs}
+    return {"scenarios": scenarios, "normalized_score": estimates["iqm"],
+            "optimality_gap": estimates["optimality_gap"],
+            "probability_of_improvement": estimates["probability_of_improvement"],
+            "single_episode_influence": single_episode_influence(inputs, worst)}
+
+
 def _summarise(played: dict[str, list[dict]],
                references: dict[str, dict[str, list[dict]]],
                protocol: ScoreProtocol) -> dict[str, Any]:
+    if protocol.statistic == "iqm":
+        return _summarise_iqm(played, references, protocol)
     scenarios, normalised_samples, points = {}, [], []
     closed_samples, closed_points = [], []
     headroom = headroom_references(protocol) if protocol.headroom else None
@@ -214,7 +290,8 @@ def compute_references(protocol: ScoreProtocol, show_progress: bool = False
     started = time.perf_counter()
     jobs = _reference_jobs(protocol)
     played = _by_reference(jobs, _run(jobs, protocol, 1, show_progress))  # tuned here, cached
-    tuned = {env_id: _tuned_action(env_id, protocol.tuning_seed, protocol.tuning_episodes)
+    tuned = {env_id: _tuned_action(env_id, protocol.tuning_seed, protocol.tuning_episodes,
+                                   protocol.statistic)
              for env_id in protocol.env_ids}
     return {"protocol": protocol.name, "episodes_fingerprint": episodes_fingerprint(protocol),
             "package_version": haptic_gym.__version__,
@@ -323,8 +400,41 @@ def _score_policy(policy: str, env_kwargs: dict[str, Any], name: str | None,
                  show_progress=show_progress)
 
 
+def board(cards: Sequence[dict[str, Any]], top: int | None = None) -> str:
+    """The leaderboard of comparable cards as Markdown: by method, over runs and scenarios
+    with the protocol's references (:func:`haptic_gym.score.card.method_leaderboard`) for an
+    IQM protocol (``v4``); one row per card for the others (v1, v2:
+    :func:`haptic_gym.score.card.leaderboard`).
+
+    Raises:
+        ValueError: on cards that are not comparable, or of an unknown protocol.
+    """
+    if not cards:
+        raise ValueError("nothing to compare")
+    protocol = get_protocol(cards[0]["protocol"]["name"])
+    if protocol.statistic != "iqm":
+        return leaderboard(cards, top=top)
+    references = _REFERENCES.get(protocol) or load_references(protocol)
+    if references is None:
+        jobs = _reference_jobs(protocol)
+        references = _by_reference(jobs, _run(jobs, protocol, 1, False))
+        _REFERENCES[protocol] = references
+    seeds = {e["env_id"]: [] for e in cards[0]["episodes"]}
+    for episode in cards[0]["episodes"]:
+        seeds[episode["env_id"]].append(int(episode["seed"]))
+    returns: dict[str, dict[str, list[float]]] = {}
+    for name, by_id in references.items():
+        returns[name] = {}
+        for env_id, records in by_id.items():
+            if [int(r["seed"]) for r in records] != seeds[env_id]:
+                raise ValueError(f"{env_id}: the {name} reference played other seeds than "
+                                 f"the cards")
+            returns[name][env_id] = [float(r["return"]) for r in records]
+    return method_leaderboard(cards, returns, top=top, reps=protocol.bootstrap_reps)
+
+
 def _leaderboard(paths: Sequence[Path]) -> str:
-    return leaderboard([load_card(p) for p in paths])
+    return board([load_card(p) for p in paths])
 
 
 def _write_references(protocol: ScoreProtocol, show_progress: bool = False) -> Path:
@@ -334,7 +444,7 @@ def _write_references(protocol: ScoreProtocol, show_progress: bool = False) -> P
     return path
 
 
-#: The contact task's scoring (:class:`~haptic_gym.score.scoring.Scoring`): protocols v1, v2.
+#: The contact task's scoring (:class:`~haptic_gym.score.scoring.Scoring`): protocols v1, v2, v4.
 SCORING = Scoring(protocols=PROTOCOLS, card_format=CARD_FORMAT, score=_score_policy,
                   write_card=write_card, markdown=markdown_card, leaderboard=_leaderboard,
                   write_references=_write_references)
