@@ -166,10 +166,15 @@ def steps() -> tuple[Step, ...]:
              inputs=_CARDS_AND_AGENTS, cost="about a minute"),
         Step("cards", ("tools.cards", "--readme", "README.md"),
              ("leaderboard-top", "leaderboard"),
-             ("LEADERBOARD.md", "baselines/results/cards/*/card.json",
-              "baselines/results/cards/*/card.md"),
-             inputs=(*_CARDS_AND_AGENTS, "baselines/results/cards/submitted/*/card.json"),
+             ("LEADERBOARD.md", "baselines/results/cards-v4/*/card.json",
+              "baselines/results/cards-v4/*/card.md"),
+             inputs=(*_CARDS_AND_AGENTS, "baselines/results/cards-v4/submitted/*/card.json",
+                     "haptic_gym/references/references-v4.json"),
              cost="a few minutes"),
+        Step("validity", ("tools.validity", "--readme", "README.md"), ("validity",),
+             ("baselines/results/validity.json",),
+             inputs=("baselines/results/cards-v4/*/card.json",),
+             cost="a few minutes: 4000 episodes of the laws on both versions"),
         Step("headroom", ("agents.headroom", "--readme", "README.md"),
              ("headroom", "headroom-top"),
              ("baselines/results/headroom.json", "agents/figures/headroom.png"),
@@ -191,6 +196,19 @@ def steps() -> tuple[Step, ...]:
              code=("haptic_gym/score/running.py", "haptic_gym/score/contestants.py",
                    "haptic_gym/evaluation/episodes.py", *_ENV),
              group="reference", cost="about a minute"),
+        Step("references-v4", ("haptic_gym.score", "--write-references", "--protocol", "v4"),
+             (), ("haptic_gym/references/references-v4.json",),
+             code=("haptic_gym/score/running.py", "haptic_gym/score/contestants.py",
+                   "haptic_gym/score/protocol.py", "haptic_gym/evaluation/episodes.py", *_ENV),
+             group="reference", cost="a few minutes (the constant tuned on validation)"),
+        Step("cards-v2", ("tools.cards", "--protocol", "v2"), (),
+             ("LEADERBOARD-v2.md", "baselines/results/cards/*/card.json",
+              "baselines/results/cards/*/card.md"),
+             inputs=(*_CARDS_AND_AGENTS, "haptic_gym/references/references-v2.json",
+                     "haptic_gym/references/ceiling-v2.json"),
+             code=("tools/cards.py", "haptic_gym/score/*.py", "haptic_gym/evaluation/*.py",
+                   *_ENV), group="reference",
+             cost="a few minutes: protocol v2's board and cards, frozen (its cards replay)"),
         Step("references-v1", ("haptic_gym.score", "--write-references", "--protocol", "v1"),
              (), ("haptic_gym/references/references-v1.json",),
              code=("haptic_gym/score/running.py", "haptic_gym/score/contestants.py",
@@ -396,14 +414,24 @@ def write_timings_block() -> bool:
 def tasks() -> dict:
     """The doit task generators, one per step, and the timings block after the main ones."""
     out: dict = {}
+    produced = {path: step.name for step in steps() if step.group == "reference"
+                for path in _expand(step.outputs)}
     for step in steps():
         def task(step: Step = step) -> dict:
-            return {"basename": step.name,
+            inputs = step_inputs(step)
+            spec = {"basename": step.name,
                     "doc": f"{step.group}: {' '.join(step.command[:1])} ({step.cost})",
-                    "actions": [(run_step, [step])],
-                    "file_dep": step_inputs(step),
-                    "targets": _expand(step.outputs),
-                    "verbosity": 2}
+                    "actions": [(run_step, [step])], "file_dep": inputs, "verbosity": 2}
+            if step.group == "main":
+                # A main step's targets only: doit runs the step that makes a file before any
+                # step that reads it, and a main step must never start an hours-long reference
+                # step. A reference output read by a main step is an input by content: when
+                # `references` rewrites it, the main step is stale.
+                spec["targets"] = _expand(step.outputs)
+            else:
+                spec["task_dep"] = sorted({produced[f] for f in inputs if f in produced}
+                                          - {step.name})
+            return spec
         out[f"task_{step.name.replace('-', '_')}"] = task
     main_steps = [s.name for s in steps() if s.group == "main"]
 

@@ -18,7 +18,7 @@ import gymnasium as gym
 import haptic_gym
 from haptic_gym.envs.haptic_env import HapticEnv
 from haptic_gym.tasks.contact.splits import RANDOMIZED_RANGES
-from haptic_gym.tasks.contact.task import REWARD_TABLE, RewardWeights
+from haptic_gym.tasks.contact.task import REWARD_TABLE, REWARD_TABLES, RewardWeights
 from haptic_gym.tasks.reward import TERMINATION_DOC
 
 #: What each id is for, beyond its scenario's one-line description.
@@ -43,6 +43,13 @@ PURPOSE = {
         "The training mix: each episode draws a hand, a device, a wall and an approach within "
         "its split (``split=\"train\"``, ``\"validation\"`` or ``\"test\"``, the held-out hands)."),
 }
+
+
+# The -v1 ids run the -v0 ids' scenarios under the corrected reward and termination.
+for _env_id, _purpose in list(PURPOSE.items()):
+    PURPOSE[_env_id.replace("-v0", "-v1")] = (
+        _purpose + " Version 1: bounded physical costs and the energy failure (the version "
+        "history below); the benchmark's protocol v4 scores it.")
 
 
 #: Units of the randomised quantities (the device's are factors on the preset).
@@ -185,9 +192,20 @@ def _make_rows(env_id: str, spec) -> list[tuple[str, str]]:
     ]
 
 
+def _make_documented(env_id: str) -> gym.Env:
+    """``gym.make(env_id)`` without Gymnasium's make-time notice that a frozen ``-v0`` id has
+    a newer version: its page documents it on purpose (the build turns warnings into
+    errors)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", r".*is out of date", DeprecationWarning)
+        return gym.make(env_id)
+
+
 def env_page(env_id: str) -> str:
     """The Markdown page of one registered id."""
-    env = gym.make(env_id)
+    env = _make_documented(env_id)
     try:
         core = env.unwrapped.core
         scenario = core.template
@@ -200,7 +218,8 @@ def env_page(env_id: str) -> str:
             ("Servo period", f"{servo_dt * 1e3:g} ms ({1 / servo_dt:g} Hz): one step is one "
                              "servo tick (or `action_repeat` ticks)"),
             ("Episode", (f"{scenario.duration:.3f} s of the scenario `{scenario.name}` "
-                         "(truncated at its end)") if env_id != "HapticGym/Randomized-v0" else
+                         "(truncated at its end)")
+                        if not env_id.startswith("HapticGym/Randomized-") else
                         ("a wall contact whose length follows the approach speed and push depth "
                          f"drawn (the first draw: {scenario.duration:.3f} s; truncated at its "
                          "end)")),
@@ -210,20 +229,21 @@ def env_page(env_id: str) -> str:
         env.close()
     table = "| | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows)
     extra = ""
-    if env_id == "HapticGym/Randomized-v0":
+    if env_id.startswith("HapticGym/Randomized-"):
         ranges = "\n".join(
             f"| `{k}` | {lo:g} to {hi:g} {RANGE_UNITS.get(k, '(a factor on the preset)')} |"
             for k, (lo, hi) in RANDOMIZED_RANGES.items())
         extra = ("\n\n## What each episode draws\n\n"
                  "`haptic_gym.tasks.contact.splits.RANDOMIZED_RANGES`:\n\n"
                  f"| quantity | range |\n|---|---|\n{ranges}\n")
-    which = ("Its template, before each episode's draws" if env_id == "HapticGym/Randomized-v0"
-             else "The scenario")
+    which = ("Its template, before each episode's draws"
+             if env_id.startswith("HapticGym/Randomized-") else "The scenario")
     return (f"# {env_id}\n\n{PURPOSE[env_id]} {which}: {scenario.description}.\n\n"
             f"{table}{extra}\n\n{_options_section(env_id)}\n\n"
             f"## The environments' shared definition\n\n"
             f"The sections below are those of `haptic_gym.envs.HapticEnv`'s docstring, which "
-            f"every id shares.\n\n{_docstring_sections()}\n")
+            f"every id shares (the reward table below is this version's).\n\n"
+            f"{_docstring_sections(table=reward_table(REWARD_TABLES[spec.version]))}\n")
 
 
 def write_env_pages(directory: Path) -> list[Path]:

@@ -7,9 +7,9 @@ and inside the box, and two envs driven alike staying bit-identical (determinism
 from __future__ import annotations
 
 import gymnasium as gym
-from gymnasium.vector import AutoresetMode
 import numpy as np
 import pytest
+from gymnasium.vector import AutoresetMode
 from hypothesis import HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, initialize, invariant, precondition, rule

@@ -57,6 +57,30 @@ def test_the_dry_run_lists_every_step_once_and_runs_nothing() -> None:
     after = (ROOT / pipeline.STATE_FILE).read_bytes() if (ROOT / pipeline.STATE_FILE).is_file() \
         else None
     assert after == state  # nothing ran, nothing was recorded
+    # The shipped outputs of every main step are up to date on a clean checkout: the committed
+    # state names the modules and data as they are (the reproduction is whole).
+    status = {line.split()[1]: line[0] for line in result.stdout.splitlines()
+              if line[:2] in ("R ", "U ", "I ")}
+    stale = [s.name for s in pipeline.steps() if s.group == "main" and status[s.name] != "U"]
+    assert not stale, f"main steps out of date on a clean checkout: {stale}"
+
+
+def test_a_main_step_never_starts_a_reference_step() -> None:
+    """A main step reads reference outputs by content; it has no dependency on the step that
+    makes them (the default run never starts an hours-long calibration), while the reference
+    steps keep their own order (the profile after the calibration it reads)."""
+    tasks = pipeline.tasks()
+    specs = {name: make() for name, make in tasks.items() if name.startswith("task_")}
+    main = {s.name for s in pipeline.steps() if s.group == "main"}
+    targets = {t for spec in specs.values() for t in spec.get("targets", [])}
+    reference_outputs = {p for s in pipeline.steps() if s.group == "reference"
+                         for p in pipeline._expand(s.outputs)}
+    assert not targets & reference_outputs
+    for spec in specs.values():
+        if spec["basename"] in main:
+            assert not set(spec.get("task_dep", [])) - main
+    profile = specs["task_calibrate_profile"]
+    assert "calibrate" in profile["task_dep"]
 
 
 def test_up_to_date_is_by_content_not_by_time(tmp_path) -> None:

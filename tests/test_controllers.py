@@ -27,6 +27,9 @@ def test_the_force_action_env_passes_gymnasium_and_sb3_checkers(env_id: str) -> 
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium warns at make that a newer version of a frozen -v0 id exists: true, and
+        # not the checkers' business (the -v0 ids are kept on purpose).
+        warnings.filterwarnings("ignore", r".*is out of date", DeprecationWarning)
         gym_check_env(gym.make(env_id, action_type="force").unwrapped)
         sb3_check_env(gym.make(env_id, action_type="force").unwrapped, warn=True)
 

@@ -145,6 +145,9 @@ def test_both_checkers_pass_with_a_repeat() -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium warns at make that a newer version of a frozen -v0 id exists: true, and
+        # not the checkers' business (the -v0 ids are kept on purpose).
+        warnings.filterwarnings("ignore", r".*is out of date", DeprecationWarning)
         gym_check_env(gym.make("HapticGym/Randomized-v0", action_repeat=10).unwrapped)
         sb3_check_env(gym.make("HapticGym/WallContact-v0", action_repeat=10).unwrapped,
                       warn=True)

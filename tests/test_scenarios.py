@@ -19,7 +19,12 @@ from haptic_gym.tasks.contact.scenarios import (
 
 def test_the_ids_derive_from_the_suite_and_are_all_registered() -> None:
     assert haptic_gym.ENV_IDS is ENV_IDS
-    assert ENV_IDS == {e.env_id: {"scenario": e.name} for e in SUITE.values() if e.env_id}
+    assert {k: v for k, v in ENV_IDS.items() if k.endswith("-v0")} == {
+        e.env_id: {"scenario": e.name} for e in SUITE.values() if e.env_id}
+    assert {k: v for k, v in ENV_IDS.items() if k.endswith("-v1")} == {
+        e.env_id.replace("-v0", "-v1"): {"scenario": e.name, "task_version": 1}
+        for e in SUITE.values() if e.env_id}
+    assert len(ENV_IDS) == 2 * sum(1 for e in SUITE.values() if e.env_id)
     for env_id, kwargs in ENV_IDS.items():
         assert gym.spec(env_id).kwargs == kwargs
     assert set(SCENARIO_NAMES) == {n for n, e in SUITE.items() if e.build is not None}

@@ -13,6 +13,7 @@ import pytest
 
 from haptic_gym.tasks.contact.task import (
     REWARD_TABLE,
+    REWARD_TABLE_V0,
     REWARD_TERMS,
     TASK_DTYPE,
     RewardWeights,
@@ -68,4 +69,5 @@ def test_the_environment_pages_print_the_table() -> None:
     for term in REWARD_TABLE:
         assert f"| `{term.name}` |" in table
     assert "| `termination` |" in table
-    assert "`\\|f_PC\\| / F`" in table
+    assert "`min(1, \\|f_PC\\| / F)`" in table  # the current (-v1) table
+    assert "`\\|f_PC\\| / F`" in env_pages.reward_table(REWARD_TABLE_V0)

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 import haptic_gym
 from haptic_gym.controllers.policies import ConstantPolicy
 from haptic_gym.envs.haptic_env import HapticEnv
-from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy, episode_seeds
+from haptic_gym.evaluation.episodes import env_kwargs_for, episode_seeds, evaluate_policy
 from haptic_gym.tasks.contact.task import (
     EPISODE_DTYPE,
     REWARD_TABLE,

@@ -95,12 +95,18 @@ class HapticEnv(TaskEnv):
 
     ## Rewards
     Minus the weighted sum (:class:`haptic_gym.tasks.contact.task.RewardWeights`) of the terms of
-    :data:`haptic_gym.tasks.contact.task.REWARD_TABLE` (the table below: each row is one term, its
-    weight
-    and its formula; ``F`` the actuator's force limit, ``E_unit = F^2 / 2K``). Each term is in
-    ``info`` every step; ``info["cost"]`` is the active-energy term (Safety-Gymnasium's
-    convention). An unstable end pays once the full-scale cost (the sum of the weights) of
-    every step it cut short. With ``action_repeat=k`` the reward and each term in ``info`` are
+    the id's version's table (``-v1``: :data:`haptic_gym.tasks.contact.task.REWARD_TABLE`, the
+    table below; ``-v0``: :data:`~haptic_gym.tasks.contact.task.REWARD_TABLE_V0`; each row is
+    one term, its weight and its formula; ``F`` the actuator's force limit,
+    ``E_unit = F^2 / 2K``). On ``-v1`` every term reads the physical port (the delivered,
+    saturated force and the actuator's true displacement, against the VE as rendered), never
+    the law's own observer, and each is saturated at its full scale: a servo tick costs at
+    most the sum of the weights, and an episode returns at least ``-(sum of the weights)
+    (ticks + 1)``. On ``-v0`` the active energy is the law's observer's deficit and no term is
+    bounded. Each term is in ``info`` every step; ``info["cost"]`` is the active-energy term
+    (Safety-Gymnasium's convention). An unstable end pays once the full-scale cost (the sum of
+    the weights) of every tick it cut short and one more, so on ``-v1`` ending early never
+    pays. With ``action_repeat=k`` the reward and each term in ``info`` are
     summed over the step's ticks (in tick order), so an episode's return does not depend on
     ``k`` but for the rounding of that sum.
 
@@ -110,9 +116,15 @@ class HapticEnv(TaskEnv):
     each episode from :data:`haptic_gym.tasks.contact.splits.RANDOMIZED_RANGES` within its split.
 
     ## Episode End
-    ``terminated`` when the state becomes non-finite, the device strays more than 5 cm from where
-    the hand's intention would hold it, or moves faster than 5 m/s (``info["unstable"] = True``);
-    ``truncated`` at the end of the scenario (2.5 s for the wall contact). With
+    ``-v1``: ``terminated`` (``info["unstable"] = True``) when the energy the physical port
+    generated, ``info["generated_energy"]``, exceeds what the hand and the VE can store at the
+    actuator's full force, ``F^2 / (2 k_h) + F^2 / (2 K)``
+    (:func:`haptic_gym.tasks.contact.task.failure_energy`): growth, not a transient; the
+    numerical guards (a non-finite state, the device 50 cm from where the intention would
+    hold it, 50 m/s) end it too. ``-v0``: ``terminated`` when the state becomes non-finite, the
+    device strays more than 5 cm from where the hand's intention would hold it, or moves
+    faster than 5 m/s (which also ends a soft hand's own overshoot). Both: ``truncated`` at the
+    end of the scenario (2.5 s for the wall contact). With
     ``action_repeat`` a step stops at the tick the episode ends on (the last step of an episode
     may be shorter: ``env.unwrapped.core.ticks`` says how many ticks a step took).
 
@@ -128,8 +140,9 @@ class HapticEnv(TaskEnv):
 
     ## Info
     Every reward term (dimensionless), ``cost``, ``unstable`` (bool), ``pc_force`` [N],
-    ``applied_force`` [N], ``observed_energy`` [J], ``model_reference`` [J], ``position`` [m], and
-    ``agent_damping`` [N s/m] (the agent's alpha; 0 with a force action). With
+    ``applied_force`` [N], ``observed_energy`` [J], ``model_reference`` [J], ``position`` [m],
+    ``agent_damping`` [N s/m] (the agent's alpha; 0 with a force action) and
+    ``generated_energy`` [J] (the physical port's ``max(0, S_r + D_r - W)``, on both versions). With
     ``action_repeat`` the reward terms and ``cost`` are the step's sums, the rest the values at
     its last tick.
 
@@ -139,7 +152,14 @@ class HapticEnv(TaskEnv):
       leaves every trajectory as it was; ``computation_delay`` added later, its default
       (``None``, the scenario's own delay) leaving every trajectory as it was; ``informed``
       added later, off by default; the native vector env's default autoreset made
-      ``NEXT_STEP`` (Gymnasium's) later, every episode as it was.
+      ``NEXT_STEP`` (Gymnasium's) later, every episode as it was; ``info["generated_energy"]``
+      added later.
+    * v1: the same episodes (the same seeds draw the same scenarios); every cost term read at
+      the physical port and saturated at its full scale (the per-step bound holds, so the
+      termination penalty deters ending early); ``transparency`` against the VE's force as the
+      actuator can display it, not the unsaturated one; failure when the port has generated
+      more energy than the hand and the VE can store, the distance and speed rules kept only
+      as numerical guards (50 cm, 50 m/s).
 
     Raises:
         ValueError: on an unknown or out-of-range argument (:class:`EnvConfig`) or

@@ -104,8 +104,29 @@ from haptic_gym.score.protocol import (
 )
 from haptic_gym.score.running import board, headroom_references, score, score_many
 
-__all__ = ["CARD_DIGITS", "board", "CARD_FORMAT", "CARD_SCHEMA", "CONTROLLER_ENV_KWARGS", "PROTOCOL",
-           "PROTOCOLS", "PROTOCOL_ENV_IDS", "Contestant", "ScoreProtocol", "compare",
-           "episodes_fingerprint", "get_protocol", "headroom_references", "leaderboard",
-           "load_card", "main", "markdown_card", "portable", "resolve", "score", "score_many",
-           "validate_card", "write_card"]
+__all__ = [
+    "CARD_DIGITS",
+    "CARD_FORMAT",
+    "CARD_SCHEMA",
+    "CONTROLLER_ENV_KWARGS",
+    "PROTOCOL",
+    "PROTOCOLS",
+    "PROTOCOL_ENV_IDS",
+    "Contestant",
+    "ScoreProtocol",
+    "board",
+    "compare",
+    "episodes_fingerprint",
+    "get_protocol",
+    "headroom_references",
+    "leaderboard",
+    "load_card",
+    "main",
+    "markdown_card",
+    "portable",
+    "resolve",
+    "score",
+    "score_many",
+    "validate_card",
+    "write_card",
+]

@@ -327,11 +327,11 @@ def method_leaderboard(cards: Sequence[dict[str, Any]],
     ranks = rank_intervals({m: entries(m, aggregated) for m in runs}, reps)
     order = sorted(runs, key=lambda m: (-estimates[m]["iqm"][0], m))
     short = [e.split("/")[-1] for e in protocol["env_ids"]]
+    beside_names = [s for s, e in zip(short, protocol["env_ids"], strict=True) if e in beside]
     lines = [f"Protocol {protocol['name']}, haptic-gym {ranked[0]['package_version']}; per run "
              f"and scenario 100 (IQM(R) - IQM(R_{lower_name})) / (IQM(R_{upper_name}) - "
              f"IQM(R_{lower_name})); the aggregate the IQM over runs x scenarios"
-             + (f" ({', '.join(s for s, e in zip(short, protocol['env_ids'], strict=True) if e in beside)}"
-                f" beside it)" if beside else "")
+             + (f" ({', '.join(beside_names)} beside it)" if beside else "")
              + "; 95% stratified bootstrap intervals over seeds and runs; episodes "
              f"fingerprint `{ranked[0]['episodes_fingerprint'][:16]}`.", "",
              "| rank [95% CI] | method | kind | runs | IQM score [95% CI] | optimality gap | "

@@ -11,7 +11,8 @@ of the one-port model (:mod:`haptic_gym.sim.plant`):
 - **Remote environment**: the stiff wall of the one-port task (a
   :class:`~haptic_gym.sim.virtual_env.SpringDamperWall`: ``x < x_w`` is inside) as a *physical*
   contact at the slave, integrated exactly within the period with its contact events located on
-  a ``dT / 2^24`` grid (:func:`slave_period`). A sampled wall at the slave would itself be an
+  a ``dT / 2^(CONTACT_LEVELS - 1)`` = ``dT / 2^23`` grid (:func:`slave_period`). A sampled
+  wall at the slave would itself be an
   active one-port (the seed paper's subject), and the teleoperation stabilisers, which watch
   the ports of the network between the devices, would be judged on energy they do not see.
   The slave's force sensor reads the true contact force at each sample.
@@ -189,7 +190,7 @@ _WAVE, _TDPA, _TDPN = (stabiliser_code(name) for name in ("wave", "tdpa", "tdpn"
 class TeleopGains:
     """The teleoperator's local controllers, in SI units.
 
-    Defaults are a benchmark choice for the 69 g slave: ``K_p = 800 N/m``, ``K_d = 4 N s/m``
+    Defaults are a benchmark choice for the 68.46 g slave: ``K_p = 800 N/m``, ``K_d = 4 N s/m``
     (about 17 Hz, damping ratio 0.27 on the rigid slave), the master's coupling in
     position-position the same, and a wave impedance ``b = 5 N s/m`` near ``K_d``.
 
