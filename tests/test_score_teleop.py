@@ -29,7 +29,7 @@ SMALL = TeleopProtocol("small-test", TELEOP_PROTOCOL_ENV_IDS, 3, tuning_episodes
 def test_v3_is_the_teleoperation_ids_and_leaves_the_one_port_protocols_alone() -> None:
     assert TELEOP_PROTOCOLS["v3"].env_ids == ("HapticGym/Teleop-WallContact-v0",
                                               "HapticGym/Teleop-Randomized-v0")
-    assert set(PROTOCOLS) == {"v1", "v2", "v4"}
+    assert set(PROTOCOLS) == {"v1", "v2", "v4", "v4-force"}
     assert not any("Teleop" in i for p in PROTOCOLS.values() for i in p.env_ids)
     # The fixed contact draws nothing: it plays its one episode.
     assert TELEOP_PROTOCOLS["v3"].seeds("HapticGym/Teleop-WallContact-v0") == [0]

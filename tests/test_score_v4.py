@@ -83,7 +83,9 @@ def test_force_actions_are_refused_by_the_dissipators_protocol() -> None:
     contestant = resolve("constant:0.5", {"action_type": "force"})
     with pytest.raises(ValueError, match="inject energy"):
         probe_contestant(contestant, get_protocol("v4"))
+    probe_contestant(contestant, get_protocol("v4-force"))  # its own track
     probe_contestant(contestant, get_protocol("v2"))  # v2 scores it, as it always did
+    assert get_protocol("v4-force").as_dict()["env_ids"] == get_protocol("v4").as_dict()["env_ids"]
 
 
 def test_the_tuned_constant_is_tuned_by_the_protocols_statistic() -> None:

@@ -289,8 +289,9 @@ def probe_contestant(contestant: Contestant, protocol: ScoreProtocol) -> None:
     action_type = contestant.env_kwargs.get("action_type", "damping")
     if protocol.dissipators_only and action_type != "damping":
         raise ValueError(f"{contestant.name}: protocol {protocol.name!r} scores dissipators; "
-                         f"action_type={action_type!r} can inject energy (score it under "
-                         f"protocol v2, or act through a damping)")
+                         f"action_type={action_type!r} can inject energy (score it on its "
+                         f"own track, protocol {protocol.name}-force, or act through a "
+                         f"damping)")
     env_id = protocol.env_ids[0]
     env = _make_env(env_id, protocol, contestant.env_kwargs)
     obs, _ = env.reset(seed=protocol.seeds(env_id)[0])

@@ -151,12 +151,17 @@ PROTOCOL_V1_ENV_IDS = ("HapticGym/WallContact-v1", "HapticGym/ActiveWall-v1",
 #: on some episodes) and the fraction of the headroom closed; v1's 20 left intervals as wide as
 #: the effects. ``v4``: the ``-v1`` ids (bounded physical costs, the energy failure) on the
 #: same 100 seeds, scored by the IQM (:mod:`haptic_gym.score.aggregate`), the kinematic probe
-#: reported beside the aggregate, force actions refused, no ceiling claimed.
+#: reported beside the aggregate, force actions refused, no ceiling claimed. ``v4-force``: v4's
+#: episodes and statistics for the controllers that act through a force (``action_type``
+#: ``force`` or ``newtons``: a Python controller in SI units), which can inject energy: their
+#: own track, their cards comparable with one another only (the references played per card).
 PROTOCOLS: dict[str, ScoreProtocol] = {
     "v1": ScoreProtocol("v1", PROTOCOL_ENV_IDS, 20),
     "v2": ScoreProtocol("v2", PROTOCOL_ENV_IDS, 100, headroom=True),
     "v4": ScoreProtocol("v4", PROTOCOL_V1_ENV_IDS, 100, statistic="iqm",
                         beside=("HapticGym/ActiveWall-v1",), dissipators_only=True),
+    "v4-force": ScoreProtocol("v4-force", PROTOCOL_V1_ENV_IDS, 100, statistic="iqm",
+                              beside=("HapticGym/ActiveWall-v1",)),
 }
 
 
