@@ -394,13 +394,15 @@ def draw_maps(plane: dict, path: Path) -> Path:
 
 #: Where the teleoperation agents live (one folder per run, as ``agents/runs``).
 AGENTS = Path("agents/teleop")
-#: Where the v3 cards are written.
+#: Where the v3 cards are written (the v5 cards: :data:`CARDS_V5`).
 CARDS = Path("baselines/results/cards/teleop")
+CARDS_V5 = Path("baselines/results/cards/teleop-v5")
 
 
-def cards(agents: Sequence[Path], out: Path = CARDS) -> str:
-    """The v3 cards of every stabiliser with no agent, the trivial policies and ``agents``,
-    written to ``out/<name>/``; returns the ``teleop-leaderboard`` block."""
+def cards(agents: Sequence[Path], out: Path = CARDS, protocol: str = "v3") -> str:
+    """The cards of every stabiliser with no agent, the trivial policies and ``agents`` under
+    ``protocol`` (v3, or v5 on the bounded-cost ids), written to ``out/<name>/``; returns the
+    board (the ``teleop-leaderboard`` block for v3, ``teleop-leaderboard-v5`` for v5)."""
     specs = [(f"stabiliser:{name}", f"stabiliser-{name}", {}) for name in STABILISERS]
     # The same stabilisers in the other architecture (a contestant may choose it; the
     # references stay position-force). The wave channel runs the same under both names.
@@ -410,12 +412,16 @@ def cards(agents: Sequence[Path], out: Path = CARDS) -> str:
     specs += [(str(path), path.name, {}) for path in agents]
     written = []
     for spec, name, env_kwargs in progress(specs, "cards"):
-        card = score_teleop(teleop_contestant(spec, env_kwargs, name=name), "v3")
+        card = score_teleop(teleop_contestant(spec, env_kwargs, name=name,
+                                              protocol=TELEOP_PROTOCOLS[protocol]), protocol)
         write_teleop_card(card, out / name)
         written.append(card)
-    return (f"Protocol v3, the teleoperation ids (`python -m baselines.teleop --cards "
-            f"--readme README.md`; each card: `python -m haptic_gym.score POLICY --protocol v3`; "
-            f"cards in `{out}/`):\n\n" + teleop_leaderboard(written))
+    what = ("the teleoperation ids" if protocol == "v3" else
+            "the bounded-cost teleoperation ids, by the IQM over runs x ids (the contact "
+            "task's aggregate; the agents trained on v0's reward, scored as they are)")
+    return (f"Protocol {protocol}, {what} (`python -m baselines.teleop --cards "
+            f"--readme README.md`; each card: `python -m haptic_gym.score POLICY --protocol "
+            f"{protocol}`; cards in `{out}/`):\n\n" + teleop_leaderboard(written))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -450,12 +456,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     draw_maps(plane, args.out / "teleop_maps.png")
     write_json(args.json, {"sweep": result, "predictions": checks, "rows": table,
                            "maps": plane})
-    board = cards(sorted(p for p in AGENTS.glob("*") if p.is_dir())) if args.cards else None
+    agents = sorted(p for p in AGENTS.glob("*") if p.is_dir())
+    board = cards(agents) if args.cards else None
+    board_v5 = cards(agents, CARDS_V5, "v5") if args.cards else None
     if board is not None:
         print(board)
+        print(board_v5)
     if args.readme:
         if board is not None:
             replace_block(args.readme, "teleop-leaderboard", board)
+            replace_block(args.readme, "teleop-leaderboard-v5", board_v5)
         replace_block(args.readme, "teleop-predictions", predictions)
         replace_block(args.readme, "teleop-rows", row_text)
         replace_block(args.readme, "teleop-stabilisers", stabilisers_block())

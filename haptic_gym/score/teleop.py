@@ -43,7 +43,7 @@ __all__ = ["TELEOP_CARD_FORMAT", "TELEOP_CONTROLLER_ENV_KWARGS", "TELEOP_PROTOCO
            "TELEOP_PROTOCOL_ENV_IDS", "TeleopContestant", "TeleopProtocol",
            "episodes_fingerprint", "markdown_teleop_card", "play_teleop", "references",
            "score_teleop", "teleop_contestant", "teleop_leaderboard", "tuned_action",
-           "write_teleop_card"]
+           "worst_teleop_returns", "write_teleop_card"]
 
 #: The ids the teleoperation protocols score, a literal: registering an id changes none.
 TELEOP_PROTOCOL_ENV_IDS = ("HapticGym/Teleop-WallContact-v0", "HapticGym/Teleop-Randomized-v0")
@@ -75,12 +75,25 @@ class TeleopProtocol:
     tuning_episodes: int = 32
     bootstrap_reps: int = 2000
     random_seed: int = 0
+    statistic: str = "mean"
+    beside: tuple[str, ...] = ()
     split: str = field(default="test", init=False)
 
     def __post_init__(self) -> None:
         for env_id in self.env_ids:
             if env_id not in haptic_gym.TELEOP_ENV_IDS:
                 raise ValueError(f"protocol {self.name!r}: unknown teleoperation id {env_id!r}")
+        if self.statistic not in ("mean", "iqm"):
+            raise ValueError(f"protocol {self.name!r}: statistic must be 'mean' or 'iqm', "
+                             f"got {self.statistic!r}")
+        if not set(self.beside) < set(self.env_ids):
+            raise ValueError(f"protocol {self.name!r}: the ids beside the aggregate must be "
+                             f"some of its ids, not all")
+
+    @property
+    def aggregate_ids(self) -> tuple[str, ...]:
+        """The ids the aggregate is over (all but :attr:`beside`)."""
+        return tuple(env_id for env_id in self.env_ids if env_id not in self.beside)
 
     def seeds(self, env_id: str) -> list[int]:
         """The held-out seeds ``env_id`` is scored on (one for an id that draws nothing)."""
@@ -91,6 +104,19 @@ class TeleopProtocol:
         """The protocol as the card records it."""
         out = asdict(self)
         out["env_ids"] = list(self.env_ids)
+        if self.statistic == "iqm":
+            out["references"] = {"lower": "random", "upper": "tuned-constant",
+                                 "also": "hindsight-constant",
+                                 "all": "no stabiliser, position-force"}
+            out["statistics"] = ("per run and id 100 (IQM(R) - IQM(R_random)) / (IQM(R_tuned) - "
+                                 "IQM(R_random)), the constant tuned on validation by the IQM; "
+                                 "the aggregate over runs x ids: IQM, optimality gap, "
+                                 "probability of improvement over the tuned constant (episodes "
+                                 "paired by seed), 95% stratified two-level bootstrap intervals "
+                                 "(haptic_gym.score.aggregate, the contact task's too)")
+            out["beside"] = list(self.beside)
+            return out
+        del out["statistic"], out["beside"]  # v3's record as it was before the options
         out["references"] = {"lower": "random", "upper": "tuned-constant",
                              "also": "hindsight-constant",
                              "all": "no stabiliser, position-force"}
@@ -104,6 +130,11 @@ class TeleopProtocol:
 #: The teleoperation protocols, by name.
 TELEOP_PROTOCOLS: dict[str, TeleopProtocol] = {
     "v3": TeleopProtocol("v3", TELEOP_PROTOCOL_ENV_IDS, 100),
+    # The bounded-cost ids under the contact task's aggregate (no single episode decides it).
+    # The fixed contact is one deterministic episode: reported beside the aggregate, which
+    # one episode would otherwise decide half of.
+    "v5": TeleopProtocol("v5", tuple(i.replace("-v0", "-v1") for i in TELEOP_PROTOCOL_ENV_IDS),
+                         100, statistic="iqm", beside=("HapticGym/Teleop-WallContact-v1",)),
 }
 
 
@@ -169,8 +200,9 @@ def tuned_action(env_id: str, protocol: TeleopProtocol) -> float:
     randomized = haptic_gym.TELEOP_ENV_IDS[env_id]["scenario"] == "randomized"
     seeds = (list(range(protocol.tuning_seed, protocol.tuning_seed + protocol.tuning_episodes))
              if randomized else [0])
-    means = {a: np.mean([e["return"] for e in play_teleop(
-        lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds, "validation")])
+    summary = np.mean if protocol.statistic == "mean" else _iqm
+    means = {a: summary(np.array([e["return"] for e in play_teleop(
+        lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds, "validation")]))
         for a in CONSTANT_GRID}
     return max(means, key=means.get)
 
@@ -302,6 +334,8 @@ def score_teleop(contestant: TeleopContestant | str,
     if isinstance(contestant, str):
         contestant = teleop_contestant(contestant, protocol=protocol)
     refs = references(protocol)
+    if protocol.statistic == "iqm":
+        return _score_iqm(contestant, protocol, refs)
     reps = protocol.bootstrap_reps
     ids, points, samples = {}, [], []
     episodes = []
@@ -347,6 +381,79 @@ def score_teleop(contestant: TeleopContestant | str,
     }
 
 
+def worst_teleop_returns(env_id: str, seeds: Sequence[int], protocol: TeleopProtocol
+                         ) -> list[float]:
+    """Per seed, the lowest return a version-1 teleoperation episode allows,
+    ``-bound max(1, w_T) (samples + 1)``."""
+    weights = TeleopOptions().weights
+    bound = weights.per_step_bound * max(1.0, weights.termination)
+    core = TeleopCore(1, TeleopOptions(**{k: v for k, v in _env_kwargs(
+        env_id, protocol.split, {}).items() if k in ("scenario", "split", "task_version")}))
+    out = []
+    for seed in seeds:
+        core.reset_envs(np.array([0]), [seeding.np_random(int(seed))[0]])
+        out.append(-bound * (int(core.num_steps[0]) + 1))
+    return out
+
+
+def _score_iqm(contestant: TeleopContestant, protocol: TeleopProtocol,
+               refs: dict[str, dict[str, list[dict]]]) -> dict[str, Any]:
+    """A card of an IQM protocol (``v5``): the contact task's statistics
+    (:mod:`haptic_gym.score.aggregate`) over the teleoperation ids, one run."""
+    from haptic_gym.score.aggregate import (
+        ScenarioReturns,
+        aggregate_estimates,
+        single_episode_influence,
+    )
+
+    reps = protocol.bootstrap_reps
+    ids, inputs, episodes = {}, {}, []
+    for env_id in protocol.env_ids:
+        mine = play_teleop(contestant.make_policy, env_id, protocol.seeds(env_id),
+                           protocol.split, contestant.env_kwargs)
+        returns = np.array([e["return"] for e in mine])
+        entry = ScenarioReturns(returns[None, :],
+                                [e["return"] for e in refs["random"][env_id]],
+                                [e["return"] for e in refs["tuned-constant"][env_id]])
+        one = aggregate_estimates({env_id: entry}, reps)
+        if env_id not in protocol.beside:
+            inputs[env_id] = entry
+        ids[env_id] = {
+            "episodes": len(mine), "seeds": [e["seed"] for e in mine],
+            "in_aggregate": env_id not in protocol.beside,
+            "normalized_score": one["iqm"],
+            "probability_of_improvement": one["probability_of_improvement"],
+            "mean_return": bootstrap_interval(returns, np.mean, reps),
+            "iqm_return": bootstrap_interval(returns, _iqm, reps),
+            "iqm": {m: bootstrap_interval(np.array([e[m] for e in mine]), _iqm, reps)
+                    for m in METRICS},
+            "settled": float(np.mean([e["contact_oscillation"] <= SETTLED_OSCILLATION
+                                      for e in mine])),
+            "ran_away": float(np.mean([e["unstable"] for e in mine])),
+            "references": {name: float(np.mean([e["return"] for e in table[env_id]]))
+                           for name, table in refs.items()},
+            "references_iqm": {name: _iqm(np.array([e["return"] for e in table[env_id]]))
+                               for name, table in refs.items()},
+            "tuned_action": refs["tuned-constant"][env_id][0]["action"],
+        }
+        episodes += [{"env_id": env_id, **e} for e in mine]
+    estimates = aggregate_estimates(inputs, reps)
+    worst = {env_id: worst_teleop_returns(env_id, ids[env_id]["seeds"], protocol)
+             for env_id in inputs}
+    return {
+        "format": TELEOP_CARD_FORMAT, "protocol": protocol.as_dict(),
+        "package_version": haptic_gym.__version__,
+        "episodes_fingerprint": episodes_fingerprint(protocol),
+        "controller": {"name": contestant.name, "kind": contestant.kind,
+                       "source": contestant.source, "env_kwargs": contestant.env_kwargs},
+        "scenarios": ids, "normalized_score": estimates["iqm"],
+        "optimality_gap": estimates["optimality_gap"],
+        "probability_of_improvement": estimates["probability_of_improvement"],
+        "single_episode_influence": single_episode_influence(inputs, worst),
+        "episodes": episodes,
+    }
+
+
 def _g(value: float) -> str:
     """Four significant digits; a rounding residue (``|v| < 1e-9``, e.g. random's normalised
     score, zero by construction) as 0."""
@@ -363,8 +470,15 @@ def markdown_teleop_card(card: dict[str, Any]) -> str:
     c = card["controller"]
     lines = [f"# {c['name']} under teleoperation protocol {card['protocol']['name']}", "",
              f"Kind `{c['kind']}`, from `{c['source']}`, env options `{c['env_kwargs']}`.",
-             f"Normalised score (100 = the tuned constant, 0 = random): "
-             f"**{_fmt(card['normalized_score'])}**.", ""]
+             "Normalised score (100 = the tuned constant, 0 = random"
+             + ("; the IQM over the ids' IQM scores" if "optimality_gap" in card else "")
+             + f"): **{_fmt(card['normalized_score'])}**.", ""]
+    if "optimality_gap" in card:
+        lines[-1:-1] = [f"Optimality gap {_fmt(card['optimality_gap'])}; probability of "
+                        f"improvement over the tuned constant "
+                        f"{_fmt(card['probability_of_improvement'])}; one episode set to the "
+                        f"worst return the bound allows moves the score by at most "
+                        f"{_g(card['single_episode_influence'])} points."]
     for env_id, s in card["scenarios"].items():
         refs = ", ".join(f"{k} {v:.1f}" for k, v in s["references"].items())
         lines += [f"## {env_id}", "",
@@ -403,6 +517,8 @@ def teleop_leaderboard(cards: Sequence[dict[str, Any]]) -> str:
     """
     if len({(c["protocol"]["name"], c["episodes_fingerprint"]) for c in cards}) > 1:
         raise ValueError("cards of different protocols or episodes are not comparable")
+    if cards[0]["protocol"].get("statistic") == "iqm":
+        return _method_board(cards, TELEOP_PROTOCOLS[cards[0]["protocol"]["name"]])
     ids = list(cards[0]["scenarios"])
     lines = ["| rank | controller | kind | normalised score | " + " | ".join(
         f"{i} IQM return" for i in ids) + " |", "|---|---|---|---|" + "---|" * len(ids)]
@@ -411,6 +527,52 @@ def teleop_leaderboard(cards: Sequence[dict[str, Any]]) -> str:
         cells = " | ".join(_fmt(card["scenarios"][i]["iqm_return"]) for i in ids)
         lines.append(f"| {rank} | {card['controller']['name']} | {card['controller']['kind']} "
                      f"| {_fmt(card['normalized_score'])} | {cells} |")
+    return "\n".join(lines)
+
+
+def _method_board(cards: Sequence[dict[str, Any]], protocol: TeleopProtocol) -> str:
+    """An IQM protocol's board: one row per method over its runs (a name's ``-seedN`` cut),
+    ranked by the aggregate IQM with its interval and the rank's, as the contact task's
+    board (:func:`haptic_gym.score.card.method_leaderboard`)."""
+    import re
+
+    from haptic_gym.score.aggregate import ScenarioReturns, aggregate_estimates, rank_intervals
+
+    refs = references(protocol)
+    ids = list(protocol.aggregate_ids)
+    runs: dict[str, list[dict[str, list[float]]]] = {}
+    kinds: dict[str, str] = {}
+    for card in sorted(cards, key=lambda c: c["controller"]["name"]):
+        method = re.sub(r"-seed\d+$", "", card["controller"]["name"])
+        returns: dict[str, list[float]] = {}
+        for episode in card["episodes"]:
+            returns.setdefault(episode["env_id"], []).append(float(episode["return"]))
+        runs.setdefault(method, []).append(returns)
+        kinds.setdefault(method, card["controller"]["kind"])
+
+    def entries(method: str) -> dict[str, ScenarioReturns]:
+        return {e: ScenarioReturns(np.array([r[e] for r in runs[method]]),
+                                   [x["return"] for x in refs["random"][e]],
+                                   [x["return"] for x in refs["tuned-constant"][e]])
+                for e in ids}
+
+    reps = protocol.bootstrap_reps
+    estimates = {m: aggregate_estimates(entries(m), reps) for m in runs}
+    ranks = rank_intervals({m: entries(m) for m in runs}, reps)
+    beside = list(protocol.beside)
+    by_card = {c["controller"]["name"]: c for c in cards}
+    lines = ["| rank [95% CI] | method | kind | runs | IQM score [95% CI] | optimality gap | "
+             "P(better than tuned-constant) [95% CI] | "
+             + " | ".join(f"{b} (beside) score" for b in beside) + " |",
+             "|---|---|---|---|---|---|---|" + "---|" * len(beside)]
+    for method in sorted(runs, key=lambda m: (-estimates[m]["iqm"][0], m)):
+        e, r = estimates[method], ranks[method]
+        names = [n for n in sorted(by_card) if re.sub(r"-seed\d+$", "", n) == method]
+        cells = [_g(float(np.mean([by_card[n]["scenarios"][b]["normalized_score"][0]
+                                   for n in names]))) for b in beside]
+        lines.append(f"| {r[0]:.0f} [{r[1]:.0f}, {r[2]:.0f}] | {method} | {kinds[method]} | "
+                     f"{len(runs[method])} | {_fmt(e['iqm'])} | {_g(e['optimality_gap'][0])} | "
+                     f"{_fmt(e['probability_of_improvement'])} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -426,7 +588,8 @@ def _leaderboard(paths: Sequence[Path]) -> str:
                                for p in paths])
 
 
-#: The teleoperation task's scoring (:class:`~haptic_gym.score.scoring.Scoring`): protocol v3;
+#: The teleoperation task's scoring (:class:`~haptic_gym.score.scoring.Scoring`): protocols v3
+#: and v5;
 #: each card plays its references (no shipped file).
 SCORING = Scoring(protocols=TELEOP_PROTOCOLS, card_format=TELEOP_CARD_FORMAT,
                   score=_score_policy, write_card=write_teleop_card,

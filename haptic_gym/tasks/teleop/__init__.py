@@ -19,9 +19,12 @@ from haptic_gym.tasks.teleop.task import TELEOP_INFO_KEYS, TELEOP_REWARD_TABLE, 
 
 __all__ = ["ENV_IDS", "SPEC", "validation_options"]
 
-#: The task's ids and the options each registers with.
-ENV_IDS: dict[str, dict[str, str]] = {
-    env_id: {"scenario": name} for name, (_, env_id) in TELEOP_SCENARIOS.items()}
+#: The task's ids and the options each registers with: each scenario's ``-v0`` id (frozen) and
+#: its ``-v1`` id (``task_version=1``: bounded costs).
+ENV_IDS: dict[str, dict[str, Any]] = {
+    **{env_id: {"scenario": name} for name, (_, env_id) in TELEOP_SCENARIOS.items()},
+    **{env_id.replace("-v0", "-v1"): {"scenario": name, "task_version": 1}
+       for name, (_, env_id) in TELEOP_SCENARIOS.items()}}
 
 
 def validation_options(env_id: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:

@@ -147,7 +147,8 @@ class TeleopCore:
         finish_step(records, self.start_positions, self.num_steps, self.samples,
                     self.last_deficit, self.force_units, self.energy_units, self._weights,
                     self._termination_rate, self.runaway_distance, self.runaway_velocity,
-                    self.last_record, terms, rewards, terminated, truncated, self._ticks)
+                    self.last_record, terms, rewards, terminated, truncated, self._ticks,
+                    self.options.task_version >= 1)
         if self.tick_log is not None:
             self.tick_log.append((records.copy(), self._ticks.copy()))
         self.last_action[:] = a

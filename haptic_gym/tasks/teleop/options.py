@@ -14,7 +14,12 @@ from haptic_gym.sim import teleop as sim
 from haptic_gym.tasks.contact.splits import check_split
 from haptic_gym.tasks.contact.task import DEFAULT_ALPHA_MAX, OBS_BOUND
 from haptic_gym.tasks.options import option
-from haptic_gym.tasks.teleop.task import TELEOP_FEATURES, TELEOP_SCENARIOS, TeleopRewardWeights
+from haptic_gym.tasks.teleop.task import (
+    TELEOP_FEATURES,
+    TELEOP_REWARD_TABLES,
+    TELEOP_SCENARIOS,
+    TeleopRewardWeights,
+)
 
 __all__ = ["DEFAULT_ACTION_REPEAT", "TeleopOptions"]
 
@@ -48,6 +53,9 @@ class TeleopOptions:
     action_repeat: int = option(DEFAULT_ACTION_REPEAT, unit="servo samples",
                                 doc="the samples each action is held for (the decision "
                                     "period); the reward sums them")
+    task_version: int = option(0, doc="the task's version, the id's suffix: `0`, the original "
+                               "unbounded terms; `1`, each term saturated at its full scale "
+                               "and an unstable end paying one sample more than it cut short")
 
     def __post_init__(self) -> None:
         checks.choice("scenario", self.scenario, TELEOP_SCENARIOS)
@@ -66,6 +74,12 @@ class TeleopOptions:
         object.__setattr__(self, "alpha_max", float(self.alpha_max))
         object.__setattr__(self, "action_repeat",
                            checks.whole("action_repeat", self.action_repeat, 1))
+        version = self.task_version
+        if isinstance(version, (bool, np.bool_)) or not isinstance(version, (int, np.integer)) \
+                or int(version) not in TELEOP_REWARD_TABLES:
+            raise ValueError(f"unknown task_version {version!r}; choose one of "
+                             f"{', '.join(map(str, TELEOP_REWARD_TABLES))}")
+        object.__setattr__(self, "task_version", int(version))
 
     @property
     def feature_names(self) -> tuple[str, ...]:

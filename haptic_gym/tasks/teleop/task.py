@@ -54,10 +54,13 @@ __all__ = [
     "TELEOP_FEATURES",
     "TELEOP_INFO_KEYS",
     "TELEOP_REWARD_TABLE",
+    "TELEOP_REWARD_TABLES",
+    "TELEOP_REWARD_TABLE_V1",
     "TELEOP_REWARD_TERMS",
     "TELEOP_SCENARIOS",
     "TeleopRewardWeights",
     "TeleopScenario",
+    "actuator_active_energy",
     "deficit",
     "energy_unit",
     "episode_metrics",
@@ -244,6 +247,16 @@ TELEOP_REWARD_TABLE: tuple[RewardTerm, ...] = (
                "the force displayed at the master minus the contact force at the slave, "
                "while in contact"),
 )
+#: The terms of the ``-v1`` ids (``task_version=1``): each of :data:`TELEOP_REWARD_TABLE`'s
+#: saturated at its full scale per servo sample, so a sample costs at most the weights'
+#: per-step bound and the termination penalty (that bound per sample cut short, and one more)
+#: always outweighs ending early. The ``-v0`` ids keep the unbounded table, frozen.
+TELEOP_REWARD_TABLE_V1: tuple[RewardTerm, ...] = tuple(
+    RewardTerm(term.name, term.weight, term.full_scale, f"min(1, {term.formula})",
+               term.doc + ", saturated at its full scale")
+    for term in TELEOP_REWARD_TABLE)
+#: The reward tables by task version.
+TELEOP_REWARD_TABLES = {0: TELEOP_REWARD_TABLE, 1: TELEOP_REWARD_TABLE_V1}
 #: Names of the reward terms, in the order they are summed.
 TELEOP_REWARD_TERMS = tuple(term.name for term in TELEOP_REWARD_TABLE)
 
@@ -325,7 +338,7 @@ def finish_step(records: np.ndarray, start: np.ndarray, num_steps: np.ndarray,
                 energy_units: np.ndarray, weights: np.ndarray, termination_rate: float,
                 runaway_distance: float, runaway_velocity: float, last_record: np.ndarray,
                 terms: np.ndarray, rewards: np.ndarray, terminated: np.ndarray,
-                truncated: np.ndarray, ticks: np.ndarray) -> None:
+                truncated: np.ndarray, ticks: np.ndarray, bounded: bool = False) -> None:
     """The task's side of one step of every env, in place, from the samples' records
     ``(num_envs, repeat, fields)``.
 
@@ -335,8 +348,10 @@ def finish_step(records: np.ndarray, start: np.ndarray, num_steps: np.ndarray,
     :data:`TELEOP_REWARD_TABLE` (:func:`tick_terms`), summed over the counted samples in
     sample order. Into ``rewards``: minus their weighted sum, in the table's order, and on an
     unstable end ``termination_rate`` per sample cut short. Also the flags, and each env's
-    ``samples``, ``last_deficit``, ``last_record`` and ``ticks``. Loops in a fixed order, so an
-    env's numbers do not depend on the batch it is in."""
+    ``samples``, ``last_deficit``, ``last_record`` and ``ticks``. With ``bounded`` (task
+    version 1) each sample's term is saturated at its full scale (1) and an unstable end pays
+    one sample more than it cut short (:data:`TELEOP_REWARD_TABLE_V1`). Loops in a fixed
+    order, so an env's numbers do not depend on the batch it is in."""
     for e in range(records.shape[0]):
         for i in range(terms.shape[1]):
             terms[e, i] = 0.0
@@ -351,7 +366,7 @@ def finish_step(records: np.ndarray, start: np.ndarray, num_steps: np.ndarray,
                 break
             values, previous = tick_terms(r, previous, energy_units[e], force_units[e])
             for i in range(len(values)):
-                terms[e, i] += values[i]
+                terms[e, i] += min(values[i], 1.0) if bounded else values[i]
         last_deficit[e] = previous
         samples[e] += count
         ticks[e] = count
@@ -363,8 +378,8 @@ def finish_step(records: np.ndarray, start: np.ndarray, num_steps: np.ndarray,
             cost += weights[i] * terms[e, i]
         terminated[e] = unstable
         truncated[e] = not unstable and samples[e] >= num_steps[e]
-        rewards[e] = -cost - (termination_rate * (num_steps[e] - samples[e]) if unstable
-                              else 0.0)
+        cut_short = num_steps[e] - samples[e] + (1 if bounded else 0)
+        rewards[e] = -cost - (termination_rate * cut_short if unstable else 0.0)
 
 
 @numba.njit(cache=True)
@@ -441,6 +456,8 @@ METRICS = {
     #                               (over all it ran, for an episode cut short before it)
     "final_drift": "m",           # |x_m - x_s| at the end (after the return)
     "peak_contact_force": "N",    # largest contact force
+    "actuator_active_energy": "J",  # the actuators' largest net output, max(0, -min E_act)
+    #                                 (beside active_energy: which "passive" a row means)
 }
 
 
@@ -466,4 +483,22 @@ def episode_metrics(records: np.ndarray, scenario: TeleopScenario) -> dict[str, 
         "contact_oscillation": float(np.ptp(f["contact_force"][late])),
         "final_drift": float(abs(gap[-1])),
         "peak_contact_force": float(f["contact_force"].max()),
+        "actuator_active_energy": actuator_active_energy(f),
     }
+
+
+def actuator_active_energy(f: dict[str, np.ndarray]) -> float:
+    """The actuators' largest net output of energy to the devices over the episode [J]:
+    ``max(0, -min_k E_act(k))`` with ``E_act(k) = -sum_{i<k} (f_m(i-1) (x_m(i+1) - x_m(i)) +
+    f_s(i-1) (x_s(i+1) - x_s(i)))``, each actuator's force held over the period after the one it
+    was computed in (the one-sample delay) times its device's true displacement. The network
+    energy ``E_net`` that TDPN keeps non-negative is sampled at the ports; this is the work the
+    actuators actually did, which a passive network need not keep non-negative."""
+    work = np.zeros(f["master_position"].shape[0])
+    for force, position in ((f["master_force"], f["master_position"]),
+                            (f["slave_force"], f["slave_position"])):
+        if position.shape[0] < 3:
+            continue
+        held = np.concatenate([[0.0], force[:-1]])[1:-1]  # f(i-1) for i = 1 .. n-2
+        work[2:] += np.cumsum(held * np.diff(position)[1:])
+    return float(max(0.0, work.max()))
