@@ -123,16 +123,22 @@ TELEOP_PURPOSE = {
 }
 
 
+for _env_id, _purpose in list(TELEOP_PURPOSE.items()):
+    TELEOP_PURPOSE[_env_id.replace("-v0", "-v1")] = (
+        _purpose + " Version 1: each cost term saturated at its full scale (the version "
+        "history below); protocol v5 scores it.")
+
+
 def teleop_env_page(env_id: str) -> str:
     """The Markdown page of one teleoperation id."""
     from haptic_gym.envs.teleop import TeleopEnv
     from haptic_gym.tasks.teleop.task import (
         CHANNEL_RANGES,
-        TELEOP_REWARD_TABLE,
+        TELEOP_REWARD_TABLES,
         TeleopRewardWeights,
     )
 
-    env = gym.make(env_id)
+    env = _make_documented(env_id)
     try:
         core = env.unwrapped.core
         spec = env.spec
@@ -152,14 +158,14 @@ def teleop_env_page(env_id: str) -> str:
         env.close()
     table = "| | |\n|---|---|\n" + "\n".join(f"| {k} | {v} |" for k, v in rows)
     extra = ""
-    if env_id == "HapticGym/Teleop-Randomized-v0":
+    if env_id.startswith("HapticGym/Teleop-Randomized-"):
         ranges = "\n".join(f"| `{k}` (each direction) | {lo:g} to {hi:g} |"
                            for k, (lo, hi) in CHANNEL_RANGES.items())
         extra = ("\n\n## What each episode draws\n\n`haptic_gym.tasks.teleop.task.CHANNEL_RANGES` "
                  "(uniform), a hand within the split (`haptic_gym.sim.params.HAND_RANGES`, "
                  "log-uniform) and a slave (`haptic_gym.sim.teleop.SLAVE_RANGES`, log-uniform "
                  f"factors):\n\n| quantity | range |\n|---|---|\n{ranges}\n")
-    sections = _docstring_sections(TeleopEnv, reward_table(TELEOP_REWARD_TABLE,
+    sections = _docstring_sections(TeleopEnv, reward_table(TELEOP_REWARD_TABLES[spec.version],
                                                            TeleopRewardWeights))
     return (f"# {env_id}\n\n{TELEOP_PURPOSE[env_id]} The scenario: {scenario.description}."
             f"\n\n{table}{extra}\n\n{_options_section(env_id)}\n\n"

@@ -26,6 +26,9 @@ TELEOP_IDS = tuple(haptic_gym.TELEOP_ENV_IDS)
 def test_gymnasium_checker_passes_with_warnings_as_errors(env_id: str) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium warns at make that a newer version of a frozen -v0 id exists: true, and
+        # not the checkers' business (the -v0 ids are kept on purpose).
+        warnings.filterwarnings("ignore", r".*is out of date", DeprecationWarning)
         gym_check_env(gym.make(env_id).unwrapped)
 
 
@@ -35,6 +38,9 @@ def test_sb3_checker_passes(env_id: str) -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # Gymnasium warns at make that a newer version of a frozen -v0 id exists: true, and
+        # not the checkers' business (the -v0 ids are kept on purpose).
+        warnings.filterwarnings("ignore", r".*is out of date", DeprecationWarning)
         sb3_check_env(gym.make(env_id).unwrapped, warn=True)
 
 

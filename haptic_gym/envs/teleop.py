@@ -58,12 +58,12 @@ class TeleopEnv(TaskEnv):
     delay (a deployable dissipator at the slave would see the master's values delayed).
 
     ## Rewards
-    Minus the weighted sum (:class:`haptic_gym.tasks.teleop.task.TeleopRewardWeights`) of the terms
-    of
-    :data:`haptic_gym.tasks.teleop.task.TELEOP_REWARD_TABLE`, each summed over the step's servo
-    samples;
-    an unstable end pays once ``termination`` times the full-scale cost for every sample it
-    cut short.
+    Minus the weighted sum (:class:`haptic_gym.tasks.teleop.task.TeleopRewardWeights`) of the
+    terms of the id's version's table (``-v1``: each term saturated at its full scale,
+    :data:`~haptic_gym.tasks.teleop.task.TELEOP_REWARD_TABLE_V1`; ``-v0``:
+    :data:`haptic_gym.tasks.teleop.task.TELEOP_REWARD_TABLE`), each summed over the step's servo
+    samples; an unstable end pays once ``termination`` times the full-scale cost for every
+    sample it cut short (and, on ``-v1``, one more).
 
     ## Starting State
     Master, hand and slave at rest 2 cm above the remote wall's surface, the energies zero.
@@ -87,6 +87,10 @@ class TeleopEnv(TaskEnv):
     ## Version History
     * v0: initial release; the vector env's default autoreset made ``NEXT_STEP``
       (Gymnasium's) later, every episode as it was.
+    * v1: the same episodes; each cost term saturated at its full scale per servo sample
+      (:data:`haptic_gym.tasks.teleop.task.TELEOP_REWARD_TABLE_V1`) and an unstable end paying
+      one sample more than it cut short, so a sample costs at most the per-step bound and
+      ending early never pays.
 
     Raises:
         ValueError: on an unknown or out-of-range argument, a ``render_mode``, or a NaN or
