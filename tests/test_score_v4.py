@@ -51,6 +51,8 @@ def test_no_single_episode_decides_a_shipped_score() -> None:
     return)."""
     protocol = get_protocol("v4")
     references = json.loads(references_path("v4").read_text())["references"]
+    worst = {env_id: worst_returns(env_id, protocol.seeds(env_id))
+             for env_id in protocol.aggregate_ids}
     for card in _cards():
         scenarios = {}
         for env_id in protocol.aggregate_ids:
@@ -59,8 +61,6 @@ def test_no_single_episode_decides_a_shipped_score() -> None:
                 np.array([mine]),
                 [r["return"] for r in references["random"][env_id]],
                 [r["return"] for r in references["tuned-constant"][env_id]])
-        worst = {env_id: worst_returns(env_id, protocol.seeds(env_id))
-                 for env_id in protocol.aggregate_ids}
         moved = single_episode_influence(scenarios, worst)
         assert moved < SINGLE_EPISODE_LIMIT, (card["controller"]["name"], moved)
         assert moved == pytest.approx(card["single_episode_influence"], rel=1e-9, abs=1e-12)

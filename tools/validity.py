@@ -69,7 +69,11 @@ def _play(env_id: str, pc: str, seeds: Sequence[int]) -> list[dict]:
         _, reward, terminated, truncated, _ = venv.step(low)
         for row in np.nonzero(active)[0]:
             rewards[row].append(float(reward[row]))
-        active &= ~(terminated | truncated)
+        finished = terminated | truncated
+        active &= ~finished
+        if active.any() and finished.any():
+            # A row that ended plays on from a new episode (never counted) until all have.
+            venv.reset(options={"reset_mask": finished})
     venv.close()
     out = []
     for record, row_rewards, row_ticks in zip(records, rewards, ticks, strict=True):
