@@ -318,10 +318,17 @@ def method_leaderboard(cards: Sequence[dict[str, Any]],
         runs.setdefault(method, []).append(returns)
         kinds.setdefault(method, card["controller"]["kind"])
 
+    # The cards hold their returns to CARD_DIGITS digits: the references are compared at the
+    # same precision, so that a controller equal to a reference ties with it episode by
+    # episode (at full precision the rounding alone would decide the pairs).
+    lower_returns = {e: np.array(portable([float(v) for v in references[lower_name][e]]))
+                     for e in protocol["env_ids"]}
+    upper_returns = {e: np.array(portable([float(v) for v in references[upper_name][e]]))
+                     for e in protocol["env_ids"]}
+
     def entries(method: str, ids: Sequence[str]) -> dict[str, ScenarioReturns]:
-        return {e: ScenarioReturns(np.array([r[e] for r in runs[method]]),
-                                   np.asarray(references[lower_name][e]),
-                                   np.asarray(references[upper_name][e])) for e in ids}
+        return {e: ScenarioReturns(np.array([r[e] for r in runs[method]]), lower_returns[e],
+                                   upper_returns[e]) for e in ids}
 
     estimates = {m: aggregate_estimates(entries(m, aggregated), reps) for m in runs}
     ranks = rank_intervals({m: entries(m, aggregated) for m in runs}, reps)

@@ -550,10 +550,15 @@ def _method_board(cards: Sequence[dict[str, Any]], protocol: TeleopProtocol) -> 
         runs.setdefault(method, []).append(returns)
         kinds.setdefault(method, card["controller"]["kind"])
 
+    def written(value: float) -> float:
+        # A card's returns are written to 12 digits: the references at the same precision, so
+        # that a controller equal to a reference ties with it episode by episode.
+        return float(f"{float(value):.12g}")
+
     def entries(method: str) -> dict[str, ScenarioReturns]:
-        return {e: ScenarioReturns(np.array([r[e] for r in runs[method]]),
-                                   [x["return"] for x in refs["random"][e]],
-                                   [x["return"] for x in refs["tuned-constant"][e]])
+        return {e: ScenarioReturns(np.array([[written(v) for v in r[e]] for r in runs[method]]),
+                                   [written(x["return"]) for x in refs["random"][e]],
+                                   [written(x["return"]) for x in refs["tuned-constant"][e]])
                 for e in ids}
 
     reps = protocol.bootstrap_reps
