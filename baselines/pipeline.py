@@ -170,7 +170,7 @@ def steps() -> tuple[Step, ...]:
         Step("cards", ("tools.cards", "--readme", "README.md"),
              ("leaderboard-top", "leaderboard"),
              ("LEADERBOARD.md", "baselines/results/cards-v4/*/card.json",
-              "baselines/results/cards-v4/*/card.md"),
+              "baselines/results/cards-v4/*/card.md", "baselines/results/figures/profiles_v4.png"),
              inputs=(*_CARDS_AND_AGENTS, "baselines/results/cards-v4/submitted/*/card.json",
                      "haptic_gym/references/references-v4.json"),
              cost="a few minutes"),

@@ -6,7 +6,8 @@
 Under the current protocol (v4) the cards go to ``baselines/results/cards-v4`` and the board
 to ``LEADERBOARD.md``; under v2, kept scoreable and frozen, to ``baselines/results/cards`` and
 ``LEADERBOARD-v2.md``. Under v4 the board lists methods, a learned method's row its training
-seeds (:func:`haptic_gym.score.board`).
+seeds (:func:`haptic_gym.score.board`), and the performance profiles are drawn
+(``baselines/results/figures/profiles_v4.png``, :func:`profiles_figure`).
 
 Every registered PC law itself (``baseline:LAW``: the env's compiled plug, no damping added),
 the damping form of each law a damping action can express (``damping-form:LAW``, kind
@@ -48,6 +49,8 @@ from haptic_gym.score import (
 from haptic_gym.sim.laws import pc_names
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The v4 performance profiles (:func:`profiles_figure`).
+PROFILES_FIGURE = ROOT / "baselines" / "results" / "figures" / "profiles_v4.png"
 #: How many of the leaderboard's lines the README shows.
 TOP_LINES = 8
 
@@ -78,6 +81,70 @@ def shipped_contestants() -> list:
     contestants += [resolve(f"agents/runs/{run.name}", name=run.name)
                     for run in sorted((ROOT / "agents" / "runs").iterdir()) if run.is_dir()]
     return contestants
+
+
+#: The methods the v4 performance profiles draw (the laws of the paper, the classical and the
+#: learned ones, the references); every method is on the board.
+PROFILE_METHODS = ("none", "zero", "model-free", "model", "identify-then-damp", "ppo", "sac",
+                   "tuned-constant", "random")
+
+
+def profiles_figure(cards: Sequence[dict], path: Path) -> Path:
+    """Performance profiles of protocol v4 (Agarwal et al. 2021): per method, the fraction of
+    its held-out episodes (pooled over its runs and the aggregated scenarios) whose normalised
+    return, ``100 (R - IQM(R_random)) / (IQM(R_tuned) - IQM(R_random))`` per scenario, exceeds
+    ``tau``; rliable's profile of the (runs, episodes) matrix, its band a bootstrap over runs
+    (none for a one-run method)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from rliable import library as rly
+    from rliable import plot_utils
+
+    from haptic_gym.evaluation.statistics import seeded_bootstrap, trimmed_mean
+    from haptic_gym.score import get_protocol
+    from haptic_gym.score.card import method_of
+    from haptic_gym.score.running import load_references
+
+    protocol = get_protocol("v4")
+    references = load_references(protocol)
+    low = {e: trimmed_mean(np.array([r["return"] for r in references["random"][e]]))
+           for e in protocol.aggregate_ids}
+    high = {e: trimmed_mean(np.array([r["return"] for r in references["tuned-constant"][e]]))
+            for e in protocol.aggregate_ids}
+    runs: dict[str, list[np.ndarray]] = {}
+    for card in sorted(cards, key=lambda c: c["controller"]["name"]):
+        method = method_of(card)
+        if method not in PROFILE_METHODS or card["controller"]["name"] == "reference":
+            continue
+        row = [100 * (e["return"] - low[e["env_id"]]) / (high[e["env_id"]] - low[e["env_id"]])
+               for e in card["episodes"] if e["env_id"] in protocol.aggregate_ids]
+        runs.setdefault(method, []).append(np.array(row))
+    scores = {m: np.stack(rows) for m, rows in runs.items()}
+    palette = plt.get_cmap("tab10")
+    colours = {m: palette(i % 10) for i, m in enumerate(scores)}
+    # The whole range, and the last points below the tuned constant, where the rows crowd.
+    ranges = ((np.linspace(-100.0, 110.0, 106), "all episodes"),
+              (np.linspace(90.0, 100.5, 106), "near the tuned constant"))
+    fig, axes = plt.subplots(1, 2, figsize=(11.0, 4.2))
+    for ax, (taus, title) in zip(axes, ranges, strict=True):
+        with seeded_bootstrap():
+            profiles, cis = rly.create_performance_profile(scores, taus, reps=500)
+        plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis,
+                                             ax=ax, colors=colours,
+                                             xlabel="normalised return τ",
+                                             ylabel="fraction of episodes > τ",
+                                             labelsize="small", ticklabelsize="small")
+        ax.set_title(f"Protocol v4, the aggregated ids' held-out episodes: {title}",
+                     fontsize="small")
+    axes[0].legend(fontsize="x-small", loc="lower left")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -142,6 +209,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         replace_block(readme, "leaderboard-top", board(ranked, top=TOP_LINES) + (
             f"\n\nThe whole list: `LEADERBOARD.md` and the docs' learning page; each card is "
             f"`{folder}/NAME/card.md`."))
+    if protocol == "v4":
+        profiles_figure([c for c in ranked if c["protocol"]["name"] == "v4"], PROFILES_FIGURE)
     print(table)
     done = "ranked" if args.rank_only else "scored and ranked"
     print(f"{len(cards)} cards {done} in {time.perf_counter() - started:.0f} s", file=sys.stderr)
