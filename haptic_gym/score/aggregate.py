@@ -38,8 +38,9 @@ import numpy as np
 
 from haptic_gym.evaluation.statistics import trimmed_mean
 
-__all__ = ["AGGREGATE_SEED", "ScenarioReturns", "aggregate_estimates", "rank_intervals",
-           "run_scores", "single_episode_influence", "trimmed_mean"]
+__all__ = ["AGGREGATE_SEED", "ScenarioReturns", "aggregate_estimates", "aggregated",
+           "check_protocol_options", "rank_intervals", "run_scores", "single_episode_influence",
+           "trimmed_mean"]
 
 #: The bootstrap's seed (every interval is reproducible).
 AGGREGATE_SEED = 0
@@ -70,6 +71,28 @@ class ScenarioReturns:
             object.__setattr__(self, name, values)
         if not np.isfinite(runs).all():
             raise ValueError("a return is not finite")
+
+
+def check_protocol_options(name: str, env_ids: Sequence[str], statistic: str,
+                           beside: Sequence[str]) -> None:
+    """The checks every task's protocol applies to its statistic and its ids beside the
+    aggregate.
+
+    Raises:
+        ValueError: on a statistic other than ``"mean"`` or ``"iqm"``, or ids beside the
+            aggregate that are not some (not all) of the protocol's.
+    """
+    if statistic not in ("mean", "iqm"):
+        raise ValueError(f"protocol {name!r}: statistic must be 'mean' or 'iqm', "
+                         f"got {statistic!r}")
+    if not set(beside) < set(env_ids):
+        raise ValueError(f"protocol {name!r}: the ids beside the aggregate must be some of its "
+                         f"ids, not all")
+
+
+def aggregated(env_ids: Sequence[str], beside: Sequence[str]) -> tuple[str, ...]:
+    """The ids an aggregate is over: ``env_ids`` but those ``beside`` it, in order."""
+    return tuple(env_id for env_id in env_ids if env_id not in beside)
 
 
 def _scores(runs: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ from haptic_gym.evaluation.episodes import (
     episode_seeds,
 )
 from haptic_gym.evaluation.statistics import METRICS
+from haptic_gym.score.aggregate import aggregated, check_protocol_options
 
 #: The current protocol's name.
 PROTOCOL = "v4"
@@ -78,17 +79,12 @@ class ScoreProtocol:
         if not self.env_ids or self.episodes < 1 or self.tuning_episodes < 1:
             raise ValueError(f"protocol {self.name!r} needs env ids, episodes and tuning "
                              f"episodes")
-        if self.statistic not in ("mean", "iqm"):
-            raise ValueError(f"protocol {self.name!r}: statistic must be 'mean' or 'iqm', "
-                             f"got {self.statistic!r}")
-        if not set(self.beside) < set(self.env_ids):
-            raise ValueError(f"protocol {self.name!r}: the ids beside the aggregate must be "
-                             f"some of its ids, not all")
+        check_protocol_options(self.name, self.env_ids, self.statistic, self.beside)
 
     @property
     def aggregate_ids(self) -> tuple[str, ...]:
         """The ids the aggregate is over (all but :attr:`beside`)."""
-        return tuple(env_id for env_id in self.env_ids if env_id not in self.beside)
+        return aggregated(self.env_ids, self.beside)
 
     def seeds(self, env_id: str) -> list[int]:
         """The held-out seeds ``env_id`` is scored on."""

@@ -33,6 +33,7 @@ import haptic_gym
 from haptic_gym.controllers.policies import CONSTANT_GRID, ConstantPolicy, RandomPolicy
 from haptic_gym.envs.teleop import TeleopVectorEnv
 from haptic_gym.evaluation.statistics import bootstrap_interval, iqm, stratified_mean_interval
+from haptic_gym.score.aggregate import aggregated, check_protocol_options
 from haptic_gym.score.scoring import Scoring
 from haptic_gym.sim.teleop import STABILISERS
 from haptic_gym.tasks.teleop.core import TeleopCore
@@ -83,17 +84,12 @@ class TeleopProtocol:
         for env_id in self.env_ids:
             if env_id not in haptic_gym.TELEOP_ENV_IDS:
                 raise ValueError(f"protocol {self.name!r}: unknown teleoperation id {env_id!r}")
-        if self.statistic not in ("mean", "iqm"):
-            raise ValueError(f"protocol {self.name!r}: statistic must be 'mean' or 'iqm', "
-                             f"got {self.statistic!r}")
-        if not set(self.beside) < set(self.env_ids):
-            raise ValueError(f"protocol {self.name!r}: the ids beside the aggregate must be "
-                             f"some of its ids, not all")
+        check_protocol_options(self.name, self.env_ids, self.statistic, self.beside)
 
     @property
     def aggregate_ids(self) -> tuple[str, ...]:
         """The ids the aggregate is over (all but :attr:`beside`)."""
-        return tuple(env_id for env_id in self.env_ids if env_id not in self.beside)
+        return aggregated(self.env_ids, self.beside)
 
     def seeds(self, env_id: str) -> list[int]:
         """The held-out seeds ``env_id`` is scored on (one for an id that draws nothing)."""
@@ -104,10 +100,10 @@ class TeleopProtocol:
         """The protocol as the card records it."""
         out = asdict(self)
         out["env_ids"] = list(self.env_ids)
+        out["references"] = {"lower": "random", "upper": "tuned-constant",
+                             "also": "hindsight-constant",
+                             "all": "no stabiliser, position-force"}
         if self.statistic == "iqm":
-            out["references"] = {"lower": "random", "upper": "tuned-constant",
-                                 "also": "hindsight-constant",
-                                 "all": "no stabiliser, position-force"}
             out["statistics"] = ("per run and id 100 (IQM(R) - IQM(R_random)) / (IQM(R_tuned) - "
                                  "IQM(R_random)), the constant tuned on validation by the IQM; "
                                  "the aggregate over runs x ids: IQM, optimality gap, "
@@ -117,9 +113,6 @@ class TeleopProtocol:
             out["beside"] = list(self.beside)
             return out
         del out["statistic"], out["beside"]  # v3's record as it was before the options
-        out["references"] = {"lower": "random", "upper": "tuned-constant",
-                             "also": "hindsight-constant",
-                             "all": "no stabiliser, position-force"}
         out["statistics"] = ("mean and IQM of the return and IQM of each physical metric, with "
                              "95% percentile-bootstrap intervals resampling episodes; normalised "
                              "100 (R - R_random) / (R_tuned - R_random) of the mean return, "
@@ -319,6 +312,29 @@ def references(protocol: TeleopProtocol) -> dict[str, dict[str, list[dict]]]:
     return _REFERENCES[protocol.name]
 
 
+def _id_entry(mine: list[dict], refs: dict[str, dict[str, list[dict]]], env_id: str,
+              reps: int, scores: dict[str, Any]) -> dict[str, Any]:
+    """One id's entry of a card: its episodes and seeds, the protocol's ``scores`` (the
+    normalised score and what goes with it), then the returns, the metrics' IQMs, the settled
+    and ran-away fractions and the references, in the order v3's cards hold them."""
+    returns = np.array([e["return"] for e in mine])
+    return {
+        "episodes": len(mine), "seeds": [e["seed"] for e in mine], **scores,
+        "mean_return": bootstrap_interval(returns, np.mean, reps),
+        "iqm_return": bootstrap_interval(returns, _iqm, reps),
+        "iqm": {m: bootstrap_interval(np.array([e[m] for e in mine]), _iqm, reps)
+                for m in METRICS},
+        "settled": float(np.mean([e["contact_oscillation"] <= SETTLED_OSCILLATION
+                                  for e in mine])),
+        "ran_away": float(np.mean([e["unstable"] for e in mine])),
+        "references": {name: float(np.mean([e["return"] for e in table[env_id]]))
+                       for name, table in refs.items()},
+        "references_iqm": {name: _iqm(np.array([e["return"] for e in table[env_id]]))
+                           for name, table in refs.items()},
+        "tuned_action": refs["tuned-constant"][env_id][0]["action"],
+    }
+
+
 def score_teleop(contestant: TeleopContestant | str,
                  protocol: TeleopProtocol | str = "v3") -> dict[str, Any]:
     """The card of ``contestant`` under a teleoperation protocol.
@@ -350,22 +366,8 @@ def score_teleop(contestant: TeleopContestant | str,
                              f"random ({lower:.6g}); no scale")
         normalised = 100.0 * (returns - lower) / (upper - lower)
         samples.append(normalised)
-        entry = {
-            "episodes": len(mine), "seeds": [e["seed"] for e in mine],
-            "normalized_score": bootstrap_interval(normalised, np.mean, reps),
-            "mean_return": bootstrap_interval(returns, np.mean, reps),
-            "iqm_return": bootstrap_interval(returns, _iqm, reps),
-            "iqm": {m: bootstrap_interval(np.array([e[m] for e in mine]), _iqm, reps)
-                    for m in METRICS},
-            "settled": float(np.mean([e["contact_oscillation"] <= SETTLED_OSCILLATION
-                                      for e in mine])),
-            "ran_away": float(np.mean([e["unstable"] for e in mine])),
-            "references": {name: float(np.mean([e["return"] for e in table[env_id]]))
-                           for name, table in refs.items()},
-            "references_iqm": {name: _iqm(np.array([e["return"] for e in table[env_id]]))
-                               for name, table in refs.items()},
-            "tuned_action": refs["tuned-constant"][env_id][0]["action"],
-        }
+        entry = _id_entry(mine, refs, env_id, reps, {
+            "normalized_score": bootstrap_interval(normalised, np.mean, reps)})
         points.append(entry["normalized_score"][0])
         ids[env_id] = entry
         episodes += [{"env_id": env_id, **e} for e in mine]
@@ -418,24 +420,10 @@ def _score_iqm(contestant: TeleopContestant, protocol: TeleopProtocol,
         one = aggregate_estimates({env_id: entry}, reps)
         if env_id not in protocol.beside:
             inputs[env_id] = entry
-        ids[env_id] = {
-            "episodes": len(mine), "seeds": [e["seed"] for e in mine],
+        ids[env_id] = _id_entry(mine, refs, env_id, reps, {
             "in_aggregate": env_id not in protocol.beside,
             "normalized_score": one["iqm"],
-            "probability_of_improvement": one["probability_of_improvement"],
-            "mean_return": bootstrap_interval(returns, np.mean, reps),
-            "iqm_return": bootstrap_interval(returns, _iqm, reps),
-            "iqm": {m: bootstrap_interval(np.array([e[m] for e in mine]), _iqm, reps)
-                    for m in METRICS},
-            "settled": float(np.mean([e["contact_oscillation"] <= SETTLED_OSCILLATION
-                                      for e in mine])),
-            "ran_away": float(np.mean([e["unstable"] for e in mine])),
-            "references": {name: float(np.mean([e["return"] for e in table[env_id]]))
-                           for name, table in refs.items()},
-            "references_iqm": {name: _iqm(np.array([e["return"] for e in table[env_id]]))
-                               for name, table in refs.items()},
-            "tuned_action": refs["tuned-constant"][env_id][0]["action"],
-        }
+            "probability_of_improvement": one["probability_of_improvement"]})
         episodes += [{"env_id": env_id, **e} for e in mine]
     estimates = aggregate_estimates(inputs, reps)
     worst = {env_id: worst_teleop_returns(env_id, ids[env_id]["seeds"], protocol)
