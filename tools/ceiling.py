@@ -1,0 +1,291 @@
+"""Protocol v4's ceiling: the hindsight planner over every shipped row, and the headroom read
+from it.
+
+    python -m tools.ceiling [--protocol v4] [--readme README.md]
+                            [--out haptic_gym/references/ceiling-v4.json] [--iterations 16 ...]
+
+Per id of the protocol and per held-out episode (:mod:`haptic_gym.ceiling`): every shipped row
+of the protocol's board (``tools.cards.shipped_contestants``) is played again with its actions
+recorded at every servo tick, its return checked against its card's; the hindsight constant
+(the best constant of the grid on the episode) is added; the best of them is refined by
+CMA-ES. The record keeps each episode's ceiling, where it started from, and the best after half
+the iterations, so that the move of the mean and the IQM when the budget doubles is shown.
+
+Then the headroom, read on the aggregated ids and per band of the hand's mass on Randomized:
+the tuned constant, the hindsight constant and the ceiling (mean and IQM of the return), and
+the share of the gap from the tuned constant to the ceiling that choosing the constant per
+episode closes (the rest needs more than one constant: a schedule, or a law's own PC).
+
+The ``ceiling-v4`` block of the docs' validity page is regenerated from the record.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Bands of log hand mass the randomised id's headroom is split into.
+MASS_BANDS = 4
+#: The randomised id's name, whatever the protocol's version of it.
+RANDOMIZED = "Randomized"
+
+
+def ceiling_file(protocol_name: str) -> Path:
+    """The shipped ceiling of a protocol from v4 on (v2's is :mod:`haptic_gym.headroom`'s)."""
+    return ROOT / "haptic_gym" / "references" / f"ceiling-{protocol_name}.json"
+
+
+class _RowConstants:
+    """Each row's own constant action (the hindsight constant of its episode), every step."""
+
+    batch_invariant = True
+
+    def __init__(self, actions: np.ndarray) -> None:
+        self.actions = np.asarray(actions, dtype=np.float32)[:, None]
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        return self.actions, state
+
+
+def card_returns(protocol_name: str) -> dict[str, dict[str, dict[int, float]]]:
+    """Every shipped card's held-out returns: ``{row: {env_id: {seed: return}}}``."""
+    from tools.cards import cards_folder
+
+    out: dict[str, dict[str, dict[int, float]]] = {}
+    for path in sorted(cards_folder(protocol_name).glob("*/card.json")):
+        card = json.loads(path.read_text())
+        if card.get("protocol", {}).get("name") != protocol_name:
+            continue
+        rows = out.setdefault(card["controller"]["name"], {})
+        for episode in card["episodes"]:
+            rows.setdefault(episode["env_id"], {})[int(episode["seed"])] = float(
+                episode["return"])
+    return out
+
+
+def _iqm(values: Sequence[float]) -> float:
+    from haptic_gym.evaluation.statistics import trimmed_mean
+
+    return float(trimmed_mean(np.asarray(values, dtype=np.float64)))
+
+
+def compute(protocol_name: str, settings: Any, show_progress: bool = True) -> dict[str, Any]:
+    """The ceiling record of ``protocol_name`` (module docstring)."""
+    import haptic_gym
+    from haptic_gym.ceiling import WarmStart, plan_episodes, played_traces
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.envs.haptic_env import HapticEnv
+    from haptic_gym.evaluation.episodes import constant_returns, env_kwargs_for
+    from haptic_gym.score.protocol import episodes_fingerprint, get_protocol
+    from tools.cards import shipped_contestants
+
+    protocol = get_protocol(protocol_name)
+    cards = card_returns(protocol_name)
+    contestants = shipped_contestants()
+    missing = [c.name for c in contestants if c.name not in cards]
+    if missing:
+        raise ValueError(f"no shipped {protocol_name} card for {', '.join(missing)}: "
+                         f"python -m tools.cards first")
+    started = time.perf_counter()
+    episodes: dict[str, list[dict[str, Any]]] = {}
+    for env_id in protocol.env_ids:
+        seeds = protocol.seeds(env_id)
+        env_kwargs = env_kwargs_for(env_id, protocol.split)
+        warm = []
+        for contestant in contestants:
+            played = played_traces(
+                env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
+                lambda venv, c=contestant, i=env_id: c.make_policy(venv, i, protocol), seeds)
+            shipped = np.array([cards[contestant.name][env_id][s] for s in seeds])
+            # The card holds 12 significant digits; the play must be the card's episodes.
+            if not np.allclose(played.returns, shipped, rtol=1e-10, atol=0.0):
+                j = int(np.argmax(np.abs(played.returns - shipped)))
+                raise ValueError(f"{contestant.name} on {env_id} seed {seeds[j]}: played "
+                                 f"{played.returns[j]!r}, its card says {shipped[j]!r}")
+            warm.append(WarmStart(contestant.name, contestant.env_kwargs.get("pc", "none"),
+                                  played.actions, played.returns))
+        fast = {**env_kwargs, "action_repeat": 10}
+        best_constant = np.asarray(CONSTANT_GRID)[
+            constant_returns(fast, CONSTANT_GRID, seeds).argmax(axis=0)]
+        played = played_traces(fast, lambda venv, a=best_constant: _RowConstants(a), seeds)
+        warm.append(WarmStart("hindsight-constant", "none", played.actions, played.returns))
+        planned = plan_episodes(env_kwargs, seeds, warm, settings)
+        for entry, action, constant_return in zip(planned, best_constant, played.returns,
+                                                  strict=True):
+            entry["hindsight_action"] = float(action)
+            entry["hindsight_return"] = float(constant_return)
+        episodes[env_id] = planned
+        if show_progress:
+            print(f"{env_id}: {len(seeds)} episodes, {sum(e['improved'] for e in planned)} "
+                  f"improved on their best row ({time.perf_counter() - started:.0f} s)",
+                  file=sys.stderr)
+    randomized = next(i for i in protocol.env_ids if RANDOMIZED in i)
+    env = HapticEnv(**env_kwargs_for(randomized, protocol.split))
+    hands = {}
+    for seed in protocol.seeds(randomized):
+        env.reset(seed=seed)
+        hands[str(seed)] = {"mass": env.scenario.hand.mass,
+                            "stiffness": env.scenario.hand.stiffness,
+                            "damping": env.scenario.hand.damping}
+    env.close()
+    return {"protocol": protocol.name, "episodes_fingerprint": episodes_fingerprint(protocol),
+            "package_version": haptic_gym.__version__, "settings": asdict(settings),
+            "rows": [c.name for c in contestants], "grid": [float(a) for a in CONSTANT_GRID],
+            "seconds": round(time.perf_counter() - started, 1),
+            "command": f"python -m tools.ceiling --protocol {protocol.name}",
+            "episodes": episodes, "hands": hands}
+
+
+def headroom(record: dict[str, Any]) -> dict[str, Any]:
+    """The headroom read from a ceiling record and the protocol's shipped tuned constant:
+    per id (and per mass band on Randomized), mean and IQM of the tuned constant, the
+    hindsight constant and the ceiling, the budget-doubling move, and the share of the gap
+    from the tuned constant to the ceiling that the hindsight constant closes."""
+    from haptic_gym.score.protocol import get_protocol
+    from haptic_gym.score.running import load_references
+
+    protocol = get_protocol(record["protocol"])
+    references = load_references(protocol)
+    if references is None:
+        raise ValueError(f"protocol {protocol.name} ships no references")
+    tuned = {env_id: {int(r["seed"]): float(r["return"]) for r in rows}
+             for env_id, rows in references[protocol.upper_reference].items()}
+
+    def summary(entries: list[dict[str, Any]], env_id: str) -> dict[str, Any]:
+        columns = {"tuned": [tuned[env_id][e["seed"]] for e in entries],
+                   "hindsight": [e["hindsight_return"] for e in entries],
+                   "ceiling": [e["return"] for e in entries],
+                   "ceiling_half_budget": [e["return_half_budget"] for e in entries]}
+        out: dict[str, Any] = {"episodes": len(entries)}
+        for stat, f in (("mean", lambda v: float(np.mean(v))), ("iqm", _iqm)):
+            values = {name: f(v) for name, v in columns.items()}
+            out[stat] = values
+            gap = values["ceiling"] - values["tuned"]
+            # No share of a gap that is rounding: the ceiling at the tuned constant.
+            tiny = 1e-9 * max(1.0, abs(values["tuned"]))
+            out[f"{stat}_constant_share"] = (None if gap <= tiny else
+                                             (values["hindsight"] - values["tuned"]) / gap)
+            out[f"{stat}_doubling_move"] = (
+                abs(values["ceiling"] - values["ceiling_half_budget"])
+                / max(abs(values["ceiling"]), 1e-12))
+        return out
+
+    by_id = {env_id: summary(entries, env_id) for env_id, entries in record["episodes"].items()}
+    randomized = next(i for i in record["episodes"] if RANDOMIZED in i)
+    entries = record["episodes"][randomized]
+    mass = np.log(np.array([record["hands"][str(e["seed"])]["mass"] for e in entries]))
+    edges = np.quantile(mass, np.linspace(0.0, 1.0, MASS_BANDS + 1))
+    band = np.clip(np.searchsorted(edges, mass, side="right") - 1, 0, MASS_BANDS - 1)
+    bands = []
+    for b in range(MASS_BANDS):
+        mine = [e for e, k in zip(entries, band, strict=True) if k == b]
+        bands.append({"mass_kg": [float(np.exp(edges[b])), float(np.exp(edges[b + 1]))],
+                      **summary(mine, randomized)})
+    beside = set(getattr(protocol, "beside", ()) or ())
+    origins: dict[str, int] = {}
+    for entries in record["episodes"].values():
+        for e in entries:
+            origins[e["origin"]] = origins.get(e["origin"], 0) + 1
+    return {"by_id": by_id, "randomized_bands": bands, "beside": sorted(beside),
+            "origins": dict(sorted(origins.items())),
+            "improved": {env_id: sum(e["improved"] for e in entries)
+                         for env_id, entries in record["episodes"].items()}}
+
+
+def _share(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.0f}%"
+
+
+def block(record: dict[str, Any]) -> str:
+    """The ``ceiling-v4`` block: the ceiling's construction, its cost, the doubling move and
+    the headroom read from it."""
+    read = headroom(record)
+    s = record["settings"]
+    lines = [f"Regenerated by `{record['command']} --readme README.md` "
+             f"(`haptic_gym/references/ceiling-{record['protocol']}.json`, "
+             f"{record['seconds']:.0f} s on this machine; the reference step `ceiling-"
+             f"{record['protocol']}`). Per held-out episode: the best of every shipped row "
+             f"({len(record['rows'])} rows) and the hindsight constant, refined by CMA-ES "
+             f"over {s['segments']} offsets ({s['population']} candidates x "
+             f"{s['iterations']} iterations).", "",
+             "| id | episodes | refined above their best row | tuned constant (mean / IQM) "
+             "| hindsight constant | ceiling | doubling move (mean / IQM) "
+             "| gap closed by one constant per episode (mean / IQM) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for env_id, v in read["by_id"].items():
+        label = env_id.split("/")[-1] + (" (beside)" if env_id in read["beside"] else "")
+        lines.append(
+            f"| {label} | {v['episodes']} | {read['improved'][env_id]} "
+            f"| {v['mean']['tuned']:.4g} / {v['iqm']['tuned']:.4g} "
+            f"| {v['mean']['hindsight']:.4g} / {v['iqm']['hindsight']:.4g} "
+            f"| {v['mean']['ceiling']:.4g} / {v['iqm']['ceiling']:.4g} "
+            f"| {100 * v['mean_doubling_move']:.2f}% / {100 * v['iqm_doubling_move']:.2f}% "
+            f"| {_share(v['mean_constant_share'])} / {_share(v['iqm_constant_share'])} |")
+    lines += ["", "On Randomized, per band of the hand's mass (quartiles of the test hands):", "",
+              "| hand mass [kg] | episodes | tuned constant (mean / IQM) | hindsight constant "
+              "| ceiling | gap closed by one constant per episode (mean / IQM) |",
+              "|---|---|---|---|---|---|"]
+    for v in read["randomized_bands"]:
+        lo, hi = v["mass_kg"]
+        lines.append(
+            f"| {lo:.3g} - {hi:.3g} | {v['episodes']} "
+            f"| {v['mean']['tuned']:.4g} / {v['iqm']['tuned']:.4g} "
+            f"| {v['mean']['hindsight']:.4g} / {v['iqm']['hindsight']:.4g} "
+            f"| {v['mean']['ceiling']:.4g} / {v['iqm']['ceiling']:.4g} "
+            f"| {_share(v['mean_constant_share'])} / {_share(v['iqm_constant_share'])} |")
+    origins = ", ".join(f"`{name}` {count}" for name, count in
+                        sorted(read["origins"].items(), key=lambda kv: -kv[1]))
+    lines += ["", f"Where each episode's search started (its best row): {origins}."]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from haptic_gym.ceiling import CeilingSettings
+
+    parser = argparse.ArgumentParser(prog="python -m tools.ceiling", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--protocol", default="v4")
+    parser.add_argument("--out", type=Path, help="default: the protocol's shipped file")
+    parser.add_argument("--readme", type=Path, help="rewrite the ceiling block beside it")
+    parser.add_argument("--block-only", action="store_true",
+                        help="rewrite the block from the shipped record, playing nothing")
+    for name, default in asdict(CeilingSettings()).items():
+        parser.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
+    args = parser.parse_args(argv)
+    out = args.out or ceiling_file(args.protocol)
+    try:
+        if args.block_only:
+            record = json.loads(out.read_text())
+        else:
+            settings = CeilingSettings(**{k: getattr(args, k)
+                                          for k in asdict(CeilingSettings())})
+            record = compute(args.protocol, settings)
+            from haptic_gym.score.card import portable
+
+            out.write_text(json.dumps(portable(record), indent=1, sort_keys=True) + "\n")
+            record = json.loads(out.read_text())
+        text = block(record)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.readme is not None:
+        from baselines.reporting import replace_block
+
+        replace_block(args.readme.resolve(), f"ceiling-{args.protocol}", text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
