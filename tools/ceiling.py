@@ -204,7 +204,8 @@ def headroom(record: dict[str, Any]) -> dict[str, Any]:
 
 
 def _share(value: float | None) -> str:
-    return "-" if value is None else f"{100 * value:.0f}%"
+    # + 0.0 turns a rounded -0 into 0.
+    return "-" if value is None else f"{round(100 * value) + 0.0:.0f}%"
 
 
 def block(record: dict[str, Any]) -> str:
@@ -218,7 +219,10 @@ def block(record: dict[str, Any]) -> str:
              f"{record['protocol']}`). Per held-out episode: the best of every shipped row "
              f"({len(record['rows'])} rows) and the hindsight constant, refined by CMA-ES "
              f"over {s['segments']} offsets ({s['population']} candidates x "
-             f"{s['iterations']} iterations).", "",
+             f"{s['iterations']} iterations). Every row's actions were recorded as it played "
+             f"and replayed tick by tick to its own return before the search; the doubling "
+             f"move compares the best after {s['iterations'] // 2} iterations with the best "
+             f"after {s['iterations']}.", "",
              "| id | episodes | refined above their best row | tuned constant (mean / IQM) "
              "| hindsight constant | ceiling | doubling move (mean / IQM) "
              "| gap closed by one constant per episode (mean / IQM) |",

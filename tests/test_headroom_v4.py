@@ -1,0 +1,53 @@
+"""Protocol v4's headroom record: the room on the board read from the shipped ceiling (never
+below the tuned constant's 100), every row of the Randomized split on the same episodes, and
+the block naming each of them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from haptic_gym.score import PROTOCOLS
+from tools import headroom_v4
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "baselines/results/headroom_v4.json"
+
+
+def test_the_ceiling_and_the_hindsight_constant_score_at_least_the_tuned_constant() -> None:
+    from haptic_gym.score.running import load_references
+    from tools.ceiling import ceiling_file
+
+    protocol = PROTOCOLS["v4"]
+    room = headroom_v4._room(protocol, json.loads(ceiling_file("v4").read_text()),
+                             load_references(protocol))
+    for env_id in protocol.aggregate_ids:
+        # The ceiling is a max over rows, the tuned constant among them: exactly at or above.
+        assert room["ceiling"]["scenarios"][env_id] >= 100.0
+        # The hindsight constant is the best of a grid holding the tuned constant, its sums
+        # stepped at another action repeat (their last bits only differ).
+        assert room["hindsight-constant"]["scenarios"][env_id] >= 100.0 - 1e-9
+        assert (room["ceiling"]["scenarios"][env_id]
+                >= room["hindsight-constant"]["scenarios"][env_id] - 1e-9)
+    assert room["ceiling"]["iqm"][0] >= room["hindsight-constant"]["iqm"][0] - 1e-9
+
+
+def test_the_shipped_record_holds_every_row_on_the_protocol_s_episodes() -> None:
+    record = json.loads(SHIPPED.read_text())
+    seeds = PROTOCOLS["v4"].seeds(headroom_v4.RANDOMIZED)
+    assert record["seeds"] == seeds
+    assert record["order"][0] == "tuned-constant" and record["order"][-1] == "ceiling"
+    for name in record["order"]:
+        runs = np.array(record["returns"][name])
+        assert runs.shape[1] == len(seeds)
+        expected = len(headroom_v4.METHODS.get(name, (name,)))
+        assert runs.shape[0] == expected, name
+    ceiling = np.array(record["returns"]["ceiling"])[0]
+    for name in record["order"]:
+        if record["kinds"][name].startswith("blind") or name == "tuned-constant":
+            assert (np.array(record["returns"][name]) <= ceiling).all(), name
+    text = headroom_v4.block(record)
+    for name in record["order"]:
+        assert f"`{name}`" in text
