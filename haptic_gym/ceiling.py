@@ -250,7 +250,8 @@ def plan_episodes(env_kwargs: dict[str, Any], seeds: Sequence[int],
         ``return_half_budget`` (the same after ``iterations // 2``), ``origin`` (the warm
         start refined: the best row on the episode, the hindsight constant counting as one),
         its ``plug`` and ``origin_return``, ``offsets`` (the best candidate's, all 0 when no
-        candidate beat the origin), ``improved``.
+        candidate beat the origin), ``improved``, and ``replay_error``: the largest relative
+        difference, over the warm starts, between a replay and the row's own return.
 
     Raises:
         ImportError: without ``cma`` (the ``train`` extra).
@@ -270,9 +271,12 @@ def plan_episodes(env_kwargs: dict[str, Any], seeds: Sequence[int],
             raise ValueError(f"warm start {warm.name!r} has no plan for every seed "
                              f"({len(seeds)})")
     own = np.array([w.returns for w in warm_starts], dtype=np.float64)  # (starts, seeds)
+    replay_error = np.zeros(len(seeds))
     for i, warm in enumerate(warm_starts):
         replayed = trace_returns({**env_kwargs, "pc": warm.plug}, seeds, warm.actions)
-        off = np.abs(replayed - own[i]) > replay_tolerance * np.maximum(1.0, np.abs(own[i]))
+        error = np.abs(replayed - own[i]) / np.maximum(1.0, np.abs(own[i]))
+        replay_error = np.maximum(replay_error, error)
+        off = error > replay_tolerance
         if off.any():
             j = int(np.argmax(off))
             raise ValueError(f"warm start {warm.name!r}: replaying its actions on seed "
@@ -319,7 +323,7 @@ def plan_episodes(env_kwargs: dict[str, Any], seeds: Sequence[int],
     names = [w.name for w in warm_starts]
     return [{"seed": seed, "return": float(best[j]), "return_half_budget": float(best_half[j]),
              "origin": names[first[j]], "plug": origins[j].plug,
-             "origin_return": float(origin_return[j]),
+             "origin_return": float(origin_return[j]), "replay_error": float(replay_error[j]),
              "offsets": [float(d) for d in best_offsets[j]],
              "improved": bool(best[j] > origin_return[j])}
             for j, seed in enumerate(seeds)]

@@ -68,10 +68,16 @@ def board_file(protocol: str) -> Path:
     return ROOT / ("LEADERBOARD.md" if protocol == PROTOCOL else f"LEADERBOARD-{protocol}.md")
 
 
-def shipped_contestants() -> list:
-    """What the repository ships, as contestants: the laws, the references, the agents (their
-    paths relative to the repository's root, the working directory, so that a card names the
-    same source on every clone)."""
+#: The runs trained on the ``-v1`` task (``agents/runs-v1/ALGO-seedN``, rows ``ALGO-v1-seedN``):
+#: on the boards from protocol v4 on, never on v2's, which is frozen.
+V1_RUNS = ROOT / "agents" / "runs-v1"
+
+
+def shipped_contestants(protocol: str = PROTOCOL) -> list:
+    """What the repository ships, as contestants of ``protocol``'s board: the laws, the
+    references, the agents (their paths relative to the repository's root, the working
+    directory, so that a card names the same source on every clone); from v4 on, the runs
+    trained on the ``-v1`` task too (:data:`V1_RUNS`)."""
     contestants = [resolve(f"baseline:{law}") for law in pc_names()]
     # "none" has no damping form of its own: adding no damping is the law itself.
     contestants += [resolve(f"damping-form:{law}") for law in pc_names()
@@ -80,6 +86,10 @@ def shipped_contestants() -> list:
     contestants.append(resolve("agents/reference", name="reference"))
     contestants += [resolve(f"agents/runs/{run.name}", name=run.name)
                     for run in sorted((ROOT / "agents" / "runs").iterdir()) if run.is_dir()]
+    if protocol != "v2" and V1_RUNS.is_dir():
+        contestants += [resolve(f"agents/runs-v1/{run.name}",
+                                name=run.name.replace("-seed", "-v1-seed"))
+                        for run in sorted(V1_RUNS.iterdir()) if run.is_dir()]
     return contestants
 
 
@@ -168,7 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--readme shows the current protocol's board ({PROTOCOL}), not {protocol}")
     os.chdir(ROOT)
     started = time.perf_counter()
-    contestants = shipped_contestants()
+    contestants = shipped_contestants(protocol)
     if args.rank_only:
         missing = [c.name for c in contestants if not (out / c.name / "card.json").is_file()]
         if missing:

@@ -80,56 +80,91 @@ def _iqm(values: Sequence[float]) -> float:
     return float(trimmed_mean(np.asarray(values, dtype=np.float64)))
 
 
-def compute(protocol_name: str, settings: Any, show_progress: bool = True) -> dict[str, Any]:
-    """The ceiling record of ``protocol_name`` (module docstring)."""
-    import haptic_gym
+def plan_id(protocol_name: str, env_id: str, settings: Any) -> list[dict[str, Any]]:
+    """One id's ceiling entries (module docstring): every shipped row played again with its
+    actions recorded and checked against its card, the hindsight constant, the search."""
     from haptic_gym.ceiling import WarmStart, plan_episodes, played_traces
     from haptic_gym.controllers.policies import CONSTANT_GRID
-    from haptic_gym.envs.haptic_env import HapticEnv
     from haptic_gym.evaluation.episodes import constant_returns, env_kwargs_for
+    from haptic_gym.score.protocol import get_protocol
+    from tools.cards import shipped_contestants
+
+    protocol = get_protocol(protocol_name)
+    cards = card_returns(protocol_name)
+    seeds = protocol.seeds(env_id)
+    env_kwargs = env_kwargs_for(env_id, protocol.split)
+    warm = []
+    for contestant in shipped_contestants(protocol_name):
+        played = played_traces(
+            env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
+            lambda venv, c=contestant: c.make_policy(venv, env_id, protocol), seeds)
+        shipped = np.array([cards[contestant.name][env_id][s] for s in seeds])
+        # The card holds 12 significant digits; the play must be the card's episodes.
+        if not np.allclose(played.returns, shipped, rtol=1e-10, atol=0.0):
+            j = int(np.argmax(np.abs(played.returns - shipped)))
+            raise ValueError(f"{contestant.name} on {env_id} seed {seeds[j]}: played "
+                             f"{played.returns[j]!r}, its card says {shipped[j]!r}")
+        warm.append(WarmStart(contestant.name, contestant.env_kwargs.get("pc", "none"),
+                              played.actions, played.returns))
+    fast = {**env_kwargs, "action_repeat": 10}
+    best_constant = np.asarray(CONSTANT_GRID)[
+        constant_returns(fast, CONSTANT_GRID, seeds).argmax(axis=0)]
+    played = played_traces(fast, lambda venv: _RowConstants(best_constant), seeds)
+    warm.append(WarmStart("hindsight-constant", "none", played.actions, played.returns))
+    planned = plan_episodes(env_kwargs, seeds, warm, settings)
+    for entry, action, constant_return in zip(planned, best_constant, played.returns,
+                                              strict=True):
+        entry["hindsight_action"] = float(action)
+        entry["hindsight_return"] = float(constant_return)
+    return planned
+
+
+def _plan_job(job: tuple[str, str, Any]) -> list[dict[str, Any]]:
+    return plan_id(*job)
+
+
+def compute(protocol_name: str, settings: Any, workers: int = 2,
+            show_progress: bool = True) -> dict[str, Any]:
+    """The ceiling record of ``protocol_name`` (module docstring), the ids planned on
+    ``workers`` fresh interpreters when more than one (each id's search is independent)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    import haptic_gym
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.envs.haptic_env import HapticEnv
+    from haptic_gym.evaluation.episodes import env_kwargs_for
     from haptic_gym.score.protocol import episodes_fingerprint, get_protocol
     from tools.cards import shipped_contestants
 
     protocol = get_protocol(protocol_name)
     cards = card_returns(protocol_name)
-    contestants = shipped_contestants()
+    contestants = shipped_contestants(protocol_name)
     missing = [c.name for c in contestants if c.name not in cards]
     if missing:
         raise ValueError(f"no shipped {protocol_name} card for {', '.join(missing)}: "
                          f"python -m tools.cards first")
     started = time.perf_counter()
+    jobs = [(protocol_name, env_id, settings) for env_id in protocol.env_ids]
+    if workers <= 1:
+        results = map(_plan_job, jobs)
+        pool = None
+    else:
+        # Spawned, not forked: a forked child of a process whose numba threads ran would die.
+        pool = ProcessPoolExecutor(max_workers=workers,
+                                   mp_context=multiprocessing.get_context("spawn"))
+        results = pool.map(_plan_job, jobs)
     episodes: dict[str, list[dict[str, Any]]] = {}
-    for env_id in protocol.env_ids:
-        seeds = protocol.seeds(env_id)
-        env_kwargs = env_kwargs_for(env_id, protocol.split)
-        warm = []
-        for contestant in contestants:
-            played = played_traces(
-                env_kwargs_for(env_id, protocol.split, **contestant.env_kwargs),
-                lambda venv, c=contestant, i=env_id: c.make_policy(venv, i, protocol), seeds)
-            shipped = np.array([cards[contestant.name][env_id][s] for s in seeds])
-            # The card holds 12 significant digits; the play must be the card's episodes.
-            if not np.allclose(played.returns, shipped, rtol=1e-10, atol=0.0):
-                j = int(np.argmax(np.abs(played.returns - shipped)))
-                raise ValueError(f"{contestant.name} on {env_id} seed {seeds[j]}: played "
-                                 f"{played.returns[j]!r}, its card says {shipped[j]!r}")
-            warm.append(WarmStart(contestant.name, contestant.env_kwargs.get("pc", "none"),
-                                  played.actions, played.returns))
-        fast = {**env_kwargs, "action_repeat": 10}
-        best_constant = np.asarray(CONSTANT_GRID)[
-            constant_returns(fast, CONSTANT_GRID, seeds).argmax(axis=0)]
-        played = played_traces(fast, lambda venv, a=best_constant: _RowConstants(a), seeds)
-        warm.append(WarmStart("hindsight-constant", "none", played.actions, played.returns))
-        planned = plan_episodes(env_kwargs, seeds, warm, settings)
-        for entry, action, constant_return in zip(planned, best_constant, played.returns,
-                                                  strict=True):
-            entry["hindsight_action"] = float(action)
-            entry["hindsight_return"] = float(constant_return)
-        episodes[env_id] = planned
-        if show_progress:
-            print(f"{env_id}: {len(seeds)} episodes, {sum(e['improved'] for e in planned)} "
-                  f"improved on their best row ({time.perf_counter() - started:.0f} s)",
-                  file=sys.stderr)
+    try:
+        for (_, env_id, _), planned in zip(jobs, results, strict=True):
+            episodes[env_id] = planned
+            if show_progress:
+                print(f"{env_id}: {len(planned)} episodes, "
+                      f"{sum(e['improved'] for e in planned)} improved on their best row "
+                      f"({time.perf_counter() - started:.0f} s)", file=sys.stderr)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     randomized = next(i for i in protocol.env_ids if RANDOMIZED in i)
     env = HapticEnv(**env_kwargs_for(randomized, protocol.split))
     hands = {}
@@ -181,7 +216,8 @@ def headroom(record: dict[str, Any]) -> dict[str, Any]:
                 / max(abs(values["ceiling"]), 1e-12))
         return out
 
-    by_id = {env_id: summary(entries, env_id) for env_id, entries in record["episodes"].items()}
+    by_id = {env_id: summary(record["episodes"][env_id], env_id)
+             for env_id in protocol.env_ids}
     randomized = next(i for i in record["episodes"] if RANDOMIZED in i)
     entries = record["episodes"][randomized]
     mass = np.log(np.array([record["hands"][str(e["seed"])]["mass"] for e in entries]))
@@ -250,7 +286,10 @@ def block(record: dict[str, Any]) -> str:
             f"| {_share(v['mean_constant_share'])} / {_share(v['iqm_constant_share'])} |")
     origins = ", ".join(f"`{name}` {count}" for name, count in
                         sorted(read["origins"].items(), key=lambda kv: -kv[1]))
-    lines += ["", f"Where each episode's search started (its best row): {origins}."]
+    worst = max(e["replay_error"] for entries in record["episodes"].values() for e in entries)
+    lines += ["", f"Where each episode's search started (its best row): {origins}. The largest "
+                  f"difference between a row's replayed actions and its own return, over every "
+                  f"row and episode: {worst:.1e} (relative)."]
     return "\n".join(lines)
 
 
@@ -262,6 +301,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--protocol", default="v4")
     parser.add_argument("--out", type=Path, help="default: the protocol's shipped file")
     parser.add_argument("--readme", type=Path, help="rewrite the ceiling block beside it")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="ids planned at once, each on its own interpreter")
     parser.add_argument("--block-only", action="store_true",
                         help="rewrite the block from the shipped record, playing nothing")
     for name, default in asdict(CeilingSettings()).items():
@@ -274,7 +315,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             settings = CeilingSettings(**{k: getattr(args, k)
                                           for k in asdict(CeilingSettings())})
-            record = compute(args.protocol, settings)
+            record = compute(args.protocol, settings, workers=args.workers)
             from haptic_gym.score.card import portable
 
             out.write_text(json.dumps(portable(record), indent=1, sort_keys=True) + "\n")

@@ -46,7 +46,10 @@ PROTOCOL = "v4"
 #: The blind board rows compared, by their cards' names (a method over its seeds).
 METHODS = {"identify-then-damp": ("identify-then-damp",),
            "ppo": tuple(f"ppo-seed{i}" for i in range(5)),
-           "sac": tuple(f"sac-seed{i}" for i in range(5))}
+           "sac": tuple(f"sac-seed{i}" for i in range(5)),
+           "ppo-v1": tuple(f"ppo-v1-seed{i}" for i in range(3))}
+#: What each learned method was trained on.
+TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1"}
 
 
 def measure() -> dict[str, Any]:
@@ -79,7 +82,9 @@ def measure() -> dict[str, Any]:
     kinds = {"tuned-constant": "reference (validation)"}
     for method, names in METHODS.items():
         rows[method] = np.array([[cards[n][RANDOMIZED][s] for s in seeds] for n in names])
-        kinds[method] = f"blind, {len(names)} run{'s' if len(names) > 1 else ''}"
+        kinds[method] = (f"blind, {len(names)} run{'s' if len(names) > 1 else ''}"
+                         + (f", trained on {TRAINED_ON[method]}" if method in TRAINED_ON
+                            else ""))
     rows["known-hand-constant"] = np.array([[r["return"] for r in played]])
     kinds["known-hand-constant"] = "informed reference (causal)"
     rows["hindsight-constant"] = np.array([[by_seed[s]["hindsight_return"] for s in seeds]])

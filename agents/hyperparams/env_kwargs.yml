@@ -8,5 +8,6 @@ HapticGym/WallContact-v0: *one-port
 HapticGym/ActiveWall-v0: *one-port
 HapticGym/Resetting-v0: *one-port
 HapticGym/ActiveDisplay-v0: *one-port
+HapticGym/Randomized-v1: *one-port
 HapticGym/Teleop-Randomized-v0: {}
 HapticGym/Teleop-WallContact-v0: {}
