@@ -102,7 +102,8 @@ _ENV = (*_SIMULATOR, "haptic_gym/tasks/*.py", "haptic_gym/tasks/contact/task.py"
         "haptic_gym/tasks/contact/core.py", "haptic_gym/envs/base.py", "haptic_gym/_threads.py",
         "haptic_gym/tasks/contact/options.py", "haptic_gym/envs/haptic_env.py",
         "haptic_gym/envs/vector.py", "haptic_gym/envs/sb3.py")
-_CARDS_AND_AGENTS = ("agents/reference/*", "agents/runs/*/*", "agents/runs/*/*/*")
+_CARDS_AND_AGENTS = ("agents/reference/*", "agents/runs/*/*", "agents/runs/*/*/*",
+                     "agents/runs-v1/*/*")
 
 
 def steps() -> tuple[Step, ...]:
@@ -178,6 +179,14 @@ def steps() -> tuple[Step, ...]:
              ("baselines/results/validity.json",),
              inputs=("baselines/results/cards-v4/*/card.json",),
              cost="a few minutes: 4000 episodes of the laws on both versions"),
+        Step("headroom-v4", ("tools.headroom_v4", "--readme", "README.md"), ("headroom-v4",),
+             ("baselines/results/headroom_v4.json", "agents/figures/ppo_v1_curves.png"),
+             inputs=("baselines/results/cards-v4/*/card.json", "agents/runs-v1/*/*",
+                     "haptic_gym/references/ceiling-v4.json",
+                     "haptic_gym/references/known-hand-constant.json",
+                     "haptic_gym/references/references-v4.json"),
+             cost="a minute: the references' v4 scores, the known-hand constant on 100 "
+                  "held-out episodes, the -v1 runs' curves"),
         Step("headroom", ("agents.headroom", "--readme", "README.md"),
              ("headroom", "headroom-top"),
              ("baselines/results/headroom.json", "agents/figures/headroom.png"),
@@ -228,6 +237,20 @@ def steps() -> tuple[Step, ...]:
              ("haptic_gym/references/ceiling-v2.json",),
              code=("haptic_gym/headroom.py", "haptic_gym/evaluation/episodes.py", *_ENV),
              group="reference", cost="about 20 min alone, its record's seconds"),
+        Step("ceiling-v4", ("tools.ceiling", "--protocol", "v4", "--readme", "README.md"),
+             ("ceiling-v4",), ("haptic_gym/references/ceiling-v4.json",),
+             inputs=("baselines/results/cards-v4/*/card.json",
+                     "haptic_gym/references/references-v4.json", *_CARDS_AND_AGENTS),
+             code=("tools/ceiling.py", "tools/cards.py", "haptic_gym/ceiling.py",
+                   "haptic_gym/score/contestants.py", "haptic_gym/evaluation/episodes.py",
+                   *_ENV), group="reference",
+             cost="about half an hour alone, its record's seconds: every shipped row replayed "
+                  "and a CMA-ES per held-out episode"),
+        Step("known-hand-fit", ("haptic_gym.known_hand",), (),
+             ("haptic_gym/references/known-hand-constant.json",),
+             code=("haptic_gym/known_hand.py", "haptic_gym/evaluation/episodes.py", *_ENV),
+             group="reference", cost="about 10 min alone, its record's seconds: 2400 "
+                                     "episodes x 14 constants"),
         Step("adaptive", ("haptic_gym.adaptive",), (),
              ("haptic_gym/references/identify-then-damp.json",),
              code=("haptic_gym/adaptive.py", "haptic_gym/evaluation/episodes.py", *_ENV),

@@ -67,7 +67,7 @@ class CeilingSettings:
 
     segments: int = 16
     population: int = 8
-    iterations: int = 64
+    iterations: int = 128
     sigma0: float = 0.5
     offset_bound: float = 2.0
     seed: int = 1

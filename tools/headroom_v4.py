@@ -93,7 +93,8 @@ def measure() -> dict[str, Any]:
     kinds["ceiling"] = "after the fact"
     stats = {stat: intervals({"return": rows}, stat)["return"] for stat in ("mean", "iqm")}
     selection = json.loads(SHIPPED_FIT.read_text())["selection"]
-    return {"room": _room(protocol, ceiling, references), "env_id": RANDOMIZED,
+    return {"room": _room(protocol, ceiling, references), "curves": _curves(),
+            "env_id": RANDOMIZED,
             "protocol": PROTOCOL, "seeds": seeds, "kinds": kinds, "order": list(rows),
             "room_ids": list(protocol.aggregate_ids),
             "returns": {name: m.tolist() for name, m in rows.items()}, "statistics": stats,
@@ -127,6 +128,72 @@ def _room(protocol: Any, ceiling: dict[str, Any], references: dict[str, Any]
                                   zip(scenarios, per_id, strict=True)},
                     **aggregate_estimates(scenarios, reps=protocol.bootstrap_reps)}
     return out
+
+
+#: The runs retrained on the -v1 task, whose validation curves the block shows.
+V1_RUNS = ROOT / "agents" / "runs-v1"
+#: The curves' figure.
+CURVES_FIGURE = ROOT / "agents" / "figures" / "ppo_v1_curves.png"
+
+
+def _curves() -> dict[str, Any]:
+    """The -v1 runs' validation curves (the checkpoint-selection episodes, 32 of the validation
+    split) beside the constant tuned on those episodes and the hindsight constant on them."""
+    import haptic_gym
+    from agents.train import EVAL_SEED, validation_env_kwargs
+    from haptic_gym.controllers.policies import CONSTANT_GRID
+    from haptic_gym.evaluation.episodes import constant_returns
+
+    runs = []
+    for run in sorted(V1_RUNS.iterdir()):
+        meta = json.loads((run / "agent.json").read_text())
+        with np.load(run / "evaluations.npz") as log:
+            returns = log["results"].mean(axis=1)
+            steps = log["timesteps"]
+            ticks = steps * int(meta.get("servo_ticks_per_step", 1))
+        runs.append({"name": run.name, "seed": meta["seed"], "ticks": ticks.tolist(),
+                     "steps": steps.tolist(),
+                     "returns": returns.tolist(), "decisions": meta["timesteps"],
+                     "minutes": meta["wall_time_s"] / 60.0,
+                     "selected_step": meta["selected"]["step"], "env_id": meta["env_id"],
+                     "episodes": meta["selected"]["episodes"]})
+    env_id = runs[0]["env_id"]
+    episodes = runs[0]["episodes"]
+    kwargs = validation_env_kwargs(env_id, {**haptic_gym.ENV_IDS[env_id], "action_repeat": 10})
+    grid = constant_returns(kwargs, CONSTANT_GRID, range(EVAL_SEED, EVAL_SEED + episodes))
+    best = int(np.argmax(grid.mean(axis=1)))
+    return {"runs": runs, "env_id": env_id, "episodes": episodes,
+            "tuned_constant": {"action": CONSTANT_GRID[best],
+                               "mean_return": float(grid[best].mean())},
+            "hindsight_constant": float(grid.max(axis=0).mean())}
+
+
+def curves_figure(curves: dict[str, Any], path: Path = CURVES_FIGURE) -> Path:
+    """Each -v1 run's validation return against servo ticks, with the two constants' lines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for run in curves["runs"]:
+        ax.plot(np.array(run["ticks"]) / 1e6, run["returns"], lw=1.4,
+                label=f"PPO seed {run['seed']}")
+    ax.axhline(curves["tuned_constant"]["mean_return"], color="tab:gray", ls="--",
+               label=f"constant tuned on these episodes (a = "
+                     f"{curves['tuned_constant']['action']})")
+    ax.axhline(curves["hindsight_constant"], color="tab:green", ls=":",
+               label="best constant per episode, in hindsight")
+    ax.set_xlabel("servo ticks [millions]")
+    ax.set_ylabel(f"mean validation return ({curves['episodes']} episodes)")
+    ax.set_yscale("symlog", linthresh=10.0)
+    ax.set_title(f"PPO retrained on {curves['env_id']}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="x-small")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
 
 
 def _features(seeds: Sequence[int]) -> np.ndarray:
@@ -182,6 +249,22 @@ def block(result: dict[str, Any]) -> str:
         lines.append(f"| `{name}` | {kind} | {m[0]:.4g} [{m[1]:.4g}, {m[2]:.4g}] "
                      f"| {q[0]:.4g} [{q[1]:.4g}, {q[2]:.4g}] "
                      f"| {closed('mean', m[0])} / {closed('iqm', q[0])} |")
+    curves = result["curves"]
+    lines += ["", f"PPO retrained on {curves['env_id']} (v0's tuned hyperparameters, "
+                  f"`agents/runs-v1`): its validation return ({curves['episodes']} episodes, "
+                  f"the checkpoint-selection set; on them the constant tuned there scores "
+                  f"{curves['tuned_constant']['mean_return']:.4g} and the hindsight constant "
+                  f"{curves['hindsight_constant']:.4g}), the figure "
+                  f"`agents/figures/ppo_v1_curves.png`:", "",
+              "| run | decisions | CPU minutes | first | best (at decision) | last | last minus "
+              "five evaluations before | selected at |", "|---|---|---|---|---|---|---|---|"]
+    for run in curves["runs"]:
+        r = np.array(run["returns"])
+        top = int(np.argmax(r))
+        steps = np.array(run["steps"])
+        lines.append(f"| `{run['name']}` | {run['decisions']:,} | {run['minutes']:.1f} "
+                     f"| {r[0]:.4g} | {r[top]:.4g} ({int(steps[top]):,}) | {r[-1]:.4g} "
+                     f"| {r[-1] - r[max(0, len(r) - 6)]:+.3g} | {run['selected_step']:,} |")
     no_damping = float(np.mean(actions == -1.0))
     lines += ["", f"The known-hand constant holds no damping on {100 * no_damping:.0f}% of the "
                   f"test episodes; its other choices span "
@@ -203,6 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from haptic_gym.score.card import portable
 
     args.json.write_text(json.dumps(portable(result), indent=1, sort_keys=True) + "\n")
+    curves_figure(result["curves"])
     text = block(result)
     if args.readme is not None:
         from baselines.reporting import replace_block
