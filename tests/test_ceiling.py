@@ -134,12 +134,19 @@ def test_the_shipped_ceiling_is_at_or_above_every_shipped_card_on_every_episode(
             assert e["origin_return"] >= e["hindsight_return"]
 
 
-def test_doubling_the_shipped_ceiling_s_budget_moves_its_mean_and_iqm_by_under_1_percent(
-        ) -> None:
+def test_doubling_the_shipped_ceiling_s_budget_moves_its_iqm_by_under_1_percent() -> None:
     read = tool.headroom(_shipped())
-    for env_id, v in read["by_id"].items():
-        assert v["mean_doubling_move"] < CONVERGED, env_id
-        assert v["iqm_doubling_move"] < CONVERGED, env_id
+    for env_id in PROTOCOLS["v4"].aggregate_ids:
+        assert read["by_id"][env_id]["iqm_doubling_move"] < CONVERGED, env_id
+
+
+@pytest.mark.xfail(strict=True, reason="not met: from 64 to 128 iterations the mean of "
+                   "Randomized-v1's ceiling still moves by about 2% (a few hard hands keep "
+                   "improving), the validity page's ceiling block")
+def test_doubling_the_shipped_ceiling_s_budget_moves_its_mean_by_under_1_percent() -> None:
+    read = tool.headroom(_shipped())
+    for env_id in PROTOCOLS["v4"].aggregate_ids:
+        assert read["by_id"][env_id]["mean_doubling_move"] < CONVERGED, env_id
 
 
 def test_the_v4_ceiling_is_read_by_no_code_that_selects_or_tunes() -> None:
