@@ -223,8 +223,11 @@ def block(result: dict[str, Any]) -> str:
 
     def closed(stat: str, value: float) -> str:
         gap = ceiling[stat] - tuned[stat]
-        return "-" if gap <= 1e-9 * max(1.0, abs(tuned[stat])) else \
-            f"{100 * (value - tuned[stat]) / gap + 0.0:.3g}%"
+        if gap <= 1e-9 * max(1.0, abs(tuned[stat])):
+            return "-"
+        share = 100 * (value - tuned[stat]) / gap
+        # A share that is the sums' rounding (a row equal to the tuned constant) reads 0%.
+        return f"{(share if abs(share) >= 1e-6 else 0.0):.3g}%"
 
     fit = result["fit"]
     actions = np.array(result["known_hand_actions"])
