@@ -1,0 +1,64 @@
+"""The whole suite in training (:mod:`agents.suite`): its env is its ids' envs row for row, it
+never touches the test split, and its shipped rows are three seeds selected on validation."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents.suite import ENV_KWARGS, SUITE, ConcatVecEnv, make_suite_env
+from haptic_gym.envs.sb3 import make_sb3_vec_env
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_suite_env_is_its_ids_envs_row_for_row() -> None:
+    rows = {"HapticGym/Randomized-v1": 2, "HapticGym/ActiveDisplay-v1": 3}
+    suite = make_suite_env("train", rows, seed=7)
+    alone = [make_sb3_vec_env("HapticGym/Randomized-v1", 2, seed=7, split="train", **ENV_KWARGS),
+             make_sb3_vec_env("HapticGym/ActiveDisplay-v1", 3, seed=9, split="train",
+                              randomize_hand=True, **ENV_KWARGS)]
+    assert suite.num_envs == 5
+    obs = suite.reset()
+    np.testing.assert_array_equal(obs, np.concatenate([env.reset() for env in alone]))
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        action = rng.uniform(-1, 1, size=(5, 1)).astype(np.float32)
+        got = suite.step(action)
+        want = [env.step(action[lo:hi]) for env, lo, hi in zip(alone, (0, 2), (2, 5),
+                                                                 strict=True)]
+        np.testing.assert_array_equal(got[0], np.concatenate([w[0] for w in want]))
+        np.testing.assert_array_equal(got[1], np.concatenate([w[1] for w in want]))
+        np.testing.assert_array_equal(got[2], np.concatenate([w[2] for w in want]))
+    assert suite.get_attr("num_envs", [0, 4]) == [2, 3]
+
+
+def test_the_suite_refuses_the_test_split_and_mismatched_spaces() -> None:
+    with pytest.raises(ValueError, match="not 'test'"):
+        make_suite_env("test", SUITE, seed=0)
+    with pytest.raises(ValueError, match="share observation"):
+        ConcatVecEnv([make_sb3_vec_env("HapticGym/Randomized-v1", 1, history=4),
+                      make_sb3_vec_env("HapticGym/Randomized-v1", 1, history=2)])
+
+
+def test_the_suite_weighs_every_aggregated_id_equally() -> None:
+    from haptic_gym.score.protocol import get_protocol
+
+    assert set(SUITE) == set(get_protocol("v4").aggregate_ids)
+    assert len(set(SUITE.values())) == 1
+
+
+def test_the_shipped_suite_rows_are_three_seeds_selected_on_the_validation_mix() -> None:
+    runs = sorted((ROOT / "agents" / "runs-v1").glob("ppo-suite-seed*"))
+    assert len(runs) >= 3
+    seeds = set()
+    for run in runs:
+        meta = json.loads((run / "agent.json").read_text())
+        seeds.add(meta["seed"])
+        assert meta["suite"] == SUITE and meta["env_kwargs"] == ENV_KWARGS
+        assert meta["selected"]["split"] == "validation"
+        assert meta["selected"]["per_id"] == {env_id: 8 for env_id in SUITE}
+    assert len(seeds) == len(runs)
