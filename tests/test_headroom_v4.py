@@ -51,3 +51,24 @@ def test_the_shipped_record_holds_every_row_on_the_protocol_s_episodes() -> None
     text = headroom_v4.block(record)
     for name in record["order"]:
         assert f"`{name}`" in text
+
+
+def test_the_shipped_record_draws_what_each_v1_method_learned() -> None:
+    """Each -v1 method's seed-0 damping on the same held-out episodes: quartiles ordered and
+    inside the action's range, one mean per episode, beside each episode's hindsight
+    constant; a student's curve is its informed teacher's, with the student's own return."""
+    from haptic_gym.tasks.contact.task import DEFAULT_ALPHA_MAX
+
+    record = json.loads(SHIPPED.read_text())
+    learned = record["learned"]
+    assert set(learned["methods"]) == set(headroom_v4.LEARNED_FIGURE_METHODS)
+    assert len(learned["hindsight_damping"]) == len(record["seeds"])
+    for method in learned["methods"].values():
+        q = np.array(method["quartiles"])
+        assert (q[0] <= q[1]).all() and (q[1] <= q[2]).all()
+        assert q.min() >= 0.0 and q.max() <= DEFAULT_ALPHA_MAX
+        assert len(method["episode_mean"]) == len(record["seeds"])
+    students = [r for r in record["curves"]["runs"] if r["method"] == "rma-student"]
+    assert len(students) == 3
+    assert all(r["curve_of"] == "the informed teacher" and r["student_return"] is not None
+               for r in students)

@@ -47,9 +47,18 @@ PROTOCOL = "v4"
 METHODS = {"identify-then-damp": ("identify-then-damp",),
            "ppo": tuple(f"ppo-seed{i}" for i in range(5)),
            "sac": tuple(f"sac-seed{i}" for i in range(5)),
-           "ppo-v1": tuple(f"ppo-v1-seed{i}" for i in range(3))}
+           "ppo-v1": tuple(f"ppo-v1-seed{i}" for i in range(3)),
+           "ppo-asymmetric-v1": tuple(f"ppo-asymmetric-v1-seed{i}" for i in range(3)),
+           "rma-student-v1": tuple(f"rma-student-v1-seed{i}" for i in range(3)),
+           "ppo-suite-v1": tuple(f"ppo-suite-v1-seed{i}" for i in range(3))}
 #: What each learned method was trained on.
-TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1"}
+TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1",
+              "ppo-asymmetric-v1": "Randomized-v1, the critic informed",
+              "rma-student-v1": "Randomized-v1, fitted to an informed teacher",
+              "ppo-suite-v1": "the four aggregated -v1 ids"}
+#: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
+#: their shipped folders' prefixes in ``agents/runs-v1``.
+LEARNED_FIGURE_METHODS = ("ppo", "ppo-asymmetric", "rma-student", "ppo-suite")
 
 
 def measure() -> dict[str, Any]:
@@ -94,6 +103,7 @@ def measure() -> dict[str, Any]:
     stats = {stat: intervals({"return": rows}, stat)["return"] for stat in ("mean", "iqm")}
     selection = json.loads(SHIPPED_FIT.read_text())["selection"]
     return {"room": _room(protocol, ceiling, references), "curves": _curves(),
+            "learned": _learned(seeds, by_seed),
             "env_id": RANDOMIZED,
             "protocol": PROTOCOL, "seeds": seeds, "kinds": kinds, "order": list(rows),
             "room_ids": list(protocol.aggregate_ids),
@@ -132,64 +142,208 @@ def _room(protocol: Any, ceiling: dict[str, Any], references: dict[str, Any]
 
 #: The runs retrained on the -v1 task, whose validation curves the block shows.
 V1_RUNS = ROOT / "agents" / "runs-v1"
+#: Longer runs of a -v1 method, whose curves show whether more budget helps: not board rows
+#: (the board reads :data:`V1_RUNS` alone).
+LONG_RUNS = ROOT / "agents" / "runs-v1-long"
 #: The curves' figure.
 CURVES_FIGURE = ROOT / "agents" / "figures" / "ppo_v1_curves.png"
+#: What each method learned: its damping against time and against the episode.
+LEARNED_FIGURE = ROOT / "agents" / "figures" / "v1_damping.png"
 
 
-def _curves() -> dict[str, Any]:
-    """The -v1 runs' validation curves (the checkpoint-selection episodes, 32 of the validation
-    split) beside the constant tuned on those episodes and the hindsight constant on them."""
-    import haptic_gym
-    from agents.train import EVAL_SEED, validation_env_kwargs
+def _method(run_name: str) -> str:
+    return run_name.rsplit("-seed", 1)[0]
+
+
+def _validation_constants(kwargs_by_id: dict[str, tuple[dict, list[int]]]) -> dict[str, Any]:
+    """The constant of the grid tuned on these validation episodes (the best mean over all of
+    them) and the hindsight constant's mean on them (each episode's best)."""
     from haptic_gym.controllers.policies import CONSTANT_GRID
     from haptic_gym.evaluation.episodes import constant_returns
 
-    runs = []
-    for run in sorted(V1_RUNS.iterdir()):
-        meta = json.loads((run / "agent.json").read_text())
-        with np.load(run / "evaluations.npz") as log:
-            returns = log["results"].mean(axis=1)
-            steps = log["timesteps"]
-            ticks = steps * int(meta.get("servo_ticks_per_step", 1))
-        runs.append({"name": run.name, "seed": meta["seed"], "ticks": ticks.tolist(),
-                     "steps": steps.tolist(),
-                     "returns": returns.tolist(), "decisions": meta["timesteps"],
-                     "minutes": meta["wall_time_s"] / 60.0,
-                     "selected_step": meta["selected"]["step"], "env_id": meta["env_id"],
-                     "episodes": meta["selected"]["episodes"]})
-    env_id = runs[0]["env_id"]
-    episodes = runs[0]["episodes"]
-    kwargs = validation_env_kwargs(env_id, {**haptic_gym.ENV_IDS[env_id], "action_repeat": 10})
-    grid = constant_returns(kwargs, CONSTANT_GRID, range(EVAL_SEED, EVAL_SEED + episodes))
+    grid = np.concatenate([constant_returns(kwargs, CONSTANT_GRID, seeds)
+                           for kwargs, seeds in kwargs_by_id.values()], axis=1)
     best = int(np.argmax(grid.mean(axis=1)))
-    return {"runs": runs, "env_id": env_id, "episodes": episodes,
-            "tuned_constant": {"action": CONSTANT_GRID[best],
+    return {"tuned_constant": {"action": CONSTANT_GRID[best],
                                "mean_return": float(grid[best].mean())},
             "hindsight_constant": float(grid.max(axis=0).mean())}
 
 
+def _curves() -> dict[str, Any]:
+    """The -v1 runs' validation curves (their checkpoint-selection episodes), with the constant
+    tuned on those episodes and the hindsight constant on them, per validation set: 32
+    validation episodes of Randomized-v1, or the suite's mix of every aggregated id. A student
+    has no training curve of its own: its teacher's (informed) is drawn, and the student's
+    return on the same episodes beside it."""
+    import haptic_gym
+    from agents.suite import SUITE, VALIDATION_PER_ID
+    from agents.train import EVAL_SEED, validation_env_kwargs
+
+    runs = []
+    folders = [(run, False) for run in sorted(V1_RUNS.iterdir())]
+    if LONG_RUNS.is_dir():
+        folders += [(run, True) for run in sorted(LONG_RUNS.iterdir())]
+    for run, probe in folders:
+        meta = json.loads((run / "agent.json").read_text())
+        student = (run / "teacher_evaluations.npz").is_file()
+        log_file = run / ("teacher_evaluations.npz" if student else "evaluations.npz")
+        with np.load(log_file) as log:
+            returns = log["results"].mean(axis=1)
+            steps = log["timesteps"]
+        repeat = int(meta.get("servo_ticks_per_step", 1))
+        selected = meta["teacher"]["selected"] if student else meta["selected"]
+        runs.append({"name": run.name, "seed": meta["seed"], "probe": probe,
+                     "method": _method(run.name) + (" (longer budget, not a board row)"
+                                                    if probe else ""),
+                     "ticks": (steps * repeat).tolist(), "steps": steps.tolist(),
+                     "returns": returns.tolist(), "decisions": meta["timesteps"],
+                     "minutes": meta["wall_time_s"] / 60.0,
+                     "selected_step": selected["step"], "env_id": meta["env_id"],
+                     "validation": "suite" if "suite" in meta else meta["env_id"],
+                     "curve_of": "the informed teacher" if student else "the run",
+                     "student_return": meta["selected"]["mean_return"] if student else None,
+                     "episodes": selected["episodes"]})
+    constants = {}
+    for validation in sorted({r["validation"] for r in runs}):
+        episodes = next(r["episodes"] for r in runs if r["validation"] == validation)
+        if validation == "suite":
+            ids = {env_id: (validation_env_kwargs(env_id, {**haptic_gym.ENV_IDS[env_id],
+                                                           "action_repeat": 10}),
+                            list(range(EVAL_SEED + j * VALIDATION_PER_ID,
+                                       EVAL_SEED + (j + 1) * VALIDATION_PER_ID)))
+                   for j, env_id in enumerate(SUITE)}
+        else:
+            ids = {validation: (validation_env_kwargs(validation, {
+                **haptic_gym.ENV_IDS[validation], "action_repeat": 10}),
+                list(range(EVAL_SEED, EVAL_SEED + episodes)))}
+        constants[validation] = {"episodes": episodes, **_validation_constants(ids)}
+    return {"runs": runs, "constants": constants}
+
+
 def curves_figure(curves: dict[str, Any], path: Path = CURVES_FIGURE) -> Path:
-    """Each -v1 run's validation return against servo ticks, with the two constants' lines."""
+    """Each -v1 run's validation return against servo ticks, one panel per validation set,
+    with the two constants' lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for run in curves["runs"]:
-        ax.plot(np.array(run["ticks"]) / 1e6, run["returns"], lw=1.4,
-                label=f"PPO seed {run['seed']}")
-    ax.axhline(curves["tuned_constant"]["mean_return"], color="tab:gray", ls="--",
-               label=f"constant tuned on these episodes (a = "
-                     f"{curves['tuned_constant']['action']})")
-    ax.axhline(curves["hindsight_constant"], color="tab:green", ls=":",
-               label="best constant per episode, in hindsight")
-    ax.set_xlabel("servo ticks [millions]")
-    ax.set_ylabel(f"mean validation return ({curves['episodes']} episodes)")
-    ax.set_yscale("symlog", linthresh=10.0)
-    ax.set_title(f"PPO retrained on {curves['env_id']}", fontsize=9)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize="x-small")
+    sets = list(curves["constants"])
+    fig, axes = plt.subplots(1, len(sets), figsize=(6.0 * len(sets), 4.2), squeeze=False)
+    colours = dict(zip(sorted({r["method"] for r in curves["runs"]}),
+                       ("tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:olive"),
+                       strict=False))
+    for ax, validation in zip(axes[0], sets, strict=True):
+        constants = curves["constants"][validation]
+        labelled = set()
+        for run in (r for r in curves["runs"] if r["validation"] == validation):
+            label = run["method"] + (" (its informed teacher)" if run["student_return"]
+                                     is not None else "")
+            ax.plot(np.array(run["ticks"]) / 1e6, run["returns"], lw=1.2,
+                    ls="--" if run["probe"] else "-",
+                    color=colours[run["method"]],
+                    label=None if label in labelled else label)
+            labelled.add(label)
+            if run["student_return"] is not None:
+                ax.plot([run["ticks"][-1] / 1e6], [run["student_return"]], "v",
+                        color=colours[run["method"]],
+                        label=None if "student" in labelled else "the blind student")
+                labelled.add("student")
+        ax.axhline(constants["tuned_constant"]["mean_return"], color="tab:gray", ls="--",
+                   label=f"constant tuned on these episodes (a = "
+                         f"{constants['tuned_constant']['action']})")
+        ax.axhline(constants["hindsight_constant"], color="tab:green", ls=":",
+                   label="best constant per episode, in hindsight")
+        ax.set_xlabel("servo ticks [millions]")
+        ax.set_ylabel(f"mean validation return ({constants['episodes']} episodes)")
+        ax.set_yscale("symlog", linthresh=10.0)
+        title = ("the suite's mix: 8 validation episodes of each aggregated -v1 id"
+                 if validation == "suite" else f"{validation}'s validation split")
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="x-small")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _learned(seeds: list[int], ceiling_by_seed: dict[int, Any]) -> dict[str, Any]:
+    """Each :data:`LEARNED_FIGURE_METHODS`' seed-0 run on the held-out Randomized episodes:
+    its damping at every servo tick (median and quartiles over the episodes against time),
+    its mean damping per episode beside that episode's hindsight constant and hand mass."""
+    from haptic_gym.ceiling import played_traces
+    from haptic_gym.evaluation.episodes import env_kwargs_for
+    from haptic_gym.score.contestants import resolve
+    from haptic_gym.tasks.contact.task import action_to_damping
+
+    hands = _features(seeds)
+    from haptic_gym.sim.params import PHANTOM_TIMING
+    from haptic_gym.tasks.contact.task import DEFAULT_ALPHA_MAX
+
+    # Every tenth servo tick is drawn: one point per decision of the 10-tick agents.
+    out: dict[str, Any] = {"plot_dt": 10 * PHANTOM_TIMING.servo_dt, "methods": {},
+                           "hand_mass": (0.3 * np.exp(hands[:, 0])).tolist(),
+                           "hindsight_damping": [float(action_to_damping(
+                               ceiling_by_seed[s]["hindsight_action"], DEFAULT_ALPHA_MAX))
+                               for s in seeds]}
+    for prefix in LEARNED_FIGURE_METHODS:
+        folder = V1_RUNS / f"{prefix}-seed0"
+        if not folder.is_dir():
+            continue
+        contestant = resolve(str(folder.relative_to(ROOT)) if folder.is_relative_to(ROOT)
+                             else str(folder))
+        kwargs = env_kwargs_for(RANDOMIZED, "test", **contestant.env_kwargs)
+        traces = played_traces(kwargs, lambda venv, c=contestant: c.make_policy(
+            venv, RANDOMIZED, None), seeds)
+        # An episode that failed early stops there: the quartiles are over those still running.
+        damping = np.full((len(seeds), max(len(a) for a in traces.actions)), np.nan)
+        for row, actions in enumerate(traces.actions):
+            damping[row, :len(actions)] = action_to_damping(actions, DEFAULT_ALPHA_MAX)
+        out["methods"][prefix] = {
+            "quartiles": np.nanpercentile(damping[:, ::10], [25, 50, 75], axis=0).tolist(),
+            "episode_mean": [float(np.mean(action_to_damping(a, DEFAULT_ALPHA_MAX)))
+                             for a in traces.actions]}
+    return out
+
+
+def learned_figure(learned: dict[str, Any], path: Path = LEARNED_FIGURE) -> Path:
+    """What each method learned, on the held-out Randomized episodes: damping against time;
+    each episode's mean damping against the damping of that episode's hindsight constant;
+    and against the hand's mass."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(15.0, 4.2))
+    hindsight = np.array(learned["hindsight_damping"])
+    mass = np.array(learned["hand_mass"])
+    for (name, m), colour in zip(learned["methods"].items(),
+                                 ("tab:blue", "tab:orange", "tab:purple", "tab:brown"),
+                                 strict=False):
+        q = np.array(m["quartiles"])
+        t = np.arange(q.shape[1]) * learned["plot_dt"]
+        axes[0].plot(t, q[1], color=colour, lw=1.2, label=f"{name}-v1, seed 0")
+        axes[0].fill_between(t, q[0], q[2], color=colour, alpha=0.15, lw=0)
+        axes[1].scatter(hindsight, m["episode_mean"], s=10, color=colour, alpha=0.7,
+                        label=f"{name}-v1")
+        axes[2].scatter(mass, m["episode_mean"], s=10, color=colour, alpha=0.7,
+                        label=f"{name}-v1")
+    axes[0].set_xlabel("time in the episode [s]")
+    axes[0].set_ylabel("commanded damping [N s/m] (median, quartiles)")
+    # Most hands' hindsight constant is no damping: a linear scale near 0, log above.
+    axes[1].set_xscale("symlog", linthresh=0.1)
+    axes[1].set_xlabel("the episode's hindsight constant [N s/m]")
+    axes[1].set_ylabel("the episode's mean commanded damping [N s/m]")
+    axes[2].set_xscale("log")
+    axes[2].set_xlabel("hand mass [kg]")
+    axes[2].set_ylabel("the episode's mean commanded damping [N s/m]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="x-small")
+    fig.suptitle("What each -v1 method learned, on the held-out Randomized-v1 episodes",
+                 fontsize=10)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -253,21 +407,37 @@ def block(result: dict[str, Any]) -> str:
                      f"| {q[0]:.4g} [{q[1]:.4g}, {q[2]:.4g}] "
                      f"| {closed('mean', m[0])} / {closed('iqm', q[0])} |")
     curves = result["curves"]
-    lines += ["", f"PPO retrained on {curves['env_id']} (v0's tuned hyperparameters, "
-                  f"`agents/runs-v1`): its validation return ({curves['episodes']} episodes, "
-                  f"the checkpoint-selection set; on them the constant tuned there scores "
-                  f"{curves['tuned_constant']['mean_return']:.4g} and the hindsight constant "
-                  f"{curves['hindsight_constant']:.4g}), the figure "
-                  f"`agents/figures/ppo_v1_curves.png`:", "",
-              "| run | decisions | CPU minutes | first | best (at decision) | last | last minus "
-              "five evaluations before | selected at |", "|---|---|---|---|---|---|---|---|"]
+    lines += ["", "The runs trained on the -v1 ids (`agents/runs-v1`, v0's tuned PPO "
+                  "hyperparameters), their validation return on their checkpoint-selection "
+                  "episodes; the figure `agents/figures/ppo_v1_curves.png`. A student's curve "
+                  "is its informed teacher's; the student's own return on those episodes is in "
+                  "the last column. On each selection set, the constant tuned there and the "
+                  "hindsight constant score:", ""]
+    for validation, c in curves["constants"].items():
+        where = ("the suite's mix (8 validation episodes of each aggregated id)"
+                 if validation == "suite" else f"{c['episodes']} validation episodes of "
+                                               f"{validation}")
+        lines.append(f"- {where}: tuned constant {c['tuned_constant']['mean_return']:.4g} "
+                     f"(a = {c['tuned_constant']['action']}), hindsight constant "
+                     f"{c['hindsight_constant']:.4g};")
+    lines += ["", "| run | selection set | decisions | CPU minutes | first | best (at decision) "
+                  "| last | last minus five evaluations before | selected at | the student |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for run in curves["runs"]:
         r = np.array(run["returns"])
         top = int(np.argmax(r))
         steps = np.array(run["steps"])
-        lines.append(f"| `{run['name']}` | {run['decisions']:,} | {run['minutes']:.1f} "
+        student = ("-" if run["student_return"] is None else f"{run['student_return']:.4g}")
+        where = "suite" if run["validation"] == "suite" else run["validation"].split("/")[-1]
+        name = f"{run['name']}, longer budget" if run["probe"] else run["name"]
+        lines.append(f"| `{name}` | {where} | {run['decisions']:,} | "
+                     f"{run['minutes']:.1f} "
                      f"| {r[0]:.4g} | {r[top]:.4g} ({int(steps[top]):,}) | {r[-1]:.4g} "
-                     f"| {r[-1] - r[max(0, len(r) - 6)]:+.3g} | {run['selected_step']:,} |")
+                     f"| {r[-1] - r[max(0, len(r) - 6)]:+.3g} | {run['selected_step']:,} "
+                     f"| {student} |")
+    if any(run["probe"] for run in curves["runs"]):
+        lines += ["", "A run marked *longer budget* (`agents/runs-v1-long`) is not a board row: "
+                      "it shows what more decisions do to its method's curve."]
     no_damping = float(np.mean(actions == -1.0))
     lines += ["", f"The known-hand constant holds no damping on {100 * no_damping:.0f}% of the "
                   f"test episodes; its other choices span "
@@ -290,6 +460,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args.json.write_text(json.dumps(portable(result), indent=1, sort_keys=True) + "\n")
     curves_figure(result["curves"])
+    learned_figure(result["learned"])
     text = block(result)
     if args.readme is not None:
         from baselines.reporting import replace_block
