@@ -4,6 +4,7 @@
     python -m agents.privileged teacher    --seeds 0 1 2 [--timesteps 2000000] [--out DIR]
     python -m agents.privileged student TEACHER_RUN [--episodes 800] [--out DIR]
     python -m agents.privileged ship RUN [RUN ...] --to agents/runs-v1
+    python -m agents.privileged ablate TEACHER_RUN [...]   # does the teacher use its latent?
 
 Both methods see the ``informed`` block (:data:`haptic_gym.tasks.contact.task.INFORMED_FEATURES`:
 the hand's mass, stiffness and damping, the device's mass and link, the wall) while they train,
@@ -397,6 +398,43 @@ def validation_return(policy: NumpyPolicy, env_kwargs: dict[str, Any], episodes:
     return float(np.mean(returns))
 
 
+class _TeacherPolicy:
+    """A teacher's deterministic action on raw informed observations, its latent its own
+    (``latent=None``) or one fixed latent for every episode: SB3's ``predict`` protocol."""
+
+    def __init__(self, agent: Any, latent: np.ndarray | None = None) -> None:
+        self.agent, self.latent = agent, latent
+
+    def predict(self, observation: np.ndarray, state: Any = None,
+                episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        torch = _torch()
+        policy = self.agent.model.policy
+        x = torch.as_tensor(_normalise(self.agent, np.atleast_2d(observation)))
+        base = FRAME_DIM * BASE_FRAMES
+        with torch.no_grad():
+            z = policy.features_extractor.latent(x) if self.latent is None else \
+                torch.as_tensor(np.broadcast_to(self.latent, (len(x), LATENT_DIM)).copy())
+            action = policy.action_net(policy.mlp_extractor.policy_net(
+                torch.cat([x[:, :base], z], dim=1)))
+        return np.clip(action.numpy(), -1.0, 1.0), state
+
+
+def latent_ablation(teacher_run: Path, episodes: int = 64) -> dict[str, float]:
+    """Does the teacher use what it is told? Its mean validation return (the 32 selection
+    episodes) with its own latent, and with every episode given the mean latent of
+    ``episodes`` training episodes: the same policy told nothing about the hand."""
+    from agents.policy import load_agent
+
+    agent = load_agent(teacher_run)
+    _, latents = collect_latents(agent, "train", episodes, seed=50_000)
+    env_kwargs = dict(agent.meta["env_kwargs"])
+    return {"own_latent": validation_return(_TeacherPolicy(agent), env_kwargs),
+            "mean_latent": validation_return(_TeacherPolicy(agent, latents.mean(axis=0)),
+                                             env_kwargs),
+            "latent_spread": float(latents.std(axis=0).mean())}
+
+
 def make_student(teacher_run: Path, out: Path, **fit: Any) -> Path:
     """Fit a student of ``teacher_run`` and write its shipped folder ``out/rma-student-seedN``
     (``agent.json``, ``policy_numpy.npz``, ``adaptation.pt``); returns the folder."""
@@ -479,6 +517,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--out", type=Path, default=Path("agents/runs-v1"))
     p.add_argument("--threads", type=int, default=1)
+    p = sub.add_parser("ablate", help="a teacher's validation return with its own latent "
+                                      "and with the mean latent")
+    p.add_argument("teachers", type=Path, nargs="+")
     p = sub.add_parser("ship", help="ship asymmetric runs (blind NumPy actors)")
     p.add_argument("runs", type=Path, nargs="+")
     p.add_argument("--to", type=Path, default=Path("agents/runs-v1"))
@@ -494,6 +535,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(make_student(args.teacher, args.out, train_episodes=args.episodes,
                                validation_episodes=args.validation_episodes,
                                epochs=args.epochs))
+        elif args.command == "ablate":
+            for run in args.teachers:
+                print(run, json.dumps(latent_ablation(run)), flush=True)
         else:
             for run in args.runs:
                 print(ship_asymmetric(run, args.to))

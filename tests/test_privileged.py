@@ -208,3 +208,15 @@ def test_the_shipped_privileged_rows_are_blind_and_three_seeds(prefix: str) -> N
         assert policy.layers[0][0].shape[1] == blind.observation_space.shape[0]
         assert "informed" not in resolve(str(run)).env_kwargs
     assert len(seeds) == len(runs)
+
+
+def test_the_latent_ablation_plays_the_teacher_and_only_swaps_its_latent(teacher) -> None:
+    rng = np.random.default_rng(6)
+    agent = _Agent(teacher, TEACHER_ENV_KWARGS, rng)
+    obs, shaken = _informed_obs(teacher, rng)
+    own, _ = privileged._TeacherPolicy(agent).predict(obs)
+    expected, _ = teacher.predict(privileged._normalise(agent, obs), deterministic=True)
+    np.testing.assert_allclose(own, np.clip(expected, -1, 1), atol=1e-6)
+    fixed = privileged._TeacherPolicy(agent, np.zeros(privileged.LATENT_DIM, np.float32))
+    # Told one latent, the teacher no longer reads the informed block.
+    np.testing.assert_array_equal(fixed.predict(obs)[0], fixed.predict(shaken)[0])
