@@ -2,7 +2,7 @@
 
     python -m agents.privileged asymmetric --seeds 0 1 2 [--timesteps 2000000] [--out DIR]
     python -m agents.privileged teacher    --seeds 0 1 2 [--timesteps 2000000] [--out DIR]
-    python -m agents.privileged student TEACHER_RUN [--episodes 800] [--out DIR]
+    python -m agents.privileged student TEACHER_RUN [--episodes 800] [--out DIR] [--teachers DIR]
     python -m agents.privileged ship RUN [RUN ...] --to agents/runs-v1
     python -m agents.privileged ablate TEACHER_RUN [...]   # does the teacher use its latent?
 
@@ -477,6 +477,21 @@ def make_student(teacher_run: Path, out: Path, **fit: Any) -> Path:
     return folder
 
 
+#: A kept teacher's files: what ``agents.policy.load_agent`` reads, and its validation log.
+TEACHER_FILES = ("model.zip", "obs_normalization.npz", "agent.json", "evaluations.npz")
+
+
+def keep_teacher(run: Path, to: Path) -> Path:
+    """Copy a teacher run's :data:`TEACHER_FILES` to ``to/rma-teacher-seedN``: informed, so
+    never a board row, kept so that ``ablate`` runs from the repository."""
+    meta = json.loads((run / "agent.json").read_text())
+    folder = to / f"rma-teacher-seed{meta['seed']}"
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in TEACHER_FILES:
+        shutil.copy2(run / name, folder / name)
+    return folder
+
+
 def ship_asymmetric(run: Path, to: Path) -> Path:
     """Write an asymmetric run's shipped folder ``to/ppo-asymmetric-seedN``: its blind NumPy
     actor, its validation log, and an ``agent.json`` whose ``env_kwargs`` are the blind
@@ -516,6 +531,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--validation-episodes", type=int, default=160)
     p.add_argument("--epochs", type=int, default=60)
     p.add_argument("--out", type=Path, default=Path("agents/runs-v1"))
+    p.add_argument("--teachers", type=Path, help="also keep the teacher (its SB3 model, for "
+                                                 "`ablate`) in DIR/rma-teacher-seedN")
     p.add_argument("--threads", type=int, default=1)
     p = sub.add_parser("ablate", help="a teacher's validation return with its own latent "
                                       "and with the mean latent")
@@ -535,6 +552,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(make_student(args.teacher, args.out, train_episodes=args.episodes,
                                validation_episodes=args.validation_episodes,
                                epochs=args.epochs))
+            if args.teachers is not None:
+                print(keep_teacher(args.teacher, args.teachers))
         elif args.command == "ablate":
             for run in args.teachers:
                 print(run, json.dumps(latent_ablation(run)), flush=True)

@@ -220,3 +220,22 @@ def test_the_latent_ablation_plays_the_teacher_and_only_swaps_its_latent(teacher
     fixed = privileged._TeacherPolicy(agent, np.zeros(privileged.LATENT_DIM, np.float32))
     # Told one latent, the teacher no longer reads the informed block.
     np.testing.assert_array_equal(fixed.predict(obs)[0], fixed.predict(shaken)[0])
+
+
+def test_the_kept_teachers_are_the_students_teachers_and_replay_their_selection() -> None:
+    """Each shipped student names the teacher kept beside it, whose own-latent validation
+    return is its recorded selection (seed 0 replayed here; ``ablate`` prints all)."""
+    teachers = sorted((ROOT / "agents" / "teachers-v1").glob("rma-teacher-seed*"))
+    assert len(teachers) == len(_shipped("rma-student")) >= 3
+    for folder in teachers:
+        meta = json.loads((folder / "agent.json").read_text())
+        student = json.loads((SHIPPED / f"rma-student-seed{meta['seed']}" / "agent.json")
+                             .read_text())
+        assert student["teacher"]["selected"] == meta["selected"]
+        assert meta["env_kwargs"] == TEACHER_ENV_KWARGS
+    from agents.policy import load_agent
+
+    agent = load_agent(teachers[0])
+    replayed = privileged.validation_return(privileged._TeacherPolicy(agent),
+                                            dict(agent.meta["env_kwargs"]))
+    assert replayed == pytest.approx(agent.meta["selected"]["mean_return"], rel=1e-6)
