@@ -94,6 +94,21 @@ def measure() -> dict[str, Any]:
         kinds[method] = (f"blind, {len(names)} run{'s' if len(names) > 1 else ''}"
                          + (f", trained on {TRAINED_ON[method]}" if method in TRAINED_ON
                             else ""))
+    from haptic_gym.score.contestants import resolve
+
+    for run in sorted(LONG_RUNS.iterdir()) if LONG_RUNS.is_dir() else ():
+        # A longer run is not on the board (so not among the ceiling's warm starts): played
+        # here on the same episodes, as the score runner plays a row.
+        meta = json.loads((run / "agent.json").read_text())
+        contestant = resolve(str(run))
+        name = f"{_method(run.name)}-v1-longer"
+        long_played = evaluate_policy(
+            name, env_kwargs_for(RANDOMIZED, protocol.split, **contestant.env_kwargs),
+            lambda venv, c=contestant: c.make_policy(venv, RANDOMIZED, protocol), seeds,
+            RANDOMIZED)
+        rows[name] = np.array([[r["return"] for r in long_played]])
+        kinds[name] = (f"blind, 1 run of {meta['timesteps'] / 1e6:.0f}M decisions, trained on "
+                       f"{meta['env_id'].split('/')[-1]}; not a board row")
     rows["known-hand-constant"] = np.array([[r["return"] for r in played]])
     kinds["known-hand-constant"] = "informed reference (causal)"
     rows["hindsight-constant"] = np.array([[by_seed[s]["hindsight_return"] for s in seeds]])
