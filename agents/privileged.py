@@ -266,11 +266,10 @@ def export_student(agent: Any, module: AdaptationModule) -> NumpyPolicy:
     policy_layers = _policy_layers(agent.model.policy)
     w1, b1, act1 = policy_layers[0]
     w_s, w_z = w1[:, :base_dim], w1[:, base_dim:]
-    eye = np.eye(base_dim)
     layers: list[tuple[np.ndarray, np.ndarray, str]] = []
     inputs = module.input_dim
     select = np.zeros((base_dim, inputs))
-    select[:, :base_dim] = eye
+    select[:, :base_dim] = np.eye(base_dim)
     carry_w, carry_width = np.vstack([select, -select]), inputs
     for w, b in adapt[:-1]:
         hidden = w.shape[0]
@@ -283,12 +282,10 @@ def export_student(agent: Any, module: AdaptationModule) -> NumpyPolicy:
         carry_w = np.zeros((2 * base_dim, carry_width))
         carry_w[:, hidden:] = np.eye(2 * base_dim)
     a_last, c_last = adapt[-1]
-    hidden = a_last.shape[1]
     first = np.hstack([w_z @ a_last, w_s, -w_s])
     layers.append((first, b1 + w_z @ c_last, act1))
     layers += policy_layers[1:]
-    dim = inputs
-    return NumpyPolicy(layers, "clip", agent.obs_mean[:dim], agent.obs_var[:dim],
+    return NumpyPolicy(layers, "clip", agent.obs_mean[:inputs], agent.obs_var[:inputs],
                        agent.clip_obs, agent.epsilon)
 
 
