@@ -285,15 +285,30 @@ def best_hyperparams(study: Any, algo: str) -> dict[str, Any]:
     return SEARCH_SPACES[algo](_Replay())
 
 
+def _version(env_id: str) -> str:
+    return env_id.rsplit("-", 1)[-1]
+
+
 def write_conf(path: Path, study: Any, algo: str, command: str,
-               conf: Path | None = None) -> None:
-    """An rl-zoo3 hyperparameter file: every env id's base entry with the best trial's
-    parameters, headed by the study it came from."""
+               conf: Path | None = None, env_id: str | None = None) -> None:
+    """An rl-zoo3 hyperparameter file: the base entries with the best trial's parameters,
+    headed by the study it came from. Given the study's ``env_id``, only the base's ids of its
+    version (``-v1``) are written: a study of one task version says nothing of another's
+    reward.
+
+    Raises:
+        ValueError: when the base holds no id of ``env_id``'s version.
+    """
     entry = best_hyperparams(study, algo)
     base = yaml.safe_load((conf or Path(__file__).parent / "hyperparams"
                            / f"{SPACE_ALGOS[algo]}.yml")
                           .read_text())
-    table = {env_id: {**dict(values), **entry} for env_id, values in base.items()}
+    if env_id is not None:
+        base = {k: v for k, v in base.items() if _version(k) == _version(env_id)}
+        if not base:
+            raise ValueError(f"the base hyperparameters hold no {_version(env_id)} id "
+                             f"(the study's env is {env_id})")
+    table = {k: {**dict(values), **entry} for k, values in base.items()}
     for values in table.values():   # checks that the file will build a model
         evaluate_string(values["policy_kwargs"])
     header = (f"# {SPACE_ALGOS[algo].upper()} hyperparameters from Optuna study "
@@ -364,8 +379,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if "best" not in summary:
             print("error: no complete trial to write", file=sys.stderr)
             return 2
-        write_conf(args.write_conf, study, args.algo,
-                   " ".join(["python -m agents.sweep", *(argv or sys.argv[1:])]), args.conf)
+        try:
+            write_conf(args.write_conf, study, args.algo,
+                       " ".join(["python -m agents.sweep", *(argv or sys.argv[1:])]),
+                       args.conf, args.env)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     print(json.dumps({"counts": summary["counts"], "best": summary.get("best")}))
     return 0
 

@@ -18,9 +18,10 @@ pytest.importorskip("stable_baselines3")
 
 # The report and sweep extras are part of the test install: their imports must not be skipped.
 import optuna
+import yaml
 
 import agents.report as report
-from agents.sweep import SEARCH_SPACES, best_hyperparams, make_storage
+from agents.sweep import SEARCH_SPACES, best_hyperparams, make_storage, write_conf
 from agents.train import main as train_main
 from agents.train import validation_env_kwargs
 from haptic_gym.evaluation import episodes as evaluation
@@ -277,6 +278,32 @@ def test_best_trial_replays_into_the_entry_it_was_drawn_as(tmp_path) -> None:
 
     study.optimize(objective, n_trials=5)
     assert best_hyperparams(study, "sac") == drawn[study.best_trial.number]
+
+
+def test_a_studys_conf_holds_the_best_trial_for_its_task_version_only(tmp_path) -> None:
+    study = optuna.create_study(direction="maximize", study_name="v1-study")
+    drawn = {}
+
+    def objective(trial):
+        drawn[trial.number] = SEARCH_SPACES["ppo"](trial)
+        return trial.params["learning_rate"]
+
+    study.optimize(objective, n_trials=3)
+    base = tmp_path / "base.yml"
+    base.write_text(yaml.safe_dump({
+        "HapticGym/Randomized-v0": {"n_envs": 8, "gamma": 0.9, "policy_kwargs": "dict()"},
+        "HapticGym/WallContact-v0": {"n_envs": 8, "gamma": 0.9, "policy_kwargs": "dict()"},
+        "HapticGym/Randomized-v1": {"n_envs": 4, "gamma": 0.9, "policy_kwargs": "dict()"}}))
+    out = tmp_path / "tuned.yml"
+    write_conf(out, study, "ppo", "the command", base, "HapticGym/Randomized-v1")
+    table = yaml.safe_load(out.read_text())
+    # A -v1 study writes no -v0 entry: it says nothing of v0's reward.
+    assert list(table) == ["HapticGym/Randomized-v1"]
+    assert table["HapticGym/Randomized-v1"] == {"n_envs": 4,
+                                                **drawn[study.best_trial.number]}
+    assert "the command" in out.read_text().splitlines()[2]
+    with pytest.raises(ValueError, match="no v2 id"):
+        write_conf(out, study, "ppo", "the command", base, "HapticGym/Randomized-v2")
 
 
 def _postgres_url() -> str:
