@@ -2,7 +2,7 @@
 # (mean validation return -205.5), written by:
 #   python -m agents.sweep --algo sac --trials 12 --n-timesteps 200000 --evaluations 4 --eval-episodes 32 --storage agents/sweeps/sac.journal --study-name haptic-sac --env-kwargs action_repeat:10 history:4 --no-progress --summary agents/sweeps/sac.json --write-conf agents/hyperparams/sac_tuned.yml
 # The study's env options (not hyperparameters: give them to agents.train or rl_zoo3.train as --env-kwargs action_repeat:10 history:4).
-HapticGym/Randomized-v0:
+HapticGym/Randomized-v0: &randomized
   n_envs: 4
   n_timesteps: 300000.0
   policy: MlpPolicy
@@ -72,3 +72,6 @@ HapticGym/ActiveDisplay-v0:
   gradient_steps: 1
   learning_starts: 5000
   policy_kwargs: dict(net_arch=[64, 64], log_std_init=-2.2812)
+# The -v1 task (bounded physical costs) trains with the v0 study's hyperparameters, untuned
+# for its reward (its gamma, 0.99, is the one the -v1 PPO study chose for PPO).
+HapticGym/Randomized-v1: *randomized
