@@ -82,9 +82,10 @@ def test_the_board_lists_methods_over_their_seeds_without_duplicates() -> None:
     # The shipped reference is PPO's seed 0: one controller, folded into the method's row.
     assert "`reference` is `ppo-seed0`" in ppo
     # The methods trained on the -v1 ids: one row each, its interval over its three seeds.
-    for method in ("ppo-v1", "ppo-asymmetric-v1", "rma-student-v1", "ppo-suite-v1"):
+    for method, seeds in (("ppo-v1", 3), ("ppo-asymmetric-v1", 3), ("rma-student-v1", 3),
+                          ("ppo-suite-v1", 3), ("sac-v1", 3), ("ppo-swept-v1", 5)):
         row = next(row for row in rows if row.split("|")[2].strip() == f"`{method}`")
-        assert row.split("|")[4].strip() == "3", method
+        assert row.split("|")[4].strip() == str(seeds), method
 
 
 def test_force_actions_are_refused_by_the_dissipators_protocol() -> None:

@@ -50,15 +50,20 @@ METHODS = {"identify-then-damp": ("identify-then-damp",),
            "ppo-v1": tuple(f"ppo-v1-seed{i}" for i in range(3)),
            "ppo-asymmetric-v1": tuple(f"ppo-asymmetric-v1-seed{i}" for i in range(3)),
            "rma-student-v1": tuple(f"rma-student-v1-seed{i}" for i in range(3)),
-           "ppo-suite-v1": tuple(f"ppo-suite-v1-seed{i}" for i in range(3))}
+           "ppo-suite-v1": tuple(f"ppo-suite-v1-seed{i}" for i in range(3)),
+           "ppo-swept-v1": tuple(f"ppo-swept-v1-seed{i}" for i in range(5)),
+           "sac-v1": tuple(f"sac-v1-seed{i}" for i in range(3))}
 #: What each learned method was trained on.
 TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1",
               "ppo-asymmetric-v1": "Randomized-v1, the critic informed",
               "rma-student-v1": "Randomized-v1, fitted to an informed teacher",
-              "ppo-suite-v1": "the four aggregated -v1 ids"}
+              "ppo-suite-v1": "the four aggregated -v1 ids",
+              "ppo-swept-v1": "Randomized-v1, hyperparameters swept on it",
+              "sac-v1": "Randomized-v1"}
 #: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
 #: their shipped folders' prefixes in ``agents/runs-v1``.
-LEARNED_FIGURE_METHODS = ("ppo", "ppo-asymmetric", "rma-student", "ppo-suite")
+LEARNED_FIGURE_METHODS = ("ppo", "ppo-swept", "sac", "ppo-asymmetric", "rma-student",
+                          "ppo-suite")
 
 
 def measure() -> dict[str, Any]:
@@ -245,9 +250,12 @@ def curves_figure(curves: dict[str, Any], path: Path = CURVES_FIGURE) -> Path:
 
     sets = list(curves["constants"])
     fig, axes = plt.subplots(1, len(sets), figsize=(6.0 * len(sets), 4.2), squeeze=False)
-    colours = dict(zip(sorted({r["method"] for r in curves["runs"]}),
-                       ("tab:blue", "tab:orange", "tab:purple", "tab:brown", "tab:olive"),
-                       strict=False))
+    methods = sorted({r["method"] for r in curves["runs"]})
+    if len(methods) > 10:
+        raise ValueError(f"the figure has colours for 10 methods, not {len(methods)}")
+    # tab10 without its green and grey, which mark the constants' lines.
+    palette = [plt.get_cmap("tab10")(i) for i in (0, 1, 3, 4, 5, 6, 8, 9, 2, 7)]
+    colours = dict(zip(methods, palette, strict=False))
     for ax, validation in zip(axes[0], sets, strict=True):
         constants = curves["constants"][validation]
         labelled = set()
@@ -334,9 +342,11 @@ def learned_figure(learned: dict[str, Any], path: Path = LEARNED_FIGURE) -> Path
     fig, axes = plt.subplots(1, 3, figsize=(15.0, 4.2))
     hindsight = np.array(learned["hindsight_damping"])
     mass = np.array(learned["hand_mass"])
-    for (name, m), colour in zip(learned["methods"].items(),
-                                 ("tab:blue", "tab:orange", "tab:purple", "tab:brown"),
-                                 strict=False):
+    colours = ("tab:blue", "tab:green", "tab:red", "tab:orange", "tab:purple", "tab:brown")
+    if len(learned["methods"]) > len(colours):
+        raise ValueError(f"the figure has colours for {len(colours)} methods, "
+                         f"not {len(learned['methods'])}")
+    for (name, m), colour in zip(learned["methods"].items(), colours, strict=False):
         q = np.array(m["quartiles"])
         t = np.arange(q.shape[1]) * learned["plot_dt"]
         axes[0].plot(t, q[1], color=colour, lw=1.2, label=f"{name}-v1, seed 0")
@@ -422,10 +432,11 @@ def block(result: dict[str, Any]) -> str:
                      f"| {q[0]:.4g} [{q[1]:.4g}, {q[2]:.4g}] "
                      f"| {closed('mean', m[0])} / {closed('iqm', q[0])} |")
     curves = result["curves"]
-    lines += ["", "The runs trained on the -v1 ids (`agents/runs-v1`, v0's tuned PPO "
-                  "hyperparameters), their validation return on their checkpoint-selection "
-                  "episodes; the figure `agents/figures/ppo_v1_curves.png`. A student's curve "
-                  "is its informed teacher's; the student's own return on those episodes is in "
+    lines += ["", "The runs trained on the -v1 ids (`agents/runs-v1`; each method's "
+                  "hyperparameters are on the learning page), their validation return on "
+                  "their checkpoint-selection episodes; the figure "
+                  "`agents/figures/ppo_v1_curves.png`. A student's curve is its informed "
+                  "teacher's; the student's own return on those episodes is in "
                   "the last column. On each selection set, the constant tuned there and the "
                   "hindsight constant score:", ""]
     for validation, c in curves["constants"].items():
