@@ -1,7 +1,11 @@
 """The learned variants compared at one budget, on the validation split alone.
 
     python -m agents.variants [--budget 1007616] [--root agents/variants] [--readme README.md]
-                              [--split-episodes 64]
+                              [--split-episodes 64] [--json FILE] [--block variants]
+
+``--root agents/ablations-v1 --block ablations-v1`` reads the -v1 PPO study's one-factor
+ablation (its gamma against v0's) in the same way: every variant of one root must have trained
+on one id, which the table names.
 
 Each variant is a folder of ``agents/variants/`` holding one shipped run per training seed
 (``agents.select --ship``: each run's ``agent.json`` and validation log ``evaluations.npz``).
@@ -49,6 +53,11 @@ DESCRIPTIONS = {
     "ppo-informed": "PPO, MLP, 4 frames and the episode's parameters (not blind)",
     "tqc-history4": "TQC (sb3-contrib), MLP, the last 4 frames",
     "ppo-lstm": "recurrent PPO (sb3-contrib), an LSTM over the frames",
+    # The -v1 study's one-factor ablation (agents/ablations-v1): which change carries its gain.
+    "ppo-v1": "PPO, v0's tuned entry (gamma 0.995): the board's `ppo-v1`",
+    "ppo-v1-gamma-0.99": "PPO, v0's tuned entry with gamma 0.99",
+    "ppo-swept-v1": "PPO, the -v1 study's best trial (gamma 0.99): the board's `ppo-swept-v1`",
+    "ppo-swept-v1-gamma-0.995": "PPO, the -v1 study's best trial with gamma 0.995",
 }
 
 
@@ -77,7 +86,8 @@ def variant_scores(folder: Path, budget: int) -> dict[str, Any]:
         hours.append(float(meta["wall_time_s"]) / 3600.0)
         trained.append(int(meta["timesteps"]))
     return {"seeds": seeds, "best": best, "steps": steps, "cpu_hours": hours,
-            "timesteps": trained, "algo": meta["algo"], "env_kwargs": meta["env_kwargs"]}
+            "timesteps": trained, "algo": meta["algo"], "env_kwargs": meta["env_kwargs"],
+            "env_id": meta.get("env_id", RANDOMIZED)}
 
 
 def split_returns(run: Path, split: str, episodes: int) -> np.ndarray:
@@ -87,9 +97,10 @@ def split_returns(run: Path, split: str, episodes: int) -> np.ndarray:
     from haptic_gym.evaluation.episodes import env_kwargs_for, evaluate_policy
 
     meta, policy = load_run_policy(run)
-    env_kwargs = env_kwargs_for(RANDOMIZED, split, **meta.get("env_kwargs", {}))
+    env_id = meta.get("env_id", RANDOMIZED)
+    env_kwargs = env_kwargs_for(env_id, split, **meta.get("env_kwargs", {}))
     seeds = range(SPLIT_SEED, SPLIT_SEED + episodes)
-    records = evaluate_policy(run.name, env_kwargs, lambda venv: policy, seeds, RANDOMIZED)
+    records = evaluate_policy(run.name, env_kwargs, lambda venv: policy, seeds, env_id)
     return np.array([r["return"] for r in records])
 
 
@@ -106,17 +117,27 @@ def split_gaps(folder: Path, episodes: int) -> dict[str, dict[str, list[float]]]
     return out
 
 
-def table(root: Path, budget: int, split_episodes: int = 0) -> tuple[str, dict[str, Any]]:
+def table(root: Path, budget: int, split_episodes: int = 0,
+          command: str = "python -m agents.variants --readme README.md",
+          ) -> tuple[str, dict[str, Any]]:
     """The comparison's Markdown and record (with the split diagnostic when
-    ``split_episodes`` > 0)."""
+    ``split_episodes`` > 0); ``command`` is the one the text names as its source.
+
+    Raises:
+        ValueError: when the variants trained on more than one id.
+    """
     variants = {p.name: variant_scores(p, budget) for p in sorted(root.iterdir()) if p.is_dir()}
+    env_ids = sorted({v["env_id"] for v in variants.values()})
+    if len(env_ids) != 1:
+        raise ValueError(f"the variants under {root} trained on several ids: {env_ids}; "
+                         f"compare variants of one id")
     if split_episodes:
         for name, v in variants.items():
             v["split_means"] = split_gaps(root / name, split_episodes)
-    lines = [f"Learned variants on `HapticGym/Randomized-v0`, each at its best validation "
+    lines = [f"Learned variants on `{env_ids[0]}`, each at its best validation "
              f"checkpoint within {budget:,} agent steps (32 validation episodes, the same for "
              f"every run; mean over training seeds, each seed's in brackets); CPU hours per "
-             f"run of its whole training (`python -m agents.variants --readme README.md`):", "",
+             f"run of its whole training (`{command}`):", "",
              "| variant | what | seeds | best validation return | per seed | CPU h per run "
              "(steps trained) |", "|---|---|---|---|---|---|"]
     ranked = sorted(variants.items(), key=lambda kv: -np.mean(kv[1]["best"]))
@@ -148,6 +169,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--budget", type=int, default=BUDGET)
     parser.add_argument("--root", type=Path, default=ROOT)
     parser.add_argument("--readme", type=Path)
+    parser.add_argument("--block", default="variants",
+                        help="the generated block --readme rewrites (wherever it is held)")
     parser.add_argument("--json", type=Path, default=Path("baselines/results/variants.json"))
     parser.add_argument("--split-episodes", type=int, default=64,
                         help="fresh train/validation episodes per run (0: skip)")
@@ -159,7 +182,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"no variants folder {args.root}")
         if args.split_episodes < 0:
             raise ValueError(f"--split-episodes must be >= 0, got {args.split_episodes}")
-        text, record = table(args.root, args.budget, args.split_episodes)
+        text, record = table(args.root, args.budget, args.split_episodes,
+                             " ".join(["python -m agents.variants",
+                                       *(sys.argv[1:] if argv is None else argv)]))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -169,7 +194,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.readme is not None:
         from baselines.reporting import replace_block
 
-        replace_block(args.readme, "variants", text)
+        replace_block(args.readme, args.block, text)
     return 0
 
 

@@ -82,6 +82,20 @@ def test_a_variant_s_score_is_its_best_checkpoint_within_the_budget(tmp_path: Pa
         variants.table(tmp_path, budget=50)
 
 
+def test_a_variants_table_names_its_id_and_refuses_mixed_ids(tmp_path: Path) -> None:
+    _ship(tmp_path / "a", 0, [100, 200], [-5.0, -4.0])
+    _ship(tmp_path / "b", 0, [100, 200], [-6.0, -3.0])
+    meta = json.loads((tmp_path / "b/ppo-seed0/agent.json").read_text())
+    (tmp_path / "b/ppo-seed0/agent.json").write_text(
+        json.dumps({**meta, "env_id": "HapticGym/Randomized-v1"}))
+    with pytest.raises(ValueError, match="several ids"):
+        variants.table(tmp_path, budget=200)
+    (tmp_path / "a/ppo-seed0/agent.json").write_text(
+        json.dumps({**meta, "seed": 0, "env_id": "HapticGym/Randomized-v1"}))
+    text, _ = variants.table(tmp_path, budget=200, command="the command")
+    assert "`HapticGym/Randomized-v1`" in text and "(`the command`)" in text
+
+
 def test_shipped_variants_are_rows_blind_or_informed_by_their_runs(tmp_path: Path) -> None:
     for variant, informed in (("plain", False), ("told", True)):
         for seed in (0, 1):
