@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from haptic_gym.score import PROTOCOLS
 from tools import headroom_v4
@@ -72,3 +73,18 @@ def test_the_shipped_record_draws_what_each_v1_method_learned() -> None:
     assert len(students) == 3
     assert all(r["curve_of"] == "the informed teacher" and r["student_return"] is not None
                for r in students)
+
+
+def test_a_method_has_one_colour_in_both_figures() -> None:
+    record = json.loads(SHIPPED.read_text())
+    curve_methods = {headroom_v4._method(r["name"]) for r in record["curves"]["runs"]}
+    learned = list(record["learned"]["methods"])
+    # Each figure asks for its own methods; a method both draw gets one colour.
+    in_curves = headroom_v4.method_colours(curve_methods)
+    in_learned = headroom_v4.method_colours(learned)
+    assert set(learned) <= curve_methods
+    for method in learned:
+        assert in_curves[method] == in_learned[method], method
+    assert len(set(in_curves.values())) == len(in_curves)
+    with pytest.raises(ValueError, match="colours for 8 methods"):
+        headroom_v4.method_colours([f"m{i}" for i in range(9)])

@@ -240,6 +240,25 @@ def _curves() -> dict[str, Any]:
     return {"runs": runs, "constants": constants}
 
 
+def method_colours(methods: Sequence[str]) -> dict[str, Any]:
+    """One colour per -v1 method (its shipped folders' prefix, ``ppo-swept``), the same in
+    both figures: tab10 in :data:`LEARNED_FIGURE_METHODS`' order, then the others sorted,
+    without tab10's green and grey, which mark the constants' lines.
+
+    Raises:
+        ValueError: on more methods than the palette's eight colours.
+    """
+    from matplotlib import colormaps
+
+    palette = [colormaps["tab10"](i) for i in (0, 1, 3, 4, 5, 6, 8, 9)]
+    order = [m for m in LEARNED_FIGURE_METHODS if m in methods]
+    order += sorted(set(methods) - set(order))
+    if len(order) > len(palette):
+        raise ValueError(f"the figures have colours for {len(palette)} methods, "
+                         f"not {len(order)}")
+    return dict(zip(order, palette, strict=False))
+
+
 def curves_figure(curves: dict[str, Any], path: Path = CURVES_FIGURE) -> Path:
     """Each -v1 run's validation return against servo ticks, one panel per validation set,
     with the two constants' lines."""
@@ -250,12 +269,8 @@ def curves_figure(curves: dict[str, Any], path: Path = CURVES_FIGURE) -> Path:
 
     sets = list(curves["constants"])
     fig, axes = plt.subplots(1, len(sets), figsize=(6.0 * len(sets), 4.2), squeeze=False)
-    methods = sorted({r["method"] for r in curves["runs"]})
-    if len(methods) > 10:
-        raise ValueError(f"the figure has colours for 10 methods, not {len(methods)}")
-    # tab10 without its green and grey, which mark the constants' lines.
-    palette = [plt.get_cmap("tab10")(i) for i in (0, 1, 3, 4, 5, 6, 8, 9, 2, 7)]
-    colours = dict(zip(methods, palette, strict=False))
+    # A longer run takes its method's colour, dashed.
+    colours = method_colours({_method(r["name"]) for r in curves["runs"]})
     for ax, validation in zip(axes[0], sets, strict=True):
         constants = curves["constants"][validation]
         labelled = set()
@@ -264,12 +279,12 @@ def curves_figure(curves: dict[str, Any], path: Path = CURVES_FIGURE) -> Path:
                                      is not None else "")
             ax.plot(np.array(run["ticks"]) / 1e6, run["returns"], lw=1.2,
                     ls="--" if run["probe"] else "-",
-                    color=colours[run["method"]],
+                    color=colours[_method(run["name"])],
                     label=None if label in labelled else label)
             labelled.add(label)
             if run["student_return"] is not None:
                 ax.plot([run["ticks"][-1] / 1e6], [run["student_return"]], "v",
-                        color=colours[run["method"]],
+                        color=colours[_method(run["name"])],
                         label=None if "student" in labelled else "the blind student")
                 labelled.add("student")
         ax.axhline(constants["tuned_constant"]["mean_return"], color="tab:gray", ls="--",
@@ -342,11 +357,9 @@ def learned_figure(learned: dict[str, Any], path: Path = LEARNED_FIGURE) -> Path
     fig, axes = plt.subplots(1, 3, figsize=(15.0, 4.2))
     hindsight = np.array(learned["hindsight_damping"])
     mass = np.array(learned["hand_mass"])
-    colours = ("tab:blue", "tab:green", "tab:red", "tab:orange", "tab:purple", "tab:brown")
-    if len(learned["methods"]) > len(colours):
-        raise ValueError(f"the figure has colours for {len(colours)} methods, "
-                         f"not {len(learned['methods'])}")
-    for (name, m), colour in zip(learned["methods"].items(), colours, strict=False):
+    colours = method_colours(list(learned["methods"]))
+    for name, m in learned["methods"].items():
+        colour = colours[name]
         q = np.array(m["quartiles"])
         t = np.arange(q.shape[1]) * learned["plot_dt"]
         axes[0].plot(t, q[1], color=colour, lw=1.2, label=f"{name}-v1, seed 0")
