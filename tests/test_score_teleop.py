@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from haptic_gym.controllers.policies import ConstantPolicy
+from haptic_gym.controllers.policies import CONSTANT_GRID, ConstantPolicy
 from haptic_gym.envs.teleop import TeleopEnv
 from haptic_gym.score.cli import main as score_main
 from haptic_gym.score.protocol import PROTOCOLS
@@ -65,6 +65,31 @@ def test_the_references_span_the_normalised_scale() -> None:
     assert stabiliser["controller"]["env_kwargs"] == {"stabiliser": "tdpn"}
     # The time-domain passivity network generates no energy on any episode.
     assert all(e["active_energy"] <= 1e-12 for e in stabiliser["episodes"])
+
+
+def test_a_tuned_constant_is_tuned_under_the_options_it_plays_in() -> None:
+    """A ``tuned-constant`` contestant given an architecture and a stabiliser holds the grid's
+    best constant on the validation episodes played in them, not the references' (position-force,
+    no stabiliser): on these episodes position-force needs damping and position-position none."""
+    randomized = "HapticGym/Teleop-Randomized-v0"
+    seeds = list(range(SMALL.tuning_seed, SMALL.tuning_seed + SMALL.tuning_episodes))
+
+    def best_constant(options: dict) -> float:
+        returns = {a: np.mean([e["return"] for e in play_teleop(
+            lambda n, i, a=a: ConstantPolicy(a, width=2), randomized, seeds, "validation",
+            options)]) for a in CONSTANT_GRID}
+        return max(returns, key=returns.get)
+
+    for options in ({}, {"architecture": "position-position"},
+                    {"architecture": "position-position", "stabiliser": "tdpn"}):
+        contestant = teleop_contestant("tuned-constant", options, protocol=SMALL)
+        assert contestant.env_kwargs == options
+        assert contestant.make_policy(1, randomized).action == best_constant(options)
+    position_force = teleop_contestant("tuned-constant", protocol=SMALL)
+    position_position = teleop_contestant("tuned-constant", {"architecture": "position-position"},
+                                          protocol=SMALL)
+    assert position_force.make_policy(1, randomized).action > -1.0
+    assert position_position.make_policy(1, randomized).action == -1.0
 
 
 @pytest.mark.parametrize(("spec", "kwargs", "match"), [

@@ -9,9 +9,10 @@ random actions (lower), one constant damping at both ports tuned on 32 validatio
 (upper; seeds 20000 on) and each episode's best constant in hindsight, all with no stabiliser
 and the position-force architecture (the ids' defaults).
 
-POLICY is ``random``, ``tuned-constant``, ``constant:A``, ``stabiliser:NAME`` (a stabiliser of
-:data:`haptic_gym.sim.teleop.STABILISERS` with no agent), or a run folder of a teleoperation
-agent (``policy_numpy.npz`` or ``model.zip`` with ``agent.json``);
+POLICY is ``random``, ``tuned-constant`` (tuned under the env options it is given, e.g. the
+position-position architecture on top of a stabiliser), ``constant:A``, ``stabiliser:NAME`` (a
+stabiliser of :data:`haptic_gym.sim.teleop.STABILISERS` with no agent), or a run folder of a
+teleoperation agent (``policy_numpy.npz`` or ``model.zip`` with ``agent.json``);
 ``python -m haptic_gym.score POLICY --protocol v3``.
 """
 
@@ -185,18 +186,21 @@ class TeleopContestant:
 
 
 @functools.cache
-def tuned_action(env_id: str, protocol: TeleopProtocol) -> float:
+def tuned_action(env_id: str, protocol: TeleopProtocol,
+                 env_kwargs: tuple[tuple[str, Any], ...] = ()) -> float:
     """The constant action of :data:`~haptic_gym.controllers.policies.CONSTANT_GRID` with the best
-    mean
-    return on the protocol's validation episodes (an id that draws nothing: its one); chosen
-    once per process, for the references and the ``tuned-constant`` contestant alike."""
+    return (the protocol's statistic) on its validation episodes (an id that draws nothing: its
+    one), played under the env options ``env_kwargs`` (``(key, value)`` pairs: the architecture
+    and stabiliser the constant acts in; none, position-force with no stabiliser, for the
+    references); chosen once per process and options, for the references and the
+    ``tuned-constant`` contestant alike."""
     randomized = haptic_gym.TELEOP_ENV_IDS[env_id]["scenario"] == "randomized"
     seeds = (list(range(protocol.tuning_seed, protocol.tuning_seed + protocol.tuning_episodes))
              if randomized else [0])
     summary = np.mean if protocol.statistic == "mean" else _iqm
     means = {a: summary(np.array([e["return"] for e in play_teleop(
-        lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds, "validation")]))
-        for a in CONSTANT_GRID}
+        lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds, "validation",
+        dict(env_kwargs))])) for a in CONSTANT_GRID}
     return max(means, key=means.get)
 
 
@@ -219,9 +223,12 @@ def teleop_contestant(spec: str, env_kwargs: dict[str, Any] | None = None,
         return TeleopContestant(name or spec, "trivial", spec, extra,
                                 lambda n, i: RandomPolicy(seed, width=2))
     if spec == "tuned-constant":
+        # Tuned in the options it plays under: a constant tuned in position-force and played
+        # in position-position would be neither architecture's tuned constant.
         chosen = protocol or TELEOP_PROTOCOLS["v3"]
+        options = tuple(sorted(extra.items()))
         return TeleopContestant(name or spec, "trivial", spec, extra, lambda n, env_id:
-                                ConstantPolicy(tuned_action(env_id, chosen), width=2))
+                                ConstantPolicy(tuned_action(env_id, chosen, options), width=2))
     if spec.startswith("constant:"):
         try:
             action = float(spec.split(":", 1)[1])
