@@ -11,3 +11,5 @@ HapticGym/ActiveDisplay-v0: *one-port
 HapticGym/Randomized-v1: *one-port
 HapticGym/Teleop-Randomized-v0: {}
 HapticGym/Teleop-WallContact-v0: {}
+HapticGym/Teleop-Randomized-v1: {}
+HapticGym/Teleop-WallContact-v1: {}

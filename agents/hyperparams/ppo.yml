@@ -43,3 +43,6 @@ HapticGym/Teleop-Randomized-v0: &teleop-ppo
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init=-1.5)"
 HapticGym/Teleop-WallContact-v0: *teleop-ppo
+# The bounded-cost teleoperation ids (-v1) train with the same entry: it was not swept again.
+HapticGym/Teleop-Randomized-v1: *teleop-ppo
+HapticGym/Teleop-WallContact-v1: *teleop-ppo
