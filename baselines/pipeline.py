@@ -144,7 +144,7 @@ def steps() -> tuple[Step, ...]:
              cost="minutes"),
         Step("teleop", ("baselines.teleop", "--cards", "--readme", "README.md"),
              ("teleop-predictions", "teleop-rows", "teleop-stabilisers", "teleop-leaderboard",
-              "teleop-leaderboard-v5"),
+              "teleop-leaderboard-v5", "teleop-position-position"),
              ("baselines/results/teleop.json", "baselines/results/figures/teleop_*.png",
               "baselines/results/cards/teleop/*/card.json",
               "baselines/results/cards/teleop/*/card.md",

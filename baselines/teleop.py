@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -399,16 +400,237 @@ CARDS = Path("baselines/results/cards/teleop")
 CARDS_V5 = Path("baselines/results/cards/teleop-v5")
 
 
-def cards(agents: Sequence[Path], out: Path = CARDS, protocol: str = "v3") -> str:
+#: The learned dissipators of the position-position architecture, alone and as a residual on
+#: top of the time-domain passivity network, each after the rows it must beat (no agent, and
+#: one constant tuned in its own architecture): ``(method, what it is)``, the v5 cards' names.
+POSITION_POSITION_ROWS = (
+    ("stabiliser-none-position-position", "position-position, no agent"),
+    ("tuned-constant-position-position", "position-position, one constant tuned on validation"),
+    ("ppo-position-position-v1", "position-position, PPO's damping at both ports"),
+    ("stabiliser-tdpn-position-position", "position-position with TDPN, no agent"),
+    ("tuned-constant-on-tdpn-position-position",
+     "position-position with TDPN, one constant under it tuned on validation"),
+    ("ppo-on-tdpn-position-position-v1",
+     "position-position with TDPN, PPO's damping under it (a residual)"),
+)
+#: The row every other of :data:`POSITION_POSITION_ROWS` is paired with, episode by episode.
+POSITION_POSITION_BASE = "stabiliser-tdpn-position-position"
+
+
+def position_position_block(written: Sequence[dict], protocol: str = "v5") -> str:
+    """The ``teleop-position-position`` block: on the randomised id's held-out episodes, each
+    row of :data:`POSITION_POSITION_ROWS` over its runs (a learned method: its training seeds),
+    its returns, the probability that a run's episode beats
+    :data:`POSITION_POSITION_BASE`'s on the same seed (the contact task's aggregate, 95%
+    stratified bootstrap over runs and episodes), and the physical metrics pooled over runs.
+
+    Raises:
+        ValueError: naming a row none of ``written`` (``protocol``'s cards) holds.
+    """
+    import re
+
+    from haptic_gym.score.aggregate import ScenarioReturns, aggregate_estimates
+
+    chosen = TELEOP_PROTOCOLS[protocol]
+    env_id, = chosen.aggregate_ids
+    fixed_id, = chosen.beside
+    by_method: dict[str, list[dict]] = {}
+    for card in sorted(written, key=lambda c: c["controller"]["name"]):
+        by_method.setdefault(re.sub(r"-seed\d+$", "", card["controller"]["name"]), []).append(
+            card)
+    missing = [m for m, _ in (*POSITION_POSITION_ROWS, ("random", "")) if m not in by_method]
+    if missing:
+        raise ValueError(f"no {protocol} card of {', '.join(missing)}: train and ship them "
+                         f"(docs/teleoperation.md) before writing the block")
+
+    def episodes(card: dict, of: str) -> list[dict]:
+        return sorted((e for e in card["episodes"] if e["env_id"] == of),
+                      key=lambda e: e["seed"])
+
+    # The lower reference only fixes the scores' scale, which a probability of improvement
+    # does not read: the random card's returns, the protocol's lower reference's.
+    lower = [e["return"] for e in episodes(by_method["random"][0], env_id)]
+    base = [e["return"] for e in episodes(by_method[POSITION_POSITION_BASE][0], env_id)]
+    lines = [f"`{env_id}`, protocol {protocol}'s {chosen.episodes} held-out episodes (test "
+             f"split), each row over its runs (a learned row: its 3 training seeds); returns "
+             f"are the mean over runs of each run's mean and IQM; P(better than "
+             f"{POSITION_POSITION_BASE}) pairs episodes by seed (95% stratified bootstrap); the "
+             f"metrics pool every run's episodes (`python -m baselines.teleop --cards --readme "
+             f"README.md`):", "",
+             "| row | what it is | runs | return (mean) | return (IQM) | P(better than "
+             "TDPN) [95% CI] | run away | settled | largest deficit [mJ] | largest actuator "
+             "output [mJ] | correction impulse [N s] | force RMSE, contact [N] | "
+             f"`{fixed_id}` return |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for method, what in POSITION_POSITION_ROWS:
+        cards_of = by_method[method]
+        played = [episodes(c, env_id) for c in cards_of]
+        returns = np.array([[e["return"] for e in run] for run in played])
+        pooled = [e for run in played for e in run]
+        improvement = aggregate_estimates(
+            {env_id: ScenarioReturns(returns, lower, base)},
+            chosen.bootstrap_reps)["probability_of_improvement"]
+        fixed = np.mean([e["return"] for c in cards_of for e in episodes(c, fixed_id)])
+        lines.append(
+            f"| {method} | {what} | {len(cards_of)} | {returns.mean(axis=1).mean():.1f} | "
+            f"{np.mean([float(iqm(run[None, :])[0]) for run in returns]):.1f} | "
+            f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}] | "
+            f"{sum(e['unstable'] for e in pooled)} of {len(pooled)} | "
+            f"{sum(_settled(e) for e in pooled)} of {len(pooled)} | "
+            f"{max(e['active_energy'] for e in pooled) * 1e3:.2f} | "
+            f"{max(e['actuator_active_energy'] for e in pooled) * 1e3:.2f} | "
+            f"{np.mean([e['pc_impulse'] for e in pooled]):.2f} | "
+            f"{np.mean([e['force_rmse'] for e in pooled]):.2f} | {fixed:.1f} |")
+    return "\n".join(lines)
+
+
+def draw_position_position_curves(agents: Sequence[Path], path: Path) -> Path:
+    """The learned rows of :data:`POSITION_POSITION_ROWS`' validation curves: per method, each
+    seed's mean and IQM return on its 32 validation episodes against decisions (``agents.train``
+    logs them), beside the same episodes played with no agent and with the constant the v5
+    protocol tunes in that architecture (the same seeds: the protocol tunes on them)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from haptic_gym.score.teleop import TELEOP_CONTROLLER_ENV_KWARGS, tuned_action
+
+    learned = [(m, w) for m, w in POSITION_POSITION_ROWS if not m.startswith(("stabiliser-",
+                                                                              "tuned-constant"))]
+    v5 = TELEOP_PROTOCOLS["v5"]
+    env_id, = v5.aggregate_ids
+    fig, axes = plt.subplots(2, len(learned), figsize=(6 * len(learned), 6.4), sharex=True,
+                             squeeze=False)
+    for col, (method, what) in enumerate(learned):
+        runs = sorted(a for a in agents if a.name.startswith(f"{method}-seed"))
+        if not runs:
+            raise ValueError(f"no run of {method} under agents/teleop/")
+        meta = json.loads((runs[0] / "agent.json").read_text())
+        options = {k: v for k, v in meta["env_kwargs"].items()
+                   if k in TELEOP_CONTROLLER_ENV_KWARGS}
+        seeds = list(range(meta["selected"]["eval_seed"],
+                           meta["selected"]["eval_seed"] + meta["selected"]["episodes"]))
+        tuned = tuned_action(env_id, v5, tuple(sorted(options.items())))
+        lines = {name: np.array([e["return"] for e in play_teleop(
+            lambda n, i, a=action: ConstantPolicy(a, width=2), env_id, seeds, "validation",
+            options)]) for name, action in (("no agent", -1.0),
+                                            (f"tuned constant (a = {tuned:g})", tuned))}
+        for row, (label, statistic) in enumerate((("mean", np.mean),
+                                                 ("IQM", lambda r: float(iqm(r[None, :])[0])))):
+            ax = axes[row, col]
+            for run in runs:
+                log = np.load(run / "evaluations.npz")
+                ax.plot(log["timesteps"] / 1e6, [statistic(r) for r in log["results"]],
+                        marker=".", label=run.name)
+            for (name, returns), style in zip(lines.items(), (":", "--"), strict=True):
+                ax.axhline(statistic(returns), color="k", ls=style, lw=1, label=name)
+            ax.set_ylabel(f"validation return ({label})")
+            ax.grid(alpha=0.3)
+            if row == 0:
+                ax.set_title(f"{method}\n{what}", fontsize=9)
+                ax.legend(fontsize=7)
+            else:
+                ax.set_xlabel("decisions [millions]")
+    fig.suptitle(f"{env_id}: the learned position-position dissipators' validation curves")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def draw_position_position_damping(agents: Sequence[Path], path: Path) -> Path:
+    """What the learned rows of :data:`POSITION_POSITION_ROWS` learned: seed 0's damping at
+    each port [N s/m] against time, with the contact force, on the fixed contact's episode and
+    on the first validation episode whose channel has the largest delay of the first 32 (the
+    checkpoints were selected on these 32)."""
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from haptic_gym.controllers.numpy_policy import NumpyPolicy
+
+    learned = [m for m, _ in POSITION_POSITION_ROWS if not m.startswith(("stabiliser-",
+                                                                        "tuned-constant"))]
+    v5 = TELEOP_PROTOCOLS["v5"]
+    randomized, = v5.aggregate_ids
+    fixed, = v5.beside
+    validation = gym.make(randomized, split="validation").unwrapped
+    delays = {}
+    for seed in range(v5.tuning_seed, v5.tuning_seed + v5.tuning_episodes):
+        validation.reset(seed=seed)
+        delays[seed] = validation.scenario.forward.delay_steps
+    longest = max(delays, key=lambda s: (delays[s], -s))
+    nominal = gym.make(fixed).unwrapped
+    nominal.reset(seed=0)
+    plays = ((fixed, "test", 0, f"{fixed} (delay {nominal.scenario.forward.delay_steps} "
+                                f"samples each way)"),
+             (randomized, "validation", longest,
+              f"{randomized}, validation seed {longest} (forward delay {delays[longest]} "
+              f"samples)"))
+    fig, axes = plt.subplots(len(learned), len(plays), figsize=(13, 3.2 * len(learned)),
+                             sharex="col", squeeze=False)
+    for row, method in enumerate(learned):
+        run = next(a for a in agents if a.name == f"{method}-seed0")
+        meta = json.loads((run / "agent.json").read_text())
+        options = {k: v for k, v in meta["env_kwargs"].items() if k != "split"}
+        policy = NumpyPolicy.load(run / "policy_numpy.npz")
+        for col, (env_id, split, seed, title) in enumerate(plays):
+            env = gym.make(env_id, split=split, **options)
+            obs, _ = env.reset(seed=seed)
+            dt = env.unwrapped.servo_dt * env.unwrapped.options.action_repeat
+            trace: dict[str, list[float]] = {"master_damping": [], "slave_damping": [],
+                                             "contact_force": []}
+            done = False
+            while not done:
+                action, _ = policy.predict(obs[None, :])
+                obs, _, terminated, truncated, info = env.step(action[0])
+                for key, values in trace.items():
+                    values.append(float(info[key]))
+                done = terminated or truncated
+            env.close()
+            t = np.arange(len(trace["contact_force"])) * dt
+            ax = axes[row, col]
+            ax.plot(t, trace["master_damping"], label="damping at the master", lw=0.9)
+            ax.plot(t, trace["slave_damping"], label="damping at the slave", lw=0.9)
+            ax.set_ylabel(f"{method}\ndamping [N s/m]", fontsize=8)
+            force = ax.twinx()
+            force.plot(t, trace["contact_force"], color="0.6", lw=0.8, label="contact force")
+            force.set_ylabel("contact force [N]", fontsize=8)
+            if row == 0:
+                ax.set_title(title, fontsize=9)
+                ax.legend(fontsize=7, loc="upper left")
+                force.legend(fontsize=7, loc="upper right")
+            if row == len(learned) - 1:
+                ax.set_xlabel("time [s]")
+    fig.suptitle("What the learned position-position dissipators do (seed 0)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def cards(agents: Sequence[Path], out: Path = CARDS,
+          protocol: str = "v3") -> tuple[str, list[dict]]:
     """The cards of every stabiliser with no agent, the trivial policies and ``agents`` under
     ``protocol`` (v3, or v5 on the bounded-cost ids), written to ``out/<name>/``; returns the
-    board (the ``teleop-leaderboard`` block for v3, ``teleop-leaderboard-v5`` for v5)."""
+    board (the ``teleop-leaderboard`` block for v3, ``teleop-leaderboard-v5`` for v5) and the
+    cards."""
     specs = [(f"stabiliser:{name}", f"stabiliser-{name}", {}) for name in STABILISERS]
     # The same stabilisers in the other architecture (a contestant may choose it; the
     # references stay position-force). The wave channel runs the same under both names.
     specs += [(f"stabiliser:{name}", f"stabiliser-{name}-position-position",
                {"architecture": "position-position"}) for name in STABILISERS if name != "wave"]
     specs += [("random", "random", {}), ("tuned-constant", "tuned-constant", {})]
+    # The trivial rows a learned dissipator in position-position, alone or on top of the
+    # time-domain passivity network, must beat: one constant tuned in its own architecture.
+    specs += [("tuned-constant", f"tuned-constant-{suffix}", kwargs)
+              for suffix, kwargs in (("position-position", {"architecture": "position-position"}),
+                                     ("on-tdpn-position-position",
+                                      {"architecture": "position-position",
+                                       "stabiliser": "tdpn"}))]
     specs += [(str(path), path.name, {}) for path in agents]
     written = []
     for spec, name, env_kwargs in progress(specs, "cards"):
@@ -418,10 +640,11 @@ def cards(agents: Sequence[Path], out: Path = CARDS, protocol: str = "v3") -> st
         written.append(card)
     what = ("the teleoperation ids" if protocol == "v3" else
             "the bounded-cost teleoperation ids, by the IQM over runs x ids (the contact "
-            "task's aggregate; the agents trained on v0's reward, scored as they are)")
+            "task's aggregate; `ppo` trained on v0's reward in position-force, scored as it "
+            "is; the `-v1` methods trained on `HapticGym/Teleop-Randomized-v1`)")
     return (f"Protocol {protocol}, {what} (`python -m baselines.teleop --cards "
             f"--readme README.md`; each card: `python -m haptic_gym.score POLICY --protocol "
-            f"{protocol}`; cards in `{out}/`):\n\n" + teleop_leaderboard(written))
+            f"{protocol}`; cards in `{out}/`):\n\n" + teleop_leaderboard(written)), written
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -457,15 +680,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     write_json(args.json, {"sweep": result, "predictions": checks, "rows": table,
                            "maps": plane})
     agents = sorted(p for p in AGENTS.glob("*") if p.is_dir())
-    board = cards(agents) if args.cards else None
-    board_v5 = cards(agents, CARDS_V5, "v5") if args.cards else None
-    if board is not None:
+    if args.cards:
+        board, _ = cards(agents)
+        board_v5, written_v5 = cards(agents, CARDS_V5, "v5")
+        position_position = position_position_block(written_v5)
+        draw_position_position_curves(agents, args.out / "teleop_position_position_v1.png")
+        draw_position_position_damping(agents, args.out / "teleop_position_position_damping.png")
         print(board)
         print(board_v5)
+        print(position_position)
     if args.readme:
-        if board is not None:
+        if args.cards:
             replace_block(args.readme, "teleop-leaderboard", board)
             replace_block(args.readme, "teleop-leaderboard-v5", board_v5)
+            replace_block(args.readme, "teleop-position-position", position_position)
         replace_block(args.readme, "teleop-predictions", predictions)
         replace_block(args.readme, "teleop-rows", row_text)
         replace_block(args.readme, "teleop-stabilisers", stabilisers_block())
