@@ -48,7 +48,7 @@ from baselines.teleop_predictions import (
     TELEOP_PREDICTIONS,
 )
 from haptic_gym._progress import progress
-from haptic_gym.controllers.policies import ConstantPolicy
+from haptic_gym.controllers.policies import CONSTANT_GRID, ConstantPolicy
 from haptic_gym.evaluation.statistics import iqm
 from haptic_gym.score.teleop import (
     TELEOP_PROTOCOLS,
@@ -417,12 +417,28 @@ POSITION_POSITION_ROWS = (
 POSITION_POSITION_BASE = "stabiliser-tdpn-position-position"
 
 
-def position_position_block(written: Sequence[dict], protocol: str = "v5") -> str:
+def hindsight_constant(env_id: str, seeds: Sequence[int], split: str,
+                       options: dict) -> list[dict]:
+    """Each episode's best constant in hindsight under ``options``: per seed, the episode of the
+    :data:`~haptic_gym.controllers.policies.CONSTANT_GRID` constant with the highest return
+    (``action`` added), a bound over constants, not a causal controller."""
+    per = {a: play_teleop(lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds, split,
+                          options) for a in CONSTANT_GRID}
+    return [{**max((per[a][i] for a in CONSTANT_GRID), key=lambda e: e["return"]),
+             "action": max(CONSTANT_GRID, key=lambda a: per[a][i]["return"])}
+            for i in range(len(seeds))]
+
+
+def position_position_block(written: Sequence[dict], protocol: str = "v5",
+                            hindsight: Sequence[tuple[str, str, list[dict], list[dict]]] = (),
+                            ) -> str:
     """The ``teleop-position-position`` block: on the randomised id's held-out episodes, each
     row of :data:`POSITION_POSITION_ROWS` over its runs (a learned method: its training seeds),
     its returns, the probability that a run's episode beats
     :data:`POSITION_POSITION_BASE`'s on the same seed (the contact task's aggregate, 95%
-    stratified bootstrap over runs and episodes), and the physical metrics pooled over runs.
+    stratified bootstrap over runs and episodes), and the physical metrics pooled over runs;
+    then the ``hindsight`` rows, ``(name, what, randomised episodes, fixed episodes)`` (each
+    episode's best constant: :func:`hindsight_constant`), bounds over constants.
 
     Raises:
         ValueError: naming a row none of ``written`` (``protocol``'s cards) holds.
@@ -451,28 +467,34 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5") -> st
     # does not read: the random card's returns, the protocol's lower reference's.
     lower = [e["return"] for e in episodes(by_method["random"][0], env_id)]
     base = [e["return"] for e in episodes(by_method[POSITION_POSITION_BASE][0], env_id)]
+    rows = [(method, what, [episodes(c, env_id) for c in by_method[method]],
+             [e for c in by_method[method] for e in episodes(c, fixed_id)])
+            for method, what in POSITION_POSITION_ROWS]
+    rows += [(name, what, [sorted(played, key=lambda e: e["seed"])], fixed)
+             for name, what, played, fixed in hindsight]
     lines = [f"`{env_id}`, protocol {protocol}'s {chosen.episodes} held-out episodes (test "
              f"split), each row over its runs (a learned row: its 3 training seeds); returns "
              f"are the mean over runs of each run's mean and IQM; P(better than "
              f"{POSITION_POSITION_BASE}) pairs episodes by seed (95% stratified bootstrap); the "
-             f"metrics pool every run's episodes (`python -m baselines.teleop --cards --readme "
-             f"README.md`):", "",
+             f"metrics pool every run's episodes; the hindsight rows, each episode's best "
+             f"constant, bound what one constant could do (`python -m baselines.teleop --cards "
+             f"--readme README.md`):", "",
              "| row | what it is | runs | return (mean) | return (IQM) | P(better than "
              "TDPN) [95% CI] | run away | settled | largest deficit [mJ] | largest actuator "
              "output [mJ] | correction impulse [N s] | force RMSE, contact [N] | "
              f"`{fixed_id}` return |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for method, what in POSITION_POSITION_ROWS:
-        cards_of = by_method[method]
-        played = [episodes(c, env_id) for c in cards_of]
+    for method, what, played, fixed in rows:
         returns = np.array([[e["return"] for e in run] for run in played])
+        if [e["seed"] for e in played[0]] != [e["seed"] for e in
+                                              episodes(by_method["random"][0], env_id)]:
+            raise ValueError(f"{method}: not the protocol's held-out seeds")
         pooled = [e for run in played for e in run]
         improvement = aggregate_estimates(
             {env_id: ScenarioReturns(returns, lower, base)},
             chosen.bootstrap_reps)["probability_of_improvement"]
-        fixed = np.mean([e["return"] for c in cards_of for e in episodes(c, fixed_id)])
         lines.append(
-            f"| {method} | {what} | {len(cards_of)} | {returns.mean(axis=1).mean():.1f} | "
+            f"| {method} | {what} | {len(played)} | {returns.mean(axis=1).mean():.1f} | "
             f"{np.mean([float(iqm(run[None, :])[0]) for run in returns]):.1f} | "
             f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}] | "
             f"{sum(e['unstable'] for e in pooled)} of {len(pooled)} | "
@@ -480,7 +502,8 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5") -> st
             f"{max(e['active_energy'] for e in pooled) * 1e3:.2f} | "
             f"{max(e['actuator_active_energy'] for e in pooled) * 1e3:.2f} | "
             f"{np.mean([e['pc_impulse'] for e in pooled]):.2f} | "
-            f"{np.mean([e['force_rmse'] for e in pooled]):.2f} | {fixed:.1f} |")
+            f"{np.mean([e['force_rmse'] for e in pooled]):.2f} | "
+            f"{np.mean([e['return'] for e in fixed]):.1f} |")
     return "\n".join(lines)
 
 
@@ -683,7 +706,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.cards:
         board, _ = cards(agents)
         board_v5, written_v5 = cards(agents, CARDS_V5, "v5")
-        position_position = position_position_block(written_v5)
+        v5 = TELEOP_PROTOCOLS["v5"]
+        randomized, = v5.aggregate_ids
+        fixed, = v5.beside
+        bounds = [(f"hindsight-constant-{suffix}", f"{where}, each episode's best constant",
+                   hindsight_constant(randomized, v5.seeds(randomized), v5.split, options),
+                   hindsight_constant(fixed, v5.seeds(fixed), v5.split, options))
+                  for suffix, where, options in (
+                      ("position-position", "position-position",
+                       {"architecture": "position-position"}),
+                      ("on-tdpn-position-position", "position-position with TDPN",
+                       {"architecture": "position-position", "stabiliser": "tdpn"}))]
+        position_position = position_position_block(written_v5, hindsight=bounds)
         draw_position_position_curves(agents, args.out / "teleop_position_position_v1.png")
         draw_position_position_damping(agents, args.out / "teleop_position_position_damping.png")
         print(board)
