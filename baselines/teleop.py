@@ -436,7 +436,8 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5",
     row of :data:`POSITION_POSITION_ROWS` over its runs (a learned method: its training seeds),
     its returns, the probability that a run's episode beats
     :data:`POSITION_POSITION_BASE`'s on the same seed (the contact task's aggregate, 95%
-    stratified bootstrap over runs and episodes), and the physical metrics pooled over runs;
+    stratified bootstrap over runs and episodes), the median return gain over it on the
+    episodes where it is better and where it is worse, and the physical metrics pooled over runs;
     then the ``hindsight`` rows, ``(name, what, randomised episodes, fixed episodes)`` (each
     episode's best constant: :func:`hindsight_constant`), bounds over constants.
 
@@ -480,10 +481,14 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5",
              f"constant, bound what one constant could do (`python -m baselines.teleop --cards "
              f"--readme README.md`):", "",
              "| row | what it is | runs | return (mean) | return (IQM) | P(better than "
-             "TDPN) [95% CI] | run away | settled | largest deficit [mJ] | largest actuator "
-             "output [mJ] | correction impulse [N s] | force RMSE, contact [N] | "
-             f"`{fixed_id}` return |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "TDPN) [95% CI] | gain over TDPN, median where better / worse | run away | "
+             "settled | largest deficit [mJ] | largest actuator output [mJ] | correction "
+             f"impulse [N s] | force RMSE, contact [N] | `{fixed_id}` return |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+
+    def median_gain(gains: np.ndarray) -> str:
+        return f"{np.median(gains):+.1f}" if gains.size else "-"
+
     for method, what, played, fixed in rows:
         returns = np.array([[e["return"] for e in run] for run in played])
         if [e["seed"] for e in played[0]] != [e["seed"] for e in
@@ -493,10 +498,12 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5",
         improvement = aggregate_estimates(
             {env_id: ScenarioReturns(returns, lower, base)},
             chosen.bootstrap_reps)["probability_of_improvement"]
+        gains = (returns - np.asarray(base)[None, :]).ravel()
         lines.append(
             f"| {method} | {what} | {len(played)} | {returns.mean(axis=1).mean():.1f} | "
             f"{np.mean([float(iqm(run[None, :])[0]) for run in returns]):.1f} | "
             f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}] | "
+            f"{median_gain(gains[gains > 0])} / {median_gain(gains[gains < 0])} | "
             f"{sum(e['unstable'] for e in pooled)} of {len(pooled)} | "
             f"{sum(_settled(e) for e in pooled)} of {len(pooled)} | "
             f"{max(e['active_energy'] for e in pooled) * 1e3:.2f} | "
