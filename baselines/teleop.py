@@ -437,7 +437,8 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5",
     its returns, the probability that a run's episode beats
     :data:`POSITION_POSITION_BASE`'s on the same seed (the contact task's aggregate, 95%
     stratified bootstrap over runs and episodes), the median return gain over it on the
-    episodes where it is better and where it is worse, and the physical metrics pooled over runs;
+    episodes where it is better and where it is worse, the fraction of episodes better than it
+    on its lowest quarter of returns and on the rest, and the physical metrics pooled over runs;
     then the ``hindsight`` rows, ``(name, what, randomised episodes, fixed episodes)`` (each
     episode's best constant: :func:`hindsight_constant`), bounds over constants.
 
@@ -481,10 +482,13 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5",
              f"constant, bound what one constant could do (`python -m baselines.teleop --cards "
              f"--readme README.md`):", "",
              "| row | what it is | runs | return (mean) | return (IQM) | P(better than "
-             "TDPN) [95% CI] | gain over TDPN, median where better / worse | run away | "
+             "TDPN) [95% CI] | gain over TDPN, median where better / worse | better than "
+             "TDPN on its worst quarter / the rest | run away | "
              "settled | largest deficit [mJ] | largest actuator output [mJ] | correction "
              f"impulse [N s] | force RMSE, contact [N] | `{fixed_id}` return |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    # TDPN's hardest episodes: its lowest quarter of returns on the held-out seeds.
+    hardest = np.asarray(base) < np.quantile(base, 0.25)
 
     def median_gain(gains: np.ndarray) -> str:
         return f"{np.median(gains):+.1f}" if gains.size else "-"
@@ -504,6 +508,8 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5",
             f"{np.mean([float(iqm(run[None, :])[0]) for run in returns]):.1f} | "
             f"{improvement[0]:.2f} [{improvement[1]:.2f}, {improvement[2]:.2f}] | "
             f"{median_gain(gains[gains > 0])} / {median_gain(gains[gains < 0])} | "
+            f"{np.mean(returns[:, hardest] > np.asarray(base)[hardest]):.2f} / "
+            f"{np.mean(returns[:, ~hardest] > np.asarray(base)[~hardest]):.2f} | "
             f"{sum(e['unstable'] for e in pooled)} of {len(pooled)} | "
             f"{sum(_settled(e) for e in pooled)} of {len(pooled)} | "
             f"{max(e['active_energy'] for e in pooled) * 1e3:.2f} | "

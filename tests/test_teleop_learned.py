@@ -61,16 +61,36 @@ def test_the_block_pairs_each_row_with_tdpn_episode_by_episode() -> None:
     assert list(rows) == [m for m, _ in POSITION_POSITION_ROWS]
     # TDPN against itself ties on every episode; a row equal to it, too.
     assert rows[POSITION_POSITION_BASE][5].startswith("0.50 [0.50, 0.50]")
+    assert rows[POSITION_POSITION_BASE][6] == "- / -"
+    assert rows[POSITION_POSITION_BASE][7] == "0.00 / 0.00"
     for method in LEARNED:
         cells = rows[method]
         assert cells[2] == "3"  # its three training seeds
         # 5 better on every paired episode of every run: the probability is one.
         assert cells[5] == "1.00 [1.00, 1.00]"
+        # The paired gain: +5 on every episode, none worse.
+        assert cells[6] == "+5.0 / -"
+        # Better than TDPN on every episode, its hardest quarter and the rest alike.
+        assert cells[7] == "1.00 / 1.00"
         # Run-away episodes pooled over the runs: seed s's first s episodes.
-        assert cells[6] == "3 of 36"
+        assert cells[8] == "3 of 36"
         assert float(cells[3]) == pytest.approx(np.mean(np.linspace(-200, -20, 12)) + 5, abs=0.05)
     worse = _rows(position_position_block(_cards(learned_shift=-5.0)))
-    assert all(worse[m][5] == "0.00 [0.00, 0.00]" for m in LEARNED)
+    assert all(worse[m][5] == "0.00 [0.00, 0.00]" and worse[m][6] == "- / -5.0"
+               for m in LEARNED)
+
+
+def test_the_block_separates_tdpn_s_hardest_quarter_from_the_rest() -> None:
+    """A row that wins big on TDPN's three lowest returns of twelve and loses a little on the
+    others: a low probability of improvement, and the columns that say where it wins."""
+    base = np.linspace(-200.0, -20.0, 12)
+    shaped = [r + 50.0 if i < 3 else r - 2.0 for i, r in enumerate(base)]
+    cards = [c for c in _cards() if not c["controller"]["name"].startswith(LEARNED[0])]
+    cards += [_card(f"{LEARNED[0]}-seed{s}", shaped) for s in range(3)]
+    cells = _rows(position_position_block(cards))[LEARNED[0]]
+    assert cells[5].startswith("0.25 ")
+    assert cells[6] == "+50.0 / -2.0"
+    assert cells[7] == "1.00 / 0.00"
 
 
 def test_a_hindsight_row_follows_as_one_run_and_must_hold_the_protocol_s_seeds() -> None:
