@@ -134,6 +134,7 @@ def _shipped() -> dict[str, list[Path]]:
 
 
 @pytest.mark.parametrize(("method", "options"), [
+    ("ppo-v1", {}),
     ("ppo-position-position-v1", {"architecture": "position-position"}),
     ("ppo-on-tdpn-position-position-v1", {"architecture": "position-position",
                                           "stabiliser": "tdpn"}),
