@@ -548,10 +548,12 @@ def draw_position_position_curves(agents: Sequence[Path], path: Path) -> Path:
         seeds = list(range(meta["selected"]["eval_seed"],
                            meta["selected"]["eval_seed"] + meta["selected"]["episodes"]))
         tuned = tuned_action(env_id, v5, tuple(sorted(options.items())))
+        # A tuned constant of no damping is the no-agent row: one line, named for both.
+        references_of = ((("no agent = the tuned constant (a = -1)", -1.0),) if tuned == -1.0
+                         else (("no agent", -1.0), (f"tuned constant (a = {tuned:g})", tuned)))
         lines = {name: np.array([e["return"] for e in play_teleop(
             lambda n, i, a=action: ConstantPolicy(a, width=2), env_id, seeds, "validation",
-            options)]) for name, action in (("no agent", -1.0),
-                                            (f"tuned constant (a = {tuned:g})", tuned))}
+            options)]) for name, action in references_of}
         for row, (label, statistic) in enumerate((("mean", np.mean),
                                                  ("IQM", lambda r: float(iqm(r[None, :])[0])))):
             ax = axes[row, col]
@@ -559,7 +561,7 @@ def draw_position_position_curves(agents: Sequence[Path], path: Path) -> Path:
                 log = np.load(run / "evaluations.npz")
                 ax.plot(log["timesteps"] / 1e6, [statistic(r) for r in log["results"]],
                         marker=".", label=run.name)
-            for (name, returns), style in zip(lines.items(), (":", "--"), strict=True):
+            for (name, returns), style in zip(lines.items(), ("--", ":"), strict=False):
                 ax.axhline(statistic(returns), color="k", ls=style, lw=1, label=name)
             ax.set_ylabel(f"validation return ({label})")
             ax.grid(alpha=0.3)
