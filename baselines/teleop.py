@@ -48,10 +48,12 @@ from baselines.teleop_predictions import (
     TELEOP_PREDICTIONS,
 )
 from haptic_gym._progress import progress
-from haptic_gym.controllers.policies import CONSTANT_GRID, ConstantPolicy
+from haptic_gym.controllers.policies import ConstantPolicy
 from haptic_gym.evaluation.statistics import iqm
 from haptic_gym.score.teleop import (
+    TELEOP_CONTROLLER_ENV_KWARGS,
     TELEOP_PROTOCOLS,
+    hindsight_constant,
     play_teleop,
     references,
     score_teleop,
@@ -413,20 +415,10 @@ POSITION_POSITION_ROWS = (
     ("ppo-on-tdpn-position-position-v1",
      "position-position with TDPN, PPO's damping under it (a residual)"),
 )
+#: The learned methods among :data:`POSITION_POSITION_ROWS` (their runs: ``METHOD-seedN``).
+POSITION_POSITION_LEARNED = tuple(m for m, _ in POSITION_POSITION_ROWS if m.startswith("ppo-"))
 #: The row every other of :data:`POSITION_POSITION_ROWS` is paired with, episode by episode.
 POSITION_POSITION_BASE = "stabiliser-tdpn-position-position"
-
-
-def hindsight_constant(env_id: str, seeds: Sequence[int], split: str,
-                       options: dict) -> list[dict]:
-    """Each episode's best constant in hindsight under ``options``: per seed, the episode of the
-    :data:`~haptic_gym.controllers.policies.CONSTANT_GRID` constant with the highest return
-    (``action`` added), a bound over constants, not a causal controller."""
-    per = {a: play_teleop(lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds, split,
-                          options) for a in CONSTANT_GRID}
-    return [{**max((per[a][i] for a in CONSTANT_GRID), key=lambda e: e["return"]),
-             "action": max(CONSTANT_GRID, key=lambda a: per[a][i]["return"])}
-            for i in range(len(seeds))]
 
 
 def position_position_block(written: Sequence[dict], protocol: str = "v5",
@@ -475,7 +467,7 @@ def position_position_block(written: Sequence[dict], protocol: str = "v5",
     rows += [(name, what, [sorted(played, key=lambda e: e["seed"])], fixed)
              for name, what, played, fixed in hindsight]
     lines = [f"`{env_id}`, protocol {protocol}'s {chosen.episodes} held-out episodes (test "
-             f"split), each row over its runs (a learned row: its 3 training seeds); returns "
+             f"split), each row over its runs (a learned row: its training seeds); returns "
              f"are the mean over runs of each run's mean and IQM; P(better than "
              f"{POSITION_POSITION_BASE}) pairs episodes by seed (95% stratified bootstrap); the "
              f"metrics pool every run's episodes; the hindsight rows, each episode's best "
@@ -530,10 +522,9 @@ def draw_position_position_curves(agents: Sequence[Path], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from haptic_gym.score.teleop import TELEOP_CONTROLLER_ENV_KWARGS, tuned_action
+    from haptic_gym.score.teleop import tuned_action
 
-    learned = [(m, w) for m, w in POSITION_POSITION_ROWS if not m.startswith(("stabiliser-",
-                                                                              "tuned-constant"))]
+    learned = [(m, w) for m, w in POSITION_POSITION_ROWS if m in POSITION_POSITION_LEARNED]
     v5 = TELEOP_PROTOCOLS["v5"]
     env_id, = v5.aggregate_ids
     fig, axes = plt.subplots(2, len(learned), figsize=(6 * len(learned), 6.4), sharex=True,
@@ -590,8 +581,7 @@ def draw_position_position_damping(agents: Sequence[Path], path: Path) -> Path:
 
     from haptic_gym.controllers.numpy_policy import NumpyPolicy
 
-    learned = [m for m, _ in POSITION_POSITION_ROWS if not m.startswith(("stabiliser-",
-                                                                        "tuned-constant"))]
+    learned = POSITION_POSITION_LEARNED
     v5 = TELEOP_PROTOCOLS["v5"]
     randomized, = v5.aggregate_ids
     fixed, = v5.beside
@@ -613,7 +603,8 @@ def draw_position_position_damping(agents: Sequence[Path], path: Path) -> Path:
     for row, method in enumerate(learned):
         run = next(a for a in agents if a.name == f"{method}-seed0")
         meta = json.loads((run / "agent.json").read_text())
-        options = {k: v for k, v in meta["env_kwargs"].items() if k != "split"}
+        options = {k: v for k, v in meta["env_kwargs"].items()
+                   if k in TELEOP_CONTROLLER_ENV_KWARGS}
         policy = NumpyPolicy.load(run / "policy_numpy.npz")
         for col, (env_id, split, seed, title) in enumerate(plays):
             env = gym.make(env_id, split=split, **options)

@@ -14,16 +14,16 @@ import pytest
 from baselines.teleop import (
     CARDS_V5,
     POSITION_POSITION_BASE,
+    POSITION_POSITION_LEARNED,
     POSITION_POSITION_ROWS,
-    hindsight_constant,
     position_position_block,
 )
 from haptic_gym.controllers.policies import CONSTANT_GRID, ConstantPolicy
-from haptic_gym.score.teleop import TELEOP_PROTOCOLS, play_teleop
+from haptic_gym.score.teleop import TELEOP_PROTOCOLS, hindsight_constant, play_teleop
 
 ROOT = Path(__file__).resolve().parents[1]
 RANDOMIZED, FIXED = "HapticGym/Teleop-Randomized-v1", "HapticGym/Teleop-WallContact-v1"
-LEARNED = [m for m, _ in POSITION_POSITION_ROWS if m.startswith("ppo-")]
+LEARNED = list(POSITION_POSITION_LEARNED)
 
 
 def _card(name: str, returns: list[float], unstable: int = 0) -> dict:

@@ -43,7 +43,8 @@ from haptic_gym.tasks.teleop.task import METRICS, SETTLED_OSCILLATION, episode_m
 
 __all__ = ["TELEOP_CARD_FORMAT", "TELEOP_CONTROLLER_ENV_KWARGS", "TELEOP_PROTOCOLS",
            "TELEOP_PROTOCOL_ENV_IDS", "TeleopContestant", "TeleopProtocol",
-           "episodes_fingerprint", "markdown_teleop_card", "play_teleop", "references",
+           "episodes_fingerprint", "hindsight_constant", "markdown_teleop_card", "play_teleop",
+           "references",
            "score_teleop", "teleop_contestant", "teleop_leaderboard", "tuned_action",
            "worst_teleop_returns", "write_teleop_card"]
 
@@ -294,6 +295,18 @@ def _iqm(values: np.ndarray) -> float:
 _REFERENCES: dict[str, dict[str, dict[str, list[dict]]]] = {}
 
 
+def hindsight_constant(env_id: str, seeds: Sequence[int], split: str,
+                       env_kwargs: dict[str, Any] | None = None) -> list[dict[str, Any]]:
+    """Each episode's best constant in hindsight: per seed, the episode of the
+    :data:`~haptic_gym.controllers.policies.CONSTANT_GRID` constant with the highest return
+    (its ``action`` added), played under ``env_kwargs`` (none: the references' position-force
+    with no stabiliser); a bound over constants, not a causal controller."""
+    per = {a: play_teleop(lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds, split,
+                          env_kwargs) for a in CONSTANT_GRID}
+    best = [max(CONSTANT_GRID, key=lambda a: per[a][i]["return"]) for i in range(len(seeds))]
+    return [{**per[a][i], "action": a} for i, a in enumerate(best)]
+
+
 def references(protocol: TeleopProtocol) -> dict[str, dict[str, list[dict]]]:
     """``{reference: {env_id: episodes}}``: random, the tuned constant and each episode's best
     constant in hindsight (of :data:`~haptic_gym.controllers.policies.CONSTANT_GRID`)."""
@@ -310,11 +323,8 @@ def references(protocol: TeleopProtocol) -> dict[str, dict[str, list[dict]]]:
                 {**e, "action": best} for e in play_teleop(
                     lambda n, i, a=best: ConstantPolicy(a, width=2), env_id, seeds,
                     protocol.split)]
-            per = {a: play_teleop(lambda n, i, a=a: ConstantPolicy(a, width=2), env_id, seeds,
-                                  protocol.split) for a in CONSTANT_GRID}
-            table["hindsight-constant"][env_id] = [
-                {**max((per[a][i] for a in CONSTANT_GRID), key=lambda e: e["return"])}
-                for i in range(len(seeds))]
+            table["hindsight-constant"][env_id] = hindsight_constant(env_id, seeds,
+                                                                     protocol.split)
         _REFERENCES[protocol.name] = table
     return _REFERENCES[protocol.name]
 
