@@ -3,7 +3,7 @@
 # an LSTM of 64 units, not swept of its own. Memory is the LSTM's: train it with history:1
 # (python -m agents.train --algo ppo_lstm --conf agents/hyperparams/ppo_lstm.yml
 #  --env-kwargs action_repeat:10 history:1).
-HapticGym/Randomized-v0:
+HapticGym/Randomized-v0: &randomized-lstm
   n_envs: 8
   n_timesteps: 500000.0
   policy: MlpLstmPolicy
@@ -18,3 +18,6 @@ HapticGym/Randomized-v0:
   ent_coef: 4.2436013233332594e-08
   max_grad_norm: 0.5
   policy_kwargs: dict(net_arch=dict(pi=[64], vf=[64]), lstm_hidden_size=64, log_std_init=-1.3633)
+# The -v1 task (bounded physical costs) trains with the same entry, as ppo-v1 trains with
+# ppo_tuned.yml's v0 entry: the LSTM row is then ppo-v1 with memory in place of frames.
+HapticGym/Randomized-v1: *randomized-lstm
