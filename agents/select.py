@@ -9,7 +9,9 @@ held-out test split plays no part. ``--ship DIR`` also writes every run to
 ``DIR/{algo}-seed{seed}/`` for ``agents.report``: its ``agent.json``, its validation log and the
 NumPy export of its selected checkpoint (``policy_numpy.npz``, the observation statistics
 built in; the report runs that export), not the SB3 archive (a SAC archive with its critics
-and optimiser states is 3 MB) nor the TensorBoard logs.
+and optimiser states is 3 MB) nor the TensorBoard logs. A recurrent policy (``ppo_lstm``),
+whose LSTM state the NumPy export does not express, ships its selected checkpoint's SB3
+archive and observation statistics instead (``model.zip``, ``obs_normalization.npz``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Any
 
 from agents.export import export_agent
 from agents.policy import load_agent
+from agents.report import NOT_EXPORTABLE
 
 __all__ = ["RUN_FILES", "SHIPPED_FILES", "select_reference", "ship_runs"]
 
@@ -44,7 +47,8 @@ def _validation_return(run: Path) -> float:
 
 def ship_runs(runs: Sequence[Path], folder: Path) -> list[Path]:
     """Write each run's :data:`SHIPPED_FILES` and the NumPy export of its selected checkpoint
-    to ``folder/{algo}-seed{seed}/``; returns the copies.
+    to ``folder/{algo}-seed{seed}/`` (for an algorithm the export does not express, the
+    checkpoint's ``model.zip`` and ``obs_normalization.npz``); returns the copies.
 
     Raises:
         ValueError: when two runs share an algorithm and seed.
@@ -59,7 +63,12 @@ def ship_runs(runs: Sequence[Path], folder: Path) -> list[Path]:
         for name in SHIPPED_FILES:
             if (run / name).is_file():
                 shutil.copy2(run / name, target / name)
-        export_agent(load_agent(run)).save(target / "policy_numpy.npz")
+        if meta["algo"] in NOT_EXPORTABLE:
+            shutil.copy2(run / "model.zip", target / "model.zip")
+            if (run / "obs_normalization.npz").is_file():  # a run trained unnormalised has none
+                shutil.copy2(run / "obs_normalization.npz", target / "obs_normalization.npz")
+        else:
+            export_agent(load_agent(run)).save(target / "policy_numpy.npz")
         shipped.append(target)
     return shipped
 

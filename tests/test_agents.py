@@ -194,3 +194,33 @@ def test_per_seed_note_counts_wins_seed_by_seed() -> None:
     assert "`unstable` on seeds [0] (baselines also `unstable` there: 0: 0 of 1)" in note
     assert "every controller ends in a limit cycle: [1]" in note
     assert "`zero` 11 N, `agent:ppo:a` 2 N" in note
+
+
+def test_a_shipped_run_scores_as_its_own_checkpoint(trained, tmp_path) -> None:
+    """``agents.select --ship`` writes a folder the score runner plays: the NumPy export of an
+    MLP, the SB3 archive of a recurrent policy (whose LSTM state the export cannot carry),
+    and either plays the run's own actions."""
+    from agents.select import ship_runs
+    from haptic_gym.score.contestants import resolve
+
+    algo, run = trained
+    shipped = ship_runs([run], tmp_path)[0]
+    assert shipped.name == f"{algo}-seed1"
+    contestant = resolve(str(shipped))
+    assert contestant.kind == ("sb3" if algo == "ppo_lstm" else "numpy")
+    agent = load_agent(run)
+    env = HapticEnv(scenario="active-display", **agent.env_kwargs)
+    policy = contestant.make_policy(env, ENV_ID, None)
+    obs, _ = env.reset(seed=0)
+    state, own_state, start = None, None, np.ones(1, dtype=bool)
+    for _ in range(200):
+        expected, own_state = agent.predict(obs, state=own_state, episode_start=start,
+                                            deterministic=True)
+        played, state = policy.predict(obs, state=state, episode_start=start,
+                                       deterministic=True)
+        np.testing.assert_allclose(np.asarray(played).reshape(-1),
+                                   np.asarray(expected).reshape(-1), atol=1e-5)
+        obs, _, terminated, truncated, _ = env.step(expected)
+        start = np.zeros(1, dtype=bool)
+        if terminated or truncated:
+            break
