@@ -88,3 +88,30 @@ def test_a_method_has_one_colour_in_both_figures() -> None:
     assert len(set(in_curves.values())) == len(in_curves)
     with pytest.raises(ValueError, match="colours for 8 methods"):
         headroom_v4.method_colours([f"m{i}" for i in range(9)])
+
+
+def test_methods_are_compared_at_the_shortest_board_run_s_budget() -> None:
+    def run(name: str, steps: list[int], returns: list[float], probe: bool = False,
+            student: float | None = None, validation: str = "HapticGym/Randomized-v1") -> dict:
+        return {"name": name, "steps": steps, "returns": returns, "probe": probe,
+                "student_return": student, "validation": validation}
+
+    curves = {"runs": [
+        run("ppo-seed0", [100, 200, 300], [-9.0, -5.0, -1.0]),
+        run("ppo-seed1", [100, 200, 300], [-4.0, -6.0, -2.0]),
+        run("ppo-lstm-seed0", [100, 200], [-7.0, -3.0]),
+        # Neither a longer run nor a student (its curve is its informed teacher's) sets the
+        # budget or is compared.
+        run("ppo-seed0", [50], [-100.0], probe=True),
+        run("rma-student-seed0", [50], [0.0], student=-1.0),
+        run("ppo-suite-seed0", [100, 200, 300], [-8.0, -8.5, 0.0], validation="suite")]}
+    budget, by_method = headroom_v4.budget_matched(curves)
+    assert budget == 200
+    # The best within 200 decisions: a better evaluation after it is not credited.
+    assert by_method == {("ppo", "HapticGym/Randomized-v1"): [-5.0, -4.0],
+                         ("ppo-lstm", "HapticGym/Randomized-v1"): [-3.0],
+                         ("ppo-suite", "suite"): [-8.0]}
+    text = "\n".join(headroom_v4._budget_matched_lines(curves))
+    assert "(200 decisions)" in text
+    assert "| `ppo-v1` | Randomized-v1 | -4.5 | -5, -4 |" in text
+    assert text.index("`ppo-lstm-v1`") < text.index("`ppo-v1`")  # best first, per set

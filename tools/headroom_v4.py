@@ -52,18 +52,20 @@ METHODS = {"identify-then-damp": ("identify-then-damp",),
            "rma-student-v1": tuple(f"rma-student-v1-seed{i}" for i in range(3)),
            "ppo-suite-v1": tuple(f"ppo-suite-v1-seed{i}" for i in range(3)),
            "ppo-swept-v1": tuple(f"ppo-swept-v1-seed{i}" for i in range(5)),
-           "sac-v1": tuple(f"sac-v1-seed{i}" for i in range(3))}
+           "sac-v1": tuple(f"sac-v1-seed{i}" for i in range(3)),
+           "ppo-lstm-v1": tuple(f"ppo-lstm-v1-seed{i}" for i in range(3))}
 #: What each learned method was trained on.
 TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1",
               "ppo-asymmetric-v1": "Randomized-v1, the critic informed",
               "rma-student-v1": "Randomized-v1, fitted to an informed teacher",
               "ppo-suite-v1": "the four aggregated -v1 ids",
               "ppo-swept-v1": "Randomized-v1, hyperparameters swept on it",
-              "sac-v1": "Randomized-v1"}
+              "sac-v1": "Randomized-v1",
+              "ppo-lstm-v1": "Randomized-v1, an LSTM over single frames"}
 #: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
 #: their shipped folders' prefixes in ``agents/runs-v1``.
 LEARNED_FIGURE_METHODS = ("ppo", "ppo-swept", "sac", "ppo-asymmetric", "rma-student",
-                          "ppo-suite")
+                          "ppo-suite", "ppo-lstm")
 
 
 def measure() -> dict[str, Any]:
@@ -474,6 +476,7 @@ def block(result: dict[str, Any]) -> str:
                      f"| {r[0]:.4g} | {r[top]:.4g} ({int(steps[top]):,}) | {r[-1]:.4g} "
                      f"| {r[-1] - r[max(0, len(r) - 6)]:+.3g} | {run['selected_step']:,} "
                      f"| {student} |")
+    lines += ["", *_budget_matched_lines(curves)]
     if any(run["probe"] for run in curves["runs"]):
         lines += ["", "A run marked *longer budget* (`agents/runs-v1-long`) is not a board row: "
                       "it shows what more decisions do to its method's curve."]
@@ -482,6 +485,37 @@ def block(result: dict[str, Any]) -> str:
                   f"test episodes; its other choices span "
                   f"{actions.min():g} to {actions.max():g}."]
     return "\n".join(lines)
+
+
+def budget_matched(curves: dict[str, Any]) -> tuple[int, dict[tuple[str, str], list[float]]]:
+    """Each board method's best validation return within the shortest board run's budget (in
+    decisions), per seed, keyed by (method, selection set): the methods compared at equal
+    decisions, where their shipped checkpoints were chosen over budgets that differ. A student
+    has no curve of its own (its teacher's is informed) and a longer run is not a board row:
+    neither is compared."""
+    runs = [r for r in curves["runs"] if not r["probe"] and r["student_return"] is None]
+    budget = min(int(r["steps"][-1]) for r in runs)
+    by_method: dict[tuple[str, str], list[float]] = {}
+    for run in runs:
+        steps, returns = np.array(run["steps"]), np.array(run["returns"])
+        by_method.setdefault((_method(run["name"]), run["validation"]), []).append(
+            float(returns[steps <= budget].max()))
+    return budget, by_method
+
+
+def _budget_matched_lines(curves: dict[str, Any]) -> list[str]:
+    budget, by_method = budget_matched(curves)
+    lines = [f"At equal decisions: each board method's best validation return within the "
+             f"shortest board run's budget ({budget:,} decisions), the mean over its seeds "
+             f"(each seed's in the last column). Compare rows of one selection set only:", "",
+             "| method | selection set | best validation return within the budget | per seed |",
+             "|---|---|---|---|"]
+    for (method, validation), values in sorted(by_method.items(),
+                                               key=lambda kv: (kv[0][1], -np.mean(kv[1]))):
+        where = "suite" if validation == "suite" else validation.split("/")[-1]
+        lines.append(f"| `{method}-v1` | {where} | {np.mean(values):.4g} | "
+                     + ", ".join(f"{v:.4g}" for v in values) + " |")
+    return lines
 
 
 def main(argv: Sequence[str] | None = None) -> int:
