@@ -224,3 +224,44 @@ def test_a_shipped_run_scores_as_its_own_checkpoint(trained, tmp_path) -> None:
         start = np.zeros(1, dtype=bool)
         if terminated or truncated:
             break
+
+
+def test_a_bare_archive_is_read_as_its_own_algorithm(trained) -> None:
+    """A ``model.zip`` given without its ``agent.json`` is loaded by the algorithm its
+    ``data`` names: each of :data:`ALGOS`, the recurrent policy (whose policy class lives in
+    ``sb3_contrib.common.recurrent``) included."""
+    from haptic_gym.score.contestants import _sb3_algo
+
+    algo, run = trained
+    assert _sb3_algo(run / "model.zip") == algo
+
+
+def test_predict_runs_torch_on_one_thread_and_restores_the_caller_s(trained) -> None:
+    """A small policy's inference never goes through torch's pool (its spin-waits take the
+    other scoring processes' cores), and the setting is scoped to the call."""
+    import torch
+
+    from haptic_gym.controllers.saved_agent import SavedAgent
+
+    _, run = trained
+    agent = load_agent(run)
+    seen = []
+
+    class Recording:
+        def predict(self, *args, **kwargs):
+            seen.append(torch.get_num_threads())
+            return agent.model.predict(*args, **kwargs)
+
+    wrapped = SavedAgent(model=Recording(), meta=agent.meta, obs_mean=agent.obs_mean,
+                         obs_var=agent.obs_var, clip_obs=agent.clip_obs, epsilon=agent.epsilon)
+    previous = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        obs, _ = HapticEnv(scenario="active-display", **agent.env_kwargs).reset(seed=0)
+        action, _ = wrapped.predict(obs, deterministic=True)
+        assert seen == [1]
+        assert torch.get_num_threads() == 2
+        expected, _ = agent.predict(obs, deterministic=True)
+        np.testing.assert_array_equal(action, expected)
+    finally:
+        torch.set_num_threads(previous)

@@ -37,10 +37,6 @@ def test_the_lstm_row_is_three_blind_seeds_of_recurrent_ppo_on_single_frames() -
     assert seeds == {0, 1, 2}
 
 
-@pytest.mark.xfail(strict=True, reason="not fixed: a bare archive's algorithm is read from its "
-                   "policy's module, and RecurrentPPO's policy lives in "
-                   "sb3_contrib.common.recurrent, not sb3_contrib.ppo_recurrent; a run folder "
-                   "(agent.json beside model.zip) is read right")
 def test_a_bare_recurrent_archive_is_read_as_recurrent_ppo() -> None:
     from haptic_gym.score.contestants import _sb3_algo
 

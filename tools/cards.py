@@ -157,20 +157,6 @@ def profiles_figure(cards: Sequence[dict], path: Path) -> Path:
     return path
 
 
-def one_torch_thread_per_worker() -> None:
-    """Each scoring process's torch (an SB3 row's policy, a recurrent one) on one thread,
-    unless ``OMP_NUM_THREADS`` says otherwise: the jobs run on ``--workers`` processes, one per
-    core, and a policy of a few small layers gains nothing from torch's pool but its
-    spin-waits, which take the other workers' cores. Spawned workers read the variable when
-    they import torch; this process, which may have loaded torch already to resolve the
-    rows, is set directly."""
-    if "OMP_NUM_THREADS" in os.environ:
-        return
-    os.environ["OMP_NUM_THREADS"] = "1"
-    if "torch" in sys.modules:
-        sys.modules["torch"].set_num_threads(1)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tools.cards", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -191,7 +177,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if readme is not None and protocol != PROTOCOL:
         parser.error(f"--readme shows the current protocol's board ({PROTOCOL}), not {protocol}")
     os.chdir(ROOT)
-    one_torch_thread_per_worker()
     started = time.perf_counter()
     contestants = shipped_contestants(protocol)
     if args.rank_only:

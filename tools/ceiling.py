@@ -315,9 +315,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         else:
             settings = CeilingSettings(**{k: getattr(args, k)
                                           for k in asdict(CeilingSettings())})
-            from tools.cards import one_torch_thread_per_worker
-
-            one_torch_thread_per_worker()  # the rows are replayed as the cards scored them
             record = compute(args.protocol, settings, workers=args.workers)
             from haptic_gym.score.card import portable
 

@@ -10,8 +10,11 @@ and ``agent.json`` (algorithm, env id and env kwargs, hyperparameters, timesteps
 
 from __future__ import annotations
 
+import contextlib
 import json
+import sys
 import zipfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,7 +22,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["ALGOS", "AgentLoadError", "SavedAgent", "algo_class", "load_agent",
-           "save_normalization"]
+           "one_torch_thread", "save_normalization"]
 
 #: The algorithms a run may be trained with: stable-baselines3's PPO, SAC and TD3, and
 #: sb3-contrib's recurrent PPO (``ppo_lstm``, rl-zoo3's name) and TQC.
@@ -62,6 +65,24 @@ def save_normalization(path: Path, mean: np.ndarray, var: np.ndarray, clip: floa
     np.savez(path, mean=mean, var=var, clip=np.array(clip), epsilon=np.array(epsilon))
 
 
+@contextlib.contextmanager
+def one_torch_thread() -> Iterator[None]:
+    """Torch's intra-op pool at one thread for the enclosed calls, the caller's setting
+    restored after. A policy of a few small layers gains nothing from the pool but its
+    spin-waits, which take the cores of the other scoring processes; the setting is scoped,
+    so a caller's own torch (a training run in the same process) keeps its threads."""
+    torch = sys.modules.get("torch")  # loaded with the model; absent, nothing to set
+    previous = torch.get_num_threads() if torch is not None else 1
+    if previous == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
+
+
 @dataclass
 class SavedAgent:
     """A trained agent with SB3's ``predict`` on raw env observations.
@@ -91,9 +112,11 @@ class SavedAgent:
     def predict(self, observation: np.ndarray, state: Any = None,
                 episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """SB3's protocol on raw observations."""
-        return self.model.predict(self.normalize(observation), state=state,
-                                  episode_start=episode_start, deterministic=deterministic)
+        """SB3's protocol on raw observations, torch on one thread (:func:`one_torch_thread`)."""
+        with one_torch_thread():
+            return self.model.predict(self.normalize(observation), state=state,
+                                      episode_start=episode_start,
+                                      deterministic=deterministic)
 
     @property
     def env_id(self) -> str:

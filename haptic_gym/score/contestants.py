@@ -94,7 +94,9 @@ def _sb3_algo(path: Path) -> str:
     with zipfile.ZipFile(path) as archive:
         data = json.loads(archive.read("data"))
     module = str(data.get("policy_class", {}).get("__module__", ""))
-    if "sb3_contrib.ppo_recurrent" in module:
+    # RecurrentPPO's policies live in sb3_contrib.common.recurrent.policies (its algorithm in
+    # sb3_contrib.ppo_recurrent): an archive of either names a recurrent policy
+    if module.startswith(("sb3_contrib.common.recurrent", "sb3_contrib.ppo_recurrent")):
         return "ppo_lstm"
     for algo in ("tqc", "sac", "td3", "ddpg", "dqn"):
         if f".{algo}." in module:
