@@ -4,7 +4,7 @@
 # 'haptic-sac') with TQC's defaults for the critics (the top 2 of 25 quantiles dropped per
 # net, 2 nets),
 # not swept of its own.
-HapticGym/Randomized-v0:
+HapticGym/Randomized-v0: &randomized-tqc
   n_envs: 4
   n_timesteps: 500000.0
   policy: MlpPolicy
@@ -19,3 +19,7 @@ HapticGym/Randomized-v0:
   learning_starts: 5000
   top_quantiles_to_drop_per_net: 2
   policy_kwargs: dict(net_arch=[64, 64], log_std_init=-2.2812, n_quantiles=25, n_critics=2)
+# The -v1 task (bounded physical costs) trains with the same entry, as sac-v1 trains with
+# sac_tuned.yml's v0 entry: the TQC row is then sac-v1 with quantile critics in place of
+# mean critics.
+HapticGym/Randomized-v1: *randomized-tqc
