@@ -53,7 +53,8 @@ METHODS = {"identify-then-damp": ("identify-then-damp",),
            "ppo-suite-v1": tuple(f"ppo-suite-v1-seed{i}" for i in range(3)),
            "ppo-swept-v1": tuple(f"ppo-swept-v1-seed{i}" for i in range(5)),
            "sac-v1": tuple(f"sac-v1-seed{i}" for i in range(3)),
-           "ppo-lstm-v1": tuple(f"ppo-lstm-v1-seed{i}" for i in range(3))}
+           "ppo-lstm-v1": tuple(f"ppo-lstm-v1-seed{i}" for i in range(3)),
+           "tqc-v1": tuple(f"tqc-v1-seed{i}" for i in range(3))}
 #: What each learned method was trained on.
 TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1",
               "ppo-asymmetric-v1": "Randomized-v1, the critic informed",
@@ -61,11 +62,12 @@ TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomi
               "ppo-suite-v1": "the four aggregated -v1 ids",
               "ppo-swept-v1": "Randomized-v1, hyperparameters swept on it",
               "sac-v1": "Randomized-v1",
-              "ppo-lstm-v1": "Randomized-v1, an LSTM over single frames"}
+              "ppo-lstm-v1": "Randomized-v1, an LSTM over single frames",
+              "tqc-v1": "Randomized-v1, quantile critics"}
 #: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
 #: their shipped folders' prefixes in ``agents/runs-v1``.
 LEARNED_FIGURE_METHODS = ("ppo", "ppo-swept", "sac", "ppo-asymmetric", "rma-student",
-                          "ppo-suite", "ppo-lstm")
+                          "ppo-suite", "ppo-lstm", "tqc")
 
 
 def measure() -> dict[str, Any]:
