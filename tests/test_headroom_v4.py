@@ -115,3 +115,32 @@ def test_methods_are_compared_at_the_shortest_board_run_s_budget() -> None:
     assert "(200 decisions)" in text
     assert "| `ppo-v1` | Randomized-v1 | -4.5 | -5, -4 |" in text
     assert text.index("`ppo-lstm-v1`") < text.index("`ppo-v1`")  # best first, per set
+
+
+def test_methods_are_compared_again_at_a_longer_budget_two_of_them_reached() -> None:
+    def run(name: str, steps: list[int], returns: list[float],
+            validation: str = "HapticGym/Randomized-v1") -> dict:
+        return {"name": name, "steps": steps, "returns": returns, "probe": False,
+                "student_return": None, "validation": validation}
+
+    curves = {"runs": [
+        run("ppo-lstm-seed0", [100, 200], [-7.0, -3.0]),
+        # 400 and 402 decisions are one nominal budget: one column, at the shorter.
+        run("ppo-seed0", [200, 400, 402], [-9.0, -5.0, -1.0]),
+        run("sac-seed0", [200, 400], [-20.0, -2.0]),
+        run("sac-seed1", [200, 400], [-4.0, -6.0]),
+        # Reached by one method of its selection set alone: no column of its own.
+        run("tqc-seed0", [200, 400, 800], [-8.0, -7.0, 0.0]),
+        run("ppo-suite-seed0", [200, 800], [-8.0, 0.0], validation="suite")]}
+    assert headroom_v4.matched_budgets(curves) == [200, 400]
+    _, at_400 = headroom_v4.budget_matched(curves, 400)
+    # ppo-lstm stopped at 200: not compared at 400; the best within 400, not after it.
+    assert at_400 == {("ppo", "HapticGym/Randomized-v1"): [-5.0],
+                      ("sac", "HapticGym/Randomized-v1"): [-2.0, -4.0],
+                      ("tqc", "HapticGym/Randomized-v1"): [-7.0],
+                      ("ppo-suite", "suite"): [-8.0]}
+    text = "\n".join(headroom_v4._budget_matched_lines(curves))
+    assert "(200 and 400 decisions)" in text
+    assert "| `ppo-lstm-v1` | Randomized-v1 | -3 | -3 | - | - |" in text
+    assert "| `sac-v1` | Randomized-v1 | -12 | -20, -4 | -3 | -2, -4 |" in text
+    assert "best within 800" not in text

@@ -489,34 +489,74 @@ def block(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def budget_matched(curves: dict[str, Any]) -> tuple[int, dict[tuple[str, str], list[float]]]:
-    """Each board method's best validation return within the shortest board run's budget (in
-    decisions), per seed, keyed by (method, selection set): the methods compared at equal
-    decisions, where their shipped checkpoints were chosen over budgets that differ. A student
-    has no curve of its own (its teacher's is informed) and a longer run is not a board row:
-    neither is compared."""
-    runs = [r for r in curves["runs"] if not r["probe"] and r["student_return"] is None]
-    budget = min(int(r["steps"][-1]) for r in runs)
+def _compared_runs(curves: dict[str, Any]) -> list[dict[str, Any]]:
+    """The runs compared at equal decisions: a student has no curve of its own (its teacher's
+    is informed) and a longer run is not a board row, so neither is compared."""
+    return [r for r in curves["runs"] if not r["probe"] and r["student_return"] is None]
+
+
+def budget_matched(curves: dict[str, Any], budget: int | None = None
+                   ) -> tuple[int, dict[tuple[str, str], list[float]]]:
+    """Each board method's best validation return within ``budget`` decisions (by default the
+    shortest board run's budget), per seed, keyed by (method, selection set): the methods
+    compared at equal decisions, where their shipped checkpoints were chosen over budgets that
+    differ. Only the methods whose every run reached ``budget`` are compared."""
+    runs = _compared_runs(curves)
+    budget = min(int(r["steps"][-1]) for r in runs) if budget is None else budget
+    reached: dict[tuple[str, str], bool] = {}
     by_method: dict[tuple[str, str], list[float]] = {}
     for run in runs:
         steps, returns = np.array(run["steps"]), np.array(run["returns"])
-        by_method.setdefault((_method(run["name"]), run["validation"]), []).append(
-            float(returns[steps <= budget].max()))
-    return budget, by_method
+        key = (_method(run["name"]), run["validation"])
+        reached[key] = reached.get(key, True) and int(steps[-1]) >= budget
+        by_method.setdefault(key, []).append(float(returns[steps <= budget].max()))
+    return budget, {key: values for key, values in by_method.items() if reached[key]}
+
+
+#: A further comparison budget is at least this many times the one before it, so that runs of
+#: nominally one budget (2,000,000 and 2,007,040 decisions) are not split into two columns.
+BUDGET_STEP = 1.25
+
+
+def matched_budgets(curves: dict[str, Any]) -> list[int]:
+    """The budgets (in decisions) at which the board methods are compared: the shortest board
+    run's, then in turn the shortest run at least ``BUDGET_STEP`` times longer than the budget
+    before, kept while at least two methods of one selection set reached it (a method alone
+    at a budget is compared with nothing)."""
+    finals = sorted({int(r["steps"][-1]) for r in _compared_runs(curves)})
+    budgets = [finals[0]]
+    while longer := [f for f in finals if f >= BUDGET_STEP * budgets[-1]]:
+        _, by_method = budget_matched(curves, longer[0])
+        per_set: dict[str, int] = {}
+        for _, validation in by_method:
+            per_set[validation] = per_set.get(validation, 0) + 1
+        if max(per_set.values(), default=0) < 2:
+            break
+        budgets.append(longer[0])
+    return budgets
 
 
 def _budget_matched_lines(curves: dict[str, Any]) -> list[str]:
-    budget, by_method = budget_matched(curves)
+    budgets = matched_budgets(curves)
+    tables = [budget_matched(curves, budget)[1] for budget in budgets]
+    within = " and ".join(f"{budget:,}" for budget in budgets)
     lines = [f"At equal decisions: each board method's best validation return within the "
-             f"shortest board run's budget ({budget:,} decisions), the mean over its seeds "
-             f"(each seed's in the last column). Compare rows of one selection set only:", "",
-             "| method | selection set | best validation return within the budget | per seed |",
-             "|---|---|---|---|"]
-    for (method, validation), values in sorted(by_method.items(),
-                                               key=lambda kv: (kv[0][1], -np.mean(kv[1]))):
+             f"shortest board run's budget and within each longer budget that two methods of a "
+             f"selection set reached ({within} decisions), the mean over its seeds (each "
+             f"seed's beside it; - where a method's runs stopped short of the budget). Compare "
+             f"rows of one selection set only:", "",
+             "| method | selection set | "
+             + " | ".join(f"best within {budget:,} | per seed" for budget in budgets) + " |",
+             "|---|---|" + "---|---|" * len(budgets)]
+    for method, validation in sorted(tables[0], key=lambda key: (key[1],
+                                                                 -np.mean(tables[0][key]))):
         where = "suite" if validation == "suite" else validation.split("/")[-1]
-        lines.append(f"| `{method}-v1` | {where} | {np.mean(values):.4g} | "
-                     + ", ".join(f"{v:.4g}" for v in values) + " |")
+        cells = []
+        for table in tables:
+            longer = table.get((method, validation))
+            cells += (["-", "-"] if longer is None else
+                      [f"{np.mean(longer):.4g}", ", ".join(f"{v:.4g}" for v in longer)])
+        lines.append(f"| `{method}-v1` | {where} | " + " | ".join(cells) + " |")
     return lines
 
 
