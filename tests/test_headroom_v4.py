@@ -144,3 +144,20 @@ def test_methods_are_compared_again_at_a_longer_budget_two_of_them_reached() -> 
     assert "| `ppo-lstm-v1` | Randomized-v1 | -3 | -3 | - | - |" in text
     assert "| `sac-v1` | Randomized-v1 | -12 | -20, -4 | -3 | -2, -4 |" in text
     assert "best within 800" not in text
+
+
+def test_the_mean_s_shares_name_how_few_episodes_decide_it() -> None:
+    # Two runs of four episodes; the episodes' costs over the runs are 1, 2, 3 and 14.
+    returns = np.array([[-1.0, -1.0, -4.0, -10.0], [-1.0, -3.0, -2.0, -18.0]])
+    largest, three = headroom_v4.mean_cost_shares(returns)
+    assert largest == pytest.approx(14 / 20) and three == pytest.approx(19 / 20)
+    with pytest.raises(ValueError, match="not a cost"):
+        headroom_v4.mean_cost_shares(np.array([[1.0, -2.0]]))
+    # The shipped record's block prints every row's shares.
+    record = json.loads(SHIPPED.read_text())
+    text = headroom_v4.block(record)
+    for name in record["order"]:
+        largest, three = headroom_v4.mean_cost_shares(np.array(record["returns"][name]))
+        row = next(line for line in text.splitlines()
+                   if line.startswith(f"| `{name}` | {record['kinds'][name]} |"))
+        assert row.endswith(f"| {100 * largest:.0f}% / {100 * three:.0f}% |"), name

@@ -412,6 +412,23 @@ def _room_lines(room: dict[str, Any], ids: list[str]) -> list[str]:
     return lines
 
 
+def mean_cost_shares(returns: np.ndarray) -> tuple[float, float]:
+    """How few episodes decide a row's mean: the largest episode's share of the row's total
+    cost, and the three largest episodes' together. ``returns`` is the ``(runs, episodes)``
+    matrix of a row; an episode's cost is minus its return averaged over the runs (the -v1
+    rewards are costs, so every return is at most 0).
+
+    Raises:
+        ValueError: on a positive return, which is not a cost.
+    """
+    cost = -np.asarray(returns, dtype=float).mean(axis=0)
+    if (cost < 0).any():
+        raise ValueError("a return above 0 is not a cost: the shares read the -v1 rewards")
+    top = np.sort(cost)[::-1]
+    total = float(cost.sum())
+    return (float(top[0]) / total, float(top[:3].sum()) / total) if total > 0 else (0.0, 0.0)
+
+
 def block(result: dict[str, Any]) -> str:
     stats = result["statistics"]
     tuned = {stat: stats[stat]["tuned-constant"][0] for stat in stats}
@@ -440,14 +457,22 @@ def block(result: dict[str, Any]) -> str:
              f"{fit['penalty']:g} chosen on "
              f"{len(fit['selection']['penalties'])} candidates by the validation IQM "
              f"(`python -m haptic_gym.known_hand`).", "",
+             "How few episodes decide a row's mean: the last column gives the largest "
+             "episode's share of the row's total cost, and the three largest episodes'. "
+             "Where they are large, the row's mean and its mean gap closed are the outcome "
+             "of a few hands, and its IQM is the column to read (the board scores by "
+             "IQMs).", "",
              "| row | kind | mean return [95% CI] | IQM return [95% CI] | gap to the ceiling "
-             "closed (mean / IQM) |", "|---|---|---|---|---|"]
+             "closed (mean / IQM) | the mean's largest episode / three largest |",
+             "|---|---|---|---|---|---|"]
     for name in result["order"]:
         kind = result["kinds"][name]
         m, q = stats["mean"][name], stats["iqm"][name]
+        largest, three = mean_cost_shares(np.array(result["returns"][name]))
         lines.append(f"| `{name}` | {kind} | {m[0]:.4g} [{m[1]:.4g}, {m[2]:.4g}] "
                      f"| {q[0]:.4g} [{q[1]:.4g}, {q[2]:.4g}] "
-                     f"| {closed('mean', m[0])} / {closed('iqm', q[0])} |")
+                     f"| {closed('mean', m[0])} / {closed('iqm', q[0])} "
+                     f"| {100 * largest:.0f}% / {100 * three:.0f}% |")
     curves = result["curves"]
     lines += ["", "The runs trained on the -v1 ids (`agents/runs-v1`; each method's "
                   "hyperparameters are on the learning page), their validation return on "
