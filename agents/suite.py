@@ -1,6 +1,7 @@
 """PPO trained on the whole suite: a training distribution over the scenarios' intents.
 
     python -m agents.suite --seeds 0 1 2 [--timesteps 2000000] [--out DIR] [--ship agents/runs-v1]
+    python -m agents.suite --conf agents/hyperparams/ppo_tuned_v1.yml --method ppo-swept-suite ...
 
 The rows trained on ``HapticGym/Randomized-v1`` alone meet contact only: scored on
 ``ActiveDisplay-v1``, where the VE releases stored energy on purpose, they damp the release. Here
@@ -9,15 +10,19 @@ the training envs are rows of every id the v4 aggregate weighs, in equal numbers
 (``randomize_hand``); checkpoints are selected on the same mix of validation episodes (8 of each
 id's validation split, the mean return over the 32). The test split plays no part.
 
-The hyperparameters are the tuned PPO's (``agents/hyperparams/ppo_tuned.yml``, untuned for this
-mix), the observation the shipped agents' (the last 4 frames, one decision per 10 servo ticks).
-Shipped as ``agents/runs-v1/ppo-suite-seedN`` (rows ``ppo-suite-v1-seedN``).
+The hyperparameters are by default v0's tuned PPO's (``agents/hyperparams/ppo_tuned.yml``,
+untuned for this mix), shipped as ``agents/runs-v1/ppo-suite-seedN`` (rows
+``ppo-suite-v1-seedN``). ``--conf agents/hyperparams/ppo_tuned_v1.yml --method ppo-swept-suite``
+trains the -v1 study's best trial on the same mix instead (``ppo-swept-suite-seedN``, rows
+``ppo-swept-suite-v1-seedN``): the entry swept on Randomized-v1 alone, not swept again here. The
+observation is the shipped agents' (the last 4 frames, one decision per 10 servo ticks).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 import sys
 import time
@@ -41,6 +46,8 @@ ENV_KWARGS = {"action_repeat": 10, "history": 4}
 #: Validation episodes per id at each evaluation.
 VALIDATION_PER_ID = 8
 HYPERPARAMS = Path(__file__).parent / "hyperparams" / "ppo_tuned.yml"
+#: A method's name, as a row's prefix: ``<method>-v1-seedN``.
+METHOD_NAME = re.compile(r"[a-z][a-z0-9-]*")
 
 
 class ConcatVecEnv(VecEnv):
@@ -133,9 +140,11 @@ def make_suite_env(split: str, rows_per_id: dict[str, int], seed: int,
     return env
 
 
-def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000) -> Path:
-    """One PPO run on :data:`SUITE`, its checkpoint selected on the validation mix; returns
-    the run folder (``agents.train``'s layout)."""
+def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000,
+                hyperparams: Path = HYPERPARAMS, method: str = "ppo-suite") -> Path:
+    """One PPO run on :data:`SUITE` with ``hyperparams``' Randomized-v1 entry, its checkpoint
+    selected on the validation mix; returns the run folder (``agents.train``'s layout), its
+    ``agent.json`` naming ``method``."""
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from agents.train import (
@@ -147,11 +156,13 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000) 
         validation_callback,
     )
 
-    hyper = load_hyperparams("ppo", "HapticGym/Randomized-v1", HYPERPARAMS)
+    if not METHOD_NAME.fullmatch(method):
+        raise ValueError(f"method {method!r} is not a lower-case name of letters, digits and '-'")
+    hyper = load_hyperparams("ppo", "HapticGym/Randomized-v1", hyperparams)
     n_envs = sum(SUITE.values())
     if int(hyper["n_envs"]) != n_envs:
         raise ValueError(f"the suite has {n_envs} rows, the hyperparameters {hyper['n_envs']}")
-    run_dir = out / f"suite__ppo__{seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    run_dir = out / f"suite__{method}__{seed}__{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir.mkdir(parents=True, exist_ok=True)
     validation = {env_id: VALIDATION_PER_ID for env_id in SUITE}
     episodes = sum(validation.values())
@@ -174,7 +185,7 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000) 
         if (chosen / name).is_file():
             shutil.copy2(chosen / name, run_dir / name)
     shutil.rmtree(run_dir / "best", ignore_errors=True)
-    meta = {"algo": "ppo", "method": "ppo-suite", "env_id": "HapticGym/Randomized-v1",
+    meta = {"algo": "ppo", "method": method, "env_id": "HapticGym/Randomized-v1",
             "suite": SUITE,
             "env_kwargs": ENV_KWARGS, "seed": seed, "timesteps": int(model.num_timesteps),
             "timesteps_asked": timesteps, "n_envs": n_envs, "wall_time_s": wall,
@@ -186,7 +197,9 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000) 
             "hyperparams": {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
                             for k, v in hyper.items()},
             "command": f"python -m agents.suite --seeds {seed} --timesteps {timesteps} "
-                       f"--eval-freq {eval_freq} --out {out}"}
+                       f"--eval-freq {eval_freq} --out {out}"
+                       + ("" if Path(hyperparams) == HYPERPARAMS and method == "ppo-suite"
+                          else f" --conf {hyperparams} --method {method}")}
     (run_dir / "agent.json").write_text(json.dumps(meta, indent=1) + "\n")
     venv.close()
     eval_venv.close()
@@ -194,12 +207,12 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000) 
 
 
 def ship(run: Path, to: Path) -> Path:
-    """``to/ppo-suite-seedN``: the run's NumPy actor, validation log and ``agent.json``."""
+    """``to/<method>-seedN``: the run's NumPy actor, validation log and ``agent.json``."""
     from agents.export import export_agent
     from agents.policy import load_agent
 
     agent = load_agent(run)
-    folder = to / f"ppo-suite-seed{agent.meta['seed']}"
+    folder = to / f"{agent.meta.get('method', 'ppo-suite')}-seed{agent.meta['seed']}"
     folder.mkdir(parents=True, exist_ok=True)
     export_agent(agent).save(folder / "policy_numpy.npz")
     shutil.copy2(run / "evaluations.npz", folder / "evaluations.npz")
@@ -216,13 +229,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs"))
     parser.add_argument("--ship", type=Path, help="also ship each run here")
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--conf", type=Path, default=HYPERPARAMS,
+                        help="hyperparameter file whose HapticGym/Randomized-v1 entry is trained")
+    parser.add_argument("--method", default="ppo-suite",
+                        help="the method's name in agent.json and the shipped folder")
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(args.threads)
     try:
         for seed in args.seeds:
-            run = train_suite(seed, args.timesteps, args.out, args.eval_freq)
+            run = train_suite(seed, args.timesteps, args.out, args.eval_freq, args.conf,
+                              args.method)
             print(run, flush=True)
             if args.ship:
                 print(ship(run, args.ship), flush=True)
