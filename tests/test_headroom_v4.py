@@ -86,8 +86,8 @@ def test_a_method_has_one_colour_in_both_figures() -> None:
     for method in learned:
         assert in_curves[method] == in_learned[method], method
     assert len(set(in_curves.values())) == len(in_curves)
-    with pytest.raises(ValueError, match="colours for 8 methods"):
-        headroom_v4.method_colours([f"m{i}" for i in range(9)])
+    with pytest.raises(ValueError, match="colours for 10 methods"):
+        headroom_v4.method_colours([f"m{i}" for i in range(11)])
 
 
 def test_methods_are_compared_at_the_shortest_board_run_s_budget() -> None:
@@ -161,3 +161,28 @@ def test_the_mean_s_shares_name_how_few_episodes_decide_it() -> None:
         row = next(line for line in text.splitlines()
                    if line.startswith(f"| `{name}` | {record['kinds'][name]} |"))
         assert row.endswith(f"| {100 * largest:.0f}% / {100 * three:.0f}% |"), name
+
+
+def test_a_curve_that_swings_keeps_its_spread_whatever_its_two_ends() -> None:
+    swinging = np.array([-100.0, -40.0, -40.0, -90.0, -15.0, -80.0, -12.0, -40.0])
+    flat = np.array([-100.0, -40.0, -40.0, -40.5, -40.2, -40.9, -40.1, -40.0])
+    # The change over the last five evaluations is the same for both ...
+    assert swinging[-1] - swinging[-6] == flat[-1] - flat[-6] == 0.0
+    # ... and only the spread tells them apart.
+    assert headroom_v4.tail_spread(swinging) == 78.0
+    assert headroom_v4.tail_spread(flat) == pytest.approx(0.9)
+    assert headroom_v4.tail_spread(np.array([-3.0, -5.0])) == 2.0
+    with pytest.raises(ValueError, match="at least two evaluations"):
+        headroom_v4.tail_spread(np.array([]))
+
+
+def test_a_row_s_mean_and_iqm_per_id_pool_its_runs() -> None:
+    seeds = {"A": [1, 2, 3, 4], "B": [7, 8, 9, 10]}
+    one = {"A": {1: -1.0, 2: -2.0, 3: -3.0, 4: -1000.0}, "B": {s: -5.0 for s in seeds["B"]}}
+    two = {"A": {1: -1.0, 2: -2.0, 3: -3.0, 4: -4.0}, "B": {s: -7.0 for s in seeds["B"]}}
+    got = headroom_v4.per_id_means_and_iqms({"row": [one, two]}, seeds)
+    # Pooled: the middle half of the 8 returns of A, the tail episode dropped.
+    assert got["row"]["A"] == [pytest.approx(-127.0), pytest.approx(-2.5)]
+    assert got["row"]["B"] == [-6.0, -6.0]
+    with pytest.raises(ValueError, match="row 'row' has no return of B episode 11"):
+        headroom_v4.per_id_means_and_iqms({"row": [one]}, {"B": [7, 11]})

@@ -54,7 +54,8 @@ METHODS = {"identify-then-damp": ("identify-then-damp",),
            "ppo-swept-v1": tuple(f"ppo-swept-v1-seed{i}" for i in range(5)),
            "sac-v1": tuple(f"sac-v1-seed{i}" for i in range(3)),
            "ppo-lstm-v1": tuple(f"ppo-lstm-v1-seed{i}" for i in range(3)),
-           "tqc-v1": tuple(f"tqc-v1-seed{i}" for i in range(3))}
+           "tqc-v1": tuple(f"tqc-v1-seed{i}" for i in range(5)),
+           "ppo-swept-suite-v1": tuple(f"ppo-swept-suite-v1-seed{i}" for i in range(3))}
 #: What each learned method was trained on.
 TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1",
               "ppo-asymmetric-v1": "Randomized-v1, the critic informed",
@@ -63,11 +64,15 @@ TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomi
               "ppo-swept-v1": "Randomized-v1, hyperparameters swept on it",
               "sac-v1": "Randomized-v1",
               "ppo-lstm-v1": "Randomized-v1, an LSTM over single frames",
-              "tqc-v1": "Randomized-v1, quantile critics"}
+              "tqc-v1": "Randomized-v1, quantile critics",
+              "ppo-swept-suite-v1": "the four aggregated -v1 ids, hyperparameters swept on "
+                                    "Randomized-v1"}
 #: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
 #: their shipped folders' prefixes in ``agents/runs-v1``.
+#: The evaluations at a curve's end over which its spread is read (:func:`tail_spread`).
+TAIL_EVALUATIONS = 6
 LEARNED_FIGURE_METHODS = ("ppo", "ppo-swept", "sac", "ppo-asymmetric", "rma-student",
-                          "ppo-suite", "ppo-lstm", "tqc")
+                          "ppo-suite", "ppo-lstm", "tqc", "ppo-swept-suite")
 
 
 def measure() -> dict[str, Any]:
@@ -126,12 +131,19 @@ def measure() -> dict[str, Any]:
     kinds["ceiling"] = "after the fact"
     stats = {stat: intervals({"return": rows}, stat)["return"] for stat in ("mean", "iqm")}
     selection = json.loads(SHIPPED_FIT.read_text())["selection"]
+    per_id = per_id_means_and_iqms(
+        {"tuned-constant": [{env_id: {int(r["seed"]): float(r["return"])
+                                      for r in references[protocol.upper_reference][env_id]}
+                             for env_id in protocol.aggregate_ids}],
+         **{method: [cards[n] for n in names] for method, names in METHODS.items()}},
+        {env_id: protocol.seeds(env_id) for env_id in protocol.aggregate_ids})
     return {"room": _room(protocol, ceiling, references), "curves": _curves(),
             "learned": _learned(seeds, by_seed),
             "env_id": RANDOMIZED,
             "protocol": PROTOCOL, "seeds": seeds, "kinds": kinds, "order": list(rows),
             "room_ids": list(protocol.aggregate_ids),
             "returns": {name: m.tolist() for name, m in rows.items()}, "statistics": stats,
+            "per_id": per_id,
             "known_hand_actions": [float(fit.choose(
                 np.atleast_2d(e))[0]) for e in _features(seeds)],
             "fit": {"training_episodes": len(fit.seeds), "penalty": fit.penalty,
@@ -246,15 +258,17 @@ def _curves() -> dict[str, Any]:
 
 def method_colours(methods: Sequence[str]) -> dict[str, Any]:
     """One colour per -v1 method (its shipped folders' prefix, ``ppo-swept``), the same in
-    both figures: tab10 in :data:`LEARNED_FIGURE_METHODS`' order, then the others sorted,
-    without tab10's green and grey, which mark the constants' lines.
+    both figures: tab10 in :data:`LEARNED_FIGURE_METHODS`' order, without tab10's green and
+    grey, which mark the constants' lines, then black and tab20's light blue; the others
+    sorted after those.
 
     Raises:
-        ValueError: on more methods than the palette's eight colours.
+        ValueError: on more methods than the palette's ten colours.
     """
     from matplotlib import colormaps
 
     palette = [colormaps["tab10"](i) for i in (0, 1, 3, 4, 5, 6, 8, 9)]
+    palette += [(0.0, 0.0, 0.0, 1.0), colormaps["tab20"](1)]
     order = [m for m in LEARNED_FIGURE_METHODS if m in methods]
     order += sorted(set(methods) - set(order))
     if len(order) > len(palette):
@@ -412,6 +426,30 @@ def _room_lines(room: dict[str, Any], ids: list[str]) -> list[str]:
     return lines
 
 
+def per_id_means_and_iqms(runs_by_row: dict[str, list[dict[str, dict[int, float]]]],
+                          seeds_by_id: dict[str, list[int]]) -> dict[str, dict[str, list]]:
+    """Each row's mean and IQM return on each id's episodes, pooled over the row's runs (a
+    run is ``{env_id: {seed: return}}``), as rliable pools a ``(runs, episodes)`` matrix: the
+    IQM is the mean of the middle half of every run's returns together.
+
+    Raises:
+        ValueError: when a run lacks an episode of ``seeds_by_id``.
+    """
+    from scipy.stats import trim_mean
+
+    out: dict[str, dict[str, list]] = {}
+    for row, runs in runs_by_row.items():
+        out[row] = {}
+        for env_id, seeds in seeds_by_id.items():
+            try:
+                matrix = np.array([[run[env_id][s] for s in seeds] for run in runs])
+            except KeyError as exc:
+                raise ValueError(f"row {row!r} has no return of {env_id} episode {exc}") \
+                    from None
+            out[row][env_id] = [float(matrix.mean()), float(trim_mean(matrix.ravel(), 0.25))]
+    return out
+
+
 def mean_cost_shares(returns: np.ndarray) -> tuple[float, float]:
     """How few episodes decide a row's mean: the largest episode's share of the row's total
     cost, and the three largest episodes' together. ``returns`` is the ``(runs, episodes)``
@@ -473,6 +511,17 @@ def block(result: dict[str, Any]) -> str:
                      f"| {q[0]:.4g} [{q[1]:.4g}, {q[2]:.4g}] "
                      f"| {closed('mean', m[0])} / {closed('iqm', q[0])} "
                      f"| {100 * largest:.0f}% / {100 * three:.0f}% |")
+    per_id = result["per_id"]
+    ids = list(next(iter(per_id.values())))
+    lines += ["", "Mean against IQM on every aggregated id: each row's mean / IQM return on "
+                  "each id's held-out episodes (the board's, pooled over a method's runs; "
+                  "from the cards). Where the mean is far below the IQM, a few failing "
+                  "episodes carry it.", "",
+              "| row | " + " | ".join(i.split("/")[-1] for i in ids) + " |",
+              "|---|" + "---|" * len(ids)]
+    for name, by_id in per_id.items():
+        lines.append(f"| `{name}` | " + " | ".join(
+            f"{by_id[i][0]:.4g} / {by_id[i][1]:.4g}" for i in ids) + " |")
     curves = result["curves"]
     lines += ["", "The runs trained on the -v1 ids (`agents/runs-v1`; each method's "
                   "hyperparameters are on the learning page), their validation return on "
@@ -488,9 +537,14 @@ def block(result: dict[str, Any]) -> str:
         lines.append(f"- {where}: tuned constant {c['tuned_constant']['mean_return']:.4g} "
                      f"(a = {c['tuned_constant']['action']}), hindsight constant "
                      f"{c['hindsight_constant']:.4g};")
-    lines += ["", "| run | selection set | decisions | CPU minutes | first | best (at decision) "
-                  "| last | last minus five evaluations before | selected at | the student |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+    lines += ["", "A curve is flat where both of the next-to-last columns are small: the "
+                  "change over its last five evaluations, and the spread (largest minus "
+                  "smallest) of its last six, which a curve that swings keeps large whatever "
+                  "its two ends.", "",
+              "| run | selection set | decisions | CPU minutes | first | best (at decision) "
+              "| last | last minus five evaluations before | spread of the last six "
+              "| selected at | the student |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in curves["runs"]:
         r = np.array(run["returns"])
         top = int(np.argmax(r))
@@ -501,7 +555,8 @@ def block(result: dict[str, Any]) -> str:
         lines.append(f"| `{name}` | {where} | {run['decisions']:,} | "
                      f"{run['minutes']:.1f} "
                      f"| {r[0]:.4g} | {r[top]:.4g} ({int(steps[top]):,}) | {r[-1]:.4g} "
-                     f"| {r[-1] - r[max(0, len(r) - 6)]:+.3g} | {run['selected_step']:,} "
+                     f"| {r[-1] - r[max(0, len(r) - 6)]:+.3g} | {tail_spread(r):.3g} "
+                     f"| {run['selected_step']:,} "
                      f"| {student} |")
     lines += ["", *_budget_matched_lines(curves)]
     if any(run["probe"] for run in curves["runs"]):
@@ -512,6 +567,21 @@ def block(result: dict[str, Any]) -> str:
                   f"test episodes; its other choices span "
                   f"{actions.min():g} to {actions.max():g}."]
     return "\n".join(lines)
+
+
+def tail_spread(returns: np.ndarray, evaluations: int = TAIL_EVALUATIONS) -> float:
+    """The largest minus the smallest of a curve's last ``evaluations`` validation returns
+    (all of them on a shorter curve): how far it still swings at the end of training.
+
+    Raises:
+        ValueError: on an empty curve or fewer than two evaluations asked.
+    """
+    r = np.asarray(returns, dtype=float)
+    if r.size == 0 or evaluations < 2:
+        raise ValueError(f"a spread needs a curve and at least two evaluations, not "
+                         f"{r.size} returns and {evaluations} evaluations")
+    tail = r[-evaluations:]
+    return float(tail.max() - tail.min())
 
 
 def _compared_runs(curves: dict[str, Any]) -> list[dict[str, Any]]:
