@@ -51,14 +51,34 @@ def test_the_suite_weighs_every_aggregated_id_equally() -> None:
     assert len(set(SUITE.values())) == 1
 
 
-def test_the_shipped_suite_rows_are_three_seeds_selected_on_the_validation_mix() -> None:
-    runs = sorted((ROOT / "agents" / "runs-v1").glob("ppo-suite-seed*"))
+@pytest.mark.parametrize(("method", "conf"), [("ppo-suite", "ppo_tuned.yml"),
+                                              ("ppo-swept-suite", "ppo_tuned_v1.yml")])
+def test_the_shipped_suite_rows_are_three_seeds_selected_on_the_validation_mix(
+        method: str, conf: str) -> None:
+    from agents.train import load_hyperparams
+
+    hyper = load_hyperparams("ppo", "HapticGym/Randomized-v1",
+                             ROOT / "agents" / "hyperparams" / conf)
+    # agent.json keeps a hyperparameter that is not a scalar as its text.
+    recorded = {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
+                for k, v in hyper.items()}
+    runs = sorted((ROOT / "agents" / "runs-v1").glob(f"{method}-seed*"))
     assert len(runs) >= 3
     seeds = set()
     for run in runs:
         meta = json.loads((run / "agent.json").read_text())
         seeds.add(meta["seed"])
+        assert meta["method"] == method
+        assert meta["hyperparams"] == recorded, run.name
         assert meta["suite"] == SUITE and meta["env_kwargs"] == ENV_KWARGS
         assert meta["selected"]["split"] == "validation"
         assert meta["selected"]["per_id"] == {env_id: 8 for env_id in SUITE}
     assert len(seeds) == len(runs)
+
+
+def test_a_suite_run_refuses_a_method_name_that_cannot_name_a_row(tmp_path: Path) -> None:
+    from agents.suite import train_suite
+
+    with pytest.raises(ValueError, match="'PPO suite' is not a lower-case name"):
+        train_suite(0, 8, tmp_path, method="PPO suite")
+    assert not any(tmp_path.iterdir())
