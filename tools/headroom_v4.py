@@ -435,7 +435,7 @@ def per_id_means_and_iqms(runs_by_row: dict[str, list[dict[str, dict[int, float]
     Raises:
         ValueError: when a run lacks an episode of ``seeds_by_id``.
     """
-    from scipy.stats import trim_mean
+    from haptic_gym.evaluation.statistics import iqm
 
     out: dict[str, dict[str, list]] = {}
     for row, runs in runs_by_row.items():
@@ -446,7 +446,7 @@ def per_id_means_and_iqms(runs_by_row: dict[str, list[dict[str, dict[int, float]
             except KeyError as exc:
                 raise ValueError(f"row {row!r} has no return of {env_id} episode {exc}") \
                     from None
-            out[row][env_id] = [float(matrix.mean()), float(trim_mean(matrix.ravel(), 0.25))]
+            out[row][env_id] = [float(matrix.mean()), float(iqm(matrix)[0])]
     return out
 
 
@@ -555,7 +555,8 @@ def block(result: dict[str, Any]) -> str:
         lines.append(f"| `{name}` | {where} | {run['decisions']:,} | "
                      f"{run['minutes']:.1f} "
                      f"| {r[0]:.4g} | {r[top]:.4g} ({int(steps[top]):,}) | {r[-1]:.4g} "
-                     f"| {r[-1] - r[max(0, len(r) - 6)]:+.3g} | {tail_spread(r):.3g} "
+                     f"| {r[-1] - r[max(0, len(r) - TAIL_EVALUATIONS)]:+.3g} "
+                     f"| {tail_spread(r):.3g} "
                      f"| {run['selected_step']:,} "
                      f"| {student} |")
     lines += ["", *_budget_matched_lines(curves)]
