@@ -104,6 +104,11 @@ def build_model(algo: str, venv: Any, hyper: dict[str, Any], seed: int, log_dir:
     for key in ("n_envs", "n_timesteps", "normalize", "env_wrapper", "frame_stack"):
         kwargs.pop(key, None)
     policy = kwargs.pop("policy", "MlpPolicy")
+    if algo == "ppo_lstm" and policy == "WholeSequenceMlpLstmPolicy":
+        # sb3-contrib's MlpLstmPolicy, its training pass one LSTM call per sequence
+        from haptic_gym.controllers.recurrent_policy import WholeSequenceMlpLstmPolicy
+
+        policy = WholeSequenceMlpLstmPolicy
     for key in ("learning_rate", "clip_range"):
         if isinstance(kwargs.get(key), str):
             kwargs[key] = _schedule(kwargs[key])

@@ -19,5 +19,10 @@ HapticGym/Randomized-v0: &randomized-lstm
   max_grad_norm: 0.5
   policy_kwargs: dict(net_arch=dict(pi=[64], vf=[64]), lstm_hidden_size=64, log_std_init=-1.3633)
 # The -v1 task (bounded physical costs) trains with the same entry, as ppo-v1 trains with
-# ppo_tuned.yml's v0 entry: the LSTM row is then ppo-v1 with memory in place of frames.
-HapticGym/Randomized-v1: *randomized-lstm
+# ppo_tuned.yml's v0 entry: the LSTM row is then ppo-v1 with memory in place of frames. Its
+# policy is sb3-contrib's MlpLstmPolicy with the training pass in one LSTM call per sequence
+# (haptic_gym/controllers/recurrent_policy.py: the same function, its throughput in the
+# training-bench block of docs/learning.md), so that the row can train until its curve flattens.
+HapticGym/Randomized-v1:
+  <<: *randomized-lstm
+  policy: WholeSequenceMlpLstmPolicy

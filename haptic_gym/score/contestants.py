@@ -95,8 +95,10 @@ def _sb3_algo(path: Path) -> str:
         data = json.loads(archive.read("data"))
     module = str(data.get("policy_class", {}).get("__module__", ""))
     # RecurrentPPO's policies live in sb3_contrib.common.recurrent.policies (its algorithm in
-    # sb3_contrib.ppo_recurrent): an archive of either names a recurrent policy
-    if module.startswith(("sb3_contrib.common.recurrent", "sb3_contrib.ppo_recurrent")):
+    # sb3_contrib.ppo_recurrent), and its whole-sequence policy in
+    # haptic_gym.controllers.recurrent_policy: an archive of any of them names a recurrent policy
+    if module.startswith(("sb3_contrib.common.recurrent", "sb3_contrib.ppo_recurrent",
+                          "haptic_gym.controllers.recurrent_policy")):
         return "ppo_lstm"
     for algo in ("tqc", "sac", "td3", "ddpg", "dqn"):
         if f".{algo}." in module:
