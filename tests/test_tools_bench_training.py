@@ -63,3 +63,21 @@ def test_runs_evaluated_at_other_decisions_are_refused(tmp_path, capsys) -> None
         bench_training.compare_runs({"A": [a, b]})
     assert bench_training.main(["--compare-runs", f"A={tmp_path}/nothing/*"]) == 2
     assert "LABEL=GLOB" in capsys.readouterr().err
+
+
+def test_recurrent_ppo_s_two_policies_run_the_same_setup_and_are_compared_in_one_run() -> None:
+    """The two RecurrentPPO rows differ in their policy alone, and their ratio is read from the
+    same condition of the same run."""
+    rows = [s for s in bench_training.setups(65_536) if s.get("algo") == "ppo_lstm"]
+    assert [r["overrides"]["policy"] for r in rows] == list(bench_training.RECURRENT_SETUPS)
+    strip = [{k: v for k, v in r.items() if k not in ("label", "overrides")} for r in rows]
+    assert strip[0] == strip[1]
+    stepwise, whole = bench_training.RECURRENT_SETUPS.values()
+
+    def condition(slow: float, fast: float) -> dict:
+        return {"training": [{"label": stepwise, "after": {"decisions_per_second": slow}},
+                             {"label": whole, "after": {"decisions_per_second": fast}}]}
+
+    result = {"conditions": {"quiet": condition(500.0, 4000.0),
+                             "loaded": condition(300.0, 1500.0)}}
+    assert bench_training.recurrent_ratios(result) == {"quiet": 8.0, "loaded": 5.0}

@@ -24,7 +24,9 @@ the case a shared workstation is in). Measured:
   ``agents/hyperparams/ppo_large_batch.yml`` at 64 envs and at 256 (there with 64 steps a
   rollout per env, the same rollout of 16,384 decisions), and 8 envs through SB3's
   ``make_vec_env`` and ``DummyVecEnv``; and sb3-contrib's RecurrentPPO
-  (``agents/hyperparams/ppo_lstm.yml``, one frame, 16,384 decisions) after only.
+  (``agents/hyperparams/ppo_lstm.yml``, one frame, 32,768 decisions) after only, with
+  sb3-contrib's policy and with the same policy's training pass in one LSTM call a sequence
+  (:data:`RECURRENT_SETUPS`; their ratio in the same run under the table).
 
 A rate is of one run on a noisy machine: compare the ratios within a run.
 
@@ -148,6 +150,16 @@ _TRAIN = textwrap.dedent("""
 """)
 
 
+#: RecurrentPPO's two policies, side by side in one run: sb3-contrib's, whose training pass
+#: steps the LSTM one time step at a time, and the same function in one LSTM call a sequence
+#: (``haptic_gym.controllers.recurrent_policy``).
+RECURRENT_SETUPS = {
+    "MlpLstmPolicy": "RecurrentPPO (LSTM 64), 8 envs, native, sb3-contrib's stepwise loop",
+    "WholeSequenceMlpLstmPolicy": "RecurrentPPO (LSTM 64), 8 envs, native, one LSTM call a "
+                                  "sequence",
+}
+
+
 def setups(decisions: int) -> list[dict]:
     """The training setups: label, hyperparameter file, overrides, envs, vectorisation."""
     large = "agents/hyperparams/ppo_large_batch.yml"
@@ -161,11 +173,23 @@ def setups(decisions: int) -> list[dict]:
         {"label": "shipped, 8 envs, make_vec_env + DummyVecEnv",
          "conf": "agents/hyperparams/ppo_tuned.yml", "overrides": {}, "n_envs": 8,
          "vec": "dummy"},
-        {"label": "RecurrentPPO (LSTM 64), 8 envs, native", "algo": "ppo_lstm",
-         "conf": "agents/hyperparams/ppo_lstm.yml", "overrides": {}, "n_envs": 8,
-         "vec": "native", "after_only": True, "env_kwargs": {"action_repeat": 10, "history": 1},
-         "decisions": 16_384},
+        *({"label": label, "algo": "ppo_lstm", "conf": "agents/hyperparams/ppo_lstm.yml",
+           "overrides": {"policy": policy}, "n_envs": 8, "vec": "native", "after_only": True,
+           "env_kwargs": {"action_repeat": 10, "history": 1}, "decisions": 32_768}
+          for policy, label in RECURRENT_SETUPS.items()),
     ]
+
+
+def recurrent_ratios(result: dict) -> dict[str, float]:
+    """Per machine condition, RecurrentPPO's decisions/s with the one-call policy over
+    sb3-contrib's, both measured in the same run."""
+    stepwise, whole = RECURRENT_SETUPS.values()
+    out = {}
+    for condition, rows in result["conditions"].items():
+        rate = {row["label"]: row["after"]["decisions_per_second"] for row in rows["training"]}
+        if stepwise in rate and whole in rate:
+            out[condition] = rate[whole] / rate[stepwise]
+    return out
 
 
 @contextlib.contextmanager
@@ -259,6 +283,12 @@ def report(result: dict, before: str) -> str:
             lines.append(f"| {condition} | {row['label']} | "
                          f"{f'{old:,.0f}' if old else '-'} | {after:,.0f} | "
                          f"{after / shipped_before:.1f}x | {_shares(row['after'])} |")
+    ratios = recurrent_ratios(result)
+    if ratios:
+        lines += ["", "RecurrentPPO with its training pass in one LSTM call a sequence, against "
+                      "sb3-contrib's stepwise loop (the same function), in this run: "
+                  + ", ".join(f"{ratio:.1f}x {condition}"
+                              for condition, ratio in ratios.items()) + "."]
     lines += ["", "| machine | reset, before [ms] | reset, after [ms] | unrendered rgb_array / "
                   "render_mode=None, before | after |", "|---|---|---|---|---|"]
     for condition, rows in result["conditions"].items():
