@@ -2,6 +2,7 @@
 
     python -m agents.suite --seeds 0 1 2 [--timesteps 2000000] [--out DIR] [--ship agents/runs-v1]
     python -m agents.suite --conf agents/hyperparams/ppo_tuned_v1.yml --method ppo-swept-suite ...
+    python -m agents.suite --algo ppo_lstm --method ppo-lstm-suite ...
 
 The rows trained on ``HapticGym/Randomized-v1`` alone meet contact only: scored on
 ``ActiveDisplay-v1``, where the VE releases stored energy on purpose, they damp the release. Here
@@ -16,6 +17,11 @@ untuned for this mix), shipped as ``agents/runs-v1/ppo-suite-seedN`` (rows
 trains the -v1 study's best trial on the same mix instead (``ppo-swept-suite-seedN``, rows
 ``ppo-swept-suite-v1-seedN``): the entry swept on Randomized-v1 alone, not swept again here. The
 observation is the shipped agents' (the last 4 frames, one decision per 10 servo ticks).
+
+``--algo ppo_lstm`` trains sb3-contrib's RecurrentPPO instead, with ``ppo_lstm.yml``'s
+Randomized-v1 entry (the LSTM row ``ppo-lstm-v1``'s, untuned for this mix) on single frames
+(:data:`RECURRENT_ENV_KWARGS`: its memory is the LSTM's), shipped as its SB3 archive (the NumPy
+export has no LSTM).
 """
 
 from __future__ import annotations
@@ -43,9 +49,15 @@ SUITE = {"HapticGym/WallContact-v1": 2, "HapticGym/Resetting-v1": 2,
          "HapticGym/ActiveDisplay-v1": 2, "HapticGym/Randomized-v1": 2}
 #: The observation and decision period (the shipped agents').
 ENV_KWARGS = {"action_repeat": 10, "history": 4}
+#: A recurrent policy's: one frame, the past in its LSTM state (``ppo-lstm-v1``'s).
+RECURRENT_ENV_KWARGS = {"action_repeat": 10, "history": 1}
+#: The algorithms the suite trains, each with its default hyperparameter file and observation.
+SUITE_ALGOS = {"ppo": (Path(__file__).parent / "hyperparams" / "ppo_tuned.yml", ENV_KWARGS),
+               "ppo_lstm": (Path(__file__).parent / "hyperparams" / "ppo_lstm.yml",
+                            RECURRENT_ENV_KWARGS)}
 #: Validation episodes per id at each evaluation.
 VALIDATION_PER_ID = 8
-HYPERPARAMS = Path(__file__).parent / "hyperparams" / "ppo_tuned.yml"
+HYPERPARAMS = SUITE_ALGOS["ppo"][0]
 #: A method's name, as a row's prefix: ``<method>-v1-seedN``.
 METHOD_NAME = re.compile(r"[a-z][a-z0-9-]*")
 
@@ -141,10 +153,17 @@ def make_suite_env(split: str, rows_per_id: dict[str, int], seed: int,
 
 
 def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000,
-                hyperparams: Path = HYPERPARAMS, method: str = "ppo-suite") -> Path:
-    """One PPO run on :data:`SUITE` with ``hyperparams``' Randomized-v1 entry, its checkpoint
-    selected on the validation mix; returns the run folder (``agents.train``'s layout), its
-    ``agent.json`` naming ``method``."""
+                hyperparams: Path | None = None, method: str = "ppo-suite",
+                algo: str = "ppo") -> Path:
+    """One ``algo`` run (:data:`SUITE_ALGOS`) on :data:`SUITE` with ``hyperparams``'
+    Randomized-v1 entry (by default the algorithm's file), its checkpoint selected on the
+    validation mix; returns the run folder (``agents.train``'s layout), its ``agent.json``
+    naming ``method``.
+
+    Raises:
+        ValueError: on an algorithm the suite does not train, a method name that cannot name a
+            row, or hyperparameters for another number of envs than the suite's rows.
+    """
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from agents.train import (
@@ -156,9 +175,13 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000,
         validation_callback,
     )
 
+    if algo not in SUITE_ALGOS:
+        raise ValueError(f"the suite trains {', '.join(SUITE_ALGOS)}, not {algo!r}")
     if not METHOD_NAME.fullmatch(method):
         raise ValueError(f"method {method!r} is not a lower-case name of letters, digits and '-'")
-    hyper = load_hyperparams("ppo", "HapticGym/Randomized-v1", hyperparams)
+    default_conf, env_kwargs = SUITE_ALGOS[algo]
+    hyperparams = default_conf if hyperparams is None else Path(hyperparams)
+    hyper = load_hyperparams(algo, "HapticGym/Randomized-v1", hyperparams)
     n_envs = sum(SUITE.values())
     if int(hyper["n_envs"]) != n_envs:
         raise ValueError(f"the suite has {n_envs} rows, the hyperparameters {hyper['n_envs']}")
@@ -167,11 +190,12 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000,
     validation = {env_id: VALIDATION_PER_ID for env_id in SUITE}
     episodes = sum(validation.values())
     norm = evaluate_string(hyper["normalize"])
-    venv = VecNormalize(VecMonitor(make_suite_env("train", SUITE, seed)), **norm)
-    eval_venv = VecNormalize(VecMonitor(make_suite_env("validation", validation, EVAL_SEED)),
+    venv = VecNormalize(VecMonitor(make_suite_env("train", SUITE, seed, env_kwargs)), **norm)
+    eval_venv = VecNormalize(VecMonitor(make_suite_env("validation", validation, EVAL_SEED,
+                                                       env_kwargs)),
                              training=False, norm_reward=False,
                              **{k: v for k, v in norm.items() if k != "norm_reward"})
-    model = build_model("ppo", venv, hyper, seed, run_dir)
+    model = build_model(algo, venv, hyper, seed, run_dir)
     callback = validation_callback(eval_venv, run_dir, max(1, eval_freq // n_envs), episodes,
                                    EVAL_SEED)
     start = time.perf_counter()
@@ -185,11 +209,11 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000,
         if (chosen / name).is_file():
             shutil.copy2(chosen / name, run_dir / name)
     shutil.rmtree(run_dir / "best", ignore_errors=True)
-    meta = {"algo": "ppo", "method": method, "env_id": "HapticGym/Randomized-v1",
+    meta = {"algo": algo, "method": method, "env_id": "HapticGym/Randomized-v1",
             "suite": SUITE,
-            "env_kwargs": ENV_KWARGS, "seed": seed, "timesteps": int(model.num_timesteps),
+            "env_kwargs": env_kwargs, "seed": seed, "timesteps": int(model.num_timesteps),
             "timesteps_asked": timesteps, "n_envs": n_envs, "wall_time_s": wall,
-            "servo_ticks_per_step": int(ENV_KWARGS["action_repeat"]),
+            "servo_ticks_per_step": int(env_kwargs["action_repeat"]),
             "selected": {"split": "validation", "episodes": episodes,
                          "per_id": validation, "eval_seed": EVAL_SEED,
                          "step": callback.best_step, "mean_return": callback.best_mean_reward,
@@ -198,7 +222,8 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000,
                             for k, v in hyper.items()},
             "command": f"python -m agents.suite --seeds {seed} --timesteps {timesteps} "
                        f"--eval-freq {eval_freq} --out {out}"
-                       + ("" if Path(hyperparams) == HYPERPARAMS and method == "ppo-suite"
+                       + ("" if algo == "ppo" else f" --algo {algo}")
+                       + ("" if hyperparams == default_conf and method == "ppo-suite"
                           else f" --conf {hyperparams} --method {method}")}
     (run_dir / "agent.json").write_text(json.dumps(meta, indent=1) + "\n")
     venv.close()
@@ -207,14 +232,20 @@ def train_suite(seed: int, timesteps: int, out: Path, eval_freq: int = 100_000,
 
 
 def ship(run: Path, to: Path) -> Path:
-    """``to/<method>-seedN``: the run's NumPy actor, validation log and ``agent.json``."""
+    """``to/<method>-seedN``: the run's NumPy actor (a recurrent run's SB3 archive and
+    observation statistics: the export has no LSTM), validation log and ``agent.json``."""
     from agents.export import export_agent
     from agents.policy import load_agent
+    from agents.report import NOT_EXPORTABLE
 
     agent = load_agent(run)
     folder = to / f"{agent.meta.get('method', 'ppo-suite')}-seed{agent.meta['seed']}"
     folder.mkdir(parents=True, exist_ok=True)
-    export_agent(agent).save(folder / "policy_numpy.npz")
+    if agent.meta["algo"] in NOT_EXPORTABLE:
+        for name in ("model.zip", "obs_normalization.npz"):
+            shutil.copy2(run / name, folder / name)
+    else:
+        export_agent(agent).save(folder / "policy_numpy.npz")
     shutil.copy2(run / "evaluations.npz", folder / "evaluations.npz")
     (folder / "agent.json").write_text(json.dumps(agent.meta, indent=1) + "\n")
     return folder
@@ -229,8 +260,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs"))
     parser.add_argument("--ship", type=Path, help="also ship each run here")
     parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--conf", type=Path, default=HYPERPARAMS,
-                        help="hyperparameter file whose HapticGym/Randomized-v1 entry is trained")
+    parser.add_argument("--algo", default="ppo", choices=sorted(SUITE_ALGOS))
+    parser.add_argument("--conf", type=Path, default=None,
+                        help="hyperparameter file whose HapticGym/Randomized-v1 entry is trained "
+                             "(default: the algorithm's, agents/hyperparams/ppo_tuned.yml or "
+                             "ppo_lstm.yml)")
     parser.add_argument("--method", default="ppo-suite",
                         help="the method's name in agent.json and the shipped folder")
     args = parser.parse_args(argv)
@@ -240,7 +274,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         for seed in args.seeds:
             run = train_suite(seed, args.timesteps, args.out, args.eval_freq, args.conf,
-                              args.method)
+                              args.method, args.algo)
             print(run, flush=True)
             if args.ship:
                 print(ship(run, args.ship), flush=True)

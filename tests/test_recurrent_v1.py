@@ -37,6 +37,26 @@ def test_the_lstm_row_is_three_blind_seeds_of_recurrent_ppo_on_single_frames() -
     assert seeds == {0, 1, 2}
 
 
+def test_the_lstm_row_trained_the_v1_entry_with_the_one_call_pass_to_its_budget() -> None:
+    """Each seed's hyperparameters are ``ppo_lstm.yml``'s -v1 entry (its policy the one-call
+    LSTM pass, the function of sb3-contrib's: tests/test_recurrent_policy.py), trained for
+    the same number of decisions as the other seeds, and its model holds that policy."""
+    from agents.policy import load_agent
+    from agents.train import load_hyperparams
+    from haptic_gym.controllers.recurrent_policy import WholeSequenceMlpLstmPolicy
+
+    hyper = load_hyperparams("ppo_lstm", RANDOMIZED,
+                             ROOT / "agents" / "hyperparams" / "ppo_lstm.yml")
+    assert hyper["policy"] == "WholeSequenceMlpLstmPolicy"
+    budgets = set()
+    for run in RUNS:
+        meta = json.loads((run / "agent.json").read_text())
+        assert meta["hyperparams"] == hyper, run.name
+        budgets.add(meta["timesteps_asked"])
+        assert type(load_agent(run).model.policy) is WholeSequenceMlpLstmPolicy
+    assert len(budgets) == 1
+
+
 def test_a_bare_recurrent_archive_is_read_as_recurrent_ppo() -> None:
     from haptic_gym.score.contestants import _sb3_algo
 

@@ -82,3 +82,46 @@ def test_a_suite_run_refuses_a_method_name_that_cannot_name_a_row(tmp_path: Path
     with pytest.raises(ValueError, match="'PPO suite' is not a lower-case name"):
         train_suite(0, 8, tmp_path, method="PPO suite")
     assert not any(tmp_path.iterdir())
+
+
+def test_a_recurrent_suite_run_trains_on_single_frames_and_ships_its_archive(
+        tmp_path: Path) -> None:
+    """``--algo ppo_lstm``: RecurrentPPO on the suite's rows with single frames, shipped as an
+    SB3 archive that the score runner reads as a recurrent, blind contestant."""
+    from sb3_contrib import RecurrentPPO
+
+    from agents.policy import load_agent
+    from agents.suite import RECURRENT_ENV_KWARGS, ship, train_suite
+    from haptic_gym.score.contestants import resolve
+
+    conf = tmp_path / "tiny_lstm.yml"
+    conf.write_text("""
+HapticGym/Randomized-v1:
+  n_envs: 8
+  policy: WholeSequenceMlpLstmPolicy
+  normalize: "{'norm_obs': True, 'norm_reward': True, 'gamma': 0.995}"
+  n_steps: 16
+  batch_size: 64
+  n_epochs: 1
+  policy_kwargs: "dict(net_arch=[8], lstm_hidden_size=8)"
+""")
+    run = train_suite(0, 128, tmp_path / "runs", eval_freq=10**9, hyperparams=conf,
+                      method="tiny-lstm-suite", algo="ppo_lstm")
+    meta = json.loads((run / "agent.json").read_text())
+    assert meta["algo"] == "ppo_lstm" and meta["env_kwargs"] == RECURRENT_ENV_KWARGS
+    assert "--algo ppo_lstm" in meta["command"]
+    shipped = ship(run, tmp_path / "shipped")
+    assert shipped.name == "tiny-lstm-suite-seed0"
+    assert {p.name for p in shipped.iterdir()} == {"model.zip", "obs_normalization.npz",
+                                                   "evaluations.npz", "agent.json"}
+    assert isinstance(load_agent(shipped).model, RecurrentPPO)
+    contestant = resolve(str(shipped))
+    assert contestant.kind == "sb3" and contestant.env_kwargs == RECURRENT_ENV_KWARGS
+
+
+def test_the_suite_refuses_an_algorithm_it_does_not_train(tmp_path: Path) -> None:
+    from agents.suite import train_suite
+
+    with pytest.raises(ValueError, match="not 'sac'"):
+        train_suite(0, 8, tmp_path, algo="sac")
+    assert not any(tmp_path.iterdir())
