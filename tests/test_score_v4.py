@@ -84,7 +84,8 @@ def test_the_board_lists_methods_over_their_seeds_without_duplicates() -> None:
     # The methods trained on the -v1 ids: one row each, its interval over its three seeds.
     for method, seeds in (("ppo-v1", 3), ("ppo-asymmetric-v1", 3), ("rma-student-v1", 3),
                           ("ppo-suite-v1", 3), ("sac-v1", 3), ("ppo-swept-v1", 5),
-                          ("ppo-lstm-v1", 3), ("tqc-v1", 5), ("ppo-swept-suite-v1", 3)):
+                          ("ppo-lstm-v1", 3), ("tqc-v1", 5), ("ppo-swept-suite-v1", 3),
+                          ("ppo-lstm-suite-v1", 3)):
         row = next(row for row in rows if row.split("|")[2].strip() == f"`{method}`")
         assert row.split("|")[4].strip() == str(seeds), method
 

@@ -51,10 +51,13 @@ def test_the_suite_weighs_every_aggregated_id_equally() -> None:
     assert len(set(SUITE.values())) == 1
 
 
-@pytest.mark.parametrize(("method", "conf"), [("ppo-suite", "ppo_tuned.yml"),
-                                              ("ppo-swept-suite", "ppo_tuned_v1.yml")])
+@pytest.mark.parametrize(("method", "conf", "algo"),
+                         [("ppo-suite", "ppo_tuned.yml", "ppo"),
+                          ("ppo-swept-suite", "ppo_tuned_v1.yml", "ppo"),
+                          ("ppo-lstm-suite", "ppo_lstm.yml", "ppo_lstm")])
 def test_the_shipped_suite_rows_are_three_seeds_selected_on_the_validation_mix(
-        method: str, conf: str) -> None:
+        method: str, conf: str, algo: str) -> None:
+    from agents.suite import SUITE_ALGOS
     from agents.train import load_hyperparams
 
     hyper = load_hyperparams("ppo", "HapticGym/Randomized-v1",
@@ -70,7 +73,8 @@ def test_the_shipped_suite_rows_are_three_seeds_selected_on_the_validation_mix(
         seeds.add(meta["seed"])
         assert meta["method"] == method
         assert meta["hyperparams"] == recorded, run.name
-        assert meta["suite"] == SUITE and meta["env_kwargs"] == ENV_KWARGS
+        assert meta["algo"] == algo
+        assert meta["suite"] == SUITE and meta["env_kwargs"] == SUITE_ALGOS[algo][1]
         assert meta["selected"]["split"] == "validation"
         assert meta["selected"]["per_id"] == {env_id: 8 for env_id in SUITE}
     assert len(seeds) == len(runs)

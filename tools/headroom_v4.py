@@ -55,7 +55,8 @@ METHODS = {"identify-then-damp": ("identify-then-damp",),
            "sac-v1": tuple(f"sac-v1-seed{i}" for i in range(3)),
            "ppo-lstm-v1": tuple(f"ppo-lstm-v1-seed{i}" for i in range(3)),
            "tqc-v1": tuple(f"tqc-v1-seed{i}" for i in range(5)),
-           "ppo-swept-suite-v1": tuple(f"ppo-swept-suite-v1-seed{i}" for i in range(3))}
+           "ppo-swept-suite-v1": tuple(f"ppo-swept-suite-v1-seed{i}" for i in range(3)),
+           "ppo-lstm-suite-v1": tuple(f"ppo-lstm-suite-v1-seed{i}" for i in range(3))}
 #: What each learned method was trained on.
 TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomized-v1",
               "ppo-asymmetric-v1": "Randomized-v1, the critic informed",
@@ -66,13 +67,14 @@ TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomi
               "ppo-lstm-v1": "Randomized-v1, an LSTM over single frames",
               "tqc-v1": "Randomized-v1, quantile critics",
               "ppo-swept-suite-v1": "the four aggregated -v1 ids, hyperparameters swept on "
-                                    "Randomized-v1"}
+                                    "Randomized-v1",
+              "ppo-lstm-suite-v1": "the four aggregated -v1 ids, an LSTM over single frames"}
 #: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
 #: their shipped folders' prefixes in ``agents/runs-v1``.
 #: The evaluations at a curve's end over which its spread is read (:func:`tail_spread`).
 TAIL_EVALUATIONS = 6
 LEARNED_FIGURE_METHODS = ("ppo", "ppo-swept", "sac", "ppo-asymmetric", "rma-student",
-                          "ppo-suite", "ppo-lstm", "tqc", "ppo-swept-suite")
+                          "ppo-suite", "ppo-lstm", "tqc", "ppo-swept-suite", "ppo-lstm-suite")
 
 
 def measure() -> dict[str, Any]:
