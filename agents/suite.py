@@ -57,7 +57,6 @@ SUITE_ALGOS = {"ppo": (Path(__file__).parent / "hyperparams" / "ppo_tuned.yml", 
                             RECURRENT_ENV_KWARGS)}
 #: Validation episodes per id at each evaluation.
 VALIDATION_PER_ID = 8
-HYPERPARAMS = SUITE_ALGOS["ppo"][0]
 #: A method's name, as a row's prefix: ``<method>-v1-seedN``.
 METHOD_NAME = re.compile(r"[a-z][a-z0-9-]*")
 

@@ -69,10 +69,10 @@ TRAINED_ON = {"ppo": "Randomized-v0", "sac": "Randomized-v0", "ppo-v1": "Randomi
               "ppo-swept-suite-v1": "the four aggregated -v1 ids, hyperparameters swept on "
                                     "Randomized-v1",
               "ppo-lstm-suite-v1": "the four aggregated -v1 ids, an LSTM over single frames"}
-#: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
-#: their shipped folders' prefixes in ``agents/runs-v1``.
 #: The evaluations at a curve's end over which its spread is read (:func:`tail_spread`).
 TAIL_EVALUATIONS = 6
+#: The -v1 methods whose seed-0 dampings the "what each method learned" figure draws, by
+#: their shipped folders' prefixes in ``agents/runs-v1``.
 LEARNED_FIGURE_METHODS = ("ppo", "ppo-swept", "sac", "ppo-asymmetric", "rma-student",
                           "ppo-suite", "ppo-lstm", "tqc", "ppo-swept-suite", "ppo-lstm-suite")
 
