@@ -245,14 +245,16 @@ def steps() -> tuple[Step, ...]:
              code=("haptic_gym/headroom.py", "haptic_gym/evaluation/episodes.py", *_ENV),
              group="reference", cost="about 20 min alone, its record's seconds"),
         Step("ceiling-v4", ("tools.ceiling", "--protocol", "v4", "--readme", "README.md"),
-             ("ceiling-v4",), ("haptic_gym/references/ceiling-v4.json",),
+             ("ceiling-v4",), ("haptic_gym/references/ceiling-v4.json",
+                               "haptic_gym/references/ceiling-v4-plans.npz"),
              inputs=("baselines/results/cards-v4/*/card.json",
                      "haptic_gym/references/references-v4.json", *_CARDS_AND_AGENTS),
              code=("tools/ceiling.py", "tools/cards.py", "haptic_gym/ceiling.py",
                    "haptic_gym/score/contestants.py", "haptic_gym/evaluation/episodes.py",
                    *_ENV), group="reference",
              cost="about half an hour alone, its record's seconds: every shipped row replayed "
-                  "and a CMA-ES per held-out episode"),
+                  "and a CMA-ES per held-out episode, started from the previous ceiling's "
+                  "plans"),
         Step("known-hand-fit", ("haptic_gym.known_hand",), (),
              ("haptic_gym/references/known-hand-constant.json",),
              code=("haptic_gym/known_hand.py", "haptic_gym/evaluation/episodes.py", *_ENV),

@@ -16,15 +16,18 @@ row's own return.
 
 The search (:func:`plan_episodes`), per episode:
 
-1. **warm starts**: every row's plan, and the episode's hindsight constant (the best constant
-   of the grid, ``plug = none``); the best of them is the search's origin ``(p*, a*(t))``;
+1. **warm starts**: every row's plan, the episode's hindsight constant (the best constant of
+   the grid, ``plug = none``) and, where one was shipped, the previous ceiling's own plan of the
+   episode; the best of them is the search's origin ``(p*, a*(t))``;
 2. **refinement**: CMA-ES (Hansen's ``cma``) over ``segments`` offsets ``d_s`` in
    ``[-offset_bound, offset_bound]``, the candidate ``a(t) = clip(a*(t) + d_s(t), -1, 1)`` in
    the origin's plug, ``s(t)`` the equal segment of the episode tick ``t`` falls in. ``d = 0``
    is the origin; ``d_s = +-2`` overrides a segment with full or no damping;
 3. **the ceiling** is the best return of everything evaluated, so it is at or above every
    row on every episode by construction (``tests/test_ceiling.py`` checks the shipped file
-   against every shipped card).
+   against every shipped card). Its plan (the plug and ``a(t)`` at every tick) is returned
+   beside it, so a later search can start from it: a ceiling warm-started from the previous
+   one's plans is at or above it on every episode, whichever rows are shipped then.
 
 Convergence is shown, not assumed: the record keeps the best after half the iterations beside
 the best after all of them, so the move of the mean and the IQM when the budget doubles is read
@@ -120,7 +123,9 @@ class WarmStart:
         plug: the PC law in the loop (``none`` for the bare wall and damping-action rows).
         actions: per seed, the action at every servo tick.
         returns: per seed, the return the row itself earned (its card's); the planner checks
-            its replay against it.
+            its replay against it. NaN where the start has no plan for that seed's episode (a
+            previous ceiling's plans in one plug cover only the episodes planned in it): such
+            an episode is neither replayed nor started from it.
     """
 
     name: str
@@ -239,9 +244,10 @@ def plan_episodes(env_kwargs: dict[str, Any], seeds: Sequence[int],
                   replay_tolerance: float = 1e-9) -> list[dict[str, Any]]:
     """The planner's best plan for each seed's episode (module docstring).
 
-    Every warm start is replayed tick by tick in its plug; its replay must give the return the
-    row earned (to ``replay_tolerance``, relative, for the sums' rounding), else the row's
-    recorded actions are not what it played. The best warm start of each episode is refined by
+    Every warm start is replayed tick by tick in its plug on the episodes it has a plan for
+    (its return not NaN); its replay must give the return the row earned (to
+    ``replay_tolerance``, relative, for the sums' rounding), else the row's recorded actions are
+    not what it played. The best warm start of each episode is refined by
     one CMA-ES per episode, every candidate of an iteration a row of one vector env per plug.
     The global NumPy generator ``cma`` draws from is restored after.
 
@@ -250,13 +256,15 @@ def plan_episodes(env_kwargs: dict[str, Any], seeds: Sequence[int],
         ``return_half_budget`` (the same after ``iterations // 2``), ``origin`` (the warm
         start refined: the best row on the episode, the hindsight constant counting as one),
         its ``plug`` and ``origin_return``, ``offsets`` (the best candidate's, all 0 when no
-        candidate beat the origin), ``improved``, and ``replay_error``: the largest relative
-        difference, over the warm starts, between a replay and the row's own return.
+        candidate beat the origin), ``improved``, ``replay_error``: the largest relative
+        difference, over the warm starts, between a replay and the row's own return, and
+        ``actions``: the best plan's action at every servo tick (an array, played in
+        ``plug``; the origin's own actions when nothing beat it).
 
     Raises:
         ImportError: without ``cma`` (the ``train`` extra).
-        ValueError: on no warm starts, a warm start without one entry per seed, or a replay
-            that does not give the row's own return.
+        ValueError: on no warm starts, a warm start without one entry per seed, an episode
+            no warm start has a plan for, or a replay that does not give the row's own return.
     """
     try:
         import cma
@@ -271,19 +279,26 @@ def plan_episodes(env_kwargs: dict[str, Any], seeds: Sequence[int],
             raise ValueError(f"warm start {warm.name!r} has no plan for every seed "
                              f"({len(seeds)})")
     own = np.array([w.returns for w in warm_starts], dtype=np.float64)  # (starts, seeds)
+    covered = ~np.isnan(own)
+    if not covered.any(axis=0).all():
+        j = int(np.argmin(covered.any(axis=0)))
+        raise ValueError(f"no warm start has a plan for seed {seeds[j]}")
     replay_error = np.zeros(len(seeds))
     for i, warm in enumerate(warm_starts):
-        replayed = trace_returns({**env_kwargs, "pc": warm.plug}, seeds, warm.actions)
-        error = np.abs(replayed - own[i]) / np.maximum(1.0, np.abs(own[i]))
-        replay_error = np.maximum(replay_error, error)
+        mine = np.flatnonzero(covered[i])
+        replayed = trace_returns({**env_kwargs, "pc": warm.plug}, [seeds[j] for j in mine],
+                                 [warm.actions[j] for j in mine])
+        error = np.abs(replayed - own[i, mine]) / np.maximum(1.0, np.abs(own[i, mine]))
+        replay_error[mine] = np.maximum(replay_error[mine], error)
         off = error > replay_tolerance
         if off.any():
-            j = int(np.argmax(off))
+            j = int(mine[np.argmax(off)])
             raise ValueError(f"warm start {warm.name!r}: replaying its actions on seed "
-                             f"{seeds[j]} gives {replayed[j]!r}, not its own return "
-                             f"{own[i, j]!r}")
+                             f"{seeds[j]} gives {replayed[np.argmax(off)]!r}, not its own "
+                             f"return {own[i, j]!r}")
     s = settings
-    first = np.argmax(own, axis=0)  # the origin of each episode: its best warm start
+    # The origin of each episode: its best warm start, the first of equals (rows come first).
+    first = np.argmax(np.where(covered, own, -np.inf), axis=0)
     origin_return = own[first, np.arange(len(seeds))]
     best, best_half = origin_return.copy(), origin_return.copy()
     best_offsets = np.zeros((len(seeds), s.segments))
@@ -321,9 +336,12 @@ def plan_episodes(env_kwargs: dict[str, Any], seeds: Sequence[int],
     finally:
         np.random.set_state(saved)  # noqa: NPY002
     names = [w.name for w in warm_starts]
+    # d = 0 is the origin itself, played as it is (clip of a plan already in the box).
+    plans = [np.clip(base[j] + best_offsets[j][which[j]], -1.0, 1.0)
+             for j in range(len(seeds))]
     return [{"seed": seed, "return": float(best[j]), "return_half_budget": float(best_half[j]),
              "origin": names[first[j]], "plug": origins[j].plug,
              "origin_return": float(origin_return[j]), "replay_error": float(replay_error[j]),
              "offsets": [float(d) for d in best_offsets[j]],
-             "improved": bool(best[j] > origin_return[j])}
+             "improved": bool(best[j] > origin_return[j]), "actions": plans[j]}
             for j, seed in enumerate(seeds)]

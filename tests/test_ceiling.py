@@ -159,3 +159,77 @@ def test_the_v4_ceiling_is_read_by_no_code_that_selects_or_tunes() -> None:
     readers = {str(p.relative_to(ROOT)) for folder in ("haptic_gym", "agents", "baselines")
                for p in (ROOT / folder).rglob("*.py") if "ceiling-v4" in p.read_text()}
     assert readers <= {"baselines/pipeline.py"}
+
+
+def test_a_planned_episode_s_plan_replays_to_its_ceiling() -> None:
+    planned = plan_episodes(WALL, SEEDS, _warm_starts(), CeilingSettings(segments=4,
+                                                                         population=3,
+                                                                         iterations=2))
+    for entry in planned:
+        again = trace_returns({**WALL, "pc": entry["plug"]}, [entry["seed"]],
+                              [entry["actions"]])
+        np.testing.assert_allclose(again, [entry["return"]], rtol=1e-12)
+
+
+def test_an_episode_no_warm_start_has_a_plan_for_is_refused() -> None:
+    start = _warm_starts()[0]
+    gap = WarmStart("gap", start.plug, (start.actions[0], np.empty(0)),
+                    np.array([start.returns[0], np.nan]))
+    with pytest.raises(ValueError, match=f"no warm start has a plan for seed {SEEDS[1]}"):
+        plan_episodes(WALL, SEEDS, [gap], CeilingSettings(population=2, iterations=2))
+
+
+def test_a_ceiling_started_from_the_previous_plans_never_falls() -> None:
+    # The previous ceiling was found from a light constant and a law's PC; the new search is
+    # given only a heavy constant (the rows that made the previous plans are gone): alone it
+    # falls below the previous ceiling, started from the previous plans it never does.
+    small = CeilingSettings(segments=4, population=3, iterations=2)
+    light, heavy, zero = _warm_starts()
+    before = plan_episodes(WALL, SEEDS, [light, zero], small)
+    entries = [{k: v for k, v in e.items() if k != "actions"} for e in before]
+    plans = {tool.plan_key("HapticGym/WallContact-v1", e["seed"]): e["actions"] for e in before}
+    starts = tool.previous_warm_starts(entries, plans, "HapticGym/WallContact-v1", SEEDS)
+    assert [s.name for s in starts] == [tool.PREVIOUS.format(p)
+                                        for p in sorted({e["plug"] for e in entries})]
+    for start in starts:  # each plug's start has a plan exactly where the previous used it
+        assert [not np.isnan(r) for r in start.returns] == [e["plug"] == start.plug
+                                                            for e in entries]
+    alone = plan_episodes(WALL, SEEDS, [heavy], small)
+    assert any(a["return"] < b["return"] for a, b in zip(alone, before, strict=True))
+    after = plan_episodes(WALL, SEEDS, [heavy, *starts], small)
+    for old, new in zip(before, after, strict=True):
+        assert new["origin_return"] >= old["return"]
+        assert new["return"] >= old["return"]
+    with pytest.raises(ValueError, match="plans miss"):
+        tool.previous_warm_starts(entries, {}, "HapticGym/WallContact-v1", SEEDS)
+    with pytest.raises(ValueError, match="not this protocol's episodes"):
+        tool.previous_warm_starts(entries, plans, "HapticGym/WallContact-v1", SEEDS[::-1])
+
+
+def test_the_plans_file_is_the_same_bytes_for_the_same_plans(tmp_path: Path) -> None:
+    plans = {"B-1": np.linspace(-1.0, 1.0, 7), "A-2": np.full(5, -0.25)}
+    first, second = tmp_path / "a-plans.npz", tmp_path / "b-plans.npz"
+    tool.write_plans(first, plans)
+    tool.write_plans(second, dict(reversed(plans.items())))
+    assert first.read_bytes() == second.read_bytes()
+    back = tool.read_plans(first)
+    assert sorted(back) == sorted(plans)
+    for key, value in plans.items():
+        np.testing.assert_array_equal(back[key], value)
+    assert tool.plans_file(tmp_path / "ceiling-v4.json").name == "ceiling-v4-plans.npz"
+
+
+def test_the_shipped_plans_replay_to_the_shipped_ceiling_on_every_episode() -> None:
+    # What lets the next ceiling start from this one: every episode's plan, played in its plug,
+    # earns the recorded ceiling (to the record's 12 digits).
+    record = _shipped()
+    plans = tool.read_plans(tool.plans_file(tool.ceiling_file("v4")))
+    assert len(plans) == sum(len(entries) for entries in record["episodes"].values())
+    for env_id, entries in record["episodes"].items():
+        kwargs = env_kwargs_for(env_id, PROTOCOLS["v4"].split)
+        for plug in sorted({e["plug"] for e in entries}):
+            mine = [e for e in entries if e["plug"] == plug]
+            again = trace_returns({**kwargs, "pc": plug}, [e["seed"] for e in mine],
+                                  [plans[tool.plan_key(env_id, e["seed"])] for e in mine])
+            np.testing.assert_allclose(again, [e["return"] for e in mine], rtol=1e-10,
+                                       err_msg=f"{env_id} in {plug}")

@@ -1,15 +1,22 @@
 """Protocol v4's ceiling: the hindsight planner over every shipped row, and the headroom read
 from it.
 
-    python -m tools.ceiling [--protocol v4] [--readme README.md]
+    python -m tools.ceiling [--protocol v4] [--readme README.md] [--fresh]
                             [--out haptic_gym/references/ceiling-v4.json] [--iterations 16 ...]
 
 Per id of the protocol and per held-out episode (:mod:`haptic_gym.ceiling`): every shipped row
 of the protocol's board (``tools.cards.shipped_contestants``) is played again with its actions
 recorded at every servo tick, its return checked against its card's; the hindsight constant
-(the best constant of the grid on the episode) is added; the best of them is refined by
-CMA-ES. The record keeps each episode's ceiling, where it started from, and the best after half
-the iterations, so that the move of the mean and the IQM when the budget doubles is shown.
+(the best constant of the grid on the episode) is added, and the previous ceiling's own plan of
+the episode (``ceiling-v4-plans.npz`` beside the record, replayed to the previous record's
+return; ``--fresh`` leaves it out); the best of them is refined by CMA-ES. The record keeps each
+episode's ceiling, where it started from (and the row its plan first came from, its
+``lineage``), and the best after half the iterations, so that the move of the mean and the IQM
+when the budget doubles is shown. Each episode's best plan is written to the plans file.
+
+Started from the previous plans, a new ceiling is at or above the previous one on every episode
+by construction, even when a row the previous plan came from is no longer shipped (a retrained
+row replaces its runs): the ceiling only ever rises.
 
 Then the headroom, read on the aggregated ids and per band of the hand's mass on Randomized:
 the tuned constant, the hindsight constant and the ceiling (mean and IQM of the return), and
@@ -39,9 +46,78 @@ MASS_BANDS = 4
 RANDOMIZED = "Randomized"
 
 
+#: The warm start made of the previous ceiling's plans in one plug: ``PREVIOUS.format(plug)``.
+PREVIOUS = "previous-ceiling[{}]"
+
+
 def ceiling_file(protocol_name: str) -> Path:
     """The shipped ceiling of a protocol from v4 on (v2's is :mod:`haptic_gym.headroom`'s)."""
     return ROOT / "haptic_gym" / "references" / f"ceiling-{protocol_name}.json"
+
+
+def plans_file(record_path: Path) -> Path:
+    """The per-tick plans beside a ceiling record (``ceiling-v4-plans.npz`` beside
+    ``ceiling-v4.json``)."""
+    return record_path.with_name(f"{record_path.stem}-plans.npz")
+
+
+def plan_key(env_id: str, seed: int) -> str:
+    """An episode's name in the plans file."""
+    return f"{env_id.split('/')[-1]}-{int(seed)}"
+
+
+def write_plans(path: Path, plans: dict[str, np.ndarray]) -> None:
+    """Write ``plans`` as a compressed ``.npz`` that is the same bytes for the same plans (a
+    zip member's time stamp is fixed, unlike ``numpy.savez``'s), replaced whole."""
+    import io
+    import os
+    import zipfile
+
+    partial = path.with_name(path.name + ".partial")
+    with zipfile.ZipFile(partial, "w") as archive:
+        for key in sorted(plans):
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.ascontiguousarray(plans[key],
+                                                                   dtype=np.float64))
+            member = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            member.compress_type = zipfile.ZIP_DEFLATED
+            archive.writestr(member, buffer.getvalue())
+    os.replace(partial, path)
+
+
+def read_plans(path: Path) -> dict[str, np.ndarray]:
+    """The plans of :func:`write_plans`."""
+    with np.load(path) as archive:
+        return {key: archive[key] for key in archive.files}
+
+
+def previous_warm_starts(entries: Sequence[dict[str, Any]], plans: dict[str, np.ndarray],
+                         env_id: str, seeds: Sequence[int]) -> list[Any]:
+    """The previous ceiling's plans of ``env_id`` as warm starts, one per plug the previous
+    record planned in (:data:`PREVIOUS`), each with the previous ceiling's return on the
+    episodes planned in its plug and NaN (no plan) on the others.
+
+    Raises:
+        ValueError: when the previous entries are not ``seeds``' episodes or a plan is missing.
+    """
+    from haptic_gym.ceiling import WarmStart
+
+    seeds = [int(s) for s in seeds]
+    if [int(e["seed"]) for e in entries] != seeds:
+        raise ValueError(f"the previous ceiling of {env_id} is not this protocol's episodes")
+    missing = [e["seed"] for e in entries if plan_key(env_id, e["seed"]) not in plans]
+    if missing:
+        raise ValueError(f"the previous ceiling's plans miss {env_id} seed {missing[0]}")
+    starts = []
+    for plug in sorted({e["plug"] for e in entries}):
+        mine = [e["plug"] == plug for e in entries]
+        starts.append(WarmStart(
+            PREVIOUS.format(plug), plug,
+            tuple(plans[plan_key(env_id, e["seed"])] if m else np.empty(0)
+                  for e, m in zip(entries, mine, strict=True)),
+            np.array([float(e["return"]) if m else np.nan
+                      for e, m in zip(entries, mine, strict=True)])))
+    return starts
 
 
 class _RowConstants:
@@ -80,10 +156,13 @@ def _iqm(values: Sequence[float]) -> float:
     return float(trimmed_mean(np.asarray(values, dtype=np.float64)))
 
 
-def plan_id(protocol_name: str, env_id: str, settings: Any) -> list[dict[str, Any]]:
+def plan_id(protocol_name: str, env_id: str, settings: Any,
+            previous: Path | None = None) -> list[dict[str, Any]]:
     """One id's ceiling entries (module docstring): every shipped row played again with its
-    actions recorded and checked against its card, the hindsight constant, the search."""
-    from haptic_gym.ceiling import WarmStart, plan_episodes, played_traces
+    actions recorded and checked against its card, the hindsight constant, the previous
+    ceiling's plans (the record at ``previous`` and its plans file, when given), the search.
+    Each entry holds its best plan as ``actions`` (an array) and its ``lineage``."""
+    from haptic_gym.ceiling import WarmStart, plan_episodes, played_traces, trace_returns
     from haptic_gym.controllers.policies import CONSTANT_GRID
     from haptic_gym.evaluation.episodes import constant_returns, env_kwargs_for
     from haptic_gym.score.protocol import get_protocol
@@ -111,22 +190,110 @@ def plan_id(protocol_name: str, env_id: str, settings: Any) -> list[dict[str, An
         constant_returns(fast, CONSTANT_GRID, seeds).argmax(axis=0)]
     played = played_traces(fast, lambda venv: _RowConstants(best_constant), seeds)
     warm.append(WarmStart("hindsight-constant", "none", played.actions, played.returns))
+    before: dict[int, dict[str, Any]] = {}
+    if previous is not None:
+        # Last, so that a row level with the previous plan is the origin (the first of equals).
+        entries = json.loads(previous.read_text())["episodes"][env_id]
+        before = {int(e["seed"]): e for e in entries}
+        for start in previous_warm_starts(entries, read_plans(plans_file(previous)), env_id,
+                                          seeds):
+            # The record holds 12 significant digits: start from the plan's own return, played.
+            mine = np.flatnonzero(~np.isnan(start.returns))
+            replayed = trace_returns({**env_kwargs, "pc": start.plug},
+                                     [seeds[j] for j in mine], [start.actions[j] for j in mine])
+            if not np.allclose(replayed, start.returns[mine], rtol=1e-10, atol=0.0):
+                j = int(mine[np.argmax(np.abs(replayed - start.returns[mine]))])
+                raise ValueError(f"{start.name} on {env_id} seed {seeds[j]}: its plan plays "
+                                 f"{replayed[mine.tolist().index(j)]!r}, the previous record "
+                                 f"says {start.returns[j]!r} (the simulator changed?); run "
+                                 f"with --fresh")
+            returns = start.returns.copy()
+            returns[mine] = replayed
+            warm.append(WarmStart(start.name, start.plug, start.actions, returns))
     planned = plan_episodes(env_kwargs, seeds, warm, settings)
     for entry, action, constant_return in zip(planned, best_constant, played.returns,
                                               strict=True):
         entry["hindsight_action"] = float(action)
         entry["hindsight_return"] = float(constant_return)
+        if entry["origin"].startswith(PREVIOUS.split("[")[0]):
+            old = before[entry["seed"]]
+            entry["lineage"] = old.get("lineage", old["origin"])
+        else:
+            entry["lineage"] = entry["origin"]
     return planned
 
 
-def _plan_job(job: tuple[str, str, Any]) -> list[dict[str, Any]]:
+def rebuild_plans(record_path: Path) -> dict[str, np.ndarray]:
+    """The per-tick plans of a record written before plans were kept, rebuilt from what it
+    names: each episode's origin row (still shipped) played again, plus its offsets, in its
+    plug; each plan checked to replay to the record's return.
+
+    Raises:
+        ValueError: when an origin row is no longer shipped, or a rebuilt plan does not replay
+            to the record's return.
+    """
+    from haptic_gym.ceiling import CeilingSettings, played_traces, trace_returns
+    from haptic_gym.evaluation.episodes import env_kwargs_for
+    from haptic_gym.score.protocol import get_protocol
+    from tools.cards import shipped_contestants
+
+    record = json.loads(record_path.read_text())
+    protocol = get_protocol(record["protocol"])
+    segments = CeilingSettings(**record["settings"]).segments
+    rows = {c.name: c for c in shipped_contestants(protocol.name)}
+    plans: dict[str, np.ndarray] = {}
+    for env_id, entries in record["episodes"].items():
+        env_kwargs = env_kwargs_for(env_id, protocol.split)
+        for origin in sorted({e["origin"] for e in entries}):
+            mine = [e for e in entries if e["origin"] == origin]
+            seeds = [int(e["seed"]) for e in mine]
+            if origin == "hindsight-constant":
+                played = played_traces({**env_kwargs, "action_repeat": 10},
+                                       lambda venv, m=mine: _RowConstants(
+                                           np.array([e["hindsight_action"] for e in m])), seeds)
+            elif origin in rows:
+                row = rows[origin]
+                played = played_traces(
+                    env_kwargs_for(env_id, protocol.split, **row.env_kwargs),
+                    lambda venv, c=row, i=env_id: c.make_policy(venv, i, protocol), seeds)
+            else:
+                raise ValueError(f"{env_id}: the record's origin {origin!r} is not a shipped "
+                                 f"row; its plans cannot be rebuilt")
+            built = []
+            for e, actions in zip(mine, played.actions, strict=True):
+                segment = np.minimum(segments - 1, np.arange(len(actions)) * segments
+                                     // max(len(actions), 1))
+                built.append(np.clip(actions + np.asarray(e["offsets"])[segment], -1.0, 1.0))
+            for plug in sorted({e["plug"] for e in mine}):
+                chosen = [j for j, e in enumerate(mine) if e["plug"] == plug]
+                again = trace_returns({**env_kwargs, "pc": plug}, [seeds[j] for j in chosen],
+                                      [built[j] for j in chosen])
+                want = np.array([mine[j]["return"] for j in chosen])
+                if not np.allclose(again, want, rtol=1e-10, atol=0.0):
+                    j = chosen[int(np.argmax(np.abs(again - want)))]
+                    raise ValueError(f"{env_id} seed {seeds[j]}: the rebuilt plan plays "
+                                     f"{again[chosen.index(j)]!r}, the record says "
+                                     f"{mine[j]['return']!r}")
+            for e, plan in zip(mine, built, strict=True):
+                plans[plan_key(env_id, e["seed"])] = plan
+    return plans
+
+
+def _plan_job(job: tuple[str, str, Any, Path | None]) -> list[dict[str, Any]]:
     return plan_id(*job)
 
 
 def compute(protocol_name: str, settings: Any, workers: int = 2,
-            show_progress: bool = True) -> dict[str, Any]:
-    """The ceiling record of ``protocol_name`` (module docstring), the ids planned on
-    ``workers`` fresh interpreters when more than one (each id's search is independent)."""
+            show_progress: bool = True,
+            previous: Path | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The ceiling record of ``protocol_name`` (module docstring) and its per-tick plans, the
+    ids planned on ``workers`` fresh interpreters when more than one (each id's search is
+    independent), started from the previous record at ``previous`` (and its plans file) when
+    given.
+
+    Raises:
+        ValueError: when the previous record is another protocol's or another set of episodes.
+    """
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -144,8 +311,14 @@ def compute(protocol_name: str, settings: Any, workers: int = 2,
     if missing:
         raise ValueError(f"no shipped {protocol_name} card for {', '.join(missing)}: "
                          f"python -m tools.cards first")
+    if previous is not None:
+        before = json.loads(previous.read_text())
+        if (before.get("protocol") != protocol.name
+                or before.get("episodes_fingerprint") != episodes_fingerprint(protocol)):
+            raise ValueError(f"{previous} is not protocol {protocol.name}'s ceiling of these "
+                             f"episodes; run with --fresh")
     started = time.perf_counter()
-    jobs = [(protocol_name, env_id, settings) for env_id in protocol.env_ids]
+    jobs = [(protocol_name, env_id, settings, previous) for env_id in protocol.env_ids]
     if workers <= 1:
         results = map(_plan_job, jobs)
         pool = None
@@ -155,8 +328,11 @@ def compute(protocol_name: str, settings: Any, workers: int = 2,
                                    mp_context=multiprocessing.get_context("spawn"))
         results = pool.map(_plan_job, jobs)
     episodes: dict[str, list[dict[str, Any]]] = {}
+    plans: dict[str, np.ndarray] = {}
     try:
-        for (_, env_id, _), planned in zip(jobs, results, strict=True):
+        for (_, env_id, _, _), planned in zip(jobs, results, strict=True):
+            for entry in planned:
+                plans[plan_key(env_id, entry["seed"])] = entry.pop("actions")
             episodes[env_id] = planned
             if show_progress:
                 print(f"{env_id}: {len(planned)} episodes, "
@@ -179,7 +355,8 @@ def compute(protocol_name: str, settings: Any, workers: int = 2,
             "rows": [c.name for c in contestants], "grid": [float(a) for a in CONSTANT_GRID],
             "seconds": round(time.perf_counter() - started, 1),
             "command": f"python -m tools.ceiling --protocol {protocol.name}",
-            "episodes": episodes, "hands": hands}
+            "warm_started_from_previous": previous is not None,
+            "episodes": episodes, "hands": hands}, plans
 
 
 def headroom(record: dict[str, Any]) -> dict[str, Any]:
@@ -230,11 +407,15 @@ def headroom(record: dict[str, Any]) -> dict[str, Any]:
                       **summary(mine, randomized)})
     beside = set(getattr(protocol, "beside", ()) or ())
     origins: dict[str, int] = {}
+    lineages: dict[str, int] = {}
     for entries in record["episodes"].values():
         for e in entries:
             origins[e["origin"]] = origins.get(e["origin"], 0) + 1
+            lineage = e.get("lineage", e["origin"])
+            lineages[lineage] = lineages.get(lineage, 0) + 1
     return {"by_id": by_id, "randomized_bands": bands, "beside": sorted(beside),
             "origins": dict(sorted(origins.items())),
+            "lineages": dict(sorted(lineages.items())),
             "improved": {env_id: sum(e["improved"] for e in entries)
                          for env_id, entries in record["episodes"].items()}}
 
@@ -284,12 +465,23 @@ def block(record: dict[str, Any]) -> str:
             f"| {v['mean']['hindsight']:.4g} / {v['iqm']['hindsight']:.4g} "
             f"| {v['mean']['ceiling']:.4g} / {v['iqm']['ceiling']:.4g} "
             f"| {_share(v['mean_constant_share'])} / {_share(v['iqm_constant_share'])} |")
-    origins = ", ".join(f"`{name}` {count}" for name, count in
-                        sorted(read["origins"].items(), key=lambda kv: -kv[1]))
+    def counts(by_name: dict[str, int]) -> str:
+        return ", ".join(f"`{name}` {count}" for name, count in
+                         sorted(by_name.items(), key=lambda kv: (-kv[1], kv[0])))
+
     worst = max(e["replay_error"] for entries in record["episodes"].values() for e in entries)
-    lines += ["", f"Where each episode's search started (its best row): {origins}. The largest "
-                  f"difference between a row's replayed actions and its own return, over every "
-                  f"row and episode: {worst:.1e} (relative)."]
+    previous = sum(n for name, n in read["origins"].items()
+                   if name.startswith(PREVIOUS.split("[")[0]))
+    started = (f"The search started from the previous ceiling's own plans (replayed to the "
+               f"previous record's returns), so this ceiling is at or above the previous one on "
+               f"every episode; {previous} episodes started from a previous plan, strictly "
+               f"better than every row there. " if record.get("warm_started_from_previous")
+               else "")
+    lines += ["", f"{started}Where each episode's search started (its best warm start): "
+                  f"{counts(read['origins'])}. The row each episode's plan first came from: "
+                  f"{counts(read['lineages'])}. The largest difference between a warm start's "
+                  f"replayed actions and its own return, over every warm start and episode: "
+                  f"{worst:.1e} (relative)."]
     return "\n".join(lines)
 
 
@@ -305,19 +497,33 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="ids planned at once, each on its own interpreter")
     parser.add_argument("--block-only", action="store_true",
                         help="rewrite the block from the shipped record, playing nothing")
+    parser.add_argument("--fresh", action="store_true",
+                        help="start from the rows alone, not from the previous record's plans")
+    parser.add_argument("--rebuild-plans", action="store_true",
+                        help="write the plans file of the shipped record from its origin rows "
+                             "and offsets (a record written before plans were kept), planning "
+                             "nothing")
     for name, default in asdict(CeilingSettings()).items():
         parser.add_argument(f"--{name.replace('_', '-')}", type=type(default), default=default)
     args = parser.parse_args(argv)
     out = args.out or ceiling_file(args.protocol)
     try:
-        if args.block_only:
+        if args.rebuild_plans:
+            write_plans(plans_file(out), rebuild_plans(out))
+            record = json.loads(out.read_text())
+        elif args.block_only:
             record = json.loads(out.read_text())
         else:
             settings = CeilingSettings(**{k: getattr(args, k)
                                           for k in asdict(CeilingSettings())})
-            record = compute(args.protocol, settings, workers=args.workers)
+            previous = (out if not args.fresh and out.exists() and plans_file(out).exists()
+                        else None)
+            record, plans = compute(args.protocol, settings, workers=args.workers,
+                                    previous=previous)
             from haptic_gym.score.card import portable
 
+            # The plans first: a record is never shipped without the plans it names.
+            write_plans(plans_file(out), plans)
             out.write_text(json.dumps(portable(record), indent=1, sort_keys=True) + "\n")
             record = json.loads(out.read_text())
         text = block(record)
