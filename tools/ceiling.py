@@ -478,7 +478,8 @@ def block(record: dict[str, Any]) -> str:
                f"better than every row there. " if record.get("warm_started_from_previous")
                else "")
     lines += ["", f"{started}Where each episode's search started (its best warm start): "
-                  f"{counts(read['origins'])}. The row each episode's plan first came from: "
+                  f"{counts(read['origins'])}. The row each episode's plan first came from (as "
+                  f"shipped then): "
                   f"{counts(read['lineages'])}. The largest difference between a warm start's "
                   f"replayed actions and its own return, over every warm start and episode: "
                   f"{worst:.1e} (relative)."]
