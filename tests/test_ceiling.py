@@ -219,6 +219,14 @@ def test_the_plans_file_is_the_same_bytes_for_the_same_plans(tmp_path: Path) -> 
     assert tool.plans_file(tmp_path / "ceiling-v4.json").name == "ceiling-v4-plans.npz"
 
 
+def test_the_shipped_ceiling_is_at_or_above_the_one_it_started_from() -> None:
+    record = _shipped()
+    assert record["warm_started_from_previous"]
+    entries = [e for v in record["episodes"].values() for e in v]
+    assert all(e["return"] >= e["previous_return"] for e in entries)
+    assert all(e["origin_return"] >= e["previous_return"] for e in entries)
+
+
 def test_the_shipped_plans_replay_to_the_shipped_ceiling_on_every_episode() -> None:
     # What lets the next ceiling start from this one: every episode's plan, played in its plug,
     # earns the recorded ceiling (to the record's 12 digits).

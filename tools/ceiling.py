@@ -207,10 +207,15 @@ def plan_id(protocol_name: str, env_id: str, settings: Any,
                                  f"{replayed[mine.tolist().index(j)]!r}, the previous record "
                                  f"says {start.returns[j]!r} (the simulator changed?); run "
                                  f"with --fresh")
+            # The plan's own return is the previous ceiling as recorded, as a row's is its
+            # card's: the replay sums the same rewards tick by tick, the row that first played
+            # the plan summed them step by step, and the two differ in the last digits kept.
+            # The larger of the two keeps the ceiling from falling by that rounding.
             returns = start.returns.copy()
-            returns[mine] = replayed
+            returns[mine] = np.maximum(replayed, start.returns[mine])
             warm.append(WarmStart(start.name, start.plug, start.actions, returns))
-    planned = plan_episodes(env_kwargs, seeds, warm, settings)
+    # The replay check's tolerance covers the recorded return's rounding.
+    planned = plan_episodes(env_kwargs, seeds, warm, settings, replay_tolerance=1e-10)
     for entry, action, constant_return in zip(planned, best_constant, played.returns,
                                               strict=True):
         entry["hindsight_action"] = float(action)
@@ -220,6 +225,8 @@ def plan_id(protocol_name: str, env_id: str, settings: Any,
             entry["lineage"] = old.get("lineage", old["origin"])
         else:
             entry["lineage"] = entry["origin"]
+        if before:
+            entry["previous_return"] = float(before[entry["seed"]]["return"])
     return planned
 
 
@@ -472,11 +479,16 @@ def block(record: dict[str, Any]) -> str:
     worst = max(e["replay_error"] for entries in record["episodes"].values() for e in entries)
     previous = sum(n for name, n in read["origins"].items()
                    if name.startswith(PREVIOUS.split("[")[0]))
-    started = (f"The search started from the previous ceiling's own plans (replayed to the "
-               f"previous record's returns), so this ceiling is at or above the previous one on "
-               f"every episode; {previous} episodes started from a previous plan, strictly "
-               f"better than every row there. " if record.get("warm_started_from_previous")
-               else "")
+    entries = [e for v in record["episodes"].values() for e in v]
+    started = ""
+    if record.get("warm_started_from_previous"):
+        above = sum(e["return"] > e["previous_return"] for e in entries)
+        below = sum(e["return"] < e["previous_return"] for e in entries)
+        started = (f"The search started from the previous ceiling's own plans (each replayed to "
+                   f"the previous record's return), so this ceiling is at or above the previous "
+                   f"one on every episode: above it on {above}, below it on {below}; "
+                   f"{previous} episodes started from a previous plan, strictly better than "
+                   f"every row there. ")
     lines += ["", f"{started}Where each episode's search started (its best warm start): "
                   f"{counts(read['origins'])}. The row each episode's plan first came from (as "
                   f"shipped then): "
