@@ -140,9 +140,6 @@ def test_doubling_the_shipped_ceiling_s_budget_moves_its_iqm_by_under_1_percent(
         assert read["by_id"][env_id]["iqm_doubling_move"] < CONVERGED, env_id
 
 
-@pytest.mark.xfail(strict=True, reason="not met: from 64 to 128 iterations the mean of "
-                   "Randomized-v1's ceiling still moves by more than 1% (a few hard hands "
-                   "keep improving), the validity page's ceiling block")
 def test_doubling_the_shipped_ceiling_s_budget_moves_its_mean_by_under_1_percent() -> None:
     read = tool.headroom(_shipped())
     for env_id in PROTOCOLS["v4"].aggregate_ids:
